@@ -1,0 +1,70 @@
+//! The unit of experience that actors send and the replay stores.
+
+/// Side of the square observation, in pixels.
+pub const OBS_SIDE: usize = 64;
+/// Bytes of one RGB observation, row-major `[row][col][rgb]` (HWC), u8.
+pub const OBS_BYTES: usize = OBS_SIDE * OBS_SIDE * 3;
+/// Number of discrete actions: one per pixel, index = `row * 64 + col`.
+pub const NUM_ACTIONS: usize = OBS_SIDE * OBS_SIDE;
+/// u64 words holding one bit per action (the workspace mask).
+pub const MASK_WORDS: usize = NUM_ACTIONS / 64;
+
+/// One bit per pixel: bit `i` is set when pixel `i`'s world point lies in the robot
+/// workspace W_I. Word `i / 64`, bit `i % 64`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C)]
+pub struct WorkspaceMask(pub [u64; MASK_WORDS]);
+
+impl WorkspaceMask {
+    /// Packs one bool per pixel (length [`NUM_ACTIONS`]).
+    pub fn from_bools(bits: &[bool]) -> Self {
+        assert_eq!(bits.len(), NUM_ACTIONS, "workspace mask needs one bool per pixel");
+        let mut words = [0u64; MASK_WORDS];
+        for (i, _) in bits.iter().enumerate().filter(|(_, b)| **b) {
+            words[i / 64] |= 1 << (i % 64);
+        }
+        Self(words)
+    }
+
+    /// Whether pixel `index` is inside the workspace.
+    pub fn contains(&self, index: usize) -> bool {
+        self.0[index / 64] >> (index % 64) & 1 == 1
+    }
+
+    /// Number of pixels inside the workspace.
+    pub fn count(&self) -> u32 {
+        self.0.iter().map(|w| w.count_ones()).sum()
+    }
+}
+
+/// One transition (s, a, r, gamma, s') with the bookkeeping Ape-X needs.
+///
+/// `repr(C)` and free of pointers, so it can travel as a zero-copy iceoryx2 payload.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct Transition {
+    /// Observation s: RGB, HWC, [`OBS_BYTES`] bytes.
+    pub obs: [u8; OBS_BYTES],
+    /// Observation s' after the action.
+    pub next_obs: [u8; OBS_BYTES],
+    /// Workspace mask of s' (used by the target's masked max).
+    pub next_mask: WorkspaceMask,
+    /// Reward r.
+    pub reward: f32,
+    /// Discount for bootstrapping from s': 0 at episode end, else 1 (the learner
+    /// multiplies by its gamma).
+    pub discount: f32,
+    /// Initial priority computed by the actor; NaN or <= 0 means "none given" and the
+    /// replay uses its current max priority.
+    pub priority: f32,
+    /// Pixel index of the action, `row * 64 + col`, in 0..4096.
+    pub action: u16,
+    /// Decision step t within the episode.
+    pub step: u16,
+    /// Which actor produced it.
+    pub actor_id: u32,
+    /// Episode counter of that actor.
+    pub episode_id: u64,
+    /// Version of the weights that chose the action.
+    pub weight_version: u64,
+}

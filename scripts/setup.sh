@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Installs what the build needs into the project: libtorch (from the torch wheel on
+# PyPI) in a project-local venv, and a .cargo/config.toml that points tch at it.
+# Safe to run again: it skips what is already there.
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+venv="$root/.venv"
+torch_version=2.11.0
+
+if [ ! -x "$venv/bin/python" ]; then
+  python3 -m venv "$venv"
+fi
+if ! "$venv/bin/python" -c "import importlib.metadata as m; assert m.version('torch').startswith('$torch_version')" 2>/dev/null; then
+  echo "setup: installing libtorch $torch_version into $venv (about 540 MB)"
+  "$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps \
+    "torch==$torch_version" nvidia-cuda-runtime==13.0.96 nvidia-cuda-cupti==13.0.85
+fi
+libtorch=$("$venv/bin/python" - <<'PY'
+import pathlib, importlib.util
+print(pathlib.Path(importlib.util.find_spec("torch").origin).parent)
+PY
+)
+mkdir -p "$root/.cargo"
+cat > "$root/.cargo/config.toml" <<TOML
+# Written by scripts/setup.sh: where tch finds libtorch.
+[env]
+LIBTORCH = "$libtorch"
+TOML
+echo "setup: LIBTORCH=$libtorch"
