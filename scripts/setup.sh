@@ -25,5 +25,9 @@ cat > "$root/.cargo/config.toml" <<TOML
 # Written by scripts/setup.sh: where tch finds libtorch.
 [env]
 LIBTORCH = "$libtorch"
+
+# Binaries and tests find libtorch's shared libraries without LD_LIBRARY_PATH.
+[target.x86_64-unknown-linux-gnu]
+rustflags = ["-C", "link-arg=-Wl,-rpath,$libtorch/lib"]
 TOML
 echo "setup: LIBTORCH=$libtorch"

@@ -1,1 +1,64 @@
-fn main() {}
+//! `unload`: the command line of unload-rl. Parses arguments and hands each
+//! subcommand to its module in `commands/`; the work itself lives in the crates.
+
+mod commands;
+mod metrics_server;
+
+use clap::{Parser, Subcommand};
+
+/// Teach a robot arm to unload a wall of parcels from camera images (Ape-X DQN).
+#[derive(Parser)]
+#[command(name = "unload", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run simulator episodes with a scripted, random or recorded policy.
+    Sim(commands::sim::Args),
+    /// Run the central prioritized replay service (iceoryx2).
+    Replay(commands::replay::Args),
+    /// Train the Q-network (single-process mode: actors, replay and learner as threads).
+    Train(commands::train::Args),
+    /// Evaluate a checkpoint with the greedy masked policy.
+    Eval(commands::eval::Args),
+    /// Benchmarks that print one JSON object.
+    Bench {
+        #[command(subcommand)]
+        target: BenchTarget,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchTarget {
+    /// Simulator decisions per second on one core.
+    Sim(commands::bench_sim::Args),
+    /// Replay inserts, samples, updates, and iceoryx2 throughput.
+    Replay(commands::bench_replay::Args),
+    /// Learner update and action latency against PyTorch.
+    Learner(commands::bench_learner::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Sim(args) => commands::sim::run(args),
+        Command::Replay(args) => commands::replay::run(args),
+        Command::Train(args) => commands::train::run(args),
+        Command::Eval(args) => commands::eval::run(args),
+        Command::Bench { target } => match target {
+            BenchTarget::Sim(args) => commands::bench_sim::run(args),
+            BenchTarget::Replay(args) => commands::bench_replay::run(args),
+            BenchTarget::Learner(args) => commands::bench_learner::run(args),
+        },
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

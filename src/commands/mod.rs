@@ -1,0 +1,9 @@
+//! One module per subcommand; each exposes `Args` (clap) and `run(Args)`.
+
+pub mod bench_learner;
+pub mod bench_replay;
+pub mod bench_sim;
+pub mod eval;
+pub mod replay;
+pub mod sim;
+pub mod train;
