@@ -1,10 +1,61 @@
-//! PLACEHOLDER: replaced by the module's owner.
+//! `unload train --single-process`: actors, replay and learner as threads of one
+//! process, through the in-process transport.
 
-/// Arguments.
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use unload_actors::builder::{RunOptions, train_single_process};
+use unload_actors::training_config::TrainConfig;
+
+/// Arguments of `unload train`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Run actors, replay and learner as threads of this process (the only mode so far).
+    #[arg(long)]
+    single_process: bool,
+    /// A training config file (TOML, see assets/train/); overrides --preset.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Built-in preset: `paper` (the paper's hyperparameters) or `quick` (2-core CPU).
+    #[arg(long, default_value = "paper")]
+    preset: String,
+    /// Environment steps to train for (overrides the config's schedule.env_steps).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Seed of the run: network init, exploration and episode seeds.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output directory: metrics.csv, curves.png, config.toml, checkpoints.
+    #[arg(long)]
+    out: PathBuf,
+    /// Continue the run whose checkpoint directory this is.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Serve Prometheus metrics here (port 0 picks one).
+    #[arg(long)]
+    metrics_addr: Option<SocketAddr>,
+}
 
-/// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not built yet")
+/// Runs training and prints where its results are.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.single_process,
+        "only --single-process training exists so far: run `unload train --single-process ...`"
+    );
+    let mut config = match &args.config {
+        Some(path) => TrainConfig::from_path(path)?,
+        None => TrainConfig::preset(&args.preset)?,
+    };
+    if let Some(steps) = args.steps {
+        config.schedule.env_steps = steps;
+        config.validate()?;
+    }
+    if let Some(addr) = args.metrics_addr {
+        let bound = crate::metrics_server::spawn(addr)?;
+        eprintln!("metrics on http://{bound}/metrics");
+    }
+    let summary = train_single_process(config, RunOptions { out: args.out.clone(), resume: args.resume, seed: args.seed })?;
+    println!("{}", serde_json::to_string(&summary)?);
+    eprintln!("results in {} (metrics.csv, curves.png, checkpoint/)", args.out.display());
+    Ok(())
 }

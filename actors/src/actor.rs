@@ -1,0 +1,145 @@
+//! An Ape-X actor: runs unloading episodes with the exploration policy and sends
+//! every transition, with its initial priority, to the replay.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use anyhow::Context;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use unload_learner::ActorPolicy;
+use unload_replay::{NUM_ACTIONS, OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
+use unload_sim::{Action, Observation, UnloadEnv};
+
+use crate::episode_stats::EpisodeStats;
+use crate::metrics::ActorMetrics;
+use crate::weights_broadcast::WeightsBroadcast;
+
+/// How an actor behaves; everything else comes from the policy and the simulator.
+#[derive(Clone, Debug)]
+pub struct ActorSettings {
+    /// Actor id, recorded in every transition.
+    pub id: u32,
+    /// Seed of this actor's episodes and exploration; episode `e` is reset with a seed
+    /// derived from (seed, id, e), so runs are reproducible.
+    pub seed: u64,
+    /// Uniformly random actions (among in-workspace pixels when the mask is on) until the
+    /// whole system has taken this many environment steps (the paper's first 500).
+    pub random_steps: u64,
+    /// Whether the uniform phase draws only in-workspace pixels (the safety mask on).
+    pub mask: bool,
+    /// Transitions sent per message to the replay.
+    pub send_batch: usize,
+}
+
+/// One actor: its simulator, its copy of the target network and its replay sink.
+pub struct Actor<S: TransitionSink> {
+    settings: ActorSettings,
+    env: UnloadEnv,
+    policy: ActorPolicy,
+    sink: S,
+    weights: WeightsBroadcast,
+    env_steps: Arc<AtomicU64>,
+    rng: ChaCha8Rng,
+    episode: u64,
+    pending: Vec<Transition>,
+    metrics: ActorMetrics,
+}
+
+impl<S: TransitionSink> Actor<S> {
+    /// Wires an actor. `env_steps` is the system-wide environment step counter, shared
+    /// by all actors and read by the learner.
+    pub fn new(
+        settings: ActorSettings,
+        env: UnloadEnv,
+        policy: ActorPolicy,
+        sink: S,
+        weights: WeightsBroadcast,
+        env_steps: Arc<AtomicU64>,
+    ) -> Self {
+        let rng = ChaCha8Rng::seed_from_u64(settings.seed ^ (u64::from(settings.id) << 32));
+        let metrics = ActorMetrics::for_actor(settings.id);
+        Self { settings, env, policy, sink, weights, env_steps, rng, episode: 0, pending: Vec::new(), metrics }
+    }
+
+    /// Runs one episode to its end and returns its statistics.
+    pub fn run_episode(&mut self) -> anyhow::Result<EpisodeStats> {
+        let seed = episode_seed(self.settings.seed, self.settings.id, self.episode);
+        let mut obs = self.env.reset(seed);
+        let mut stats = EpisodeStats::default();
+        for step in 0u16.. {
+            self.refresh_weights()?;
+            let mask = WorkspaceMask::from_bools(&obs.workspace_mask);
+            let action = self.choose(&obs, &mask);
+            let result = self.env.step(Action::from_index(usize::from(action))).context("simulator step failed")?;
+            stats.record(&result.info, result.reward);
+            let mut transition = Transition {
+                obs: rgb_array(&obs)?,
+                next_obs: rgb_array(&result.observation)?,
+                next_mask: WorkspaceMask::from_bools(&result.observation.workspace_mask),
+                reward: result.reward,
+                discount: if result.done { 0.0 } else { 1.0 },
+                priority: f32::NAN,
+                action,
+                step,
+                actor_id: self.settings.id,
+                episode_id: self.episode,
+                weight_version: self.policy.version(),
+            };
+            transition.priority = self.policy.initial_priority(&transition);
+            self.pending.push(transition);
+            self.env_steps.fetch_add(1, Ordering::Relaxed);
+            self.metrics.env_steps.inc();
+            if self.pending.len() >= self.settings.send_batch || result.done {
+                self.sink.send(&self.pending).context("cannot send transitions to the replay")?;
+                self.pending.clear();
+            }
+            if result.done {
+                break;
+            }
+            obs = result.observation;
+        }
+        self.episode += 1;
+        self.metrics.record_episode(&stats);
+        Ok(stats)
+    }
+
+    fn choose(&mut self, obs: &Observation, mask: &WorkspaceMask) -> u16 {
+        if self.env_steps.load(Ordering::Relaxed) < self.settings.random_steps {
+            uniform_action(mask, self.settings.mask, &mut self.rng)
+        } else {
+            self.policy.explore(&obs.rgb, mask, &mut self.rng)
+        }
+    }
+
+    fn refresh_weights(&mut self) -> anyhow::Result<()> {
+        if let Some(weights) = self.weights.newer_than(self.policy.version()) {
+            self.policy.set_weights(&weights).context("actor cannot load the learner's weights")?;
+        }
+        Ok(())
+    }
+}
+
+/// A uniform pixel: among in-workspace pixels when `masked` and any exist, else any pixel.
+pub fn uniform_action(mask: &WorkspaceMask, masked: bool, rng: &mut impl Rng) -> u16 {
+    let inside = mask.count();
+    if masked && inside > 0 {
+        let nth = rng.random_range(0..inside);
+        (0..NUM_ACTIONS).filter(|&i| mask.contains(i)).nth(nth as usize).map_or(0, |i| i as u16)
+    } else {
+        rng.random_range(0..NUM_ACTIONS as u16)
+    }
+}
+
+/// The reset seed of episode `episode` of actor `actor`.
+pub fn episode_seed(seed: u64, actor: u32, episode: u64) -> u64 {
+    // SplitMix64 finaliser over the three parts: distinct, well-mixed seeds.
+    let mut z = seed ^ (u64::from(actor) << 48) ^ episode.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn rgb_array(obs: &Observation) -> anyhow::Result<[u8; OBS_BYTES]> {
+    obs.rgb.as_slice().try_into().map_err(|_| anyhow::anyhow!("observation has {} bytes, expected {OBS_BYTES}", obs.rgb.len()))
+}

@@ -1,0 +1,96 @@
+//! Everything one training run needs, in one typed config (a preset file of
+//! `assets/train/`), validated before anything starts.
+
+use std::path::Path;
+
+use anyhow::{Context, ensure};
+use serde::{Deserialize, Serialize};
+use unload_learner::LearnerConfig;
+use unload_replay::ReplayConfig;
+use unload_sim::RewardKind;
+
+/// The paper's hyperparameters.
+pub const PAPER_PRESET: &str = include_str!("../../assets/train/paper.toml");
+/// A preset that shows learning on a 2-core CPU in about 10 minutes.
+pub const QUICK_PRESET: &str = include_str!("../../assets/train/quick.toml");
+
+/// A training run: learner, replay, environment and schedule.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Network, loss and optimiser.
+    pub learner: LearnerConfig,
+    /// Replay capacity, prioritisation and rate limiting.
+    pub replay: ReplayConfig,
+    /// The task's reward.
+    pub env: EnvSettings,
+    /// How long to train and when to evaluate.
+    pub schedule: Schedule,
+}
+
+/// Task settings chosen per run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvSettings {
+    /// R_b (binary) or R_v (vertical, lambda * z bonus).
+    pub reward: RewardKind,
+}
+
+/// The training schedule, in environment steps (decisions) and updates.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Schedule {
+    /// Environment steps to train for (the paper: 1e5).
+    pub env_steps: u64,
+    /// Uniformly random actions for the first this many steps (the paper: 500).
+    pub random_steps: u64,
+    /// Evaluate after every this many actor episodes (the paper: 10).
+    pub eval_every_episodes: u64,
+    /// Greedy episodes per evaluation (the paper: 3).
+    pub eval_episodes: usize,
+    /// Actor threads in single-process mode.
+    pub actors: u32,
+    /// Publish the target weights to the actors after every this many updates.
+    pub publish_every_updates: u64,
+    /// Transitions per message from an actor to the replay.
+    pub send_batch: usize,
+}
+
+impl TrainConfig {
+    /// A built-in preset by name: `paper` or `quick`.
+    pub fn preset(name: &str) -> anyhow::Result<Self> {
+        let text = match name {
+            "paper" => PAPER_PRESET,
+            "quick" => QUICK_PRESET,
+            other => anyhow::bail!("unknown preset {other:?}: use `paper` or `quick`, or pass --config FILE"),
+        };
+        Self::from_toml(text).with_context(|| format!("built-in preset {name}"))
+    }
+
+    /// Reads and validates a config file.
+    pub fn from_path(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?;
+        Self::from_toml(&text).with_context(|| format!("bad config {}", path.display()))
+    }
+
+    /// Parses and validates TOML.
+    pub fn from_toml(text: &str) -> anyhow::Result<Self> {
+        let config: Self = toml::from_str(text)?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks every value; the error names the field and the allowed range.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        self.learner.validate()?;
+        self.replay.validate()?;
+        let s = &self.schedule;
+        ensure!(s.env_steps > 0, "schedule.env_steps must be > 0");
+        ensure!(s.eval_every_episodes > 0, "schedule.eval_every_episodes must be > 0");
+        ensure!(s.eval_episodes > 0, "schedule.eval_episodes must be > 0");
+        ensure!((1..=64).contains(&s.actors), "schedule.actors must be in 1..=64, got {}", s.actors);
+        ensure!(s.publish_every_updates > 0, "schedule.publish_every_updates must be > 0");
+        ensure!(s.send_batch > 0, "schedule.send_batch must be > 0");
+        Ok(())
+    }
+}

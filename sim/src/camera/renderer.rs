@@ -1,0 +1,287 @@
+//! The CPU ray caster: floor plane and oriented boxes, Lambert shading, supersampled
+//! colour, pixel-centre depth, point map and segmentation.
+
+use nalgebra::{Point3, Vector3};
+
+use super::camera_config::CameraConfig;
+use super::frame::Frame;
+use super::pinhole::{CameraPose, Pinhole};
+use super::ray_box::{RayBox, face_normal};
+use super::scene_box::SceneBox;
+
+/// Sample code of a ray that hits nothing; the floor is 1, box `i` face `f` is `2 + 6i + f`.
+const NOTHING: u32 = 0;
+const FLOOR: u32 = 1;
+const FIRST_BOX: u32 = 2;
+
+/// The RGB-D camera of the task: renders the 64 x 64 observation and the full frame.
+#[derive(Debug, Clone)]
+pub struct Camera {
+    pose: CameraPose,
+    full: Pinhole,
+    full_supersample: usize,
+    observation: Pinhole,
+    /// The observation's sample rays, made once.
+    observation_rays: RayGrid,
+    near: f32,
+    far: f32,
+    /// Unit vector towards the light.
+    light: Vector3<f32>,
+    ambient: f32,
+    diffuse: f32,
+    floor_color: [f32; 3],
+    background_color: [f32; 3],
+}
+
+/// The sample rays of one image: `supersample x supersample` per pixel, row-major over
+/// the sample grid, each scaled to unit depth.
+#[derive(Debug, Clone)]
+struct RayGrid {
+    /// The image's intrinsics scaled by the supersampling: sample `k` has centre `k + 0.5`.
+    samples: Pinhole,
+    supersample: usize,
+    /// World direction of each sample ray, unit optical-axis component.
+    dirs: Vec<Vector3<f32>>,
+    /// Depth at which each sample ray meets the floor, `INFINITY` outside the clip range.
+    floor_depth: Vec<f32>,
+}
+
+impl RayGrid {
+    fn new(image: &Pinhole, supersample: usize, pose: &CameraPose, near: f32, far: f32) -> Self {
+        let s = supersample as f32;
+        let samples = Pinhole {
+            width: image.width * supersample,
+            height: image.height * supersample,
+            fx: image.fx * s,
+            fy: image.fy * s,
+            cx: image.cx * s,
+            cy: image.cy * s,
+        };
+        let dirs: Vec<_> = (0..samples.height)
+            .flat_map(|row| (0..samples.width).map(move |col| (col, row)))
+            .map(|(col, row)| pose.rotation * samples.ray(col as f32 + 0.5, row as f32 + 0.5))
+            .collect();
+        let floor_depth = dirs
+            .iter()
+            .map(|d| {
+                let t = -pose.position.z / d.z;
+                if (near..=far).contains(&t) {
+                    t
+                } else {
+                    f32::INFINITY
+                }
+            })
+            .collect();
+        Self {
+            samples,
+            supersample,
+            dirs,
+            floor_depth,
+        }
+    }
+
+    /// Sample grid rectangle `(cols, rows)` (inclusive ranges) that may see the box, or
+    /// `None` if nothing of it lies within the clip range and the image.
+    fn footprint(
+        &self,
+        b: &SceneBox,
+        pose: &CameraPose,
+        near: f32,
+        far: f32,
+    ) -> Option<([usize; 2], [usize; 2])> {
+        let corners = (0..8).map(|i| {
+            let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
+            let local = Vector3::new(sign(1), sign(2), sign(4)).component_mul(&b.half_extents);
+            pose.to_camera(b.center + b.rotation * local)
+        });
+        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        let (mut z_min, mut z_max) = (f32::INFINITY, f32::NEG_INFINITY);
+        for p in corners {
+            z_min = z_min.min(p.z);
+            z_max = z_max.max(p.z);
+            if let Some((u, v)) = self.samples.project(p) {
+                lo = [lo[0].min(u), lo[1].min(v)];
+                hi = [hi[0].max(u), hi[1].max(v)];
+            }
+        }
+        if z_max < near || z_min > far {
+            return None;
+        }
+        let size = [self.samples.width, self.samples.height];
+        if z_min <= 0.0 {
+            // Straddles the camera plane: the projected corners do not bound it.
+            return Some(([0, size[0] - 1], [0, size[1] - 1]));
+        }
+        // Sample k is seen iff its centre k + 0.5 lies in [lo, hi]; round outwards.
+        let range = |axis: usize| {
+            let first = (lo[axis] - 0.5).floor().max(0.0);
+            let last = (hi[axis] - 0.5).ceil().min(size[axis] as f32 - 1.0);
+            (first <= last).then_some([first as usize, last as usize])
+        };
+        Some((range(0)?, range(1)?))
+    }
+}
+
+impl Camera {
+    /// A camera with the config's pose, intrinsics, clip range and shading; prepares the
+    /// observation's sample rays.
+    pub fn new(config: &CameraConfig) -> Self {
+        let full = Pinhole {
+            width: config.full.width,
+            height: config.full.height,
+            fx: config.full.fx,
+            fy: config.full.fy,
+            cx: config.full.cx,
+            cy: config.full.cy,
+        };
+        let obs = &config.observation;
+        let observation = full.crop_resized(obs.crop_rows, obs.crop_cols, obs.width, obs.height);
+        let pose = CameraPose::new(config.pose.position, config.pose.roll_pitch_yaw);
+        let (near, far) = (config.clip.near, config.clip.far);
+        let shading = &config.shading;
+        Self {
+            pose,
+            full,
+            full_supersample: config.full.supersample,
+            observation,
+            observation_rays: RayGrid::new(&observation, obs.supersample, &pose, near, far),
+            near,
+            far,
+            light: Vector3::from(shading.light_direction).normalize(),
+            ambient: shading.ambient,
+            diffuse: shading.diffuse,
+            floor_color: shading.floor_color,
+            background_color: shading.background_color,
+        }
+    }
+
+    /// The observation image (64 x 64 by default): the config's crop of the full frame,
+    /// rendered directly with the crop-equivalent intrinsics, colour supersampled.
+    pub fn render_observation(&self, boxes: &[SceneBox]) -> Frame {
+        self.render(&self.observation_rays, boxes)
+    }
+
+    /// The full picture (720 x 1280 by default) with the same pinhole model; makes its
+    /// rays on each call (tens of milliseconds).
+    pub fn render_full(&self, boxes: &[SceneBox]) -> Frame {
+        let grid = RayGrid::new(
+            &self.full,
+            self.full_supersample,
+            &self.pose,
+            self.near,
+            self.far,
+        );
+        self.render(&grid, boxes)
+    }
+
+    /// Continuous image coordinates `(u = column, v = row)` of a world point in the
+    /// observation; pixel `(u.floor(), v.floor())` contains it if inside the image.
+    /// `None` if the point is not in front of the camera.
+    pub fn project_observation(&self, p: Point3<f32>) -> Option<(f32, f32)> {
+        self.observation.project(self.pose.to_camera(p))
+    }
+
+    /// Continuous image coordinates `(u = column, v = row)` of a world point in the full
+    /// frame; `None` if the point is not in front of the camera.
+    pub fn project_full(&self, p: Point3<f32>) -> Option<(f32, f32)> {
+        self.full.project(self.pose.to_camera(p))
+    }
+
+    fn render(&self, grid: &RayGrid, boxes: &[SceneBox]) -> Frame {
+        // Nearest hit per sample: depth and sample code.
+        let mut depth = grid.floor_depth.clone();
+        let mut code: Vec<u32> = depth
+            .iter()
+            .map(|t| if t.is_finite() { FLOOR } else { NOTHING })
+            .collect();
+        let stride = grid.samples.width;
+        for (i, b) in boxes.iter().enumerate() {
+            let Some((cols, rows)) = grid.footprint(b, &self.pose, self.near, self.far) else {
+                continue;
+            };
+            let ray_box = RayBox::new(b, &self.pose);
+            let first_code = FIRST_BOX + 6 * i as u32;
+            for row in rows[0]..=rows[1] {
+                let span = row * stride + cols[0]..=row * stride + cols[1];
+                let samples = grid.dirs[span.clone()].iter();
+                for ((dir, t), c) in samples.zip(&mut depth[span.clone()]).zip(&mut code[span]) {
+                    // Within the clip range and nearer than what this sample already sees.
+                    if let Some((t_hit, face)) = ray_box.hit(dir, self.near, t.min(self.far)) {
+                        *t = t_hit;
+                        *c = first_code + u32::from(face);
+                    }
+                }
+            }
+        }
+        self.resolve(grid, boxes, &depth, &code)
+    }
+
+    /// Colour of every sample code for this scene.
+    fn palette(&self, boxes: &[SceneBox]) -> Vec<[f32; 3]> {
+        let lit = |color: [f32; 3], normal: Vector3<f32>| {
+            let k = self.ambient + self.diffuse * normal.dot(&self.light).max(0.0);
+            color.map(|c| c * k)
+        };
+        let mut palette = vec![
+            self.background_color,
+            lit(self.floor_color, Vector3::z()),
+        ];
+        for b in boxes {
+            palette.extend((0..6).map(|face| lit(b.color, b.rotation * face_normal(face))));
+        }
+        palette
+    }
+
+    /// Averages each pixel's sample colours; its centre sample gives depth, xyz, id.
+    fn resolve(&self, grid: &RayGrid, boxes: &[SceneBox], depth: &[f32], code: &[u32]) -> Frame {
+        let palette = self.palette(boxes);
+        let s = grid.supersample;
+        let stride = grid.samples.width;
+        let (width, height) = (stride / s, grid.samples.height / s);
+        let n = width * height;
+        let mut frame = Frame {
+            width,
+            height,
+            rgb: Vec::with_capacity(3 * n),
+            depth: Vec::with_capacity(n),
+            xyz: Vec::with_capacity(n),
+            segmentation: Vec::with_capacity(n),
+        };
+        let weight = 1.0 / (s * s) as f32;
+        for row in 0..height {
+            for col in 0..width {
+                let first = row * s * stride + col * s;
+                let mut sum = [0.0f32; 3];
+                for sub_row in 0..s {
+                    let start = first + sub_row * stride;
+                    for &c in &code[start..start + s] {
+                        let color = palette[c as usize];
+                        sum = [sum[0] + color[0], sum[1] + color[1], sum[2] + color[2]];
+                    }
+                }
+                frame
+                    .rgb
+                    .extend(sum.map(|c| ((c * weight).clamp(0.0, 1.0) * 255.0).round() as u8));
+
+                let centre = first + (s / 2) * stride + s / 2;
+                let c = code[centre];
+                let (t, segment) = match c {
+                    NOTHING => (f32::INFINITY, Frame::NOTHING),
+                    FLOOR => (depth[centre], Frame::FLOOR),
+                    _ => {
+                        let id = boxes[((c - FIRST_BOX) / 6) as usize].id;
+                        (depth[centre], i32::try_from(id).unwrap_or(i32::MAX))
+                    }
+                };
+                frame.depth.push(t);
+                frame.xyz.push(if t.is_finite() {
+                    (self.pose.position + grid.dirs[centre] * t).coords.into()
+                } else {
+                    [f32::NAN; 3]
+                });
+                frame.segmentation.push(segment);
+            }
+        }
+        frame
+    }
+}

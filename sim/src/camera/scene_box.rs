@@ -1,0 +1,18 @@
+//! What the camera sees: oriented boxes on the floor.
+
+use nalgebra::{Point3, UnitQuaternion, Vector3};
+
+/// One oriented box of the scene (a parcel, or any other box the caller wants drawn).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneBox {
+    /// Centre in the world frame, metres.
+    pub center: Point3<f32>,
+    /// Box-to-world rotation.
+    pub rotation: UnitQuaternion<f32>,
+    /// Half edge lengths along the box's own axes, metres (positive).
+    pub half_extents: Vector3<f32>,
+    /// Surface colour, each channel 0..1; shading scales it and writes it to 8 bits.
+    pub color: [f32; 3],
+    /// Written to [`Frame::segmentation`](super::Frame::segmentation) where the box is seen.
+    pub id: u32,
+}
