@@ -20,6 +20,12 @@ enum Command {
     Sim(commands::sim::Args),
     /// Run the central prioritized replay service (iceoryx2).
     Replay(commands::replay::Args),
+    /// Synthetic actor process publishing transitions to a replay service (tests, bench).
+    #[command(hide = true)]
+    ReplayActor(commands::replay_actor::Args),
+    /// Synthetic learner process sampling from a replay service (tests, bench).
+    #[command(hide = true)]
+    ReplayLearner(commands::replay_learner::Args),
     /// Train the Q-network (single-process mode: actors, replay and learner as threads).
     Train(commands::train::Args),
     /// Evaluate a checkpoint with the greedy masked policy.
@@ -46,6 +52,8 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Sim(args) => commands::sim::run(args),
         Command::Replay(args) => commands::replay::run(args),
+        Command::ReplayActor(args) => commands::replay_actor::run(args),
+        Command::ReplayLearner(args) => commands::replay_learner::run(args),
         Command::Train(args) => commands::train::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Bench { target } => match target {

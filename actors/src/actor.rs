@@ -5,13 +5,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::Context;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unload_learner::ActorPolicy;
-use unload_replay::{NUM_ACTIONS, OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
-use unload_sim::{Action, Observation, UnloadEnv};
+use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
+use unload_sim::{Action, EpisodeSummary, Observation, Policy, PolicyKind, UnloadEnv};
 
-use crate::episode_stats::EpisodeStats;
 use crate::metrics::ActorMetrics;
 use crate::weights_broadcast::WeightsBroadcast;
 
@@ -41,6 +40,7 @@ pub struct Actor<S: TransitionSink> {
     weights: WeightsBroadcast,
     env_steps: Arc<AtomicU64>,
     rng: ChaCha8Rng,
+    uniform: Box<dyn Policy>,
     episode: u64,
     pending: Vec<Transition>,
     metrics: ActorMetrics,
@@ -57,22 +57,34 @@ impl<S: TransitionSink> Actor<S> {
         weights: WeightsBroadcast,
         env_steps: Arc<AtomicU64>,
     ) -> Self {
-        let rng = ChaCha8Rng::seed_from_u64(settings.seed ^ (u64::from(settings.id) << 32));
+        let seed = settings.seed ^ (u64::from(settings.id) << 32);
+        let uniform = if settings.mask { PolicyKind::RandomSafe } else { PolicyKind::Random };
+        let uniform = uniform.build(seed, &env.config().episode.scripted);
         let metrics = ActorMetrics::for_actor(settings.id);
-        Self { settings, env, policy, sink, weights, env_steps, rng, episode: 0, pending: Vec::new(), metrics }
+        Self {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            uniform,
+            settings,
+            env,
+            policy,
+            sink,
+            weights,
+            env_steps,
+            episode: 0,
+            pending: Vec::new(),
+            metrics,
+        }
     }
 
-    /// Runs one episode to its end and returns its statistics.
-    pub fn run_episode(&mut self) -> anyhow::Result<EpisodeStats> {
+    /// Runs one episode to its end and returns its metrics.
+    pub fn run_episode(&mut self) -> anyhow::Result<EpisodeSummary> {
         let seed = episode_seed(self.settings.seed, self.settings.id, self.episode);
         let mut obs = self.env.reset(seed);
-        let mut stats = EpisodeStats::default();
         for step in 0u16.. {
             self.refresh_weights()?;
             let mask = WorkspaceMask::from_bools(&obs.workspace_mask);
             let action = self.choose(&obs, &mask);
             let result = self.env.step(Action::from_index(usize::from(action))).context("simulator step failed")?;
-            stats.record(&result.info, result.reward);
             let mut transition = Transition {
                 obs: rgb_array(&obs)?,
                 next_obs: rgb_array(&result.observation)?,
@@ -87,6 +99,9 @@ impl<S: TransitionSink> Actor<S> {
                 weight_version: self.policy.version(),
             };
             transition.priority = self.policy.initial_priority(&transition);
+            if let Some(error) = self.policy.take_error() {
+                return Err(error.context("the actor's network failed"));
+            }
             self.pending.push(transition);
             self.env_steps.fetch_add(1, Ordering::Relaxed);
             self.metrics.env_steps.inc();
@@ -100,13 +115,14 @@ impl<S: TransitionSink> Actor<S> {
             obs = result.observation;
         }
         self.episode += 1;
-        self.metrics.record_episode(&stats);
-        Ok(stats)
+        let summary = self.env.summary().clone();
+        self.metrics.record_episode(&summary);
+        Ok(summary)
     }
 
     fn choose(&mut self, obs: &Observation, mask: &WorkspaceMask) -> u16 {
         if self.env_steps.load(Ordering::Relaxed) < self.settings.random_steps {
-            uniform_action(mask, self.settings.mask, &mut self.rng)
+            self.uniform.act(obs).index() as u16
         } else {
             self.policy.explore(&obs.rgb, mask, &mut self.rng)
         }
@@ -117,17 +133,6 @@ impl<S: TransitionSink> Actor<S> {
             self.policy.set_weights(&weights).context("actor cannot load the learner's weights")?;
         }
         Ok(())
-    }
-}
-
-/// A uniform pixel: among in-workspace pixels when `masked` and any exist, else any pixel.
-pub fn uniform_action(mask: &WorkspaceMask, masked: bool, rng: &mut impl Rng) -> u16 {
-    let inside = mask.count();
-    if masked && inside > 0 {
-        let nth = rng.random_range(0..inside);
-        (0..NUM_ACTIONS).filter(|&i| mask.contains(i)).nth(nth as usize).map_or(0, |i| i as u16)
-    } else {
-        rng.random_range(0..NUM_ACTIONS as u16)
     }
 }
 

@@ -1,12 +1,11 @@
-//! Evaluation episodes: the greedy masked policy (or any baseline) on fixed seeds.
+//! Evaluation episodes: the greedy masked policy (or a baseline) on fixed seeds.
 
 use unload_learner::ActorPolicy;
 use unload_replay::WorkspaceMask;
-use unload_sim::{Action, Observation, UnloadEnv};
+use unload_sim::rollout::run_episode;
+use unload_sim::{Action, EpisodeSummary, Observation, Policy, UnloadEnv};
 
-use crate::episode_stats::EpisodeStats;
-
-/// Means over the evaluation episodes.
+/// Means over the evaluation episodes, in the paper's terms.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Evaluation {
     /// Mean successful picks / 42.
@@ -17,45 +16,31 @@ pub struct Evaluation {
     pub episode_return: f32,
 }
 
-/// Plays one episode per seed with `choose` picking each action.
-pub fn evaluate(
-    env: &mut UnloadEnv,
-    seeds: &[u64],
-    mut choose: impl FnMut(&Observation) -> Action,
-) -> anyhow::Result<Evaluation> {
-    let mut total = Evaluation::default();
-    for &seed in seeds {
-        let stats = play_episode(env, seed, &mut choose)?;
-        total.picks += stats.normalized_picks();
-        total.out_of_workspace += stats.normalized_out_of_workspace();
-        total.episode_return += stats.episode_return;
+/// The paper's evaluation policy: argmax Mask(min_k Qbar_k(s, .)).
+pub struct GreedyPolicy<'a>(pub &'a mut ActorPolicy);
+
+impl Policy for GreedyPolicy<'_> {
+    fn act(&mut self, observation: &Observation) -> Action {
+        let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
+        Action::from_index(usize::from(self.0.greedy(&observation.rgb, &mask)))
     }
-    let n = seeds.len().max(1) as f32;
-    Ok(Evaluation { picks: total.picks / n, out_of_workspace: total.out_of_workspace / n, episode_return: total.episode_return / n })
 }
 
-/// The greedy masked policy of the paper: argmax Mask(min_k Qbar_k(s, .)).
-pub fn evaluate_greedy(env: &mut UnloadEnv, seeds: &[u64], policy: &mut ActorPolicy) -> anyhow::Result<Evaluation> {
-    evaluate(env, seeds, |obs| {
-        let mask = WorkspaceMask::from_bools(&obs.workspace_mask);
-        Action::from_index(usize::from(policy.greedy(&obs.rgb, &mask)))
-    })
-}
-
-/// One episode from `seed` to its end.
-pub fn play_episode(
-    env: &mut UnloadEnv,
-    seed: u64,
-    choose: &mut impl FnMut(&Observation) -> Action,
-) -> anyhow::Result<EpisodeStats> {
-    let mut obs = env.reset(seed);
-    let mut stats = EpisodeStats::default();
-    loop {
-        let result = env.step(choose(&obs))?;
-        stats.record(&result.info, result.reward);
-        if result.done {
-            return Ok(stats);
+impl Evaluation {
+    /// The means over `summaries` (zeros when empty).
+    pub fn mean(summaries: &[EpisodeSummary]) -> Self {
+        let n = summaries.len().max(1) as f32;
+        let sum = |f: fn(&EpisodeSummary) -> f32| summaries.iter().map(f).sum::<f32>() / n;
+        Self {
+            picks: sum(|s| s.pick_rate),
+            out_of_workspace: sum(|s| s.out_of_workspace_rate),
+            episode_return: sum(|s| s.episode_return),
         }
-        obs = result.observation;
     }
+}
+
+/// Plays one episode per seed with `policy` and averages.
+pub fn evaluate(env: &mut UnloadEnv, seeds: &[u64], policy: &mut dyn Policy) -> anyhow::Result<Evaluation> {
+    let summaries = seeds.iter().map(|&seed| run_episode(env, policy, seed, |_| Ok(()))).collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(Evaluation::mean(&summaries))
 }

@@ -1,1 +1,15 @@
-//! placeholder
+//! Ape-X actors and the builder that wires actors, replay and learner.
+//!
+//! - [`actor::Actor`]: simulator + exploration policy -> transitions with initial
+//!   priorities, to any [`unload_replay::TransitionSink`].
+//! - [`evaluation`]: greedy (or baseline) episodes on fixed seeds.
+//! - [`builder::train_single_process`]: the whole system as threads of one process.
+//! - [`report`]: `metrics.csv` and `curves.png` of a run.
+
+pub mod actor;
+pub mod builder;
+pub mod evaluation;
+pub mod metrics;
+pub mod report;
+pub mod training_config;
+pub mod weights_broadcast;

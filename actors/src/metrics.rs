@@ -4,20 +4,20 @@ use std::sync::LazyLock;
 
 use prometheus::{IntCounter, IntCounterVec, register_int_counter_vec};
 
-use crate::episode_stats::EpisodeStats;
+use unload_sim::EpisodeSummary;
 
 static ENV_STEPS: LazyLock<IntCounterVec> = LazyLock::new(|| {
-    register_int_counter_vec!("unload_actor_env_steps_total", "Environment steps (decisions) taken", &["actor"])
+    register_int_counter_vec!("actor_env_steps_total", "Environment steps (decisions) taken", &["actor"])
         .expect("metric registers once")
 });
 static EPISODES: LazyLock<IntCounterVec> = LazyLock::new(|| {
-    register_int_counter_vec!("unload_actor_episodes_total", "Episodes finished", &["actor"]).expect("metric registers once")
+    register_int_counter_vec!("actor_episodes_total", "Episodes finished", &["actor"]).expect("metric registers once")
 });
 static PICKS: LazyLock<IntCounterVec> = LazyLock::new(|| {
-    register_int_counter_vec!("unload_actor_picks_total", "Successful picks", &["actor"]).expect("metric registers once")
+    register_int_counter_vec!("actor_picks_total", "Successful picks", &["actor"]).expect("metric registers once")
 });
 static OUT_OF_WORKSPACE: LazyLock<IntCounterVec> = LazyLock::new(|| {
-    register_int_counter_vec!("unload_actor_out_of_workspace_total", "Attempted picks outside W_I", &["actor"])
+    register_int_counter_vec!("actor_out_of_workspace_total", "Attempted picks outside W_I", &["actor"])
         .expect("metric registers once")
 });
 
@@ -43,9 +43,40 @@ impl ActorMetrics {
     }
 
     /// Counts a finished episode.
-    pub fn record_episode(&self, stats: &EpisodeStats) {
+    pub fn record_episode(&self, summary: &EpisodeSummary) {
         self.episodes.inc();
-        self.picks.inc_by(u64::from(stats.picks));
-        self.out_of_workspace.inc_by(u64::from(stats.out_of_workspace));
+        self.picks.inc_by(summary.picks as u64);
+        self.out_of_workspace.inc_by(summary.out_of_workspace as u64);
+    }
+}
+
+/// The learner's gauges and counters (one learner per process).
+pub struct LearnerMetrics {
+    updates: IntCounter,
+    loss: prometheus::Gauge,
+    mean_q: prometheus::Gauge,
+    /// Normalised picks of the last greedy evaluation.
+    pub eval_picks: prometheus::Gauge,
+}
+
+static LEARNER: LazyLock<LearnerMetrics> = LazyLock::new(|| LearnerMetrics {
+    updates: prometheus::register_int_counter!("learner_updates_total", "Learner updates").expect("metric registers once"),
+    loss: prometheus::register_gauge!("learner_loss", "Loss of the last update").expect("metric registers once"),
+    mean_q: prometheus::register_gauge!("learner_mean_q", "Mean min_k Q(s, a) of the last batch").expect("metric registers once"),
+    eval_picks: prometheus::register_gauge!("learner_eval_picks", "Normalised picks of the last evaluation")
+        .expect("metric registers once"),
+});
+
+impl LearnerMetrics {
+    /// The process's learner metrics.
+    pub fn get() -> &'static Self {
+        &LEARNER
+    }
+
+    /// Records one update.
+    pub fn record(&self, stats: &unload_learner::UpdateStats) {
+        self.updates.inc();
+        self.loss.set(f64::from(stats.loss));
+        self.mean_q.set(f64::from(stats.mean_q));
     }
 }

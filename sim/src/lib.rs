@@ -1,1 +1,28 @@
-//! placeholder
+//! unload-sim: the robotic unloading task as a fast, deterministic simulator.
+//!
+//! A wall of 7 x 6 parcels stands in front of a KUKA KR70 arm with a suction cup; an RGB-D
+//! camera looks at it. Each decision is one pixel of the 64 x 64 observation: the arm runs
+//! a side pick at the pixel's world point (inverse kinematics, a PD joint controller,
+//! links and parcel colliding in rapier3d), and the episode applies the rules of
+//! `docs/spec` (workspace W_I, removals with time penalty, rewards R_b / R_v).
+//!
+//! Entry point: [`UnloadEnv`] (`reset(seed)`, `step(action)`); policies in [`policy`].
+
+pub mod bench;
+pub mod camera;
+pub mod config;
+pub mod control;
+pub mod env;
+pub mod kinematics;
+pub mod physics;
+pub mod planner;
+pub mod policy;
+pub mod recording;
+pub mod rollout;
+
+pub use config::{EnvConfig, RewardKind};
+pub use env::{
+    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIZE, Observation, StepInfo, StepResult,
+    StepTimings, UnloadEnv, Workspace,
+};
+pub use policy::{Policy, PolicyKind};

@@ -5,5 +5,7 @@ pub mod bench_replay;
 pub mod bench_sim;
 pub mod eval;
 pub mod replay;
+pub mod replay_actor;
+pub mod replay_learner;
 pub mod sim;
 pub mod train;

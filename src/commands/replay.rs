@@ -1,10 +1,82 @@
-//! PLACEHOLDER: replaced by the module's owner.
+//! `unload replay`: the central prioritized replay service. Actors publish transitions
+//! and the learner samples batches over iceoryx2; the replay is restored from its
+//! snapshot at start and snapshotted on SIGTERM/SIGINT and periodically.
 
-/// Arguments.
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use unload_replay::transport::ipc::IpcServer;
+use unload_replay::{ReplayConfig, ReplayMetrics, ReplayService, ServerTransport};
+
+/// Arguments of `unload replay`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Replay config (TOML, keys of assets/replay.toml; missing keys keep the defaults).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Overrides service.name (the iceoryx2 service prefix actors and learner use).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Overrides service.snapshot_path ("" = no snapshots).
+    #[arg(long)]
+    pub snapshot: Option<PathBuf>,
+    /// Starts empty even when the snapshot file exists (it is overwritten on exit).
+    #[arg(long)]
+    pub fresh: bool,
+    /// Serves Prometheus metrics on http://ADDR/metrics (e.g. 127.0.0.1:9101).
+    #[arg(long)]
+    pub metrics_addr: Option<SocketAddr>,
+}
 
-/// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not built yet")
+/// Loads the config file (or the defaults) and applies a name override.
+pub fn load_config(path: Option<&Path>, name: Option<&str>) -> anyhow::Result<ReplayConfig> {
+    let mut config = match path {
+        Some(path) => ReplayConfig::load(path)?,
+        None => ReplayConfig::default(),
+    };
+    if let Some(name) = name {
+        config.service.name = name.to_string();
+    }
+    Ok(config)
+}
+
+/// Runs the service until SIGTERM/SIGINT; prints a one-line JSON summary on exit.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut config = load_config(args.config.as_deref(), args.name.as_deref())?;
+    if let Some(path) = args.snapshot {
+        config.service.snapshot_path = path;
+    }
+    let shutdown = unload_replay::signal::termination_flag()?;
+    let metrics = ReplayMetrics::register(prometheus::default_registry()).context("cannot register the replay metrics")?;
+    if let Some(addr) = args.metrics_addr {
+        let bound = crate::metrics_server::spawn(addr)?;
+        eprintln!("replay: metrics on http://{bound}/metrics");
+    }
+    let start = Instant::now();
+    let service = if args.fresh { ReplayService::new(&config) } else { ReplayService::restore_or_new(&config)? };
+    let restored = service.replay().len();
+    eprintln!(
+        "replay: serving {} ({} transitions restored in {:.2} s)",
+        config.service.name,
+        restored,
+        start.elapsed().as_secs_f64()
+    );
+    let mut transport = IpcServer::bind(&config.service)?;
+    let replay = service.with_metrics(metrics).run(&mut transport, shutdown)?;
+    let c = replay.counters();
+    println!(
+        "{}",
+        serde_json::json!({
+            "size": replay.len(),
+            "restored": restored,
+            "inserts": c.inserts,
+            "batches": c.batches,
+            "priority_updates": c.updates,
+            "evictions": c.evictions,
+            "lost": transport.lost(),
+        })
+    );
+    Ok(())
 }

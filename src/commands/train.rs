@@ -31,6 +31,10 @@ pub struct Args {
     /// Continue the run whose checkpoint directory this is.
     #[arg(long)]
     resume: Option<PathBuf>,
+    /// Continue from OUT/checkpoint when it exists, else start fresh (for restarts
+    /// under a supervisor such as Kubernetes).
+    #[arg(long, conflicts_with = "resume")]
+    resume_if_present: bool,
     /// Serve Prometheus metrics here (port 0 picks one).
     #[arg(long)]
     metrics_addr: Option<SocketAddr>,
@@ -54,7 +58,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let bound = crate::metrics_server::spawn(addr)?;
         eprintln!("metrics on http://{bound}/metrics");
     }
-    let summary = train_single_process(config, RunOptions { out: args.out.clone(), resume: args.resume, seed: args.seed })?;
+    let existing = args.out.join("checkpoint");
+    let resume = if args.resume_if_present && existing.is_dir() { Some(existing) } else { args.resume };
+    let summary = train_single_process(config, RunOptions { out: args.out.clone(), resume, seed: args.seed })?;
     println!("{}", serde_json::to_string(&summary)?);
     eprintln!("results in {} (metrics.csv, curves.png, checkpoint/)", args.out.display());
     Ok(())

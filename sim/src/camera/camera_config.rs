@@ -14,10 +14,17 @@ const MAX_SUPERSAMPLE: usize = 15;
 /// Camera intrinsics, pose, observation crop, clip range and shading.
 ///
 /// Only validated configs exist: build one with [`CameraConfig::default`] (the embedded
-/// `assets/camera.toml`), [`CameraConfig::from_toml_str`] or [`CameraConfig::from_path`].
+/// `assets/camera.toml`), [`CameraConfig::from_toml_str`] or [`CameraConfig::from_path`]
+/// (it deliberately has no `Deserialize`, which would skip the checks).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraConfig {
+    pub(super) values: CameraValues,
+}
+
+/// The sections of `assets/camera.toml`, as parsed.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct CameraConfig {
+pub(super) struct CameraValues {
     pub(super) full: FullImage,
     pub(super) pose: Pose,
     pub(super) observation: Observation,
@@ -88,10 +95,10 @@ impl Default for CameraConfig {
 impl CameraConfig {
     /// Parses and validates a camera config in the format of `assets/camera.toml`.
     pub fn from_toml_str(text: &str) -> Result<Self> {
-        let config: Self = toml::from_str(text)
+        let values: CameraValues = toml::from_str(text)
             .context("camera config is not valid TOML of the assets/camera.toml format")?;
-        config.validate()?;
-        Ok(config)
+        values.validate()?;
+        Ok(Self { values })
     }
 
     /// Reads, parses and validates a camera config file.
@@ -100,7 +107,9 @@ impl CameraConfig {
             .with_context(|| format!("cannot read camera config {}", path.display()))?;
         Self::from_toml_str(&text).with_context(|| format!("in camera config {}", path.display()))
     }
+}
 
+impl CameraValues {
     fn validate(&self) -> Result<()> {
         let full = &self.full;
         ensure!(
@@ -129,7 +138,10 @@ impl CameraConfig {
 
         let pose = &self.pose;
         ensure!(
-            pose.position.iter().chain(&pose.roll_pitch_yaw).all(|x| x.is_finite()),
+            pose.position
+                .iter()
+                .chain(&pose.roll_pitch_yaw)
+                .all(|x| x.is_finite()),
             "camera config: pose.position and pose.roll_pitch_yaw must be finite numbers"
         );
 
@@ -147,7 +159,10 @@ impl CameraConfig {
 
         let clip = &self.clip;
         ensure!(
-            clip.near.is_finite() && clip.far.is_finite() && 0.0 < clip.near && clip.near < clip.far,
+            clip.near.is_finite()
+                && clip.far.is_finite()
+                && 0.0 < clip.near
+                && clip.near < clip.far,
             "camera config: clip range [near, far] = [{}, {}] must satisfy 0 < near < far",
             clip.near,
             clip.far

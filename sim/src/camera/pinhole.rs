@@ -71,7 +71,7 @@ impl CameraPose {
     }
 
     /// A world point in the camera frame.
-    pub(super) fn to_camera(&self, p: Point3<f32>) -> Vector3<f32> {
+    pub(super) fn camera_point(&self, p: Point3<f32>) -> Vector3<f32> {
         self.rotation.inverse_transform_vector(&(p - self.position))
     }
 }

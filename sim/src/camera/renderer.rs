@@ -4,6 +4,7 @@
 use nalgebra::{Point3, Vector3};
 
 use super::camera_config::CameraConfig;
+use super::footprint::Footprint;
 use super::frame::Frame;
 use super::pinhole::{CameraPose, Pinhole};
 use super::ray_box::{RayBox, face_normal};
@@ -48,15 +49,13 @@ struct RayGrid {
 
 impl RayGrid {
     fn new(image: &Pinhole, supersample: usize, pose: &CameraPose, near: f32, far: f32) -> Self {
-        let s = supersample as f32;
-        let samples = Pinhole {
-            width: image.width * supersample,
-            height: image.height * supersample,
-            fx: image.fx * s,
-            fy: image.fy * s,
-            cx: image.cx * s,
-            cy: image.cy * s,
-        };
+        // The whole image "resized" to the sample grid.
+        let samples = image.crop_resized(
+            [0, image.height],
+            [0, image.width],
+            image.width * supersample,
+            image.height * supersample,
+        );
         let dirs: Vec<_> = (0..samples.height)
             .flat_map(|row| (0..samples.width).map(move |col| (col, row)))
             .map(|(col, row)| pose.rotation * samples.ray(col as f32 + 0.5, row as f32 + 0.5))
@@ -79,53 +78,13 @@ impl RayGrid {
             floor_depth,
         }
     }
-
-    /// Sample grid rectangle `(cols, rows)` (inclusive ranges) that may see the box, or
-    /// `None` if nothing of it lies within the clip range and the image.
-    fn footprint(
-        &self,
-        b: &SceneBox,
-        pose: &CameraPose,
-        near: f32,
-        far: f32,
-    ) -> Option<([usize; 2], [usize; 2])> {
-        let corners = (0..8).map(|i| {
-            let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
-            let local = Vector3::new(sign(1), sign(2), sign(4)).component_mul(&b.half_extents);
-            pose.to_camera(b.center + b.rotation * local)
-        });
-        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
-        let (mut z_min, mut z_max) = (f32::INFINITY, f32::NEG_INFINITY);
-        for p in corners {
-            z_min = z_min.min(p.z);
-            z_max = z_max.max(p.z);
-            if let Some((u, v)) = self.samples.project(p) {
-                lo = [lo[0].min(u), lo[1].min(v)];
-                hi = [hi[0].max(u), hi[1].max(v)];
-            }
-        }
-        if z_max < near || z_min > far {
-            return None;
-        }
-        let size = [self.samples.width, self.samples.height];
-        if z_min <= 0.0 {
-            // Straddles the camera plane: the projected corners do not bound it.
-            return Some(([0, size[0] - 1], [0, size[1] - 1]));
-        }
-        // Sample k is seen iff its centre k + 0.5 lies in [lo, hi]; round outwards.
-        let range = |axis: usize| {
-            let first = (lo[axis] - 0.5).floor().max(0.0);
-            let last = (hi[axis] - 0.5).ceil().min(size[axis] as f32 - 1.0);
-            (first <= last).then_some([first as usize, last as usize])
-        };
-        Some((range(0)?, range(1)?))
-    }
 }
 
 impl Camera {
     /// A camera with the config's pose, intrinsics, clip range and shading; prepares the
     /// observation's sample rays.
     pub fn new(config: &CameraConfig) -> Self {
+        let config = &config.values;
         let full = Pinhole {
             width: config.full.width,
             height: config.full.height,
@@ -178,13 +137,13 @@ impl Camera {
     /// observation; pixel `(u.floor(), v.floor())` contains it if inside the image.
     /// `None` if the point is not in front of the camera.
     pub fn project_observation(&self, p: Point3<f32>) -> Option<(f32, f32)> {
-        self.observation.project(self.pose.to_camera(p))
+        self.observation.project(self.pose.camera_point(p))
     }
 
     /// Continuous image coordinates `(u = column, v = row)` of a world point in the full
     /// frame; `None` if the point is not in front of the camera.
     pub fn project_full(&self, p: Point3<f32>) -> Option<(f32, f32)> {
-        self.full.project(self.pose.to_camera(p))
+        self.full.project(self.pose.camera_point(p))
     }
 
     fn render(&self, grid: &RayGrid, boxes: &[SceneBox]) -> Frame {
@@ -196,13 +155,17 @@ impl Camera {
             .collect();
         let stride = grid.samples.width;
         for (i, b) in boxes.iter().enumerate() {
-            let Some((cols, rows)) = grid.footprint(b, &self.pose, self.near, self.far) else {
+            let Some(footprint) = Footprint::new(b, &self.pose, &grid.samples, self.near, self.far)
+            else {
                 continue;
             };
             let ray_box = RayBox::new(b, &self.pose);
             let first_code = FIRST_BOX + 6 * i as u32;
-            for row in rows[0]..=rows[1] {
-                let span = row * stride + cols[0]..=row * stride + cols[1];
+            for row in footprint.rows() {
+                let Some(cols) = footprint.cols(row) else {
+                    continue;
+                };
+                let span = row * stride + cols.start()..=row * stride + cols.end();
                 let samples = grid.dirs[span.clone()].iter();
                 for ((dir, t), c) in samples.zip(&mut depth[span.clone()]).zip(&mut code[span]) {
                     // Within the clip range and nearer than what this sample already sees.
@@ -222,10 +185,7 @@ impl Camera {
             let k = self.ambient + self.diffuse * normal.dot(&self.light).max(0.0);
             color.map(|c| c * k)
         };
-        let mut palette = vec![
-            self.background_color,
-            lit(self.floor_color, Vector3::z()),
-        ];
+        let mut palette = vec![self.background_color, lit(self.floor_color, Vector3::z())];
         for b in boxes {
             palette.extend((0..6).map(|face| lit(b.color, b.rotation * face_normal(face))));
         }
@@ -261,7 +221,7 @@ impl Camera {
                 }
                 frame
                     .rgb
-                    .extend(sum.map(|c| ((c * weight).clamp(0.0, 1.0) * 255.0).round() as u8));
+                    .extend(sum.map(|c| ((c * weight).clamp(0.0, 1.0) * 255.0 + 0.5) as u8));
 
                 let centre = first + (s / 2) * stride + s / 2;
                 let c = code[centre];

@@ -13,6 +13,7 @@ pub struct SceneBox {
     pub half_extents: Vector3<f32>,
     /// Surface colour, each channel 0..1; shading scales it and writes it to 8 bits.
     pub color: [f32; 3],
-    /// Written to [`Frame::segmentation`](super::Frame::segmentation) where the box is seen.
+    /// Written to [`Frame::segmentation`](super::Frame::segmentation) where the box is seen
+    /// (ids above `i32::MAX` appear as `i32::MAX`).
     pub id: u32,
 }

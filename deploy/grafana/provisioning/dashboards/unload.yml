@@ -1,0 +1,7 @@
+apiVersion: 1
+providers:
+  - name: unload-rl
+    folder: unload-rl
+    type: file
+    options:
+      path: /var/lib/grafana/dashboards

@@ -1,0 +1,162 @@
+//! Typed learner hyperparameters, loaded from the `[learner]` table of a training preset
+//! (`assets/train/*.toml`).
+
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use serde::{Deserialize, Serialize};
+
+/// The paper's preset (`assets/train/paper.toml`), embedded as the default.
+pub const PAPER_TOML: &str = include_str!("../../assets/train/paper.toml");
+/// The 2-core CPU preset (`assets/train/quick.toml`).
+pub const QUICK_TOML: &str = include_str!("../../assets/train/quick.toml");
+
+/// Numeric precision of the forward and backward passes. Master weights and the Adam
+/// state are always fp32.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// Everything in fp32.
+    Fp32,
+    /// bf16 activations and weight copies (mixed precision), fp32 loss and masters.
+    Bf16,
+    /// bf16 where the device has fast bf16 arithmetic, else fp32.
+    Auto,
+}
+
+/// Where the networks live.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceChoice {
+    /// The CPU.
+    Cpu,
+    /// The first CUDA GPU (needs the `cuda` cargo feature).
+    Cuda,
+}
+
+/// Shape of the ResNet43-8s critics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkConfig {
+    /// Number of critics K: decoders with their own weights over one shared encoder.
+    pub critics: usize,
+    /// Every channel width is divided by this (1 = the paper; 1, 2, 4, 8 or 16).
+    pub width_divisor: usize,
+}
+
+/// Hyperparameters of the learner and of the actors' policy.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearnerConfig {
+    /// Transitions per update.
+    pub batch_size: usize,
+    /// Adam step size.
+    pub learning_rate: f64,
+    /// Adam first-moment decay.
+    pub adam_beta1: f64,
+    /// Adam second-moment decay.
+    pub adam_beta2: f64,
+    /// Adam denominator epsilon.
+    pub adam_epsilon: f64,
+    /// Discount factor; multiplied by each transition's discount (0 at episode end).
+    pub gamma: f32,
+    /// Polyak rate of the target network per update.
+    pub tau: f64,
+    /// Whether the safety bias layer Mask is applied (policy and masked target).
+    pub mask: bool,
+    /// Bias b that Mask adds to Q inside the workspace.
+    pub mask_bias: f32,
+    /// With the mask on, the TD target takes the value of the masked greedy action at s'
+    /// instead of the raw max over all pixels.
+    pub masked_target: bool,
+    /// Exploration probability of the uniform branch.
+    pub epsilon: f64,
+    /// Precision of the passes.
+    pub precision: Precision,
+    /// Device of the networks.
+    pub device: DeviceChoice,
+    /// Channels-last memory layout for weights and activations.
+    pub channels_last: bool,
+    /// Seed of the weight initialisation.
+    pub seed: u64,
+    /// Network shape.
+    pub network: NetworkConfig,
+}
+
+#[derive(Deserialize)]
+struct Preset {
+    learner: LearnerConfig,
+}
+
+impl LearnerConfig {
+    /// The paper's hyperparameters.
+    pub fn paper() -> Self {
+        Self::from_toml_str(PAPER_TOML, "assets/train/paper.toml").expect("embedded paper preset")
+    }
+
+    /// The 2-core CPU preset (narrow network, small batch).
+    pub fn quick() -> Self {
+        Self::from_toml_str(QUICK_TOML, "assets/train/quick.toml").expect("embedded quick preset")
+    }
+
+    /// Parses the `[learner]` table of a preset (other tables are ignored) and validates
+    /// it; `origin` names the source in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> anyhow::Result<Self> {
+        let preset: Preset = toml::from_str(text)
+            .with_context(|| format!("{origin}: not a valid training preset ([learner] table)"))?;
+        preset.learner.validate().with_context(|| format!("{origin}: bad [learner] value"))?;
+        Ok(preset.learner)
+    }
+
+    /// Reads and validates a preset file.
+    pub fn from_file(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read training preset {}", path.display()))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Checks every value's range; the error names the key and the allowed range.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let open01 = |v: f64| v.is_finite() && v > 0.0 && v <= 1.0;
+        if self.batch_size == 0 {
+            bail!("batch_size must be at least 1");
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            bail!("learning_rate must be a positive number, got {}", self.learning_rate);
+        }
+        for (key, value) in [("adam_beta1", self.adam_beta1), ("adam_beta2", self.adam_beta2)] {
+            if !(value.is_finite() && (0.0..1.0).contains(&value)) {
+                bail!("{key} must be in [0, 1), got {value}");
+            }
+        }
+        if !(self.adam_epsilon.is_finite() && self.adam_epsilon > 0.0) {
+            bail!("adam_epsilon must be positive, got {}", self.adam_epsilon);
+        }
+        if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
+            bail!("gamma must be in [0, 1], got {}", self.gamma);
+        }
+        if !open01(self.tau) {
+            bail!("tau must be in (0, 1], got {}", self.tau);
+        }
+        if !(self.mask_bias.is_finite() && self.mask_bias >= 0.0) {
+            bail!("mask_bias must be a finite number >= 0, got {}", self.mask_bias);
+        }
+        if !(self.epsilon.is_finite() && (0.0..=1.0).contains(&self.epsilon)) {
+            bail!("epsilon must be in [0, 1], got {}", self.epsilon);
+        }
+        self.network.validate()
+    }
+}
+
+impl NetworkConfig {
+    /// Checks K and the width divisor.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        if self.critics == 0 {
+            bail!("network.critics (K) must be at least 1");
+        }
+        if ![1, 2, 4, 8, 16].contains(&self.width_divisor) {
+            bail!("network.width_divisor must be 1, 2, 4, 8 or 16, got {}", self.width_divisor);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,147 @@
+//! Device and precision choice: where tensors live, in which kind the passes run, and
+//! in which memory layout.
+
+use anyhow::{Context, bail};
+use tch::{Device, Kind, Tensor};
+
+use crate::config::{DeviceChoice, Precision};
+use crate::networks::SIDE;
+
+/// Resolved execution settings shared by the learner and the policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Runtime {
+    /// Device of every tensor.
+    pub device: Device,
+    /// Kind of the forward/backward passes: `Float` or `BFloat16`.
+    pub compute: Kind,
+    /// Whether 4-d tensors use the channels-last (NHWC) layout.
+    pub channels_last: bool,
+}
+
+impl Runtime {
+    /// Resolves the configured device and precision. `Precision::Auto` picks bf16 when
+    /// the device has fast bf16 arithmetic (CPU: AVX512-BF16 or AMX-BF16 with oneDNN;
+    /// CUDA: a bf16 convolution runs), otherwise fp32.
+    pub fn resolve(device: DeviceChoice, precision: Precision, channels_last: bool) -> anyhow::Result<Self> {
+        let device = match device {
+            DeviceChoice::Cpu => Device::Cpu,
+            DeviceChoice::Cuda => cuda_device()?,
+        };
+        let compute = match precision {
+            Precision::Fp32 => Kind::Float,
+            Precision::Bf16 => Kind::BFloat16,
+            Precision::Auto if fast_bf16(device) => Kind::BFloat16,
+            Precision::Auto => Kind::Float,
+        };
+        Ok(Self { device, compute, channels_last })
+    }
+
+    /// A short name of the mode, e.g. `bf16-channels-last-cpu`.
+    pub fn mode(&self) -> String {
+        let kind = if self.compute == Kind::BFloat16 { "bf16" } else { "fp32" };
+        let layout = if self.channels_last { "channels-last" } else { "contiguous" };
+        let device = if self.device == Device::Cpu { "cpu" } else { "cuda" };
+        format!("{kind}-{layout}-{device}")
+    }
+
+    /// A fresh copy of `t` (own storage, no grad tracking) on the device in this layout,
+    /// keeping its kind.
+    pub fn place(&self, t: &Tensor) -> anyhow::Result<Tensor> {
+        let t = t.f_detach()?.f_to_device(self.device)?;
+        let t = if self.channels_last && t.dim() == 4 { channels_last(&t)? } else { t };
+        let mut fresh = t.f_zeros_like()?;
+        fresh.f_copy_(&t)?;
+        Ok(fresh)
+    }
+
+    /// Observations (`n` HWC u8 images, 64x64x3) as the network input
+    /// `[n, 3, 64, 64]`: x/255 - 0.5 in fp32, then cast to the compute kind.
+    pub fn images(&self, obs: &[u8], n: usize) -> anyhow::Result<Tensor> {
+        let expected = n * (SIDE * SIDE * 3) as usize;
+        if obs.len() != expected {
+            bail!("expected {n} RGB 64x64 images ({expected} bytes), got {} bytes", obs.len());
+        }
+        let hwc = Tensor::f_from_slice(obs)?
+            .f_view([n as i64, SIDE, SIDE, 3])?
+            .f_to_device(self.device)?
+            .f_to_kind(Kind::Float)?;
+        let scaled = (hwc / 255.0 - 0.5).f_to_kind(self.compute)?;
+        // HWC data permuted to NCHW is already channels-last.
+        let nchw = scaled.f_permute([0, 3, 1, 2])?;
+        Ok(if self.channels_last { nchw } else { nchw.f_contiguous()? })
+    }
+
+    /// `params` cast to the compute kind (a no-op for fp32). The cast is part of the
+    /// autograd graph, so gradients reach the fp32 masters.
+    pub fn compute_params(&self, params: &[Tensor]) -> anyhow::Result<Vec<Tensor>> {
+        params
+            .iter()
+            .map(|p| Ok(if p.kind() == self.compute { p.shallow_clone() } else { p.f_to_kind(self.compute)? }))
+            .collect()
+    }
+}
+
+/// `t` with channels-last strides (same shape and values).
+pub fn channels_last(t: &Tensor) -> anyhow::Result<Tensor> {
+    Ok(t.f_permute([0, 2, 3, 1])?.f_contiguous()?.f_permute([0, 3, 1, 2])?)
+}
+
+fn cuda_device() -> anyhow::Result<Device> {
+    #[cfg(feature = "cuda")]
+    load_torch_cuda();
+    if tch::Cuda::is_available() {
+        return Ok(Device::Cuda(0));
+    }
+    if cfg!(feature = "cuda") {
+        bail!("device = \"cuda\" but libtorch sees no CUDA GPU (driver missing or no GPU); use device = \"cpu\"")
+    }
+    bail!(
+        "device = \"cuda\" needs a build with the `cuda` feature (cargo build --features \
+         unload-learner/cuda) and a GPU; use device = \"cpu\" otherwise"
+    )
+}
+
+/// Loads libtorch_cuda (once, before libtorch first asks for CUDA) so its CUDA hooks
+/// register even in binaries whose link dropped it: the rpath's copy first, then the
+/// one of the libtorch this crate was built against.
+#[cfg(feature = "cuda")]
+fn load_torch_cuda() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let mut candidates = vec!["libtorch_cuda.so".to_string()];
+        if let Some(root) = option_env!("LIBTORCH") {
+            candidates.push(format!("{root}/lib/libtorch_cuda.so"));
+        }
+        for name in candidates {
+            let Ok(name) = std::ffi::CString::new(name) else { continue };
+            // SAFETY: dlopen with a valid C string; the handle is kept for the process.
+            let handle = unsafe { libc::dlopen(name.as_ptr(), libc::RTLD_NOW | libc::RTLD_GLOBAL) };
+            if !handle.is_null() {
+                return;
+            }
+        }
+    });
+}
+
+/// Whether bf16 convolutions run at full speed on `device`.
+fn fast_bf16(device: Device) -> bool {
+    match device {
+        Device::Cpu => tch::utils::has_mkldnn() && cpu_has_bf16(),
+        _ => bf16_conv_runs(device).is_ok(),
+    }
+}
+
+fn cpu_has_bf16() -> bool {
+    let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else { return false };
+    info.lines()
+        .find(|line| line.starts_with("flags"))
+        .is_some_and(|flags| flags.split_whitespace().any(|f| f == "avx512_bf16" || f == "amx_bf16"))
+}
+
+fn bf16_conv_runs(device: Device) -> anyhow::Result<()> {
+    let x = Tensor::f_ones([1, 4, 8, 8], (Kind::BFloat16, device))?;
+    let w = Tensor::f_ones([4, 4, 3, 3], (Kind::BFloat16, device))?;
+    x.f_conv2d::<Tensor>(&w, None, [1, 1], [1, 1], [1, 1], 1)
+        .context("bf16 convolution")?;
+    Ok(())
+}

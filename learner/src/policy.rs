@@ -1,0 +1,233 @@
+//! The actors' policy: a copy of the target critics for batch-1 inference, the paper's
+//! exploration policy, greedy masked evaluation, and Ape-X initial priorities.
+
+use anyhow::{bail, ensure};
+use rand::Rng;
+use tch::Tensor;
+use unload_replay::transition::{NUM_ACTIONS, OBS_BYTES};
+use unload_replay::{Transition, WorkspaceMask};
+
+use crate::config::LearnerConfig;
+use crate::device::Runtime;
+use crate::learning::to_vec;
+use crate::losses;
+use crate::networks::Architecture;
+use crate::weights::PolicyWeights;
+
+/// Images whose Q-values are kept: the state just acted in and the next one.
+const CACHED_STATES: usize = 2;
+
+/// Acts with min_k Qbar_k(s, .) from the last weights it was given. Q-values of the
+/// last two images are cached, so acting in s, then computing the priority of
+/// (s, a, s'), then acting in s' costs one forward pass per step.
+pub struct ActorPolicy {
+    arch: Architecture,
+    runtime: Runtime,
+    /// Parameters in the compute kind, on the device.
+    params: Vec<Tensor>,
+    version: u64,
+    epsilon: f64,
+    mask: bool,
+    mask_bias: f32,
+    masked_target: bool,
+    gamma: f32,
+    cache: Vec<(Box<[u8]>, Vec<f32>)>,
+    error: Option<anyhow::Error>,
+}
+
+impl ActorPolicy {
+    /// A policy with `config`'s exploration, mask and device settings and `weights`.
+    pub fn new(config: &LearnerConfig, weights: &PolicyWeights) -> anyhow::Result<Self> {
+        config.validate()?;
+        let mut policy = Self {
+            arch: Architecture::new(config.network),
+            runtime: Runtime::resolve(config.device, config.precision, config.channels_last)?,
+            params: Vec::new(),
+            version: 0,
+            epsilon: config.epsilon,
+            mask: config.mask,
+            mask_bias: config.mask_bias,
+            masked_target: config.masked_target,
+            gamma: config.gamma,
+            cache: Vec::new(),
+            error: None,
+        };
+        policy.set_weights(weights)?;
+        Ok(policy)
+    }
+
+    /// Replaces the weights (same network shape required; NaN/inf refused, keeping the
+    /// old ones).
+    pub fn set_weights(&mut self, weights: &PolicyWeights) -> anyhow::Result<()> {
+        let ours = self.arch.config();
+        ensure!(
+            weights.network == ours,
+            "policy weights are for K = {}, width divisor {}; this policy has K = {}, width divisor {}",
+            weights.network.critics,
+            weights.network.width_divisor,
+            ours.critics,
+            ours.width_divisor
+        );
+        let placed = weights
+            .to_tensors()?
+            .iter()
+            .map(|t| self.runtime.place(&t.f_to_kind(self.runtime.compute)?))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        self.params = placed;
+        self.version = weights.version;
+        self.cache.clear();
+        Ok(())
+    }
+
+    /// Version of the weights in use.
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// min_k Qbar_k(s, a) for all 4096 pixel actions of one HWC RGB image (no Mask).
+    pub fn q_values(&mut self, rgb: &[u8]) -> anyhow::Result<Vec<f32>> {
+        if let Some((_, q)) = self.cache.iter().find(|(image, _)| **image == *rgb) {
+            return Ok(q.clone());
+        }
+        if rgb.len() != OBS_BYTES {
+            bail!("policy needs one 64x64 RGB image ({OBS_BYTES} bytes), got {} bytes", rgb.len());
+        }
+        let q = {
+            let _guard = tch::no_grad_guard();
+            let maps = self.arch.forward(&self.params, &self.runtime.images(rgb, 1)?)?;
+            to_vec(&losses::min_over_critics(&maps)?.f_view([-1])?)?
+        };
+        if self.cache.len() == CACHED_STATES {
+            self.cache.remove(0);
+        }
+        self.cache.push((rgb.into(), q.clone()));
+        Ok(q)
+    }
+
+    /// The last forward failure, if any, taken out. [`ActorPolicy::explore`],
+    /// [`ActorPolicy::greedy`] and [`ActorPolicy::initial_priority`] cannot return
+    /// errors; on a failed forward (a wrong image size or a libtorch error) they act
+    /// uniformly in W_I, resp. give priority NaN (the replay then uses its max), and
+    /// keep the error here.
+    pub fn take_error(&mut self) -> Option<anyhow::Error> {
+        self.error.take()
+    }
+
+    /// The exploration policy on an image: see [`ActorPolicy::explore_from`].
+    pub fn explore<R: Rng + ?Sized>(&mut self, rgb: &[u8], mask: &WorkspaceMask, rng: &mut R) -> u16 {
+        match self.q_values(rgb) {
+            Ok(q) => self.explore_from(&q, mask, rng),
+            Err(error) => {
+                self.error = Some(error);
+                self.uniform(mask, rng)
+            }
+        }
+    }
+
+    /// With probability epsilon a uniform pixel among those inside W_I (all pixels when
+    /// the mask is off or W_I holds none), else a sample of softmax(Mask(q)).
+    pub fn explore_from<R: Rng + ?Sized>(&self, q: &[f32], mask: &WorkspaceMask, rng: &mut R) -> u16 {
+        if rng.random::<f64>() < self.epsilon {
+            return self.uniform(mask, rng);
+        }
+        let logits = self.masked(q, mask);
+        let top = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let weights: Vec<f64> = logits.iter().map(|&l| ((l - top) as f64).exp()).collect();
+        let mut u = rng.random::<f64>() * weights.iter().sum::<f64>();
+        for (i, w) in weights.iter().enumerate() {
+            if u < *w {
+                return i as u16;
+            }
+            u -= w;
+        }
+        argmax(&logits) as u16
+    }
+
+    /// A uniform pixel inside W_I (any pixel when the mask is off or W_I is empty).
+    fn uniform<R: Rng + ?Sized>(&self, mask: &WorkspaceMask, rng: &mut R) -> u16 {
+        let inside = mask.count() as usize;
+        if !self.mask || inside == 0 {
+            return rng.random_range(0..NUM_ACTIONS) as u16;
+        }
+        let nth = rng.random_range(0..inside);
+        (0..NUM_ACTIONS).filter(|&i| mask.contains(i)).nth(nth).unwrap_or(0) as u16
+    }
+
+    /// argmax Mask(min_k Qbar_k(s, .)) on an image (evaluation).
+    pub fn greedy(&mut self, rgb: &[u8], mask: &WorkspaceMask) -> u16 {
+        match self.q_values(rgb) {
+            Ok(q) => self.greedy_from(&q, mask),
+            Err(error) => {
+                self.error = Some(error);
+                self.greedy_from(&[0.0; NUM_ACTIONS], mask)
+            }
+        }
+    }
+
+    /// argmax of Mask(q) (of q when the mask is off).
+    pub fn greedy_from(&self, q: &[f32], mask: &WorkspaceMask) -> u16 {
+        argmax(&self.masked(q, mask)) as u16
+    }
+
+    /// Ape-X initial priority of a transition with this policy's target critics:
+    /// |r + gamma * discount * V(s') - min_k Qbar_k(s, a)|. Q(s) comes from the cache
+    /// (the policy just acted in s); Q(s') is computed only when bootstrapping
+    /// (discount != 0) and is then cached for the next action.
+    pub fn initial_priority(&mut self, transition: &Transition) -> f32 {
+        let result = (|| {
+            let q = self.q_values(&transition.obs)?;
+            let next = if transition.discount != 0.0 { Some(self.q_values(&transition.next_obs)?) } else { None };
+            Ok::<_, anyhow::Error>(self.priority_from(
+                &q,
+                transition.action,
+                transition.reward,
+                transition.discount,
+                next.as_deref().map(|q_next| (q_next, &transition.next_mask)),
+            ))
+        })();
+        result.unwrap_or_else(|error| {
+            self.error = Some(error);
+            f32::NAN
+        })
+    }
+
+    /// |r + gamma * discount * V(s') - q(a)| from Q-values already at hand: `q` at s,
+    /// `next` = (Q-values, mask) at s' (`None` at episode end). V(s') is the learner's
+    /// target: q' at the masked greedy action with the masked target on, else max q'.
+    pub fn priority_from(
+        &self,
+        q: &[f32],
+        action: u16,
+        reward: f32,
+        discount: f32,
+        next: Option<(&[f32], &WorkspaceMask)>,
+    ) -> f32 {
+        let bootstrap = match next {
+            Some((q_next, mask)) if discount != 0.0 => {
+                let best = if self.mask && self.masked_target {
+                    self.greedy_from(q_next, mask) as usize
+                } else {
+                    argmax(q_next)
+                };
+                self.gamma * discount * q_next[best]
+            }
+            _ => 0.0,
+        };
+        (reward + bootstrap - q[action as usize]).abs()
+    }
+
+    fn masked(&self, q: &[f32], mask: &WorkspaceMask) -> Vec<f32> {
+        q.iter()
+            .enumerate()
+            .map(|(i, &v)| if self.mask && mask.contains(i) { v + self.mask_bias } else { v })
+            .collect()
+    }
+}
+
+fn argmax(values: &[f32]) -> usize {
+    values
+        .iter()
+        .enumerate()
+        .fold((0, f32::NEG_INFINITY), |best, (i, &v)| if v > best.1 { (i, v) } else { best })
+        .0
+}

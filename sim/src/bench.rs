@@ -1,0 +1,82 @@
+//! `unload bench sim`: decisions per second of the scripted policy over whole episodes.
+
+use crate::config::EnvConfig;
+use crate::env::UnloadEnv;
+use crate::policy::ScriptedPolicy;
+use crate::rollout::run_episode;
+use anyhow::Result;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Median seconds per decision of the reference Python/PyBullet implementation.
+pub const REFERENCE_S_PER_DECISION: f64 = 6.0;
+
+/// The benchmark's result (medians over episodes; times per decision).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimBench {
+    /// Episodes run.
+    pub episodes: usize,
+    /// Median decisions per second of wall-clock time (one thread).
+    pub decisions_per_s: f64,
+    /// Median successful picks per episode.
+    pub picks_per_episode: f64,
+    /// Fewest successful picks in an episode.
+    pub min_picks: usize,
+    /// Median milliseconds per decision in arm motion and physics.
+    pub physics_ms: f64,
+    /// Median milliseconds per decision rendering the observation.
+    pub render_ms: f64,
+    /// Median milliseconds per decision in inverse kinematics.
+    pub ik_ms: f64,
+    /// The reference implementation's seconds per decision.
+    pub reference_s_per_decision: f64,
+    /// decisions_per_s * reference_s_per_decision.
+    pub speedup: f64,
+}
+
+/// Runs `episodes` scripted episodes with seeds `seed`, `seed + 1`, ...
+pub fn bench_scripted(config: EnvConfig, episodes: usize, seed: u64) -> Result<SimBench> {
+    anyhow::ensure!(episodes >= 1, "the benchmark needs at least one episode");
+    let scripted = config.episode.scripted.clone();
+    let mut rates = Vec::new();
+    let mut picks = Vec::new();
+    let (mut physics, mut render, mut ik) = (Vec::new(), Vec::new(), Vec::new());
+    for e in 0..episodes {
+        // A fresh environment per episode keeps each timing on its own.
+        let mut env = UnloadEnv::new(config.clone())?;
+        let mut policy = ScriptedPolicy::new(scripted.clone());
+        let start = Instant::now();
+        let summary = run_episode(&mut env, &mut policy, seed + e as u64, |_| Ok(()))?;
+        let wall = start.elapsed().as_secs_f64();
+        let timings = env.timings();
+        let per = |d: std::time::Duration| d.as_secs_f64() * 1e3 / summary.steps as f64;
+        rates.push(summary.steps as f64 / wall);
+        picks.push(summary.picks as f64);
+        physics.push(per(timings.physics));
+        render.push(per(timings.render));
+        ik.push(per(timings.ik));
+    }
+    let decisions_per_s = median(&mut rates);
+    Ok(SimBench {
+        episodes,
+        decisions_per_s,
+        min_picks: picks.iter().copied().fold(f64::INFINITY, f64::min) as usize,
+        picks_per_episode: median(&mut picks),
+        physics_ms: median(&mut physics),
+        render_ms: median(&mut render),
+        ik_ms: median(&mut ik),
+        reference_s_per_decision: REFERENCE_S_PER_DECISION,
+        speedup: decisions_per_s * REFERENCE_S_PER_DECISION,
+    })
+}
+
+/// Median of `values` (the mean of the middle two for an even count).
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        (values[n / 2 - 1] + values[n / 2]) / 2.0
+    }
+}

@@ -1,0 +1,111 @@
+//! Episode config: horizon, the workspace W_I and the reward (`assets/episode.toml`).
+
+use super::{finite, load_toml, non_negative, parse_toml, positive};
+use anyhow::{Context, Result, ensure};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+const EMBEDDED: &str = include_str!("../../../assets/episode.toml");
+
+/// Which reward a successful pick earns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RewardKind {
+    /// R_b: 1 on success.
+    Binary,
+    /// R_v: 1 + lambda * z_pick on success (higher picks are worth more).
+    Vertical,
+}
+
+/// The workspace box W_I.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkspaceConfig {
+    /// Lower corner (x, y, z).
+    pub min: [f32; 3],
+    /// Upper corner (x, y, z).
+    pub max: [f32; 3],
+}
+
+/// The scripted reference policy's settings.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScriptedConfig {
+    /// Pixels above the front face's centre row to pick at.
+    pub rows_above: usize,
+    /// Points within this distance of a parcel's smallest x form its front face (m).
+    pub face_tolerance: f32,
+    /// Parcels whose faces' tops lie within this height of the highest count as top (m).
+    pub height_tolerance: f32,
+}
+
+/// Episode rules.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// T: the episode ends at the latest after this many time steps.
+    pub horizon: usize,
+    /// Reward of a successful pick.
+    pub reward: RewardKind,
+    /// The lambda of R_v (per metre of pick height).
+    pub lambda: f32,
+    /// A parcel other than the picked one whose centre moves further is "disturbed".
+    pub disturbed_distance: f32,
+    /// Height band below the highest parcel whose members count as the top row.
+    pub top_tolerance: f32,
+    /// The workspace W_I.
+    pub workspace: WorkspaceConfig,
+    /// The scripted reference policy.
+    pub scripted: ScriptedConfig,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self::from_toml_str(EMBEDDED).expect("the embedded assets/episode.toml is valid")
+    }
+}
+
+impl EpisodeConfig {
+    /// Parses and validates an episode config.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let config: Self = parse_toml(text, "episode config")?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Loads and validates the episode config at `path`.
+    pub fn load(path: &Path) -> Result<Self> {
+        let config: Self = load_toml(path)?;
+        config
+            .validate()
+            .with_context(|| format!("in {}", path.display()))?;
+        Ok(config)
+    }
+
+    /// Checks the values are meaningful.
+    pub fn validate(&self) -> Result<()> {
+        ensure!(self.horizon >= 1, "horizon must be at least 1");
+        finite("lambda", &[self.lambda.into()])?;
+        positive("disturbed_distance", self.disturbed_distance.into())?;
+        non_negative("top_tolerance", self.top_tolerance.into())?;
+        let (min, max) = (self.workspace.min, self.workspace.max);
+        finite("workspace.min", &min.map(f64::from))?;
+        finite("workspace.max", &max.map(f64::from))?;
+        non_negative("scripted.face_tolerance", self.scripted.face_tolerance.into())?;
+        non_negative("scripted.height_tolerance", self.scripted.height_tolerance.into())?;
+        ensure!(
+            (0..3).all(|i| min[i] < max[i]),
+            "workspace.min {min:?} must be below workspace.max {max:?} on every axis"
+        );
+        Ok(())
+    }
+
+    /// The reward of a pick at height `z_pick` that succeeded or not.
+    pub fn reward(&self, success: bool, z_pick: f32) -> f32 {
+        match (success, self.reward) {
+            (false, _) => 0.0,
+            (true, RewardKind::Binary) => 1.0,
+            (true, RewardKind::Vertical) => 1.0 + self.lambda * z_pick,
+        }
+    }
+}

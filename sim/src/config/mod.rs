@@ -1,0 +1,115 @@
+//! Typed configuration of the simulator, read from the TOML files in `assets/`.
+//!
+//! Every config type has a `Default` that parses the asset embedded at build time, a
+//! `from_toml_str` and a `load(path)`; all three validate the values and say what is wrong.
+
+mod episode;
+mod robot;
+mod scene;
+
+pub use episode::{EpisodeConfig, RewardKind, ScriptedConfig, WorkspaceConfig};
+pub use robot::{
+    Axis, BaseConfig, ControllerConfig, IkConfig, JointConfig, JOINTS, PlannerConfig, RobotConfig, ToolConfig,
+};
+pub use scene::{FloorConfig, ParcelConfig, PhysicsConfig, SceneConfig, WallConfig};
+
+use crate::camera::CameraConfig;
+use anyhow::{Context, Result, bail, ensure};
+use serde::de::DeserializeOwned;
+use std::path::Path;
+
+/// Everything an [`crate::UnloadEnv`] is built from.
+#[derive(Debug, Clone)]
+pub struct EnvConfig {
+    /// Wall, parcels, floor and physics settings.
+    pub scene: SceneConfig,
+    /// Arm chain, controller, inverse kinematics and pick planner.
+    pub robot: RobotConfig,
+    /// Horizon, workspace and reward.
+    pub episode: EpisodeConfig,
+    /// Camera pose and intrinsics.
+    pub camera: CameraConfig,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            scene: SceneConfig::default(),
+            robot: RobotConfig::default(),
+            episode: EpisodeConfig::default(),
+            camera: CameraConfig::default(),
+        }
+    }
+}
+
+impl EnvConfig {
+    /// Returns the config with the given reward kind (the R_b / R_v ablation).
+    pub fn with_reward(mut self, reward: RewardKind) -> Self {
+        self.episode.reward = reward;
+        self
+    }
+
+    /// Loads `scene.toml`, `robot.toml` and `episode.toml` from `dir`; the camera keeps
+    /// its embedded default.
+    pub fn load_dir(dir: &Path) -> Result<Self> {
+        let config = Self {
+            scene: SceneConfig::load(&dir.join("scene.toml"))?,
+            robot: RobotConfig::load(&dir.join("robot.toml"))?,
+            episode: EpisodeConfig::load(&dir.join("episode.toml"))?,
+            camera: CameraConfig::default(),
+        };
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks each part and that they agree (one decision per parcel).
+    pub fn validate(&self) -> Result<()> {
+        self.scene.validate()?;
+        self.robot.validate()?;
+        self.episode.validate()?;
+        let parcels = self.scene.wall.rows * self.scene.wall.columns;
+        ensure!(
+            self.episode.horizon == parcels,
+            "episode horizon is {} but the wall has {parcels} parcels: the horizon must equal \
+             the number of parcels (one decision per parcel)",
+            self.episode.horizon
+        );
+        Ok(())
+    }
+}
+
+/// Parses `text` (named `source` in errors) as a `T`.
+fn parse_toml<T: DeserializeOwned>(text: &str, source: &str) -> Result<T> {
+    toml::from_str(text).with_context(|| format!("{source} is not a valid config file"))
+}
+
+/// Reads and parses the TOML file at `path`.
+fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read config file {}", path.display()))?;
+    parse_toml(&text, &path.display().to_string())
+}
+
+/// Fails unless `value` is finite and strictly positive.
+fn positive(name: &str, value: f64) -> Result<()> {
+    if !(value.is_finite() && value > 0.0) {
+        bail!("{name} must be a positive number, got {value}");
+    }
+    Ok(())
+}
+
+/// Fails unless `value` is finite and not negative.
+fn non_negative(name: &str, value: f64) -> Result<()> {
+    if !(value.is_finite() && value >= 0.0) {
+        bail!("{name} must be zero or positive, got {value}");
+    }
+    Ok(())
+}
+
+/// Fails unless every component is finite.
+fn finite(name: &str, values: &[f64]) -> Result<()> {
+    if values.iter().any(|v| !v.is_finite()) {
+        bail!("{name} must hold finite numbers, got {values:?}");
+    }
+    Ok(())
+}

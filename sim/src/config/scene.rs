@@ -1,0 +1,180 @@
+//! Scene config: the parcel wall, the floor and the physics settings (`assets/scene.toml`).
+
+use super::{finite, load_toml, non_negative, parse_toml, positive};
+use anyhow::{Context, Result, ensure};
+use serde::Deserialize;
+use std::path::Path;
+
+const EMBEDDED: &str = include_str!("../../../assets/scene.toml");
+
+/// The scene: wall layout, parcel properties, floor and physics.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneConfig {
+    /// Where the parcels stand.
+    pub wall: WallConfig,
+    /// What each parcel is.
+    pub parcel: ParcelConfig,
+    /// The floor plane z = 0.
+    pub floor: FloorConfig,
+    /// Integration settings of the rigid-body world.
+    pub physics: PhysicsConfig,
+}
+
+/// The wall: `rows` x `columns` parcels, one deep.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallConfig {
+    /// Number of rows k (bottom to top).
+    pub rows: usize,
+    /// Number of columns j (towards -y).
+    pub columns: usize,
+    /// Centre of parcel (0, 0) before the noise offset.
+    pub first_center: [f32; 3],
+    /// Vertical distance between row centres.
+    pub row_pitch: f32,
+    /// Distance between column centres along -y.
+    pub column_pitch: f32,
+    /// Largest noise offset d (centre += (d, -d, d)), drawn once per episode.
+    pub noise: f32,
+}
+
+/// A parcel: a cube.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParcelConfig {
+    /// Edge length (m).
+    pub edge: f32,
+    /// Mass (kg).
+    pub mass: f32,
+    /// Coulomb friction coefficient.
+    pub friction: f32,
+    /// Restitution coefficient.
+    pub restitution: f32,
+    /// Base colour, 0..255 per channel, scaled by the shade.
+    pub base_rgb: [f32; 3],
+    /// Range of the per-parcel shade factor.
+    pub shade: [f32; 2],
+}
+
+/// The floor plane.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FloorConfig {
+    /// Coulomb friction coefficient.
+    pub friction: f32,
+}
+
+/// Rigid-body integration settings (rapier).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsConfig {
+    /// Physics time step (s).
+    pub dt: f32,
+    /// Gravity along z (m/s^2, negative = down).
+    pub gravity: f32,
+    /// Constraint solver iterations per step.
+    pub solver_iterations: usize,
+    /// Natural frequency of contacts between moving bodies (Hz).
+    pub contact_frequency: f32,
+    /// Natural frequency of contacts with fixed bodies (Hz).
+    pub static_contact_frequency: f32,
+    /// Damping ratio of contacts.
+    pub contact_damping_ratio: f32,
+    /// Whether rapier may reuse the contacts of pairs that barely moved.
+    pub contact_recycling: bool,
+    /// Time below the sleep speed after which a body sleeps (s).
+    pub time_until_sleep: f32,
+    /// Longest wait for the scene to come to rest after a decision (s).
+    pub settle_timeout: f32,
+}
+
+impl Default for SceneConfig {
+    fn default() -> Self {
+        Self::from_toml_str(EMBEDDED).expect("the embedded assets/scene.toml is valid")
+    }
+}
+
+impl SceneConfig {
+    /// Parses and validates a scene config.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let config: Self = parse_toml(text, "scene config")?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Loads and validates the scene config at `path`.
+    pub fn load(path: &Path) -> Result<Self> {
+        let config: Self = load_toml(path)?;
+        config
+            .validate()
+            .with_context(|| format!("in {}", path.display()))?;
+        Ok(config)
+    }
+
+    /// Checks the values are physically meaningful.
+    pub fn validate(&self) -> Result<()> {
+        let w = &self.wall;
+        ensure!(
+            w.rows > 0 && w.columns > 0,
+            "wall.rows and wall.columns must be at least 1, got {} x {}",
+            w.rows,
+            w.columns
+        );
+        finite("wall.first_center", &w.first_center.map(f64::from))?;
+        let p = &self.parcel;
+        positive("parcel.edge", p.edge.into())?;
+        positive("parcel.mass", p.mass.into())?;
+        non_negative("parcel.friction", p.friction.into())?;
+        non_negative("parcel.restitution", p.restitution.into())?;
+        ensure!(
+            w.row_pitch >= p.edge && w.column_pitch >= p.edge,
+            "wall.row_pitch ({}) and wall.column_pitch ({}) must be at least parcel.edge ({}): \
+             parcels would start inside each other",
+            w.row_pitch,
+            w.column_pitch,
+            p.edge
+        );
+        non_negative("wall.noise", w.noise.into())?;
+        ensure!(
+            p.base_rgb.iter().all(|c| (0.0..=255.0).contains(c)),
+            "parcel.base_rgb must be three values in 0..255, got {:?}",
+            p.base_rgb
+        );
+        ensure!(
+            p.shade[0] >= 0.0 && p.shade[0] <= p.shade[1] && p.shade[1].is_finite(),
+            "parcel.shade must be [low, high] with 0 <= low <= high, got {:?}",
+            p.shade
+        );
+        non_negative("floor.friction", self.floor.friction.into())?;
+        let ph = &self.physics;
+        positive("physics.dt", ph.dt.into())?;
+        ensure!(
+            ph.dt <= 0.05,
+            "physics.dt = {} s is too coarse for stable stacking: use at most 0.05",
+            ph.dt
+        );
+        finite("physics.gravity", &[ph.gravity.into()])?;
+        ensure!(
+            ph.solver_iterations >= 1,
+            "physics.solver_iterations must be at least 1"
+        );
+        positive("physics.contact_frequency", ph.contact_frequency.into())?;
+        positive(
+            "physics.static_contact_frequency",
+            ph.static_contact_frequency.into(),
+        )?;
+        non_negative(
+            "physics.contact_damping_ratio",
+            ph.contact_damping_ratio.into(),
+        )?;
+        positive("physics.time_until_sleep", ph.time_until_sleep.into())?;
+        positive("physics.settle_timeout", ph.settle_timeout.into())?;
+        Ok(())
+    }
+
+    /// Number of parcels in the wall.
+    pub fn parcel_count(&self) -> usize {
+        self.wall.rows * self.wall.columns
+    }
+}

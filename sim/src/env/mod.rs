@@ -1,0 +1,13 @@
+//! The unloading environment: episodes of the spec's rules over the physics scene, the
+//! arm's side picks and the camera.
+
+mod types;
+mod unload_env;
+mod workspace;
+
+pub use types::{
+    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIZE, Observation, StepInfo, StepResult,
+    StepTimings,
+};
+pub use unload_env::UnloadEnv;
+pub use workspace::Workspace;

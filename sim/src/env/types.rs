@@ -1,0 +1,150 @@
+//! The data the environment hands out: observations, actions, step results, summaries.
+
+use crate::camera::Frame;
+use serde::Serialize;
+use std::time::Duration;
+
+/// Side of the square observation (pixels).
+pub const OBS_SIZE: usize = 64;
+/// Number of discrete actions: one per observation pixel.
+pub const NUM_ACTIONS: usize = OBS_SIZE * OBS_SIZE;
+
+/// What the agent sees before a decision. Pixel index = v * 64 + u (u = column, v = row,
+/// row 0 at the top).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// 8-bit RGB, 64 x 64 x 3, row-major, channel last.
+    pub rgb: Vec<u8>,
+    /// World point (x, y, z) of each pixel, 64 x 64 x 3; NaN where the pixel sees nothing.
+    pub xyz: Vec<f32>,
+    /// Whether each pixel's point lies in the workspace W_I (a safe pick), 64 x 64.
+    pub workspace_mask: Vec<bool>,
+    /// Parcel id seen by each pixel; -1 = floor, -2 = nothing; 64 x 64.
+    pub segmentation: Vec<i32>,
+}
+
+impl Observation {
+    /// Builds the observation of a rendered 64 x 64 frame.
+    pub(crate) fn from_frame(frame: &Frame, inside: impl Fn([f32; 3]) -> bool) -> Self {
+        Self {
+            rgb: frame.rgb.clone(),
+            xyz: frame.xyz.iter().flatten().copied().collect(),
+            workspace_mask: frame.xyz.iter().map(|&p| inside(p)).collect(),
+            segmentation: frame.segmentation.clone(),
+        }
+    }
+
+    /// The pick point p(a) of a pixel: the world point it sees.
+    pub fn point(&self, action: Action) -> [f32; 3] {
+        let i = 3 * action.index();
+        [self.xyz[i], self.xyz[i + 1], self.xyz[i + 2]]
+    }
+}
+
+/// A decision: the pixel (u = column, v = row) to pick at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+pub struct Action {
+    /// Column, 0..64.
+    pub u: u8,
+    /// Row, 0..64 (0 at the top).
+    pub v: u8,
+}
+
+impl Action {
+    /// The action of pixel index `index` = v * 64 + u. Indices of 4096 and above give a
+    /// row beyond 63, which [`crate::UnloadEnv::step`] rejects.
+    pub fn from_index(index: usize) -> Self {
+        Self {
+            u: (index % OBS_SIZE) as u8,
+            v: (index / OBS_SIZE).min(usize::from(u8::MAX)) as u8,
+        }
+    }
+
+    /// The pixel index v * 64 + u.
+    pub fn index(self) -> usize {
+        usize::from(self.v) * OBS_SIZE + usize::from(self.u)
+    }
+
+    /// Whether the pixel lies in the 64 x 64 image.
+    pub fn is_valid(self) -> bool {
+        usize::from(self.u) < OBS_SIZE && usize::from(self.v) < OBS_SIZE
+    }
+}
+
+/// What happened in one step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepInfo {
+    /// Time step t at which the decision was taken (0-based).
+    pub t: usize,
+    /// The chosen pixel.
+    pub action: Action,
+    /// p(a): the world point of the pixel (NaN where it sees nothing).
+    pub pick_point: [f32; 3],
+    /// Whether p(a) lies in W_I (otherwise the arm did not move).
+    pub in_workspace: bool,
+    /// Whether a parcel was picked and placed.
+    pub success: bool,
+    /// The reward of this step.
+    pub reward: f32,
+    /// Parcels that left the scene this step; t advanced by this much.
+    pub removed: usize,
+    /// Parcels still in the scene.
+    pub remaining: usize,
+    /// Parcels other than the picked one whose centre moved more than the disturbance
+    /// distance during the step.
+    pub disturbed: usize,
+    /// Parcels removed because their box lay entirely outside W_I after settling.
+    pub fallen_out: usize,
+    /// Why the pick failed (when it was tried and failed).
+    pub failure: Option<String>,
+}
+
+/// The result of [`crate::UnloadEnv::step`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepResult {
+    /// The observation after the step.
+    pub observation: Observation,
+    /// The reward of the step.
+    pub reward: f32,
+    /// Whether the episode ended (no parcel left).
+    pub done: bool,
+    /// Details of the step.
+    pub info: StepInfo,
+}
+
+/// Metrics of one episode so far.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct EpisodeSummary {
+    /// The seed the episode was reset with.
+    pub seed: u64,
+    /// Successful picks.
+    pub picks: usize,
+    /// Decisions whose pick point lay outside W_I.
+    pub out_of_workspace: usize,
+    /// Parcels removed for leaving W_I.
+    pub fallen: usize,
+    /// Sum of the per-step disturbed counts.
+    pub disturbed: usize,
+    /// Decisions taken.
+    pub steps: usize,
+    /// Sum of the rewards.
+    #[serde(rename = "return")]
+    pub episode_return: f32,
+    /// Successful picks / parcels in the wall (the paper's metric).
+    pub pick_rate: f32,
+    /// Decisions outside W_I / parcels in the wall (the paper's metric).
+    pub out_of_workspace_rate: f32,
+}
+
+/// Wall-clock time spent per part of the simulator (profiling only; never affects results).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTimings {
+    /// Decisions timed.
+    pub decisions: usize,
+    /// Arm motion and physics (controller, collision queries, rigid-body steps).
+    pub physics: Duration,
+    /// Camera rendering of the observations.
+    pub render: Duration,
+    /// Inverse kinematics.
+    pub ik: Duration,
+}

@@ -1,0 +1,277 @@
+//! [`UnloadEnv`]: reset / step over the physics scene, the arm and the camera.
+
+use super::{
+    Action, EpisodeSummary, OBS_SIZE, Observation, StepInfo, StepResult, StepTimings, Workspace,
+};
+use crate::camera::{Camera, Frame, SceneBox};
+use crate::config::EnvConfig;
+use crate::physics::{PhysicsScene, WallLayout};
+use crate::planner::Robot;
+use anyhow::{Result, bail, ensure};
+use nalgebra::Point3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rapier3d::math::Vector;
+use std::time::Instant;
+
+/// The robotic unloading task as an episodic environment. The same config, seed and
+/// actions give bit-identical observations, rewards and metrics.
+pub struct UnloadEnv {
+    config: EnvConfig,
+    camera: Camera,
+    robot: Robot,
+    workspace: Workspace,
+    scene: Option<PhysicsScene>,
+    frame: Option<Frame>,
+    observation: Option<Observation>,
+    t: usize,
+    done: bool,
+    summary: EpisodeSummary,
+    timings: StepTimings,
+}
+
+impl UnloadEnv {
+    /// Builds the environment; call [`Self::reset`] before stepping.
+    pub fn new(config: EnvConfig) -> Result<Self> {
+        config.validate()?;
+        let robot = Robot::new(&config.robot, &config.scene)?;
+        Ok(Self {
+            camera: Camera::new(&config.camera),
+            workspace: Workspace::new(&config.episode.workspace),
+            robot,
+            config,
+            scene: None,
+            frame: None,
+            observation: None,
+            t: 0,
+            done: false,
+            summary: EpisodeSummary::default(),
+            timings: StepTimings::default(),
+        })
+    }
+
+    /// Starts an episode: a fresh wall with this seed's noise and colours, settled, the
+    /// arm at the out-of-camera waypoint.
+    pub fn reset(&mut self, seed: u64) -> Observation {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let layout = WallLayout::generate(&self.config.scene, &mut rng);
+        self.robot.reset();
+        let base = &self.config.robot.base;
+        let mut scene = PhysicsScene::new(
+            &self.config.scene,
+            &layout,
+            self.robot.geometry(),
+            (base.radius, base.height),
+            &self.robot.poses(),
+        );
+        let start = Instant::now();
+        scene.settle();
+        self.timings.physics += start.elapsed();
+        self.scene = Some(scene);
+        self.t = 0;
+        self.done = false;
+        self.summary = EpisodeSummary {
+            seed,
+            ..EpisodeSummary::default()
+        };
+        self.render()
+    }
+
+    /// Takes one decision; an error (not a panic) for a pixel outside the image, a step
+    /// after the episode ended or before the first reset.
+    pub fn step(&mut self, action: Action) -> Result<StepResult> {
+        ensure!(
+            action.is_valid(),
+            "action ({}, {}) is outside the {OBS_SIZE} x {OBS_SIZE} image: u and v must be 0..{}",
+            action.u,
+            action.v,
+            OBS_SIZE - 1
+        );
+        if self.done {
+            bail!("the episode has ended: call reset before stepping again");
+        }
+        let (Some(scene), Some(observation)) = (self.scene.as_mut(), self.observation.as_ref())
+        else {
+            bail!("no episode is running: call reset before the first step");
+        };
+        let pick_point = observation.point(action);
+        let in_workspace = self.workspace.contains(pick_point);
+        let before: Vec<(u32, Vector)> = scene
+            .parcels()
+            .iter()
+            .map(|p| (p.id, scene.pose(p).translation))
+            .collect();
+
+        let mut failure = None;
+        let mut placed = None;
+        let mut fallen_out = 0;
+        let mut disturbed = 0;
+        let mut exempt = Vec::new();
+        if !in_workspace {
+            self.summary.out_of_workspace += 1;
+            exempt.extend(remove_top(scene, self.config.episode.top_tolerance));
+        } else {
+            let start = Instant::now();
+            let [x, y, z] = pick_point.map(f64::from);
+            let outcome = self.robot.side_pick(scene, Point3::new(x, y, z));
+            placed = outcome.placed;
+            failure = outcome.failure.map(|f| f.to_string());
+            exempt.extend(placed);
+            if placed.is_none() {
+                exempt.extend(remove_top(scene, self.config.episode.top_tolerance));
+            }
+            scene.settle();
+            let threshold = self.config.episode.disturbed_distance;
+            disturbed = before
+                .iter()
+                .filter(|(id, _)| !exempt.contains(id))
+                .filter(|(id, c)| scene.center(*id).is_some_and(|now| now.distance(*c) > threshold))
+                .count();
+            let gone: Vec<u32> = scene
+                .parcels()
+                .iter()
+                .filter(|p| self.workspace.excludes(&scene.aabb(p)))
+                .map(|p| p.id)
+                .collect();
+            fallen_out = gone.len();
+            for id in gone {
+                scene.remove(id);
+            }
+            let ik = self.robot.take_ik_time();
+            self.timings.ik += ik;
+            self.timings.physics += start.elapsed().saturating_sub(ik);
+        }
+        let success = placed.is_some();
+        let removed = before.len() - scene.parcels().len();
+        let remaining = scene.parcels().len();
+        let reward = self.config.episode.reward(success, pick_point[2]);
+        let info = StepInfo {
+            t: self.t,
+            action,
+            pick_point,
+            in_workspace,
+            success,
+            reward,
+            removed,
+            remaining,
+            disturbed,
+            fallen_out,
+            failure,
+        };
+        self.t += removed;
+        self.done = remaining == 0 || self.t >= self.config.episode.horizon;
+        let s = &mut self.summary;
+        s.steps += 1;
+        s.picks += usize::from(success);
+        s.fallen += fallen_out;
+        s.disturbed += disturbed;
+        s.episode_return += reward;
+        let parcels = self.config.scene.parcel_count() as f32;
+        s.pick_rate = s.picks as f32 / parcels;
+        s.out_of_workspace_rate = s.out_of_workspace as f32 / parcels;
+        self.timings.decisions += 1;
+        let observation = self.render();
+        Ok(StepResult {
+            observation,
+            reward,
+            done: self.done,
+            info,
+        })
+    }
+
+    /// Metrics of the current episode.
+    pub fn summary(&self) -> &EpisodeSummary {
+        &self.summary
+    }
+
+    /// Whether the current episode has ended.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// The time step t (parcels removed so far).
+    pub fn t(&self) -> usize {
+        self.t
+    }
+
+    /// The latest observation's full rendered frame (64 x 64, with depth).
+    pub fn frame(&self) -> Option<&Frame> {
+        self.frame.as_ref()
+    }
+
+    /// Renders the current scene as the full 720 x 1280 picture.
+    pub fn render_full(&self) -> Option<Frame> {
+        self.scene
+            .as_ref()
+            .map(|s| self.camera.render_full(&s.scene_boxes()))
+    }
+
+    /// The config the environment was built from.
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+
+    /// Wall-clock profile accumulated since the environment was built.
+    pub fn timings(&self) -> StepTimings {
+        self.timings
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// The physics scene of the running episode.
+    pub fn scene(&self) -> Option<&PhysicsScene> {
+        self.scene.as_ref()
+    }
+
+    /// Moves parcel `id` to `center` (for scenarios and tests), lets the scene settle and
+    /// renders a new observation. Fails if the parcel is not in the scene.
+    pub fn place_parcel(&mut self, id: u32, center: [f32; 3]) -> Result<Observation> {
+        let Some(scene) = self.scene.as_mut() else {
+            bail!("no episode is running: call reset first");
+        };
+        ensure!(
+            scene.place(id, Vector::from(center)),
+            "parcel {id} is not in the scene"
+        );
+        scene.settle();
+        Ok(self.render())
+    }
+
+    /// Renders the observation of the current scene and keeps it for the next step.
+    fn render(&mut self) -> Observation {
+        let start = Instant::now();
+        let boxes: Vec<SceneBox> = self
+            .scene
+            .as_ref()
+            .map(PhysicsScene::scene_boxes)
+            .unwrap_or_default();
+        let frame = self.camera.render_observation(&boxes);
+        let workspace = self.workspace;
+        let observation = Observation::from_frame(&frame, |p| workspace.contains(p));
+        self.timings.render += start.elapsed();
+        self.frame = Some(frame);
+        self.observation = Some(observation.clone());
+        observation
+    }
+}
+
+/// Removes the top parcel (the last created among those within `tolerance` of the
+/// highest centre) and returns its id.
+fn remove_top(scene: &mut PhysicsScene, tolerance: f32) -> Option<u32> {
+    let heights: Vec<(u32, f32)> = scene
+        .parcels()
+        .iter()
+        .map(|p| (p.id, scene.pose(p).translation.z))
+        .collect();
+    let highest = heights.iter().map(|h| h.1).fold(f32::NEG_INFINITY, f32::max);
+    let top = heights
+        .iter()
+        .filter(|h| h.1 >= highest - tolerance)
+        .map(|h| h.0)
+        .max()?;
+    scene.remove(top);
+    Some(top)
+}

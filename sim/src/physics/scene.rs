@@ -1,0 +1,365 @@
+//! The rapier world of one episode and the operations the planner and the episode need.
+
+use super::{Aabb, ArmGeometry, ArmPoses, WallLayout};
+use crate::camera::SceneBox;
+use crate::config::{JOINTS, SceneConfig};
+use rapier3d::math::{Pose, Vector};
+use rapier3d::parry::query::{ShapeCastOptions, cast_shapes, intersection_test};
+use rapier3d::parry::shape::{Cuboid, Shape};
+use rapier3d::prelude::*;
+
+/// Floor slab half extents (m): the floor is the top face, z = 0.
+const FLOOR_HALF: [f32; 3] = [50.0, 50.0, 0.5];
+
+/// A parcel still in the scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Parcel {
+    /// Creation index (see [`super::ParcelSpawn::id`]); also its segmentation id.
+    pub id: u32,
+    /// Linear RGB colour.
+    pub color: [f32; 3],
+    handle: RigidBodyHandle,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Held {
+    id: u32,
+    /// Parcel pose in the tool frame.
+    offset: Pose,
+}
+
+/// Floor, robot base, parcels and the kinematic arm links in one rapier world.
+pub struct PhysicsScene {
+    world: PhysicsWorld,
+    parcels: Vec<Parcel>,
+    half: Vector,
+    arm: [RigidBodyHandle; JOINTS],
+    /// Whether rapier's arm bodies stand where the arm last was commanded.
+    arm_synced: bool,
+    held: Option<Held>,
+    settle_timeout: f32,
+    steps: u64,
+}
+
+impl PhysicsScene {
+    /// Builds the world: floor, robot base, the wall of `layout`, the arm at `arm` (at rest).
+    pub fn new(
+        config: &SceneConfig,
+        layout: &WallLayout,
+        geometry: &ArmGeometry,
+        base: (f32, f32),
+        arm: &ArmPoses,
+    ) -> Self {
+        let ph = &config.physics;
+        let mut world = PhysicsWorld::default();
+        world.gravity = Vector::new(0.0, 0.0, ph.gravity);
+        let params = &mut world.integration_parameters;
+        params.dt = ph.dt;
+        params.num_solver_iterations = ph.solver_iterations;
+        params.contact_softness =
+            SpringCoefficients::new(ph.contact_frequency, ph.contact_damping_ratio);
+        params.static_contact_softness =
+            SpringCoefficients::new(ph.static_contact_frequency, ph.contact_damping_ratio);
+        params.contact_recycling = ph.contact_recycling;
+
+        let [fx, fy, fz] = FLOOR_HALF;
+        world.insert(
+            RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -fz)),
+            ColliderBuilder::cuboid(fx, fy, fz).friction(config.floor.friction),
+        );
+        let (base_radius, base_height) = base;
+        world.insert(
+            RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, base_height / 2.0)),
+            ColliderBuilder::cylinder(base_height / 2.0, base_radius)
+                .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
+        );
+
+        let p = &config.parcel;
+        let h = p.edge / 2.0;
+        let parcels = layout
+            .parcels
+            .iter()
+            .map(|spawn| {
+                let [x, y, z] = spawn.center;
+                let (handle, _) = world.insert(
+                    RigidBodyBuilder::dynamic().translation(Vector::new(x, y, z)),
+                    ColliderBuilder::cuboid(h, h, h)
+                        .mass(p.mass)
+                        .friction(p.friction)
+                        .restitution(p.restitution),
+                );
+                world.bodies[handle].activation_mut().time_until_sleep = ph.time_until_sleep;
+                Parcel {
+                    id: spawn.id,
+                    color: spawn.color,
+                    handle,
+                }
+            })
+            .collect();
+
+        let arm_handles = std::array::from_fn(|i| {
+            let (a, b, r) = geometry.capsules[i];
+            world
+                .insert(
+                    RigidBodyBuilder::fixed().pose(arm.links[i]),
+                    ColliderBuilder::capsule_from_endpoints(a, b, r),
+                )
+                .0
+        });
+        Self {
+            world,
+            parcels,
+            half: Vector::splat(h),
+            arm: arm_handles,
+            arm_synced: true,
+            held: None,
+            settle_timeout: ph.settle_timeout,
+            steps: 0,
+        }
+    }
+
+    /// The parcels still in the scene, in creation order (the held one included).
+    pub fn parcels(&self) -> &[Parcel] {
+        &self.parcels
+    }
+
+    /// Physics steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Physics time step (s).
+    pub fn dt(&self) -> f32 {
+        self.world.integration_parameters.dt
+    }
+
+    /// Half extents of a parcel.
+    pub fn parcel_half(&self) -> Vector {
+        self.half
+    }
+
+    /// Pose of a parcel in the scene.
+    pub fn pose(&self, parcel: &Parcel) -> Pose {
+        *self.world.bodies[parcel.handle].position()
+    }
+
+    /// Centre of the parcel with creation index `id`, if it is still in the scene.
+    pub fn center(&self, id: u32) -> Option<Vector> {
+        self.find(id).map(|i| self.pose(&self.parcels[i]).translation)
+    }
+
+    fn find(&self, id: u32) -> Option<usize> {
+        self.parcels.iter().position(|p| p.id == id)
+    }
+
+    /// Box around a parcel.
+    pub fn aabb(&self, parcel: &Parcel) -> Aabb {
+        Aabb::of_cuboid(&self.pose(parcel), self.half)
+    }
+
+    /// Takes a parcel out of the world (picked, conveyed, or fallen out of the workspace).
+    pub fn remove(&mut self, id: u32) {
+        if let Some(i) = self.find(id) {
+            let parcel = self.parcels.remove(i);
+            self.world.remove_body(parcel.handle);
+            if self.held.is_some_and(|h| h.id == id) {
+                self.held = None;
+            }
+        }
+    }
+
+    /// Moves a parcel (upright) to `center` and wakes it: for scenarios and tests.
+    pub fn place(&mut self, id: u32, center: Vector) -> bool {
+        let Some(i) = self.find(id) else {
+            return false;
+        };
+        let body = &mut self.world.bodies[self.parcels[i].handle];
+        body.set_position(Pose::from_translation(center), true);
+        body.set_linvel(Vector::ZERO, true);
+        body.set_angvel(Vector::ZERO, true);
+        true
+    }
+
+    /// Advances the world by one physics step.
+    pub fn step(&mut self) {
+        self.world.step();
+        self.steps += 1;
+    }
+
+    /// Whether any free parcel is still awake (moving or not yet asleep).
+    pub fn any_awake(&self) -> bool {
+        self.free_parcels()
+            .any(|p| !self.world.bodies[p.handle].is_sleeping())
+    }
+
+    /// Steps until every free parcel sleeps or the settle timeout passes; returns the steps.
+    pub fn settle(&mut self) -> u64 {
+        let limit = (self.settle_timeout / self.dt()).ceil() as u64;
+        let mut steps = 0;
+        while steps < limit && self.any_awake() {
+            self.step();
+            steps += 1;
+        }
+        steps
+    }
+
+    /// Parcels not held by the gripper.
+    fn free_parcels(&self) -> impl Iterator<Item = &Parcel> {
+        let held = self.held.map(|h| h.id);
+        self.parcels.iter().filter(move |p| Some(p.id) != held)
+    }
+
+    /// Boxes of the free parcels.
+    pub fn free_aabbs(&self) -> Vec<Aabb> {
+        self.free_parcels().map(|p| self.aabb(p)).collect()
+    }
+
+    /// Poses and boxes of the free parcels.
+    pub fn free_parcel_poses(&self) -> Vec<(Pose, Aabb)> {
+        self.free_parcels()
+            .map(|p| (self.pose(p), self.aabb(p)))
+            .collect()
+    }
+
+    /// The held parcel's id.
+    pub fn held(&self) -> Option<u32> {
+        self.held.map(|h| h.id)
+    }
+
+    /// Box around the held parcel when the tool is at `tool`.
+    pub fn held_aabb(&self, tool: &Pose) -> Option<Aabb> {
+        self.held_pose(tool).map(|pose| Aabb::of_cuboid(&pose, self.half))
+    }
+
+    /// Pose of the held parcel when the tool is at `tool`.
+    pub fn held_pose(&self, tool: &Pose) -> Option<Pose> {
+        self.held.map(|h| *tool * h.offset)
+    }
+
+    /// Suction on: the parcel `id` becomes rigidly attached to the tool at `tool`.
+    pub fn attach(&mut self, id: u32, tool: &Pose) {
+        let Some(i) = self.find(id) else { return };
+        let body = &mut self.world.bodies[self.parcels[i].handle];
+        let offset = tool.inverse() * *body.position();
+        body.set_body_type(RigidBodyType::KinematicPositionBased, true);
+        self.held = Some(Held { id, offset });
+    }
+
+    /// Suction off: the held parcel becomes a free body again.
+    pub fn release(&mut self) -> Option<u32> {
+        let held = self.held.take()?;
+        if let Some(i) = self.find(held.id) {
+            let body = &mut self.world.bodies[self.parcels[i].handle];
+            body.set_body_type(RigidBodyType::Dynamic, true);
+        }
+        Some(held.id)
+    }
+
+    /// Arm links (and the held parcel) become kinematic: they may move and push parcels.
+    pub fn start_arm(&mut self) {
+        for handle in self.arm {
+            self.world.bodies[handle].set_body_type(RigidBodyType::KinematicPositionBased, true);
+        }
+    }
+
+    /// The arm stops at `poses` and becomes fixed, so that it lets the scene fall asleep.
+    pub fn stop_arm(&mut self, poses: &ArmPoses) {
+        self.teleport_arm(poses);
+        for handle in self.arm {
+            self.world.bodies[handle].set_body_type(RigidBodyType::Fixed, false);
+        }
+    }
+
+    /// Puts the arm (and the held parcel) at `poses` at once, without velocity.
+    pub fn teleport_arm(&mut self, poses: &ArmPoses) {
+        for (handle, pose) in self.arm.iter().zip(&poses.links) {
+            self.world.bodies[*handle].set_position(*pose, false);
+        }
+        if let Some(held) = self.held
+            && let Some(i) = self.find(held.id)
+        {
+            self.world.bodies[self.parcels[i].handle].set_position(poses.tool * held.offset, false);
+        }
+        self.arm_synced = true;
+    }
+
+    /// Marks that the arm moved on without the world being told (no physics was needed).
+    pub fn arm_moved_unseen(&mut self) {
+        self.arm_synced = false;
+    }
+
+    /// Steps the world while the arm moves from `from` (where it was at the step's start)
+    /// to `to`, so that the links and the held parcel push what they touch.
+    pub fn step_with_arm(&mut self, from: &ArmPoses, to: &ArmPoses) {
+        if !self.arm_synced {
+            self.teleport_arm(from);
+        }
+        for (handle, pose) in self.arm.iter().zip(&to.links) {
+            self.world.bodies[*handle].set_next_kinematic_position(*pose);
+        }
+        if let Some(held) = self.held
+            && let Some(i) = self.find(held.id)
+        {
+            self.world.bodies[self.parcels[i].handle]
+                .set_next_kinematic_position(to.tool * held.offset);
+        }
+        self.step();
+    }
+
+    /// The free parcel the cup's contact sensor at `sensor` touches, if any (the nearest).
+    pub fn sensed_parcel(&self, sensor: &Pose, shape: &dyn Shape) -> Option<u32> {
+        let cube = Cuboid::new(self.half);
+        self.free_parcels()
+            .filter(|p| {
+                intersection_test(sensor, shape, &self.pose(p), &cube)
+                    .is_ok_and(|hit| hit.intersecting)
+            })
+            .min_by(|a, b| {
+                let da = self.pose(a).translation.distance(sensor.translation);
+                let db = self.pose(b).translation.distance(sensor.translation);
+                da.total_cmp(&db)
+            })
+            .map(|p| p.id)
+    }
+
+    /// How far the sensor at `sensor` can travel along `direction` (unit) before it touches
+    /// a free parcel, up to `max_distance`.
+    pub fn sensor_clearance(
+        &self,
+        sensor: &Pose,
+        shape: &dyn Shape,
+        direction: Vector,
+        max_distance: f32,
+    ) -> Option<f32> {
+        let cube = Cuboid::new(self.half);
+        let options = ShapeCastOptions::with_max_time_of_impact(max_distance);
+        self.free_parcels()
+            .filter_map(|p| {
+                cast_shapes(sensor, direction, shape, &self.pose(p), Vector::ZERO, &cube, options)
+                    .ok()
+                    .flatten()
+                    .map(|hit| hit.time_of_impact)
+            })
+            .min_by(f32::total_cmp)
+    }
+
+    /// The parcels as boxes for the camera (the held one included).
+    pub fn scene_boxes(&self) -> Vec<SceneBox> {
+        self.parcels
+            .iter()
+            .map(|p| {
+                let pose = self.pose(p);
+                let (t, r) = (pose.translation, pose.rotation);
+                SceneBox {
+                    center: nalgebra::Point3::new(t.x, t.y, t.z),
+                    rotation: nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+                        r.w, r.x, r.y, r.z,
+                    )),
+                    half_extents: nalgebra::Vector3::new(self.half.x, self.half.y, self.half.z),
+                    color: p.color,
+                    id: p.id,
+                }
+            })
+            .collect()
+    }
+}

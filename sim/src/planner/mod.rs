@@ -1,0 +1,126 @@
+//! The low-level module: the arm (chain, IK, PD controller, collision geometry) and the
+//! side-pick waypoint sequence, executed in the physics scene.
+
+mod motion;
+mod side_pick;
+
+pub use motion::{MotionEnd, MotionError};
+pub use side_pick::{PickFailure, PickOutcome};
+
+use crate::config::{ControllerConfig, IkConfig, PlannerConfig, RobotConfig, SceneConfig};
+use crate::control::{JointState, PdController};
+use crate::kinematics::{Chain, IkError, IkSolver, JointVector, ToolOrientation};
+use crate::physics::{ArmGeometry, ArmPoses};
+use nalgebra::Point3;
+use std::time::Duration;
+
+/// The arm and its planner; owns the arm's joint state across decisions.
+#[derive(Debug, Clone)]
+pub struct Robot {
+    chain: Chain,
+    ik: IkSolver,
+    pd: PdController,
+    geometry: ArmGeometry,
+    controller: ControllerConfig,
+    ik_config: IkConfig,
+    planner: PlannerConfig,
+    /// Upper bound on the distance from any joint to any arm point or the held parcel (m).
+    reach: f64,
+    /// Joint configuration at the out-of-camera waypoint.
+    rest: JointVector,
+    state: JointState,
+    ik_time: Duration,
+}
+
+impl Robot {
+    /// Builds the arm; fails if the out-of-camera waypoint cannot be reached.
+    pub fn new(config: &RobotConfig, scene: &SceneConfig) -> anyhow::Result<Self> {
+        let chain = Chain::new(config);
+        let ik = IkSolver::new(config.ik.clone());
+        let geometry = ArmGeometry::new(&chain, config);
+        let links: f64 = (0..config.joints.len())
+            .map(|i| chain.child_offset(i).norm())
+            .sum();
+        let radius = config.joints.iter().map(|j| j.radius).fold(0.0, f32::max);
+        let reach = links
+            + config.tool.offset
+            + f64::from(scene.parcel.edge) * 3f64.sqrt()
+            + f64::from(radius);
+        let [x, y, z] = config.planner.out_of_camera;
+        let target = ToolOrientation::Down.pose(Point3::new(x, y, z));
+        let seed = config
+            .ik
+            .seeds
+            .first()
+            .map_or(chain.home(), |s| JointVector::from(*s));
+        let rest = ik.solve(&chain, &target, &seed).map_err(|e| {
+            anyhow::anyhow!("the out-of-camera waypoint {:?}: {e}", config.planner.out_of_camera)
+        })?;
+        Ok(Self {
+            chain,
+            ik,
+            pd: PdController::new(&config.controller),
+            geometry,
+            controller: config.controller.clone(),
+            ik_config: config.ik.clone(),
+            planner: config.planner.clone(),
+            reach,
+            rest,
+            state: JointState::at_rest(rest),
+            ik_time: Duration::ZERO,
+        })
+    }
+
+    /// The kinematic chain.
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    /// The IK solver.
+    pub fn ik(&self) -> &IkSolver {
+        &self.ik
+    }
+
+    /// The arm's collision geometry.
+    pub fn geometry(&self) -> &ArmGeometry {
+        &self.geometry
+    }
+
+    /// Current joint state.
+    pub fn state(&self) -> &JointState {
+        &self.state
+    }
+
+    /// Puts the arm at rest at the out-of-camera waypoint (episode start).
+    pub fn reset(&mut self) {
+        self.state = JointState::at_rest(self.rest);
+    }
+
+    /// Link and tool poses at the current joint state.
+    pub fn poses(&self) -> ArmPoses {
+        ArmGeometry::poses(&self.chain, &self.state.q)
+    }
+
+    /// The cup tip position at the current joint state.
+    pub fn tool_position(&self) -> Point3<f64> {
+        Point3::from(self.chain.tool(&self.state.q).translation.vector)
+    }
+
+    /// Wall-clock time spent in inverse kinematics since the last call (profiling only).
+    pub fn take_ik_time(&mut self) -> Duration {
+        std::mem::take(&mut self.ik_time)
+    }
+
+    /// Joint angles for the tool at `position` with `orientation`, from the current state.
+    fn solve(
+        &mut self,
+        position: Point3<f64>,
+        orientation: ToolOrientation,
+        seed: &JointVector,
+    ) -> Result<JointVector, IkError> {
+        let start = std::time::Instant::now();
+        let result = self.ik.solve(&self.chain, &orientation.pose(position), seed);
+        self.ik_time += start.elapsed();
+        result
+    }
+}

@@ -1,0 +1,228 @@
+//! Executing one motion: the PD controller tracks a joint trajectory while the physics
+//! scene is stepped wherever the arm is near a parcel or the scene is still moving.
+//!
+//! Far from every parcel in a resting scene nothing can happen, so the controller runs on
+//! its own and the arm's bodies are moved in one jump when physics is needed again. A
+//! conservative bound on how far any arm point travelled (joint rates times the reach)
+//! decides when the (box) clearance must be measured again.
+
+use super::Robot;
+use crate::control::JointTrajectory;
+use crate::kinematics::{IkError, JointVector, ToolOrientation};
+use crate::physics::{Aabb, ArmGeometry, ArmPoses, PhysicsScene};
+use rapier3d::math::Pose;
+use rapier3d::parry::query::distance;
+use rapier3d::parry::shape::{Cuboid, Shape};
+use nalgebra::{Point3, Vector3};
+
+/// How a motion ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MotionEnd {
+    /// The goal was reached.
+    Done,
+    /// A guarded motion stopped because the cup's sensor touched this parcel.
+    Contact(u32),
+}
+
+/// Why a motion could not be carried out.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MotionError {
+    /// A waypoint has no joint solution.
+    #[error("waypoint unreachable: {0}")]
+    Unreachable(#[from] IkError),
+    /// The controller did not settle at the goal in time.
+    #[error("motion timed out after {0:.2} s")]
+    Timeout(f64),
+}
+
+/// What a guarded motion watches for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Guard {
+    /// Nothing: run to the goal.
+    None,
+    /// The cup's contact sensor touching a free parcel.
+    Sensor,
+    /// The held parcel touching the floor or another parcel.
+    Held,
+}
+
+impl Robot {
+    /// Joint-space motion to `goal`.
+    pub(super) fn transit(
+        &mut self,
+        scene: &mut PhysicsScene,
+        goal: JointVector,
+    ) -> Result<MotionEnd, MotionError> {
+        let from = self.chain.tool(&self.state.q).translation.vector;
+        let to = self.chain.tool(&goal).translation.vector;
+        let trajectory = JointTrajectory::new(
+            vec![self.state.q, goal],
+            self.controller.max_joint_speed,
+            (to - from).norm(),
+            self.controller.tool_speed,
+        );
+        self.run(scene, &trajectory, Guard::None)
+    }
+
+    /// Joint-space motion to the tool pose (`position`, `orientation`).
+    pub(super) fn transit_to(
+        &mut self,
+        scene: &mut PhysicsScene,
+        position: Point3<f64>,
+        orientation: ToolOrientation,
+    ) -> Result<MotionEnd, MotionError> {
+        let q = self.state.q;
+        let goal = self.solve(position, orientation, &q)?;
+        self.transit(scene, goal)
+    }
+
+    /// Straight tool motion from the current tool position by `delta`, at `speed`. With
+    /// `truncate`, a path leaving the reachable space is cut at its last reachable point.
+    pub(super) fn line(
+        &mut self,
+        scene: &mut PhysicsScene,
+        delta: Vector3<f64>,
+        orientation: ToolOrientation,
+        speed: f64,
+        guard: Guard,
+        truncate: bool,
+    ) -> Result<MotionEnd, MotionError> {
+        let start = Point3::from(self.chain.tool(&self.state.q).translation.vector);
+        let length = delta.norm();
+        let pieces = (length / self.ik_config.path_step).ceil().max(1.0) as usize;
+        let mut points = vec![self.state.q];
+        let mut reached = 0.0;
+        let timer = std::time::Instant::now();
+        for i in 1..=pieces {
+            let fraction = i as f64 / pieces as f64;
+            let target = orientation.pose(start + delta * fraction);
+            let seed = *points.last().expect("starts with the current state");
+            match self.ik.solve_from(&self.chain, &target, &seed) {
+                Ok(q) => {
+                    points.push(q);
+                    reached = length * fraction;
+                }
+                Err(error) if !truncate || points.len() == 1 => {
+                    self.ik_time += timer.elapsed();
+                    return Err(error.into());
+                }
+                Err(_) => break,
+            }
+        }
+        self.ik_time += timer.elapsed();
+        let trajectory = JointTrajectory::new(
+            points,
+            self.controller.max_joint_speed,
+            reached,
+            speed,
+        );
+        self.run(scene, &trajectory, guard)
+    }
+
+    /// Tracks `trajectory` with the PD controller, stepping physics where needed.
+    fn run(
+        &mut self,
+        scene: &mut PhysicsScene,
+        trajectory: &JointTrajectory,
+        guard: Guard,
+    ) -> Result<MotionEnd, MotionError> {
+        let c = &self.controller;
+        let substeps = c.substeps;
+        let h = f64::from(scene.dt()) / substeps as f64;
+        let timeout = trajectory.duration() * c.timeout_factor + c.timeout_slack;
+        let clearance = self.planner.clearance as f32;
+        let mut t = 0.0;
+        let mut poses = self.poses();
+        // Lower bound of (distance to the nearest free parcel - clearance); < 0 means near.
+        let mut slack = -1.0f32;
+        loop {
+            let awake = scene.any_awake();
+            if slack < 0.0 || awake {
+                slack = self.gap(scene, &poses, 2.0 * clearance) - clearance;
+            }
+            let near_at_start = slack < 0.0;
+            let start = poses;
+            let mut contact = None;
+            for _ in 0..substeps {
+                let (q_ref, qd_ref) = trajectory.sample(t);
+                self.pd.step(&self.chain, &mut self.state, &q_ref, &qd_ref, h);
+                t += h;
+                slack -= (self.reach * self.state.qd.abs().sum() * h) as f32;
+                if slack < 0.0 && guard != Guard::None {
+                    contact = self.guard_triggered(scene, guard);
+                    if contact.is_some() {
+                        break;
+                    }
+                }
+            }
+            poses = self.poses();
+            if near_at_start || slack < 0.0 || awake {
+                scene.step_with_arm(&start, &poses);
+            } else {
+                scene.arm_moved_unseen();
+            }
+            if let Some(end) = contact {
+                return Ok(end);
+            }
+            let goal_error = (trajectory.goal() - self.state.q).amax();
+            if t >= trajectory.duration()
+                && goal_error <= c.settle_tolerance
+                && self.state.qd.amax() <= c.settle_tolerance
+            {
+                return Ok(MotionEnd::Done);
+            }
+            if t > timeout {
+                return Err(MotionError::Timeout(t));
+            }
+        }
+    }
+
+    /// Distance between the arm (with the held parcel) and the nearest free parcel, exact
+    /// for pairs whose boxes are closer than `horizon` and a lower bound otherwise.
+    fn gap(&self, scene: &PhysicsScene, poses: &ArmPoses, horizon: f32) -> f32 {
+        let parcels = scene.free_parcel_poses();
+        let cube = Cuboid::new(scene.parcel_half());
+        let held = scene.held_pose(&poses.tool);
+        let mut arm: Vec<(Pose, &dyn Shape, Aabb)> = self
+            .geometry
+            .shapes()
+            .iter()
+            .zip(self.geometry.aabbs(poses))
+            .zip(&poses.links)
+            .map(|((shape, aabb), pose)| (*pose, shape as &dyn Shape, aabb))
+            .collect();
+        if let Some(pose) = held {
+            arm.push((pose, &cube, Aabb::of_cuboid(&pose, scene.parcel_half())));
+        }
+        let mut nearest = f32::INFINITY;
+        for (parcel_pose, parcel_box) in &parcels {
+            for (pose, shape, aabb) in &arm {
+                let bound = aabb.gap(parcel_box);
+                if bound >= horizon.min(nearest) {
+                    nearest = nearest.min(bound);
+                    continue;
+                }
+                let exact = distance(pose, *shape, parcel_pose, &cube).map_or(bound, |d| d.distance);
+                nearest = nearest.min(exact);
+            }
+        }
+        nearest
+    }
+
+    /// Whether the guard of a guarded motion fires at the current state.
+    fn guard_triggered(&self, scene: &PhysicsScene, guard: Guard) -> Option<MotionEnd> {
+        let tool = ArmGeometry::poses(&self.chain, &self.state.q).tool;
+        match guard {
+            Guard::None => None,
+            Guard::Sensor => scene
+                .sensed_parcel(&self.geometry.sensor_pose(&tool), &self.geometry.sensor)
+                .map(MotionEnd::Contact),
+            Guard::Held => {
+                let held = scene.held_aabb(&tool)?;
+                let touches = held.min.z <= 0.0
+                    || scene.free_aabbs().iter().any(|p| p.gap(&held) <= 1e-3);
+                touches.then_some(MotionEnd::Done)
+            }
+        }
+    }
+}

@@ -1,0 +1,149 @@
+//! The side pick: pre-pick, approach until contact, lift, post-pick, pre-place, rotate
+//! down, place, descend, release, out-of-camera.
+
+use super::motion::Guard;
+use super::{MotionEnd, MotionError, Robot};
+use crate::kinematics::{IkError, JointVector, ToolOrientation};
+use crate::physics::PhysicsScene;
+use nalgebra::{Point3, Vector3};
+
+/// Why a pick failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PickFailure {
+    /// A motion of the pick could not be carried out.
+    #[error("{stage}: {error}")]
+    Motion {
+        /// Which waypoint.
+        stage: &'static str,
+        /// What went wrong.
+        error: MotionError,
+    },
+    /// The approach went its whole length without the cup touching anything.
+    #[error("the approach touched nothing")]
+    NoContact,
+}
+
+/// What one side pick did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PickOutcome {
+    /// The parcel that was picked and placed (None: the pick failed).
+    pub placed: Option<u32>,
+    /// Why it failed, if it did.
+    pub failure: Option<PickFailure>,
+}
+
+impl Robot {
+    /// Runs the side pick at `p` and returns the arm to the out-of-camera waypoint. A
+    /// parcel still held when a motion fails is let go where it is.
+    pub fn side_pick(&mut self, scene: &mut PhysicsScene, p: Point3<f64>) -> PickOutcome {
+        scene.start_arm();
+        let result = self.pick_and_place(scene, p);
+        if result.is_err() {
+            scene.release();
+            let rest = self.rest;
+            // The rest configuration is reachable from anywhere in joint space; a timeout
+            // here only leaves the arm slightly off its rest pose.
+            let _ = self.transit(scene, rest);
+        }
+        scene.stop_arm(&self.poses());
+        match result {
+            Ok(id) => PickOutcome {
+                placed: Some(id),
+                failure: None,
+            },
+            Err(failure) => PickOutcome {
+                placed: None,
+                failure: Some(failure),
+            },
+        }
+    }
+
+    /// Joint angles at the pre-pick waypoint, in an arm configuration that reaches the
+    /// pick point and the post-pick waypoint from there (tried from the current state,
+    /// then from each seed).
+    fn plan_pick(&mut self, p: Point3<f64>) -> Result<JointVector, IkError> {
+        let timer = std::time::Instant::now();
+        let plan = &self.planner;
+        let side = |position: Point3<f64>| ToolOrientation::Side.pose(position);
+        let pre = side(p - Vector3::new(plan.pre_pick_distance, 0.0, 0.0));
+        let post = side(p + Vector3::from(plan.post_pick_offset));
+        let contact = side(p);
+        let mut last = None;
+        let seeds: Vec<JointVector> = std::iter::once(self.state.q).chain(self.ik.seeds()).collect();
+        let mut result = None;
+        for seed in seeds {
+            let attempt = self
+                .ik
+                .solve_from(&self.chain, &contact, &seed)
+                .and_then(|q| {
+                    self.ik.solve_from(&self.chain, &post, &q)?;
+                    self.ik.solve_from(&self.chain, &pre, &q)
+                });
+            match attempt {
+                Ok(q) => {
+                    result = Some(q);
+                    break;
+                }
+                Err(e) => last = Some(e),
+            }
+        }
+        self.ik_time += timer.elapsed();
+        result.ok_or_else(|| last.expect("at least the current state was tried"))
+    }
+
+    fn pick_and_place(
+        &mut self,
+        scene: &mut PhysicsScene,
+        p: Point3<f64>,
+    ) -> Result<u32, PickFailure> {
+        let plan = self.planner.clone();
+        let speeds = self.controller.clone();
+        let stage = |stage: &'static str| move |error: MotionError| PickFailure::Motion { stage, error };
+        use ToolOrientation::{Down, Side};
+
+        let pre_pick = self.plan_pick(p).map_err(|e| PickFailure::Motion {
+            stage: "pre-pick",
+            error: e.into(),
+        })?;
+        self.transit(scene, pre_pick).map_err(stage("pre-pick"))?;
+
+        // Approach: planned to just past where the sensor would touch a parcel.
+        let tool = self.poses().tool;
+        let sensor = self.geometry.sensor_pose(&tool);
+        let limit = plan.approach_limit;
+        let free = scene
+            .sensor_clearance(&sensor, &self.geometry.sensor, rapier3d::math::Vector::X, limit as f32)
+            .map_or(limit, |d| (f64::from(d) + plan.approach_overshoot).min(limit));
+        let end = self
+            .line(scene, Side.axis() * free, Side, speeds.approach_speed, Guard::Sensor, true)
+            .map_err(stage("approach"))?;
+        let MotionEnd::Contact(id) = end else {
+            return Err(PickFailure::NoContact);
+        };
+        scene.attach(id, &self.poses().tool);
+
+        let lift = Vector3::new(0.0, 0.0, plan.lift);
+        self.line(scene, lift, Side, speeds.pull_speed, Guard::None, false)
+            .map_err(stage("lift"))?;
+        let post_pick = p + Vector3::from(plan.post_pick_offset);
+        let here = self.tool_position();
+        self.line(scene, post_pick - here, Side, speeds.pull_speed, Guard::None, false)
+            .map_err(stage("post-pick"))?;
+
+        let pre_place = Point3::new(post_pick.x, post_pick.y, plan.pre_place_height);
+        self.transit_to(scene, pre_place, Side).map_err(stage("pre-place"))?;
+        self.transit_to(scene, pre_place, Down).map_err(stage("rotate down"))?;
+        let place = Point3::from(plan.place);
+        self.transit_to(scene, place, Down).map_err(stage("place"))?;
+        let descent = Vector3::new(0.0, 0.0, plan.release_height - place.z);
+        self.line(scene, descent, Down, speeds.tool_speed, Guard::Held, false)
+            .map_err(stage("descend"))?;
+        // Release onto the conveyor: it takes the parcel away.
+        scene.remove(id);
+        let out = Point3::from(plan.out_of_camera);
+        let here = self.tool_position();
+        self.line(scene, out - here, Down, speeds.tool_speed, Guard::None, false)
+            .map_err(stage("out-of-camera"))?;
+        Ok(id)
+    }
+}

@@ -1,0 +1,63 @@
+//! Policies for tests and baselines: the scripted heuristic and two random ones.
+
+mod random;
+mod scripted;
+
+pub use random::{RandomPolicy, SafeRandomPolicy};
+pub use scripted::ScriptedPolicy;
+
+use crate::config::ScriptedConfig;
+use crate::env::{Action, Observation};
+use std::str::FromStr;
+
+/// Chooses a pixel from an observation.
+pub trait Policy {
+    /// The action to take in `observation`.
+    fn act(&mut self, observation: &Observation) -> Action;
+}
+
+/// The built-in policies by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PolicyKind {
+    /// `scripted`: [`ScriptedPolicy`].
+    Scripted,
+    /// `random`: [`RandomPolicy`].
+    Random,
+    /// `random-safe`: [`SafeRandomPolicy`].
+    RandomSafe,
+}
+
+impl PolicyKind {
+    /// A policy of this kind; the random ones draw from `seed`.
+    pub fn build(self, seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy> {
+        match self {
+            Self::Scripted => Box::new(ScriptedPolicy::new(scripted.clone())),
+            Self::Random => Box::new(RandomPolicy::new(seed)),
+            Self::RandomSafe => Box::new(SafeRandomPolicy::new(seed)),
+        }
+    }
+
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Scripted => "scripted",
+            Self::Random => "random",
+            Self::RandomSafe => "random-safe",
+        }
+    }
+}
+
+impl FromStr for PolicyKind {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> anyhow::Result<Self> {
+        match s {
+            "scripted" => Ok(Self::Scripted),
+            "random" => Ok(Self::Random),
+            "random-safe" => Ok(Self::RandomSafe),
+            other => anyhow::bail!(
+                "unknown policy {other:?}: use scripted, random or random-safe"
+            ),
+        }
+    }
+}

@@ -1,0 +1,86 @@
+//! The scripted reference policy: the top parcel, in the middle of its visible front face,
+//! a few pixels above the face's centre row.
+
+use super::Policy;
+use crate::config::ScriptedConfig;
+use crate::env::{Action, NUM_ACTIONS, OBS_SIZE, Observation};
+
+/// The spec's scripted heuristic, read off the observation's segmentation and point map.
+#[derive(Debug, Clone)]
+pub struct ScriptedPolicy {
+    config: ScriptedConfig,
+}
+
+/// The visible front face of one parcel.
+struct Face {
+    id: i32,
+    /// Pixel indices on the face.
+    pixels: Vec<usize>,
+    /// Height of the face's highest visible point.
+    top: f32,
+    /// Mean y of the face (right = low y).
+    y: f32,
+}
+
+impl ScriptedPolicy {
+    /// The policy with its settings.
+    pub fn new(config: ScriptedConfig) -> Self {
+        Self { config }
+    }
+
+    /// The front faces of the parcels seen in `observation`, ordered by id.
+    fn faces(&self, observation: &Observation) -> Vec<Face> {
+        let seg = &observation.segmentation;
+        let xyz = |i: usize| &observation.xyz[3 * i..3 * i + 3];
+        let mut ids: Vec<i32> = seg.iter().copied().filter(|&id| id >= 0).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids.into_iter()
+            .map(|id| {
+                let all: Vec<usize> = (0..NUM_ACTIONS).filter(|&i| seg[i] == id).collect();
+                let front = all.iter().map(|&i| xyz(i)[0]).fold(f32::INFINITY, f32::min);
+                let pixels: Vec<usize> = all
+                    .into_iter()
+                    .filter(|&i| xyz(i)[0] <= front + self.config.face_tolerance)
+                    .collect();
+                let top = pixels.iter().map(|&i| xyz(i)[2]).fold(f32::NEG_INFINITY, f32::max);
+                let y = pixels.iter().map(|&i| xyz(i)[1]).sum::<f32>() / pixels.len() as f32;
+                Face { id, pixels, top, y }
+            })
+            .collect()
+    }
+}
+
+impl Policy for ScriptedPolicy {
+    fn act(&mut self, observation: &Observation) -> Action {
+        let faces = self.faces(observation);
+        let highest = faces.iter().map(|f| f.top).fold(f32::NEG_INFINITY, f32::max);
+        let Some(face) = faces
+            .iter()
+            .filter(|f| f.top >= highest - self.config.height_tolerance)
+            .min_by(|a, b| a.y.total_cmp(&b.y).then(b.id.cmp(&a.id)))
+        else {
+            // Nothing to see: any pixel (the episode removes the top parcel).
+            return Action::from_index(0);
+        };
+        let n = face.pixels.len() as f32;
+        let u = face.pixels.iter().map(|&i| (i % OBS_SIZE) as f32).sum::<f32>() / n;
+        let v = face.pixels.iter().map(|&i| (i / OBS_SIZE) as f32).sum::<f32>() / n;
+        let v = v - self.config.rows_above as f32;
+        // The face pixel nearest to the aim (the aim itself when it lies on the face).
+        let best = face
+            .pixels
+            .iter()
+            .copied()
+            .min_by(|&a, &b| {
+                let d = |i: usize| {
+                    let du = (i % OBS_SIZE) as f32 - u;
+                    let dv = (i / OBS_SIZE) as f32 - v;
+                    du * du + dv * dv
+                };
+                d(a).total_cmp(&d(b)).then(a.cmp(&b))
+            })
+            .expect("a face has at least one pixel");
+        Action::from_index(best)
+    }
+}

@@ -1,0 +1,112 @@
+//! `unload replay-actor` (hidden): a synthetic actor process that publishes
+//! transitions to a replay service, for tests and `unload bench replay`.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use unload_replay::transport::ipc::IpcSink;
+use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
+
+/// Arguments of `unload replay-actor`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Replay config (the service's).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Overrides service.name.
+    #[arg(long)]
+    pub name: Option<String>,
+    /// This actor's id.
+    #[arg(long)]
+    pub actor_id: u32,
+    /// Episodes to send.
+    #[arg(long, default_value_t = 10)]
+    pub episodes: u64,
+    /// Decisions per episode.
+    #[arg(long, default_value_t = 42)]
+    pub steps: u16,
+    /// Transitions per send.
+    #[arg(long, default_value_t = 16)]
+    pub chunk: usize,
+    /// Pause after each send, microseconds.
+    #[arg(long, default_value_t = 0)]
+    pub pause_us: u64,
+}
+
+/// The synthetic transition `step` of `episode`: its obs encodes (actor, episode,
+/// step), its s' is the next step's obs, and its reward is a checkable function of them.
+pub fn synthetic_transition(actor: u32, episode: u64, step: u16, steps: u16) -> Transition {
+    let frame = |s: u16| {
+        let mut f = [0u8; OBS_BYTES];
+        f[..4].copy_from_slice(&actor.to_le_bytes());
+        f[4..12].copy_from_slice(&episode.to_le_bytes());
+        f[12..14].copy_from_slice(&s.to_le_bytes());
+        f[100..].iter_mut().enumerate().for_each(|(i, b)| *b = (i as u64 ^ episode ^ u64::from(s)) as u8);
+        f
+    };
+    let last = step + 1 == steps;
+    Transition {
+        obs: frame(step),
+        next_obs: frame(step + 1),
+        next_mask: WorkspaceMask([episode ^ u64::from(step); 64]),
+        reward: synthetic_reward(actor, episode, step),
+        discount: if last { 0.0 } else { 1.0 },
+        priority: 1.0 + f32::from(step % 7),
+        action: step,
+        step,
+        actor_id: actor,
+        episode_id: episode,
+        weight_version: episode,
+    }
+}
+
+/// The reward [`synthetic_transition`] gives.
+pub fn synthetic_reward(actor: u32, episode: u64, step: u16) -> f32 {
+    ((u64::from(actor) * 7 + episode * 3 + u64::from(step)) % 1000) as f32
+}
+
+/// Decodes (actor, episode, step) from a synthetic obs.
+pub fn synthetic_identity(obs: &[u8]) -> (u32, u64, u16) {
+    let actor = u32::from_le_bytes(obs[..4].try_into().expect("4 bytes"));
+    let episode = u64::from_le_bytes(obs[4..12].try_into().expect("8 bytes"));
+    let step = u16::from_le_bytes(obs[12..14].try_into().expect("2 bytes"));
+    (actor, episode, step)
+}
+
+fn unix_s() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// Sends `episodes * steps` transitions, waits until the service confirmed them all,
+/// and prints `{"actor_id", "sent", "start_unix_s", "end_unix_s"}`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = super::replay::load_config(args.config.as_deref(), args.name.as_deref())?;
+    let mut sink = IpcSink::connect(&config.service, Duration::from_secs(30))?;
+    let start = unix_s();
+    let started = Instant::now();
+    let mut chunk = Vec::with_capacity(args.chunk);
+    for episode in 0..args.episodes {
+        for step in 0..args.steps {
+            chunk.push(synthetic_transition(args.actor_id, episode, step, args.steps));
+            if chunk.len() == args.chunk {
+                sink.send(&chunk)?;
+                chunk.clear();
+                if args.pause_us > 0 {
+                    std::thread::sleep(Duration::from_micros(args.pause_us));
+                }
+            }
+        }
+    }
+    sink.send(&chunk)?;
+    sink.flush(Duration::from_secs(60))?;
+    println!(
+        "{}",
+        serde_json::json!({
+            "actor_id": args.actor_id,
+            "sent": sink.sent(),
+            "start_unix_s": start,
+            "end_unix_s": start + started.elapsed().as_secs_f64(),
+        })
+    );
+    Ok(())
+}
