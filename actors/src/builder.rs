@@ -125,7 +125,10 @@ pub fn train_single_process(mut config: TrainConfig, options: RunOptions) -> any
     let started = Instant::now();
 
     let result = std::thread::scope(|scope| {
-        let replay_thread = scope.spawn(|| service.run(&mut server, &shutdown));
+        // The service thread owns the server end: when it stops, blocked actors see a
+        // closed channel instead of waiting forever.
+        let shutdown_ref = &shutdown;
+        let replay_thread = scope.spawn(move || service.run(&mut server, shutdown_ref));
         for id in 0..config.schedule.actors {
             let settings = ActorSettings {
                 id,
@@ -138,7 +141,7 @@ pub fn train_single_process(mut config: TrainConfig, options: RunOptions) -> any
             let (learner_config, shutdown, episodes, actor_error) = (&config.learner, &shutdown, &episodes, &actor_error);
             scope.spawn(move || {
                 let run = || -> anyhow::Result<()> {
-                    let policy = ActorPolicy::new(learner_config, &weights.newer_than(u64::MAX).context("weights published")?)?;
+                    let policy = ActorPolicy::new(learner_config, &*weights.latest().context("weights are published before the actors start")?)?;
                     let mut actor = Actor::new(settings, UnloadEnv::new(env_config)?, policy, sink, weights, env_steps);
                     while !shutdown.load(Ordering::Relaxed) {
                         actor.run_episode()?;

@@ -15,12 +15,14 @@ pub const PAPER_PRESET: &str = include_str!("../../assets/train/paper.toml");
 pub const QUICK_PRESET: &str = include_str!("../../assets/train/quick.toml");
 
 /// A training run: learner, replay, environment and schedule.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
     /// Network, loss and optimiser.
     pub learner: LearnerConfig,
-    /// Replay capacity, prioritisation and rate limiting.
+    /// Replay capacity, prioritisation and rate limiting: keys of `assets/replay.toml`
+    /// under `[replay.*]`, overriding its defaults.
+    #[serde(deserialize_with = "replay_overrides")]
     pub replay: ReplayConfig,
     /// The task's reward.
     pub env: EnvSettings,
@@ -54,6 +56,11 @@ pub struct Schedule {
     pub publish_every_updates: u64,
     /// Transitions per message from an actor to the replay.
     pub send_batch: usize,
+}
+
+fn replay_overrides<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<ReplayConfig, D::Error> {
+    let overrides = toml::Table::deserialize(deserializer)?;
+    ReplayConfig::from_toml_str(&overrides.to_string()).map_err(|e| serde::de::Error::custom(format!("{e:#}")))
 }
 
 impl TrainConfig {

@@ -21,12 +21,17 @@ impl WeightsBroadcast {
         self.version.store(version, Ordering::Release);
     }
 
+    /// The newest weights, if any were published.
+    pub fn latest(&self) -> Option<Arc<PolicyWeights>> {
+        self.latest.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
     /// The newest weights if their version differs from `have`; a cheap atomic load
     /// when nothing changed.
     pub fn newer_than(&self, have: u64) -> Option<Arc<PolicyWeights>> {
         if self.version.load(Ordering::Acquire) == have {
             return None;
         }
-        self.latest.lock().unwrap_or_else(|e| e.into_inner()).clone()
+        self.latest()
     }
 }

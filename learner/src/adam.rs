@@ -23,9 +23,28 @@ pub struct Adam {
 
 impl Adam {
     /// Zero moments for `params`.
-    pub fn new(params: &[Tensor], learning_rate: f64, beta1: f64, beta2: f64, epsilon: f64) -> anyhow::Result<Self> {
-        let zeros = || params.iter().map(|p| Ok(p.f_zeros_like()?)).collect::<anyhow::Result<Vec<_>>>();
-        Ok(Self { learning_rate, beta1, beta2, epsilon, step: 0, m: zeros()?, v: zeros()? })
+    pub fn new(
+        params: &[Tensor],
+        learning_rate: f64,
+        beta1: f64,
+        beta2: f64,
+        epsilon: f64,
+    ) -> anyhow::Result<Self> {
+        let zeros = || {
+            params
+                .iter()
+                .map(|p| Ok(p.f_zeros_like()?))
+                .collect::<anyhow::Result<Vec<_>>>()
+        };
+        Ok(Self {
+            learning_rate,
+            beta1,
+            beta2,
+            epsilon,
+            step: 0,
+            m: zeros()?,
+            v: zeros()?,
+        })
     }
 
     /// One Adam step on `params` from their `.grad()`, then zeroes the gradients.
@@ -40,11 +59,15 @@ impl Adam {
             if !grad.defined() {
                 continue;
             }
-            m.f_lerp_(&grad, 1.0 - self.beta1)?;
-            v.f_mul_scalar_(self.beta2)?;
-            v.f_addcmul_(&(&grad * (1.0 - self.beta2)), &grad)?;
-            let denom = (v.f_sqrt()? / correction2.sqrt()).f_add_scalar_(self.epsilon)?;
-            p.f_addcdiv_(&(&*m * -step_size), &denom)?;
+            let _ = m.f_lerp_(&grad, 1.0 - self.beta1)?;
+            let _ = v.f_lerp_(&grad.f_square()?, 1.0 - self.beta2)?;
+            // p -= step_size * m / (sqrt(v / correction2) + eps), as p += m / denom.
+            let mut denom = v.f_sqrt()?;
+            let _ = denom
+                .f_mul_scalar_(1.0 / correction2.sqrt())?
+                .f_add_scalar_(self.epsilon)?;
+            let _ = denom.f_mul_scalar_(-1.0 / step_size)?;
+            let _ = p.f_addcdiv_(m, &denom)?;
             p.zero_grad();
         }
         Ok(())

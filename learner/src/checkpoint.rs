@@ -47,20 +47,36 @@ impl Learner {
     pub fn save_checkpoint(&self, dir: &Path, extra: serde_json::Value) -> anyhow::Result<()> {
         let tmp = sibling(dir, "tmp")?;
         if tmp.exists() {
-            fs::remove_dir_all(&tmp).with_context(|| format!("removing stale {}", tmp.display()))?;
+            fs::remove_dir_all(&tmp)
+                .with_context(|| format!("removing stale {}", tmp.display()))?;
         }
         fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let names: Vec<String> = self.arch.param_specs().into_iter().map(|s| s.name).collect();
+        let names: Vec<String> = self
+            .arch
+            .param_specs()
+            .into_iter()
+            .map(|s| s.name)
+            .collect();
         let mut files = BTreeMap::new();
-        for (part, tensors) in PARTS.iter().zip([&self.online, &self.target, &self.adam.m, &self.adam.v]) {
+        for (part, tensors) in
+            PARTS
+                .iter()
+                .zip([&self.online, &self.target, &self.adam.m, &self.adam.v])
+        {
             let file = format!("{part}.safetensors");
             let path = tmp.join(&file);
             let host = tensors
                 .iter()
-                .map(|t| Ok(t.f_detach()?.f_to_device(tch::Device::Cpu)?.f_to_kind(Kind::Float)?.f_contiguous()?))
+                .map(|t| {
+                    Ok(t.f_detach()?
+                        .f_to_device(tch::Device::Cpu)?
+                        .f_to_kind(Kind::Float)?
+                        .f_contiguous()?)
+                })
                 .collect::<anyhow::Result<Vec<_>>>()?;
             let named: Vec<(&str, &Tensor)> = names.iter().map(String::as_str).zip(&host).collect();
-            Tensor::write_safetensors(&named, &path).with_context(|| format!("writing {}", path.display()))?;
+            Tensor::write_safetensors(&named, &path)
+                .with_context(|| format!("writing {}", path.display()))?;
             files.insert(file, sync(&path)?);
         }
         let meta = CheckpointMeta {
@@ -73,18 +89,24 @@ impl Learner {
             files,
         };
         let manifest = tmp.join(MANIFEST);
-        fs::write(&manifest, serde_json::to_vec_pretty(&meta)?).with_context(|| format!("writing {}", manifest.display()))?;
+        fs::write(&manifest, serde_json::to_vec_pretty(&meta)?)
+            .with_context(|| format!("writing {}", manifest.display()))?;
         sync(&manifest)?;
         let old = sibling(dir, "old")?;
         if dir.exists() {
             if old.exists() {
-                fs::remove_dir_all(&old).with_context(|| format!("removing stale {}", old.display()))?;
+                fs::remove_dir_all(&old)
+                    .with_context(|| format!("removing stale {}", old.display()))?;
             }
-            fs::rename(dir, &old).with_context(|| format!("moving the previous checkpoint {} aside", dir.display()))?;
+            fs::rename(dir, &old).with_context(|| {
+                format!("moving the previous checkpoint {} aside", dir.display())
+            })?;
         }
-        fs::rename(&tmp, dir).with_context(|| format!("moving the new checkpoint into {}", dir.display()))?;
+        fs::rename(&tmp, dir)
+            .with_context(|| format!("moving the new checkpoint into {}", dir.display()))?;
         if old.exists() {
-            fs::remove_dir_all(&old).with_context(|| format!("removing the previous checkpoint {}", old.display()))?;
+            fs::remove_dir_all(&old)
+                .with_context(|| format!("removing the previous checkpoint {}", old.display()))?;
         }
         Ok(())
     }
@@ -106,7 +128,13 @@ impl Learner {
         );
         let arch = Architecture::new(config.network);
         let [online, target, m, v] = PARTS.map(|part| read_part(dir, part, &arch));
-        let learner = Learner::from_parts(config, &online?, &target?, Some((meta.adam_step, m?, v?)), meta.updates)?;
+        let learner = Learner::from_parts(
+            config,
+            &online?,
+            &target?,
+            Some((meta.adam_step, m?, v?)),
+            meta.updates,
+        )?;
         Ok((learner, meta))
     }
 }
@@ -128,15 +156,27 @@ pub fn read_meta(dir: &Path) -> anyhow::Result<CheckpointMeta> {
     }
     let manifest = dir.join(MANIFEST);
     let text = fs::read_to_string(&manifest).with_context(|| {
-        format!("{} is not a complete checkpoint: cannot read {MANIFEST}", dir.display())
+        format!(
+            "{} is not a complete checkpoint: cannot read {MANIFEST}",
+            dir.display()
+        )
     })?;
     let meta: CheckpointMeta = serde_json::from_str(&text)
         .with_context(|| format!("{} is corrupt", manifest.display()))?;
-    ensure!(meta.format == FORMAT, "checkpoint {} has format {}, this build reads {FORMAT}", dir.display(), meta.format);
-    meta.config.validate().with_context(|| format!("checkpoint {} holds an invalid config", dir.display()))?;
+    ensure!(
+        meta.format == FORMAT,
+        "checkpoint {} has format {}, this build reads {FORMAT}",
+        dir.display(),
+        meta.format
+    );
+    meta.config
+        .validate()
+        .with_context(|| format!("checkpoint {} holds an invalid config", dir.display()))?;
     for part in PARTS {
         let file = format!("{part}.safetensors");
-        let Some(&expected) = meta.files.get(&file) else { bail!("checkpoint {} lists no {file}", dir.display()) };
+        let Some(&expected) = meta.files.get(&file) else {
+            bail!("checkpoint {} lists no {file}", dir.display())
+        };
         let path = dir.join(&file);
         let found = fs::metadata(&path)
             .with_context(|| format!("checkpoint {} is partial: {file} is missing", dir.display()))?
@@ -157,7 +197,9 @@ pub fn load_policy_weights(dir: &Path) -> anyhow::Result<(PolicyWeights, Learner
     let arch = Architecture::new(meta.config.network);
     let target = read_part(dir, "target", &arch)?;
     let weights = PolicyWeights::from_tensors(meta.updates, meta.config.network, &target)?;
-    weights.validate().with_context(|| format!("checkpoint {}", dir.display()))?;
+    weights
+        .validate()
+        .with_context(|| format!("checkpoint {}", dir.display()))?;
     Ok((weights, meta.config))
 }
 
@@ -165,14 +207,23 @@ pub fn load_policy_weights(dir: &Path) -> anyhow::Result<(PolicyWeights, Learner
 fn read_part(dir: &Path, part: &str, arch: &Architecture) -> anyhow::Result<Vec<Tensor>> {
     let path = dir.join(format!("{part}.safetensors"));
     let mut by_name: BTreeMap<String, Tensor> = Tensor::read_safetensors(&path)
-        .with_context(|| format!("checkpoint file {} is unreadable (corrupt?)", path.display()))?
+        .with_context(|| {
+            format!(
+                "checkpoint file {} is unreadable (corrupt?)",
+                path.display()
+            )
+        })?
         .into_iter()
         .collect();
     arch.param_specs()
         .into_iter()
         .map(|spec| {
             let Some(t) = by_name.remove(&spec.name) else {
-                bail!("{} lacks tensor {}: not a checkpoint of this network", path.display(), spec.name)
+                bail!(
+                    "{} lacks tensor {}: not a checkpoint of this network",
+                    path.display(),
+                    spec.name
+                )
             };
             ensure!(
                 t.size() == spec.shape && t.kind() == Kind::Float,
@@ -184,7 +235,12 @@ fn read_part(dir: &Path, part: &str, arch: &Architecture) -> anyhow::Result<Vec<
                 spec.shape
             );
             let finite = t.f_isfinite()?.f_all()?.f_int64_value(&[])? == 1;
-            ensure!(finite, "{}: tensor {} holds NaN/inf", path.display(), spec.name);
+            ensure!(
+                finite,
+                "{}: tensor {} holds NaN/inf",
+                path.display(),
+                spec.name
+            );
             Ok(t)
         })
         .collect()
@@ -201,6 +257,7 @@ fn sibling(dir: &Path, tag: &str) -> anyhow::Result<PathBuf> {
 /// Flushes `path` to disk and returns its size.
 fn sync(path: &Path) -> anyhow::Result<u64> {
     let file = fs::File::open(path).with_context(|| format!("reopening {}", path.display()))?;
-    file.sync_all().with_context(|| format!("syncing {}", path.display()))?;
+    file.sync_all()
+        .with_context(|| format!("syncing {}", path.display()))?;
     Ok(file.metadata()?.len())
 }

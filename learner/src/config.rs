@@ -104,7 +104,10 @@ impl LearnerConfig {
     pub fn from_toml_str(text: &str, origin: &str) -> anyhow::Result<Self> {
         let preset: Preset = toml::from_str(text)
             .with_context(|| format!("{origin}: not a valid training preset ([learner] table)"))?;
-        preset.learner.validate().with_context(|| format!("{origin}: bad [learner] value"))?;
+        preset
+            .learner
+            .validate()
+            .with_context(|| format!("{origin}: bad [learner] value"))?;
         Ok(preset.learner)
     }
 
@@ -122,9 +125,15 @@ impl LearnerConfig {
             bail!("batch_size must be at least 1");
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            bail!("learning_rate must be a positive number, got {}", self.learning_rate);
+            bail!(
+                "learning_rate must be a positive number, got {}",
+                self.learning_rate
+            );
         }
-        for (key, value) in [("adam_beta1", self.adam_beta1), ("adam_beta2", self.adam_beta2)] {
+        for (key, value) in [
+            ("adam_beta1", self.adam_beta1),
+            ("adam_beta2", self.adam_beta2),
+        ] {
             if !(value.is_finite() && (0.0..1.0).contains(&value)) {
                 bail!("{key} must be in [0, 1), got {value}");
             }
@@ -139,7 +148,10 @@ impl LearnerConfig {
             bail!("tau must be in (0, 1], got {}", self.tau);
         }
         if !(self.mask_bias.is_finite() && self.mask_bias >= 0.0) {
-            bail!("mask_bias must be a finite number >= 0, got {}", self.mask_bias);
+            bail!(
+                "mask_bias must be a finite number >= 0, got {}",
+                self.mask_bias
+            );
         }
         if !(self.epsilon.is_finite() && (0.0..=1.0).contains(&self.epsilon)) {
             bail!("epsilon must be in [0, 1], got {}", self.epsilon);
@@ -155,7 +167,10 @@ impl NetworkConfig {
             bail!("network.critics (K) must be at least 1");
         }
         if ![1, 2, 4, 8, 16].contains(&self.width_divisor) {
-            bail!("network.width_divisor must be 1, 2, 4, 8 or 16, got {}", self.width_divisor);
+            bail!(
+                "network.width_divisor must be 1, 2, 4, 8 or 16, got {}",
+                self.width_divisor
+            );
         }
         Ok(())
     }

@@ -4,7 +4,7 @@
 use anyhow::{Context, bail};
 use tch::{Device, Kind, Tensor};
 
-use crate::config::{DeviceChoice, Precision};
+use crate::config::{DeviceChoice, LearnerConfig, Precision};
 use crate::networks::SIDE;
 
 /// Resolved execution settings shared by the learner and the policy.
@@ -22,7 +22,26 @@ impl Runtime {
     /// Resolves the configured device and precision. `Precision::Auto` picks bf16 when
     /// the device has fast bf16 arithmetic (CPU: AVX512-BF16 or AMX-BF16 with oneDNN;
     /// CUDA: a bf16 convolution runs), otherwise fp32.
-    pub fn resolve(device: DeviceChoice, precision: Precision, channels_last: bool) -> anyhow::Result<Self> {
+    ///
+    /// Channels-last is dropped for fp32 on the CPU when the network is narrower than
+    /// width / 4: oneDNN's fp32 1x1-convolution weight-gradient kernel crashes
+    /// (SIGSEGV) on channels-last layers of 1-2 channels (measured with libtorch 2.11).
+    pub fn new(config: &LearnerConfig) -> anyhow::Result<Self> {
+        let mut runtime = Self::resolve(config.device, config.precision, config.channels_last)?;
+        if runtime.compute == Kind::Float
+            && runtime.device == Device::Cpu
+            && config.network.width_divisor > 4
+        {
+            runtime.channels_last = false;
+        }
+        Ok(runtime)
+    }
+
+    fn resolve(
+        device: DeviceChoice,
+        precision: Precision,
+        channels_last: bool,
+    ) -> anyhow::Result<Self> {
         let device = match device {
             DeviceChoice::Cpu => Device::Cpu,
             DeviceChoice::Cuda => cuda_device()?,
@@ -33,14 +52,30 @@ impl Runtime {
             Precision::Auto if fast_bf16(device) => Kind::BFloat16,
             Precision::Auto => Kind::Float,
         };
-        Ok(Self { device, compute, channels_last })
+        Ok(Self {
+            device,
+            compute,
+            channels_last,
+        })
     }
 
     /// A short name of the mode, e.g. `bf16-channels-last-cpu`.
     pub fn mode(&self) -> String {
-        let kind = if self.compute == Kind::BFloat16 { "bf16" } else { "fp32" };
-        let layout = if self.channels_last { "channels-last" } else { "contiguous" };
-        let device = if self.device == Device::Cpu { "cpu" } else { "cuda" };
+        let kind = if self.compute == Kind::BFloat16 {
+            "bf16"
+        } else {
+            "fp32"
+        };
+        let layout = if self.channels_last {
+            "channels-last"
+        } else {
+            "contiguous"
+        };
+        let device = if self.device == Device::Cpu {
+            "cpu"
+        } else {
+            "cuda"
+        };
         format!("{kind}-{layout}-{device}")
     }
 
@@ -48,7 +83,11 @@ impl Runtime {
     /// keeping its kind.
     pub fn place(&self, t: &Tensor) -> anyhow::Result<Tensor> {
         let t = t.f_detach()?.f_to_device(self.device)?;
-        let t = if self.channels_last && t.dim() == 4 { channels_last(&t)? } else { t };
+        let t = if self.channels_last && t.dim() == 4 {
+            channels_last(&t)?
+        } else {
+            t
+        };
         let mut fresh = t.f_zeros_like()?;
         fresh.f_copy_(&t)?;
         Ok(fresh)
@@ -59,7 +98,10 @@ impl Runtime {
     pub fn images(&self, obs: &[u8], n: usize) -> anyhow::Result<Tensor> {
         let expected = n * (SIDE * SIDE * 3) as usize;
         if obs.len() != expected {
-            bail!("expected {n} RGB 64x64 images ({expected} bytes), got {} bytes", obs.len());
+            bail!(
+                "expected {n} RGB 64x64 images ({expected} bytes), got {} bytes",
+                obs.len()
+            );
         }
         let hwc = Tensor::f_from_slice(obs)?
             .f_view([n as i64, SIDE, SIDE, 3])?
@@ -68,7 +110,11 @@ impl Runtime {
         let scaled = (hwc / 255.0 - 0.5).f_to_kind(self.compute)?;
         // HWC data permuted to NCHW is already channels-last.
         let nchw = scaled.f_permute([0, 3, 1, 2])?;
-        Ok(if self.channels_last { nchw } else { nchw.f_contiguous()? })
+        Ok(if self.channels_last {
+            nchw
+        } else {
+            nchw.f_contiguous()?
+        })
     }
 
     /// `params` cast to the compute kind (a no-op for fp32). The cast is part of the
@@ -76,14 +122,22 @@ impl Runtime {
     pub fn compute_params(&self, params: &[Tensor]) -> anyhow::Result<Vec<Tensor>> {
         params
             .iter()
-            .map(|p| Ok(if p.kind() == self.compute { p.shallow_clone() } else { p.f_to_kind(self.compute)? }))
+            .map(|p| {
+                Ok(if p.kind() == self.compute {
+                    p.shallow_clone()
+                } else {
+                    p.f_to_kind(self.compute)?
+                })
+            })
             .collect()
     }
 }
 
 /// `t` with channels-last strides (same shape and values).
 pub fn channels_last(t: &Tensor) -> anyhow::Result<Tensor> {
-    Ok(t.f_permute([0, 2, 3, 1])?.f_contiguous()?.f_permute([0, 3, 1, 2])?)
+    Ok(t.f_permute([0, 2, 3, 1])?
+        .f_contiguous()?
+        .f_permute([0, 3, 1, 2])?)
 }
 
 fn cuda_device() -> anyhow::Result<Device> {
@@ -93,7 +147,9 @@ fn cuda_device() -> anyhow::Result<Device> {
         return Ok(Device::Cuda(0));
     }
     if cfg!(feature = "cuda") {
-        bail!("device = \"cuda\" but libtorch sees no CUDA GPU (driver missing or no GPU); use device = \"cpu\"")
+        bail!(
+            "device = \"cuda\" but libtorch sees no CUDA GPU (driver missing or no GPU); use device = \"cpu\""
+        )
     }
     bail!(
         "device = \"cuda\" needs a build with the `cuda` feature (cargo build --features \
@@ -113,7 +169,9 @@ fn load_torch_cuda() {
             candidates.push(format!("{root}/lib/libtorch_cuda.so"));
         }
         for name in candidates {
-            let Ok(name) = std::ffi::CString::new(name) else { continue };
+            let Ok(name) = std::ffi::CString::new(name) else {
+                continue;
+            };
             // SAFETY: dlopen with a valid C string; the handle is kept for the process.
             let handle = unsafe { libc::dlopen(name.as_ptr(), libc::RTLD_NOW | libc::RTLD_GLOBAL) };
             if !handle.is_null() {
@@ -132,16 +190,23 @@ fn fast_bf16(device: Device) -> bool {
 }
 
 fn cpu_has_bf16() -> bool {
-    let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else { return false };
+    let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else {
+        return false;
+    };
     info.lines()
         .find(|line| line.starts_with("flags"))
-        .is_some_and(|flags| flags.split_whitespace().any(|f| f == "avx512_bf16" || f == "amx_bf16"))
+        .is_some_and(|flags| {
+            flags
+                .split_whitespace()
+                .any(|f| f == "avx512_bf16" || f == "amx_bf16")
+        })
 }
 
 fn bf16_conv_runs(device: Device) -> anyhow::Result<()> {
     let x = Tensor::f_ones([1, 4, 8, 8], (Kind::BFloat16, device))?;
     let w = Tensor::f_ones([4, 4, 3, 3], (Kind::BFloat16, device))?;
-    x.f_conv2d::<Tensor>(&w, None, [1, 1], [1, 1], [1, 1], 1)
+    let _ = x
+        .f_conv2d::<Tensor>(&w, None, [1, 1], [1, 1], [1, 1], 1)
         .context("bf16 convolution")?;
     Ok(())
 }

@@ -73,20 +73,38 @@ impl Learner {
         updates: u64,
     ) -> anyhow::Result<Self> {
         let arch = Architecture::new(config.network);
-        let runtime = Runtime::resolve(config.device, config.precision, config.channels_last)?;
-        let place = |ts: &[Tensor]| ts.iter().map(|t| runtime.place(&t.f_to_kind(Kind::Float)?)).collect::<anyhow::Result<Vec<_>>>();
+        let runtime = Runtime::new(&config)?;
+        let place = |ts: &[Tensor]| {
+            ts.iter()
+                .map(|t| runtime.place(&t.f_to_kind(Kind::Float)?))
+                .collect::<anyhow::Result<Vec<_>>>()
+        };
         let online = place(online)?
             .into_iter()
             .map(|t| Ok(t.f_set_requires_grad(true)?))
             .collect::<anyhow::Result<Vec<_>>>()?;
         let target = place(target)?;
-        let mut adam = Adam::new(&online, config.learning_rate, config.adam_beta1, config.adam_beta2, config.adam_epsilon)?;
+        let mut adam = Adam::new(
+            &online,
+            config.learning_rate,
+            config.adam_beta1,
+            config.adam_beta2,
+            config.adam_epsilon,
+        )?;
         if let Some((step, m, v)) = adam_state {
             adam.step = step;
             adam.m = place(&m)?;
             adam.v = place(&v)?;
         }
-        Ok(Self { config, arch, runtime, online, target, adam, updates })
+        Ok(Self {
+            config,
+            arch,
+            runtime,
+            online,
+            target,
+            adam,
+            updates,
+        })
     }
 
     /// The configuration.
@@ -182,13 +200,19 @@ impl Learner {
     pub fn online_q(&self, obs: &[u8], n: usize) -> anyhow::Result<Vec<Tensor>> {
         let _guard = tch::no_grad_guard();
         let maps = self.maps(&self.online, &self.runtime.images(obs, n)?)?;
-        maps.iter().map(|m| Ok(m.f_to_device(tch::Device::Cpu)?)).collect()
+        maps.iter()
+            .map(|m| Ok(m.f_to_device(tch::Device::Cpu)?))
+            .collect()
     }
 
     /// Forward in the compute kind, maps returned in fp32.
     fn maps(&self, params: &[Tensor], x: &Tensor) -> anyhow::Result<Vec<Tensor>> {
         let params = self.runtime.compute_params(params)?;
-        self.arch.forward(&params, x)?.iter().map(|m| Ok(m.f_to_kind(Kind::Float)?)).collect()
+        self.arch
+            .forward(&params, x)?
+            .iter()
+            .map(|m| Ok(m.f_to_kind(Kind::Float)?))
+            .collect()
     }
 
     fn taken_q(&self, params: &[Tensor], t: &BatchTensors) -> anyhow::Result<Vec<Tensor>> {
@@ -198,7 +222,13 @@ impl Learner {
     fn targets(&self, t: &BatchTensors) -> anyhow::Result<Tensor> {
         let _guard = tch::no_grad_guard();
         let next = self.maps(&self.target, &t.next_obs)?;
-        losses::td_targets(&next, &t.rewards, &t.discounts, t.next_bias.as_ref(), self.config.gamma as f64)
+        losses::td_targets(
+            &next,
+            &t.rewards,
+            &t.discounts,
+            t.next_bias.as_ref(),
+            self.config.gamma as f64,
+        )
     }
 
     fn grad_norm(&self) -> anyhow::Result<f64> {
@@ -207,13 +237,16 @@ impl Learner {
             .iter()
             .map(|p| Ok(p.f_grad()?.f_square()?.f_sum(Kind::Float)?))
             .collect::<anyhow::Result<Vec<_>>>()?;
-        Ok(Tensor::f_stack(&squares, 0)?.f_sum(Kind::Float)?.f_double_value(&[])?.sqrt())
+        Ok(Tensor::f_stack(&squares, 0)?
+            .f_sum(Kind::Float)?
+            .f_double_value(&[])?
+            .sqrt())
     }
 
     fn polyak(&mut self) -> anyhow::Result<()> {
         let _guard = tch::no_grad_guard();
         for (target, online) in self.target.iter_mut().zip(&self.online) {
-            target.f_lerp_(online, self.config.tau)?;
+            let _ = target.f_lerp_(online, self.config.tau)?;
         }
         Ok(())
     }
@@ -238,12 +271,20 @@ impl Learner {
             bail!("batch action {bad} is not a pixel index (0..{NUM_ACTIONS})");
         }
         let device = self.runtime.device;
-        let floats = |v: &[f32]| -> anyhow::Result<Tensor> { Ok(Tensor::f_from_slice(v)?.f_to_device(device)?) };
+        let floats = |v: &[f32]| -> anyhow::Result<Tensor> {
+            Ok(Tensor::f_from_slice(v)?.f_to_device(device)?)
+        };
         let actions: Vec<i64> = batch.actions.iter().map(|&a| a as i64).collect();
         let next_bias = if self.config.mask && self.config.masked_target {
             let b = self.config.mask_bias;
             let bias: Vec<f32> = (0..n * NUM_ACTIONS)
-                .map(|i| if batch.next_mask[i / 64] >> (i % 64) & 1 == 1 { b } else { 0.0 })
+                .map(|i| {
+                    if batch.next_mask[i / 64] >> (i % 64) & 1 == 1 {
+                        b
+                    } else {
+                        0.0
+                    }
+                })
                 .collect();
             Some(floats(&bias)?.f_view([n as i64, NUM_ACTIONS as i64])?)
         } else {
@@ -251,7 +292,10 @@ impl Learner {
         };
         Ok(BatchTensors {
             obs: self.runtime.images(&batch.obs, n).context("batch obs")?,
-            next_obs: self.runtime.images(&batch.next_obs, n).context("batch next_obs")?,
+            next_obs: self
+                .runtime
+                .images(&batch.next_obs, n)
+                .context("batch next_obs")?,
             actions: Tensor::f_from_slice(&actions)?.f_to_device(device)?,
             rewards: floats(&batch.rewards)?,
             discounts: floats(&batch.discounts)?,
@@ -263,8 +307,12 @@ impl Learner {
 
 /// A 1-d tensor's values as fp32 on the host.
 pub(crate) fn to_vec(t: &Tensor) -> anyhow::Result<Vec<f32>> {
-    let t = t.f_to_device(tch::Device::Cpu)?.f_to_kind(Kind::Float)?.f_contiguous()?;
+    let t = t
+        .f_to_device(tch::Device::Cpu)?
+        .f_to_kind(Kind::Float)?
+        .f_contiguous()?;
     let mut out = vec![0f32; t.numel()];
-    t.f_copy_data(&mut out, out.len())?;
+    let n = out.len();
+    t.f_copy_data(&mut out, n)?;
     Ok(out)
 }

@@ -4,6 +4,7 @@
 //! weights ([`PolicyWeights`]), and checkpoints.
 
 mod adam;
+pub mod bench;
 pub mod checkpoint;
 pub mod config;
 pub mod device;

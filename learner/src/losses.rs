@@ -15,7 +15,9 @@ use tch::Tensor;
 /// Elementwise minimum over the K critics' tensors (all of one shape).
 pub fn min_over_critics(maps: &[Tensor]) -> anyhow::Result<Tensor> {
     ensure!(!maps.is_empty(), "need at least one critic");
-    maps[1..].iter().try_fold(maps[0].shallow_clone(), |acc, m| Ok(acc.f_minimum(m)?))
+    maps[1..]
+        .iter()
+        .try_fold(maps[0].shallow_clone(), |acc, m| Ok(acc.f_minimum(m)?))
 }
 
 /// TD targets y `[B]` from the target critics' maps at s' (`[B, 4096]` each), rewards
@@ -43,7 +45,9 @@ pub fn td_targets(
 /// `[B]` (int64).
 pub fn taken(maps: &[Tensor], actions: &Tensor) -> anyhow::Result<Vec<Tensor>> {
     let index = actions.f_unsqueeze(1)?;
-    maps.iter().map(|m| Ok(m.f_gather(1, &index, false)?.f_squeeze_dim(1)?)).collect()
+    maps.iter()
+        .map(|m| Ok(m.f_gather(1, &index, false)?.f_squeeze_dim(1)?))
+        .collect()
 }
 
 /// Sum over k of mean_i w_i (Q_k(s_i, a_i) - y_i)^2 (a scalar).
@@ -51,7 +55,12 @@ pub fn critic_loss(q_taken: &[Tensor], y: &Tensor, weights: &Tensor) -> anyhow::
     ensure!(!q_taken.is_empty(), "need at least one critic");
     let per_critic = q_taken
         .iter()
-        .map(|q| Ok((q - y).f_square()?.f_mul(weights)?.f_mean(tch::Kind::Float)?))
+        .map(|q| {
+            Ok((q - y)
+                .f_square()?
+                .f_mul(weights)?
+                .f_mean(tch::Kind::Float)?)
+        })
         .collect::<anyhow::Result<Vec<_>>>()?;
     Ok(Tensor::f_stack(&per_critic, 0)?.f_sum(tch::Kind::Float)?)
 }

@@ -115,7 +115,11 @@ impl Architecture {
             conv(w(64), [w(16), w(16), 1], 1, false),
             identity([1, 1, 1], false),
         ];
-        Self { config, encoder, decoder }
+        Self {
+            config,
+            encoder,
+            decoder,
+        }
     }
 
     /// The configuration this architecture was built from.
@@ -145,14 +149,18 @@ impl Architecture {
             .iter()
             .map(|spec| {
                 if spec.shape.len() == 1 {
-                    return Tensor::zeros(spec.shape.as_slice(), (tch::Kind::Float, tch::Device::Cpu));
+                    return Tensor::zeros(
+                        spec.shape.as_slice(),
+                        (tch::Kind::Float, tch::Device::Cpu),
+                    );
                 }
                 let receptive = spec.shape[2] * spec.shape[3];
                 let fan_in = spec.shape[1] * receptive;
                 let fan_out = spec.shape[0] * receptive;
                 let bound = (6.0 / (fan_in + fan_out) as f64).sqrt() as f32;
-                let data: Vec<f32> =
-                    (0..spec.numel()).map(|_| rng.random_range(-bound..=bound)).collect();
+                let data: Vec<f32> = (0..spec.numel())
+                    .map(|_| rng.random_range(-bound..=bound))
+                    .collect();
                 Tensor::from_slice(&data).view(spec.shape.as_slice())
             })
             .collect()
@@ -180,12 +188,21 @@ impl Architecture {
     }
 }
 
-fn conv_specs(prefix: &str, in_channels: i64, out_channels: i64, kernel: i64, out: &mut Vec<ParamSpec>) {
+fn conv_specs(
+    prefix: &str,
+    in_channels: i64,
+    out_channels: i64,
+    kernel: i64,
+    out: &mut Vec<ParamSpec>,
+) {
     out.push(ParamSpec {
         name: format!("{prefix}.weight"),
         shape: vec![out_channels, in_channels, kernel, kernel],
     });
-    out.push(ParamSpec { name: format!("{prefix}.bias"), shape: vec![out_channels] });
+    out.push(ParamSpec {
+        name: format!("{prefix}.bias"),
+        shape: vec![out_channels],
+    });
 }
 
 fn layer_specs(prefix: &str, layers: &[Layer], out: &mut Vec<ParamSpec>) {

@@ -41,7 +41,7 @@ impl ActorPolicy {
         config.validate()?;
         let mut policy = Self {
             arch: Architecture::new(config.network),
-            runtime: Runtime::resolve(config.device, config.precision, config.channels_last)?,
+            runtime: Runtime::new(config)?,
             params: Vec::new(),
             version: 0,
             epsilon: config.epsilon,
@@ -90,11 +90,16 @@ impl ActorPolicy {
             return Ok(q.clone());
         }
         if rgb.len() != OBS_BYTES {
-            bail!("policy needs one 64x64 RGB image ({OBS_BYTES} bytes), got {} bytes", rgb.len());
+            bail!(
+                "policy needs one 64x64 RGB image ({OBS_BYTES} bytes), got {} bytes",
+                rgb.len()
+            );
         }
         let q = {
             let _guard = tch::no_grad_guard();
-            let maps = self.arch.forward(&self.params, &self.runtime.images(rgb, 1)?)?;
+            let maps = self
+                .arch
+                .forward(&self.params, &self.runtime.images(rgb, 1)?)?;
             to_vec(&losses::min_over_critics(&maps)?.f_view([-1])?)?
         };
         if self.cache.len() == CACHED_STATES {
@@ -114,7 +119,12 @@ impl ActorPolicy {
     }
 
     /// The exploration policy on an image: see [`ActorPolicy::explore_from`].
-    pub fn explore<R: Rng + ?Sized>(&mut self, rgb: &[u8], mask: &WorkspaceMask, rng: &mut R) -> u16 {
+    pub fn explore<R: Rng + ?Sized>(
+        &mut self,
+        rgb: &[u8],
+        mask: &WorkspaceMask,
+        rng: &mut R,
+    ) -> u16 {
         match self.q_values(rgb) {
             Ok(q) => self.explore_from(&q, mask, rng),
             Err(error) => {
@@ -126,7 +136,12 @@ impl ActorPolicy {
 
     /// With probability epsilon a uniform pixel among those inside W_I (all pixels when
     /// the mask is off or W_I holds none), else a sample of softmax(Mask(q)).
-    pub fn explore_from<R: Rng + ?Sized>(&self, q: &[f32], mask: &WorkspaceMask, rng: &mut R) -> u16 {
+    pub fn explore_from<R: Rng + ?Sized>(
+        &self,
+        q: &[f32],
+        mask: &WorkspaceMask,
+        rng: &mut R,
+    ) -> u16 {
         if rng.random::<f64>() < self.epsilon {
             return self.uniform(mask, rng);
         }
@@ -150,7 +165,10 @@ impl ActorPolicy {
             return rng.random_range(0..NUM_ACTIONS) as u16;
         }
         let nth = rng.random_range(0..inside);
-        (0..NUM_ACTIONS).filter(|&i| mask.contains(i)).nth(nth).unwrap_or(0) as u16
+        (0..NUM_ACTIONS)
+            .filter(|&i| mask.contains(i))
+            .nth(nth)
+            .unwrap_or(0) as u16
     }
 
     /// argmax Mask(min_k Qbar_k(s, .)) on an image (evaluation).
@@ -176,14 +194,21 @@ impl ActorPolicy {
     pub fn initial_priority(&mut self, transition: &Transition) -> f32 {
         let result = (|| {
             let q = self.q_values(&transition.obs)?;
-            let next = if transition.discount != 0.0 { Some(self.q_values(&transition.next_obs)?) } else { None };
-            Ok::<_, anyhow::Error>(self.priority_from(
-                &q,
-                transition.action,
-                transition.reward,
-                transition.discount,
-                next.as_deref().map(|q_next| (q_next, &transition.next_mask)),
-            ))
+            let next = if transition.discount != 0.0 {
+                Some(self.q_values(&transition.next_obs)?)
+            } else {
+                None
+            };
+            Ok::<_, anyhow::Error>(
+                self.priority_from(
+                    &q,
+                    transition.action,
+                    transition.reward,
+                    transition.discount,
+                    next.as_deref()
+                        .map(|q_next| (q_next, &transition.next_mask)),
+                ),
+            )
         })();
         result.unwrap_or_else(|error| {
             self.error = Some(error);
@@ -219,7 +244,13 @@ impl ActorPolicy {
     fn masked(&self, q: &[f32], mask: &WorkspaceMask) -> Vec<f32> {
         q.iter()
             .enumerate()
-            .map(|(i, &v)| if self.mask && mask.contains(i) { v + self.mask_bias } else { v })
+            .map(|(i, &v)| {
+                if self.mask && mask.contains(i) {
+                    v + self.mask_bias
+                } else {
+                    v
+                }
+            })
             .collect()
     }
 }
@@ -228,6 +259,8 @@ fn argmax(values: &[f32]) -> usize {
     values
         .iter()
         .enumerate()
-        .fold((0, f32::NEG_INFINITY), |best, (i, &v)| if v > best.1 { (i, v) } else { best })
+        .fold((0, f32::NEG_INFINITY), |best, (i, &v)| {
+            if v > best.1 { (i, v) } else { best }
+        })
         .0
 }

@@ -34,20 +34,41 @@ const FORMAT: u32 = 1;
 
 impl PolicyWeights {
     /// Copies `params` (any device, kind and layout) to plain fp32 data.
-    pub fn from_tensors(version: u64, network: NetworkConfig, params: &[Tensor]) -> anyhow::Result<Self> {
+    pub fn from_tensors(
+        version: u64,
+        network: NetworkConfig,
+        params: &[Tensor],
+    ) -> anyhow::Result<Self> {
         let specs = Architecture::new(network).param_specs();
-        ensure!(specs.len() == params.len(), "weights: {} tensors for {} parameters", params.len(), specs.len());
+        ensure!(
+            specs.len() == params.len(),
+            "weights: {} tensors for {} parameters",
+            params.len(),
+            specs.len()
+        );
         let tensors = specs
             .into_iter()
             .zip(params)
             .map(|(spec, t)| {
-                let t = t.f_detach()?.f_to_device(tch::Device::Cpu)?.f_to_kind(tch::Kind::Float)?.f_contiguous()?;
+                let t = t
+                    .f_detach()?
+                    .f_to_device(tch::Device::Cpu)?
+                    .f_to_kind(tch::Kind::Float)?
+                    .f_contiguous()?;
                 let mut data = vec![0f32; spec.numel()];
                 t.f_copy_data(&mut data, spec.numel())?;
-                Ok(NamedTensor { name: spec.name, shape: spec.shape.iter().map(|&d| d as usize).collect(), data })
+                Ok(NamedTensor {
+                    name: spec.name,
+                    shape: spec.shape.iter().map(|&d| d as usize).collect(),
+                    data,
+                })
             })
             .collect::<anyhow::Result<_>>()?;
-        Ok(Self { version, network, tensors })
+        Ok(Self {
+            version,
+            network,
+            tensors,
+        })
     }
 
     /// Checks names, shapes and values against the architecture: a mismatch or a
@@ -74,7 +95,10 @@ impl PolicyWeights {
                 shape
             );
             if let Some(bad) = t.data.iter().find(|v| !v.is_finite()) {
-                bail!("weights tensor {} holds a non-finite value ({bad}): refusing NaN/inf weights", t.name);
+                bail!(
+                    "weights tensor {} holds a non-finite value ({bad}): refusing NaN/inf weights",
+                    t.name
+                );
             }
         }
         Ok(())
@@ -127,26 +151,49 @@ impl PolicyWeights {
         let mut r = Reader { bytes, at: 0 };
         ensure!(r.take(8)? == MAGIC, "not a policy-weights blob (bad magic)");
         let format = u32::from_le_bytes(r.take(4)?.try_into()?);
-        ensure!(format == FORMAT, "policy-weights format {format}, this build reads {FORMAT}");
+        ensure!(
+            format == FORMAT,
+            "policy-weights format {format}, this build reads {FORMAT}"
+        );
         let version = r.u64()?;
-        let network = NetworkConfig { critics: r.u64()? as usize, width_divisor: r.u64()? as usize };
+        let network = NetworkConfig {
+            critics: r.u64()? as usize,
+            width_divisor: r.u64()? as usize,
+        };
         network.validate().context("policy-weights blob")?;
         let count = r.u64()? as usize;
-        ensure!(count <= 10_000, "policy-weights blob claims {count} tensors");
+        ensure!(
+            count <= 10_000,
+            "policy-weights blob claims {count} tensors"
+        );
         let mut tensors = Vec::with_capacity(count);
         for _ in 0..count {
             let name_len = r.u64()? as usize;
-            let name = String::from_utf8(r.take(name_len)?.to_vec()).context("tensor name is not UTF-8")?;
+            let name = String::from_utf8(r.take(name_len)?.to_vec())
+                .context("tensor name is not UTF-8")?;
             let rank = r.u64()? as usize;
             ensure!(rank <= 8, "tensor {name} claims rank {rank}");
-            let shape = (0..rank).map(|_| Ok(r.u64()? as usize)).collect::<anyhow::Result<Vec<_>>>()?;
+            let shape = (0..rank)
+                .map(|_| Ok(r.u64()? as usize))
+                .collect::<anyhow::Result<Vec<_>>>()?;
             let numel: usize = shape.iter().product();
             let raw = r.take(numel.checked_mul(4).context("tensor size overflows")?)?;
-            let data = raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+            let data = raw
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect();
             tensors.push(NamedTensor { name, shape, data });
         }
-        ensure!(r.at == bytes.len(), "policy-weights blob has {} trailing bytes", bytes.len() - r.at);
-        let weights = Self { version, network, tensors };
+        ensure!(
+            r.at == bytes.len(),
+            "policy-weights blob has {} trailing bytes",
+            bytes.len() - r.at
+        );
+        let weights = Self {
+            version,
+            network,
+            tensors,
+        };
         weights.validate()?;
         Ok(weights)
     }
@@ -160,7 +207,9 @@ struct Reader<'a> {
 impl<'a> Reader<'a> {
     fn take(&mut self, n: usize) -> anyhow::Result<&'a [u8]> {
         let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
-        let Some(end) = end else { bail!("policy-weights blob is truncated at byte {}", self.at) };
+        let Some(end) = end else {
+            bail!("policy-weights blob is truncated at byte {}", self.at)
+        };
         let slice = &self.bytes[self.at..end];
         self.at = end;
         Ok(slice)

@@ -76,6 +76,16 @@ pub struct ServiceConfig {
     pub dead_node_check_ms: u64,
     /// How long one blocked delivery waits before checking its receiver, milliseconds.
     pub send_retry_ms: u64,
+    /// The iceoryx2 learner asks for its next batch as soon as it has one, so the
+    /// service gathers while the learner trains (that batch is drawn before the
+    /// priority updates of the current one arrive, as in Ape-X's prefetching learner).
+    /// Defaults to true when a file predating this key leaves it out.
+    #[serde(default = "enabled")]
+    pub learner_prefetch: bool,
+}
+
+fn enabled() -> bool {
+    true
 }
 
 impl Default for ReplayConfig {
@@ -92,9 +102,9 @@ impl ReplayConfig {
             .parse()
             .map_err(|e| anyhow::anyhow!("replay config is not valid TOML: {e}"))?;
         merge(&mut merged, overrides);
-        let config: Self = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e| anyhow::anyhow!("replay config: {e} (see assets/replay.toml for the keys)"))?;
+        let config: Self = toml::Value::Table(merged).try_into().map_err(|e| {
+            anyhow::anyhow!("replay config: {e} (see assets/replay.toml for the keys)")
+        })?;
         config.validate()?;
         Ok(config)
     }
@@ -128,9 +138,15 @@ impl ReplayParams {
             "replay.capacity must be in 1..=2^31, got {}",
             self.capacity
         );
-        anyhow::ensure!(self.alpha >= 0.0 && self.alpha.is_finite(), "replay.alpha must be >= 0");
+        anyhow::ensure!(
+            self.alpha >= 0.0 && self.alpha.is_finite(),
+            "replay.alpha must be >= 0"
+        );
         for (name, beta) in [("beta_start", self.beta_start), ("beta_end", self.beta_end)] {
-            anyhow::ensure!((0.0..=1.0).contains(&beta), "replay.{name} must be in [0, 1], got {beta}");
+            anyhow::ensure!(
+                (0.0..=1.0).contains(&beta),
+                "replay.{name} must be in [0, 1], got {beta}"
+            );
         }
         anyhow::ensure!(
             self.priority_epsilon > 0.0 && self.priority_epsilon.is_finite(),

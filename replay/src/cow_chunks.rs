@@ -23,7 +23,10 @@ impl<T: Clone> Default for CowChunks<T> {
 impl<T: Clone> CowChunks<T> {
     /// An empty array.
     pub fn new() -> Self {
-        Self { chunks: Vec::new(), len: 0 }
+        Self {
+            chunks: Vec::new(),
+            len: 0,
+        }
     }
 
     /// Number of elements.
@@ -38,7 +41,7 @@ impl<T: Clone> CowChunks<T> {
 
     /// Appends `value` and returns its index.
     pub fn push(&mut self, value: T) -> usize {
-        if self.len % CHUNK == 0 {
+        if self.len.is_multiple_of(CHUNK) {
             self.chunks.push(Arc::new(Vec::with_capacity(CHUNK)));
         }
         let chunk = self.chunks.last_mut().expect("a chunk was just ensured");

@@ -66,9 +66,17 @@ impl FrameStore {
     }
 
     /// Rebuilds from snapshot parts; checks that counts and free list agree.
-    pub(crate) fn from_parts(frames: CowChunks<Frame>, refs: Vec<u32>, free: Vec<u32>) -> Result<Self, String> {
+    pub(crate) fn from_parts(
+        frames: CowChunks<Frame>,
+        refs: Vec<u32>,
+        free: Vec<u32>,
+    ) -> Result<Self, String> {
         if refs.len() != frames.len() {
-            return Err(format!("{} reference counts for {} frames", refs.len(), frames.len()));
+            return Err(format!(
+                "{} reference counts for {} frames",
+                refs.len(),
+                frames.len()
+            ));
         }
         let zero = refs.iter().filter(|r| **r == 0).count();
         let mut seen = vec![false; refs.len()];

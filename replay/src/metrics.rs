@@ -54,13 +54,22 @@ impl ReplayMetrics {
             inserts: IntCounter::new("replay_inserts_total", "Transitions inserted")?,
             sampled: IntCounter::new("replay_sampled_total", "Transitions sampled")?,
             batches: IntCounter::new("replay_batches_total", "Batches sampled")?,
-            priority_updates: IntCounter::new("replay_priority_updates_total", "Priority updates applied")?,
+            priority_updates: IntCounter::new(
+                "replay_priority_updates_total",
+                "Priority updates applied",
+            )?,
             evictions: IntCounter::new("replay_evictions_total", "Transitions evicted (FIFO)")?,
             rate_limiter_waits: IntCounterVec::new(
-                Opts::new("replay_rate_limiter_waits_total", "Times a side started waiting on the rate limiter"),
+                Opts::new(
+                    "replay_rate_limiter_waits_total",
+                    "Times a side started waiting on the rate limiter",
+                ),
                 &["side"],
             )?,
-            lost: IntCounter::new("replay_lost_total", "Transitions sent by actors that never arrived")?,
+            lost: IntCounter::new(
+                "replay_lost_total",
+                "Transitions sent by actors that never arrived",
+            )?,
             snapshot_seconds: Histogram::with_opts(
                 HistogramOpts::new("replay_snapshot_seconds", "Time to write one snapshot")
                     .buckets(vec![0.01, 0.1, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0]),

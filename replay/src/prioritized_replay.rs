@@ -68,7 +68,13 @@ impl BatchWriter for Batch {
         self.rewards.resize(len, 0.0);
         self.discounts.resize(len, 0.0);
         self.weights.resize(len, 0.0);
-        self.keys.resize(len, SampleKey { slot: 0, generation: 0 });
+        self.keys.resize(
+            len,
+            SampleKey {
+                slot: 0,
+                generation: 0,
+            },
+        );
     }
 
     fn write(&mut self, i: usize, item: &SampledTransition<'_>) {
@@ -178,7 +184,11 @@ impl PrioritizedReplay {
     /// Largest raw priority stored (1 when empty): what a transition without an
     /// initial priority gets.
     pub fn max_priority(&self) -> f64 {
-        if self.is_empty() { 1.0 } else { self.tree.max_raw() }
+        if self.is_empty() {
+            1.0
+        } else {
+            self.tree.max_raw()
+        }
     }
 
     /// Stores `t`, evicting the oldest transition when full. Its priority is
@@ -226,7 +236,10 @@ impl PrioritizedReplay {
         self.set_priority(index, priority);
         self.cursor = (index + 1) % self.params.capacity;
         self.counters.inserts += 1;
-        SampleKey { slot: index as u32, generation: slot.generation }
+        SampleKey {
+            slot: index as u32,
+            generation: slot.generation,
+        }
     }
 
     /// Stores each transition in order.
@@ -285,7 +298,10 @@ impl PrioritizedReplay {
             out.write(
                 i,
                 &SampledTransition {
-                    key: SampleKey { slot: index as u32, generation: slot.generation },
+                    key: SampleKey {
+                        slot: index as u32,
+                        generation: slot.generation,
+                    },
                     weight,
                     obs: self.frames.get(slot.obs),
                     next_obs: self.frames.get(slot.next_obs),
@@ -310,10 +326,17 @@ impl PrioritizedReplay {
     /// Keys of all stored transitions, oldest first.
     pub fn keys(&self) -> impl Iterator<Item = SampleKey> + '_ {
         let n = self.slots.len();
-        let start = if n < self.params.capacity { 0 } else { self.cursor };
+        let start = if n < self.params.capacity {
+            0
+        } else {
+            self.cursor
+        };
         (0..n).map(move |k| {
             let slot = (start + k) % n;
-            SampleKey { slot: slot as u32, generation: self.slots.get(slot).generation }
+            SampleKey {
+                slot: slot as u32,
+                generation: self.slots.get(slot).generation,
+            }
         })
     }
 

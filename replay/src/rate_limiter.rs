@@ -26,7 +26,11 @@ pub struct RateLimiter {
 impl RateLimiter {
     /// A limiter that has seen nothing yet.
     pub fn new(config: RateLimiterConfig) -> Self {
-        Self { config, inserts: 0, sampled: 0 }
+        Self {
+            config,
+            inserts: 0,
+            sampled: 0,
+        }
     }
 
     /// Resumes counting from a restored replay's lifetime counters.
@@ -37,7 +41,8 @@ impl RateLimiter {
     }
 
     fn debt(&self) -> f64 {
-        (self.inserts as f64 - self.config.min_size as f64) * self.config.samples_per_insert - self.sampled as f64
+        (self.inserts as f64 - self.config.min_size as f64) * self.config.samples_per_insert
+            - self.sampled as f64
     }
 
     /// Whether a batch of `n` may be sampled from a replay of `size` now.
@@ -47,7 +52,8 @@ impl RateLimiter {
 
     /// Whether one more transition may be inserted into a replay of `size` now.
     pub fn can_insert(&self, size: usize) -> bool {
-        size < self.config.min_size || self.debt() + self.config.samples_per_insert <= self.config.tolerance
+        size < self.config.min_size
+            || self.debt() + self.config.samples_per_insert <= self.config.tolerance
     }
 
     /// Records `n` inserted transitions.
@@ -66,7 +72,11 @@ mod tests {
     use super::*;
 
     fn limiter(min_size: usize, spi: f64, tolerance: f64) -> RateLimiter {
-        RateLimiter::new(RateLimiterConfig { min_size, samples_per_insert: spi, tolerance })
+        RateLimiter::new(RateLimiterConfig {
+            min_size,
+            samples_per_insert: spi,
+            tolerance,
+        })
     }
 
     #[test]

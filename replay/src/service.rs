@@ -35,7 +35,8 @@ impl ReplayService {
     pub fn from_replay(replay: PrioritizedReplay, config: &ReplayConfig) -> Self {
         let c = replay.counters();
         Self {
-            limiter: RateLimiter::new(config.rate_limiter.clone()).with_counts(c.inserts, c.sampled),
+            limiter: RateLimiter::new(config.rate_limiter.clone())
+                .with_counts(c.inserts, c.sampled),
             replay,
             metrics: ReplayMetrics::unregistered().expect("metric names are valid"),
             config: config.service.clone(),
@@ -72,7 +73,11 @@ impl ReplayService {
     /// while the limiter allows (else leave them queued: the actors wait); every
     /// `dead_node_check_ms` do transport upkeep and refresh the metrics; every
     /// `snapshot_period_s` start a background snapshot from a cheap clone.
-    pub fn run(mut self, transport: &mut dyn ServerTransport, shutdown: &AtomicBool) -> anyhow::Result<PrioritizedReplay> {
+    pub fn run(
+        mut self,
+        transport: &mut dyn ServerTransport,
+        shutdown: &AtomicBool,
+    ) -> anyhow::Result<PrioritizedReplay> {
         let idle = Duration::from_micros(self.config.idle_sleep_us.max(1));
         let upkeep = Duration::from_millis(self.config.dead_node_check_ms.max(1));
         let period = Duration::from_secs(self.config.snapshot_period_s);
@@ -108,7 +113,10 @@ impl ReplayService {
                     busy = true;
                 } else if !sample_waiting {
                     sample_waiting = true;
-                    self.metrics.rate_limiter_waits.with_label_values(&["sample"]).inc();
+                    self.metrics
+                        .rate_limiter_waits
+                        .with_label_values(&["sample"])
+                        .inc();
                 }
             }
 
@@ -116,7 +124,10 @@ impl ReplayService {
                 if !self.limiter.can_insert(self.replay.len()) {
                     if !insert_waiting {
                         insert_waiting = true;
-                        self.metrics.rate_limiter_waits.with_label_values(&["insert"]).inc();
+                        self.metrics
+                            .rate_limiter_waits
+                            .with_label_values(&["insert"])
+                            .inc();
                     }
                     break;
                 }
@@ -135,7 +146,10 @@ impl ReplayService {
                 transport.housekeeping()?;
                 self.report(&mut reported, &mut reported_lost, transport.lost());
             }
-            if !period.is_zero() && last_snapshot.elapsed() >= period && writer.as_ref().is_none_or(|w| w.is_finished()) {
+            if !period.is_zero()
+                && last_snapshot.elapsed() >= period
+                && writer.as_ref().is_none_or(|w| w.is_finished())
+            {
                 last_snapshot = Instant::now();
                 if let Some(w) = writer.take() {
                     let _ = w.join();
@@ -153,7 +167,9 @@ impl ReplayService {
         if let Some(path) = self.snapshot_path() {
             let start = Instant::now();
             self.replay.write_snapshot(&path)?;
-            self.metrics.snapshot_seconds.observe(start.elapsed().as_secs_f64());
+            self.metrics
+                .snapshot_seconds
+                .observe(start.elapsed().as_secs_f64());
         }
         Ok(self.replay)
     }
@@ -166,17 +182,21 @@ impl ReplayService {
     /// Writes a clone of the replay from a thread (inserts go on meanwhile; a chunk
     /// they touch is copied once while the writer still shares it).
     fn spawn_snapshot(&self) -> anyhow::Result<Option<JoinHandle<()>>> {
-        let Some(path) = self.snapshot_path() else { return Ok(None) };
+        let Some(path) = self.snapshot_path() else {
+            return Ok(None);
+        };
         let copy = self.replay.clone();
         let seconds = self.metrics.snapshot_seconds.clone();
-        let handle = std::thread::Builder::new().name("replay-snapshot".into()).spawn(move || {
-            let start = Instant::now();
-            match copy.write_snapshot(&path) {
-                Ok(_) => seconds.observe(start.elapsed().as_secs_f64()),
-                // The previous snapshot stays in place; the next period tries again.
-                Err(e) => eprintln!("warning: periodic replay snapshot failed: {e}"),
-            }
-        })?;
+        let handle = std::thread::Builder::new()
+            .name("replay-snapshot".into())
+            .spawn(move || {
+                let start = Instant::now();
+                match copy.write_snapshot(&path) {
+                    Ok(_) => seconds.observe(start.elapsed().as_secs_f64()),
+                    // The previous snapshot stays in place; the next period tries again.
+                    Err(e) => eprintln!("warning: periodic replay snapshot failed: {e}"),
+                }
+            })?;
         Ok(Some(handle))
     }
 

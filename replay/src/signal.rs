@@ -27,7 +27,10 @@ pub fn termination_flag() -> anyhow::Result<&'static AtomicBool> {
                     libc::sigaction(signal, &action, std::ptr::null_mut())
                 };
                 if rc != 0 {
-                    return Err(format!("sigaction({signal}) failed: {}", std::io::Error::last_os_error()));
+                    return Err(format!(
+                        "sigaction({signal}) failed: {}",
+                        std::io::Error::last_os_error()
+                    ));
                 }
             }
             Ok(())

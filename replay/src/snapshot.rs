@@ -37,13 +37,17 @@ pub enum SnapshotError {
         source: std::io::Error,
     },
     /// The file does not start with the snapshot magic.
-    #[error("{path} is not a replay snapshot (bad magic); point the replay at a snapshot file or remove it")]
+    #[error(
+        "{path} is not a replay snapshot (bad magic); point the replay at a snapshot file or remove it"
+    )]
     NotASnapshot {
         /// The file.
         path: PathBuf,
     },
     /// Written by another format version.
-    #[error("snapshot {path} has format version {found}, this build reads version {expected}; start without it (remove the file) or use the build that wrote it")]
+    #[error(
+        "snapshot {path} has format version {found}, this build reads version {expected}; start without it (remove the file) or use the build that wrote it"
+    )]
     WrongVersion {
         /// The file.
         path: PathBuf,
@@ -53,7 +57,9 @@ pub enum SnapshotError {
         expected: u32,
     },
     /// Shorter than its header says (an interrupted copy?).
-    #[error("snapshot {path} is truncated: {actual} bytes, the header says {expected}; remove it or restore a complete copy")]
+    #[error(
+        "snapshot {path} is truncated: {actual} bytes, the header says {expected}; remove it or restore a complete copy"
+    )]
     Truncated {
         /// The file.
         path: PathBuf,
@@ -71,7 +77,9 @@ pub enum SnapshotError {
         reason: String,
     },
     /// Valid, but made with parameters that cannot be combined with the config.
-    #[error("snapshot {path} was made with {what} = {snapshot}, the config says {config}; use the same value or start without the snapshot")]
+    #[error(
+        "snapshot {path} was made with {what} = {snapshot}, the config says {config}; use the same value or start without the snapshot"
+    )]
     Mismatch {
         /// The file.
         path: PathBuf,
@@ -88,10 +96,19 @@ impl PrioritizedReplay {
     /// Writes the whole replay to `path` crash-safely. Returns the bytes written.
     /// To keep inserting meanwhile, call it on a clone (cheap) from another thread.
     pub fn write_snapshot(&self, path: &Path) -> Result<u64, SnapshotError> {
-        let io = |source| SnapshotError::Io { path: path.to_path_buf(), source };
-        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let io = |source| SnapshotError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let dir = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
         std::fs::create_dir_all(dir).map_err(io)?;
-        let name = path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default();
         let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
         let result = (|| {
             let file = File::create(&tmp)?;
@@ -100,7 +117,11 @@ impl PrioritizedReplay {
             w.write_all(MAGIC)?;
             w.write_all(&SNAPSHOT_VERSION.to_le_bytes())?;
             w.write_all(&body.to_le_bytes())?;
-            let mut crc = CrcWriter { inner: &mut w, hasher: crc32fast::Hasher::new(), written: 0 };
+            let mut crc = CrcWriter {
+                inner: &mut w,
+                hasher: crc32fast::Hasher::new(),
+                written: 0,
+            };
             self.write_body(&mut crc)?;
             let (sum, written) = (crc.hasher.finalize(), crc.written);
             debug_assert_eq!(written, body);
@@ -134,7 +155,11 @@ impl PrioritizedReplay {
             if magic[..n] != MAGIC[..n.min(8)] {
                 return Err(SnapshotError::NotASnapshot { path: p() });
             }
-            return Err(SnapshotError::Truncated { path: p(), expected: HEADER_BYTES, actual });
+            return Err(SnapshotError::Truncated {
+                path: p(),
+                expected: HEADER_BYTES,
+                actual,
+            });
         }
         r.read_exact(&mut header).map_err(io)?;
         if &header[..8] != MAGIC {
@@ -142,17 +167,32 @@ impl PrioritizedReplay {
         }
         let version = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
         if version != SNAPSHOT_VERSION {
-            return Err(SnapshotError::WrongVersion { path: p(), found: version, expected: SNAPSHOT_VERSION });
+            return Err(SnapshotError::WrongVersion {
+                path: p(),
+                found: version,
+                expected: SNAPSHOT_VERSION,
+            });
         }
         let body = u64::from_le_bytes(header[12..20].try_into().expect("8 bytes"));
         let expected = HEADER_BYTES.saturating_add(body).saturating_add(4);
         if actual < expected {
-            return Err(SnapshotError::Truncated { path: p(), expected, actual });
+            return Err(SnapshotError::Truncated {
+                path: p(),
+                expected,
+                actual,
+            });
         }
         if actual > expected {
-            return Err(SnapshotError::Corrupt { path: p(), reason: format!("{} bytes after the end", actual - expected) });
+            return Err(SnapshotError::Corrupt {
+                path: p(),
+                reason: format!("{} bytes after the end", actual - expected),
+            });
         }
-        let mut crc = CrcReader { inner: &mut r, hasher: crc32fast::Hasher::new(), left: body };
+        let mut crc = CrcReader {
+            inner: &mut r,
+            hasher: crc32fast::Hasher::new(),
+            left: body,
+        };
         let parsed = read_body(&mut crc, params);
         let left = crc.left;
         // Hash whatever the parser did not read, so the checksum verdict comes first.
@@ -165,9 +205,16 @@ impl PrioritizedReplay {
             return Err(corrupt("checksum mismatch".into()));
         }
         match parsed {
-            Err(BodyError::Mismatch { what, snapshot, config }) => {
-                Err(SnapshotError::Mismatch { path: p(), what, snapshot, config })
-            }
+            Err(BodyError::Mismatch {
+                what,
+                snapshot,
+                config,
+            }) => Err(SnapshotError::Mismatch {
+                path: p(),
+                what,
+                snapshot,
+                config,
+            }),
             Err(e) => Err(corrupt(e.to_string())),
             Ok(_) if left != 0 => Err(corrupt(format!("{left} unread body bytes"))),
             Ok(replay) => Ok(replay),
@@ -195,7 +242,15 @@ impl PrioritizedReplay {
         w.write_all(&p.priority_epsilon.to_le_bytes())?;
         put_u64(w, p.seed)?;
         let c = &self.counters;
-        for v in [c.inserts, c.batches, c.sampled, c.updates, c.stale_updates, c.evictions, self.cursor as u64] {
+        for v in [
+            c.inserts,
+            c.batches,
+            c.sampled,
+            c.updates,
+            c.stale_updates,
+            c.evictions,
+            self.cursor as u64,
+        ] {
             put_u64(w, v)?;
         }
         w.write_all(&self.rng.get_seed())?;
@@ -244,7 +299,11 @@ enum BodyError {
     #[error("{0}")]
     Invalid(String),
     #[error("{what} differs")]
-    Mismatch { what: &'static str, snapshot: String, config: String },
+    Mismatch {
+        what: &'static str,
+        snapshot: String,
+        config: String,
+    },
 }
 
 fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedReplay, BodyError> {
@@ -255,7 +314,11 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
     let priority_epsilon = get_f64(r)?;
     let _seed = get_u64(r)?;
     if capacity != config.capacity {
-        return Err(BodyError::Mismatch { what: "replay.capacity", snapshot: capacity.to_string(), config: config.capacity.to_string() });
+        return Err(BodyError::Mismatch {
+            what: "replay.capacity",
+            snapshot: capacity.to_string(),
+            config: config.capacity.to_string(),
+        });
     }
     if alpha != config.alpha || priority_epsilon != config.priority_epsilon {
         return Err(BodyError::Mismatch {
@@ -269,7 +332,14 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
     for v in &mut c {
         *v = get_u64(r)?;
     }
-    let counters = Counters { inserts: c[0], batches: c[1], sampled: c[2], updates: c[3], stale_updates: c[4], evictions: c[5] };
+    let counters = Counters {
+        inserts: c[0],
+        batches: c[1],
+        sampled: c[2],
+        updates: c[3],
+        stale_updates: c[4],
+        evictions: c[5],
+    };
     let cursor = c[6] as usize;
     let mut seed = [0u8; 32];
     r.read_exact(&mut seed)?;
@@ -293,7 +363,9 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
     }
     let len = get_u64(r)? as usize;
     if len > capacity || cursor >= capacity || (len < capacity && cursor != len) {
-        return Err(invalid(format!("{len} transitions, cursor {cursor}, capacity {capacity}")));
+        return Err(invalid(format!(
+            "{len} transitions, cursor {cursor}, capacity {capacity}"
+        )));
     }
     let mut slots = CowChunks::new();
     let mut tree = PriorityTree::new(capacity);
@@ -327,7 +399,9 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
     }
     let n_frames = get_u64(r)?;
     if n_frames > 2 * capacity as u64 + actors {
-        return Err(invalid(format!("{n_frames} frames for capacity {capacity}")));
+        return Err(invalid(format!(
+            "{n_frames} frames for capacity {capacity}"
+        )));
     }
     let mut frames = CowChunks::new();
     let mut refs = Vec::with_capacity(n_frames as usize);
@@ -341,19 +415,43 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
     if n_free > n_frames {
         return Err(invalid(format!("{n_free} free of {n_frames} frames")));
     }
-    let free = (0..n_free).map(|_| get_u32(r)).collect::<Result<Vec<_>, _>>()?;
+    let free = (0..n_free)
+        .map(|_| get_u32(r))
+        .collect::<Result<Vec<_>, _>>()?;
     // Every reference must point at a frame whose count covers it.
     let mut counted = vec![0u32; n_frames as usize];
-    for f in slots.iter().flat_map(|s: &Slot| [s.obs, s.next_obs]).chain(map_frames) {
-        let c = counted.get_mut(f as usize).ok_or_else(|| invalid(format!("frame {f} of {n_frames}")))?;
+    for f in slots
+        .iter()
+        .flat_map(|s: &Slot| [s.obs, s.next_obs])
+        .chain(map_frames)
+    {
+        let c = counted
+            .get_mut(f as usize)
+            .ok_or_else(|| invalid(format!("frame {f} of {n_frames}")))?;
         *c += 1;
     }
     if counted != refs {
-        return Err(invalid("frame reference counts do not match the transitions".into()));
+        return Err(invalid(
+            "frame reference counts do not match the transitions".into(),
+        ));
     }
     let frames = FrameStore::from_parts(frames, refs, free).map_err(invalid)?;
-    let params = ReplayParams { capacity, alpha, priority_epsilon, ..config.clone() };
-    Ok(PrioritizedReplay { params, tree, slots, frames, last_next_obs, cursor, counters, rng })
+    let params = ReplayParams {
+        capacity,
+        alpha,
+        priority_epsilon,
+        ..config.clone()
+    };
+    Ok(PrioritizedReplay {
+        params,
+        tree,
+        slots,
+        frames,
+        last_next_obs,
+        cursor,
+        counters,
+        rng,
+    })
 }
 
 struct CrcWriter<'a, W: Write> {

@@ -18,7 +18,11 @@ pub struct WorkspaceMask(pub [u64; MASK_WORDS]);
 impl WorkspaceMask {
     /// Packs one bool per pixel (length [`NUM_ACTIONS`]).
     pub fn from_bools(bits: &[bool]) -> Self {
-        assert_eq!(bits.len(), NUM_ACTIONS, "workspace mask needs one bool per pixel");
+        assert_eq!(
+            bits.len(),
+            NUM_ACTIONS,
+            "workspace mask needs one bool per pixel"
+        );
         let mut words = [0u64; MASK_WORDS];
         for (i, _) in bits.iter().enumerate().filter(|(_, b)| **b) {
             words[i / 64] |= 1 << (i % 64);

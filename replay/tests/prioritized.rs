@@ -1,9 +1,15 @@
 //! The data structure: sampling frequencies, totals, IS weights, keys, frames.
 
-use unload_replay::{OBS_BYTES, PrioritizedReplay, ReplayConfig, ReplayParams, SampleKey, Transition, WorkspaceMask};
+use unload_replay::{
+    OBS_BYTES, PrioritizedReplay, ReplayConfig, ReplayParams, SampleKey, Transition, WorkspaceMask,
+};
 
 fn params(capacity: usize, alpha: f64) -> ReplayParams {
-    ReplayParams { capacity, alpha, ..ReplayConfig::default().replay }
+    ReplayParams {
+        capacity,
+        alpha,
+        ..ReplayConfig::default().replay
+    }
 }
 
 /// Transition `step` of an actor's episode; its obs encodes (actor, step) and its
@@ -104,7 +110,11 @@ fn totals_stay_exact_through_updates_and_evictions() {
             }
             assert_eq!(applied, expected_applied);
         }
-        assert_eq!(replay.total_priority(), model.values().sum::<f64>(), "after insert {i}");
+        assert_eq!(
+            replay.total_priority(),
+            model.values().sum::<f64>(),
+            "after insert {i}"
+        );
     }
     assert_eq!(replay.len(), 100);
     assert_eq!(replay.counters().evictions, 250);
@@ -118,20 +128,32 @@ fn totals_stay_exact_through_updates_and_evictions() {
 
 #[test]
 fn importance_weights_follow_the_formula() {
-    let mut replay = PrioritizedReplay::new(ReplayParams { beta_anneal_batches: 10, ..params(32, 0.6) });
+    let mut replay = PrioritizedReplay::new(ReplayParams {
+        beta_anneal_batches: 10,
+        ..params(32, 0.6)
+    });
     for i in 0..32u16 {
         replay.insert(&transition(0, i, 0.1 + f32::from(i) * 0.37));
     }
     let n = replay.len() as f64;
-    let min_p = replay.keys().map(|k| replay.probability(k).unwrap()).fold(f64::INFINITY, f64::min);
+    let min_p = replay
+        .keys()
+        .map(|k| replay.probability(k).unwrap())
+        .fold(f64::INFINITY, f64::min);
     for round in 0..12 {
         let beta = replay.beta();
-        assert!((beta - (0.4 + 0.6 * (f64::from(round) / 10.0).min(1.0))).abs() < 1e-12, "round {round}");
+        assert!(
+            (beta - (0.4 + 0.6 * (f64::from(round) / 10.0).min(1.0))).abs() < 1e-12,
+            "round {round}"
+        );
         let batch = replay.sample(64).unwrap();
         for (key, w) in batch.keys.iter().zip(&batch.weights) {
             let p = replay.probability(*key).unwrap();
             let expected = (n * p).powf(-beta) / (n * min_p).powf(-beta);
-            assert!((f64::from(*w) - expected).abs() < 1e-5, "w = {w}, expected {expected}");
+            assert!(
+                (f64::from(*w) - expected).abs() < 1e-5,
+                "w = {w}, expected {expected}"
+            );
         }
     }
 }
@@ -162,7 +184,10 @@ fn batches_gather_the_stored_data_and_frames_are_shared() {
     for i in 0..batch.len() {
         let t = replay.get(batch.keys[i]).unwrap();
         assert_eq!(&batch.obs[i * OBS_BYTES..(i + 1) * OBS_BYTES], &t.obs[..]);
-        assert_eq!(&batch.next_obs[i * OBS_BYTES..(i + 1) * OBS_BYTES], &t.next_obs[..]);
+        assert_eq!(
+            &batch.next_obs[i * OBS_BYTES..(i + 1) * OBS_BYTES],
+            &t.next_obs[..]
+        );
         assert_eq!(&batch.next_mask[i * 64..(i + 1) * 64], &t.next_mask.0[..]);
         assert_eq!(batch.actions[i], t.action);
         assert_eq!(batch.rewards[i], t.reward);

@@ -7,7 +7,10 @@ use std::time::{Duration, Instant};
 
 use unload_replay::transport::in_process;
 use unload_replay::transport::ipc::{IpcLearner, IpcServer, IpcSink};
-use unload_replay::{LearnerReplayClient, OBS_BYTES, ReplayConfig, ReplayService, Transition, TransitionSink, WorkspaceMask};
+use unload_replay::{
+    LearnerReplayClient, OBS_BYTES, ReplayConfig, ReplayService, Transition, TransitionSink,
+    WorkspaceMask,
+};
 
 fn transition(actor: u32, step: u16) -> Transition {
     let mut obs = [0u8; OBS_BYTES];
@@ -49,7 +52,11 @@ fn rate_limiter_blocks_and_releases_both_sides() {
     let shutdown = Arc::new(AtomicBool::new(false));
     let service = {
         let (config, shutdown) = (config.clone(), shutdown.clone());
-        std::thread::spawn(move || ReplayService::new(&config).run(&mut server, &shutdown).unwrap())
+        std::thread::spawn(move || {
+            ReplayService::new(&config)
+                .run(&mut server, &shutdown)
+                .unwrap()
+        })
     };
     let mut learner = connector.learner().unwrap();
     let short = Duration::from_millis(150);
@@ -57,12 +64,23 @@ fn rate_limiter_blocks_and_releases_both_sides() {
     // Below the minimum size the learner waits and times out.
     assert!(learner.sample(4, short).unwrap().is_none());
     let mut sink = connector.sink();
-    sink.send(&(0..10).map(|s| transition(0, s)).collect::<Vec<_>>()).unwrap();
+    sink.send(&(0..10).map(|s| transition(0, s)).collect::<Vec<_>>())
+        .unwrap();
     // The pending request is answered once the size is reached.
-    assert_eq!(learner.sample(4, Duration::from_secs(5)).unwrap().unwrap().len(), 4);
+    assert_eq!(
+        learner
+            .sample(4, Duration::from_secs(5))
+            .unwrap()
+            .unwrap()
+            .len(),
+        4
+    );
     // Debt -4: one more batch of 4 may run ahead (to -8), then sampling waits.
     assert!(learner.sample(4, Duration::from_secs(5)).unwrap().is_some());
-    assert!(learner.sample(4, short).unwrap().is_none(), "sampling must wait at debt -8");
+    assert!(
+        learner.sample(4, short).unwrap().is_none(),
+        "sampling must wait at debt -8"
+    );
 
     // The actor may now insert until the debt reaches +8; on the way (after 4
     // inserts) the held request is answered: 4 + 16 = 20 inserts, then it waits.
@@ -79,15 +97,25 @@ fn rate_limiter_blocks_and_releases_both_sides() {
     std::thread::sleep(Duration::from_millis(300));
     let blocked_at = sent.load(Ordering::SeqCst);
     // 20 inserted + at most 1 queued in the channel (capacity 1).
-    assert!((20..=21).contains(&blocked_at), "actor sent {blocked_at} before blocking");
+    assert!(
+        (20..=21).contains(&blocked_at),
+        "actor sent {blocked_at} before blocking"
+    );
     // The request that timed out above was answered meanwhile; collect it.
     assert!(learner.sample(4, Duration::from_secs(5)).unwrap().is_some());
     std::thread::sleep(Duration::from_millis(100));
-    assert_eq!(sent.load(Ordering::SeqCst), blocked_at, "collecting an answer releases nothing");
+    assert_eq!(
+        sent.load(Ordering::SeqCst),
+        blocked_at,
+        "collecting an answer releases nothing"
+    );
     // Each further batch of 4 lets 4 more in.
     let mut batches = 0;
     while !actor.is_finished() {
-        assert!(learner.sample(4, Duration::from_secs(5)).unwrap().is_some(), "sampling released by inserts");
+        assert!(
+            learner.sample(4, Duration::from_secs(5)).unwrap().is_some(),
+            "sampling released by inserts"
+        );
         batches += 1;
         assert!(batches < 20, "actor never finished");
     }
@@ -100,13 +128,17 @@ fn rate_limiter_blocks_and_releases_both_sides() {
 #[test]
 fn ipc_round_trip_between_threads() {
     let name = format!("unload-test/replay-{}-{}", std::process::id(), line!());
-    let config = config(&format!("name = \"{name}\"\n[rate_limiter]\nmin_size = 1\ntolerance = inf\n"));
+    let config = config(&format!(
+        "name = \"{name}\"\n[rate_limiter]\nmin_size = 1\ntolerance = inf\n"
+    ));
     let shutdown = Arc::new(AtomicBool::new(false));
     let mut server = IpcServer::bind(&config.service).unwrap();
     let service = {
         let (config, shutdown) = (config.clone(), shutdown.clone());
         std::thread::spawn(move || {
-            let replay = ReplayService::new(&config).run(&mut server, &shutdown).unwrap();
+            let replay = ReplayService::new(&config)
+                .run(&mut server, &shutdown)
+                .unwrap();
             (replay, server)
         })
     };
@@ -130,7 +162,10 @@ fn ipc_round_trip_between_threads() {
     let mut got = 0;
     while got < 50 {
         assert!(start.elapsed() < timeout, "learner got only {got} batches");
-        if learner.sample_into(8, Duration::from_secs(1), &mut batch).unwrap() {
+        if learner
+            .sample_into(8, Duration::from_secs(1), &mut batch)
+            .unwrap()
+        {
             let b: &unload_replay::Batch = &batch;
             assert_eq!(b.len(), 8);
             for i in 0..8 {
@@ -138,7 +173,7 @@ fn ipc_round_trip_between_threads() {
                 let step = u16::from_le_bytes([b.obs[i * OBS_BYTES + 4], b.obs[i * OBS_BYTES + 5]]);
                 assert_eq!(b.rewards[i], f32::from(step));
             }
-            learner.update_priorities(&b.keys, &vec![0.5; 8]).unwrap();
+            learner.update_priorities(&b.keys, &[0.5; 8]).unwrap();
             got += 1;
         }
     }
@@ -153,7 +188,12 @@ fn ipc_round_trip_between_threads() {
     assert_eq!(replay.len(), 600);
     assert!(replay.counters().updates > 0);
     for actor in 0..2 {
-        let mut steps: Vec<u16> = replay.keys().map(|k| replay.get(k).unwrap()).filter(|t| t.actor_id == actor).map(|t| t.step).collect();
+        let mut steps: Vec<u16> = replay
+            .keys()
+            .map(|k| replay.get(k).unwrap())
+            .filter(|t| t.actor_id == actor)
+            .map(|t| t.step)
+            .collect();
         steps.sort();
         assert_eq!(steps, (0..300).collect::<Vec<_>>());
     }

@@ -2,10 +2,16 @@
 
 use std::path::PathBuf;
 
-use unload_replay::{OBS_BYTES, PrioritizedReplay, ReplayConfig, ReplayParams, SnapshotError, Transition, WorkspaceMask};
+use unload_replay::{
+    OBS_BYTES, PrioritizedReplay, ReplayConfig, ReplayParams, SnapshotError, Transition,
+    WorkspaceMask,
+};
 
 fn params() -> ReplayParams {
-    ReplayParams { capacity: 50, ..ReplayConfig::default().replay }
+    ReplayParams {
+        capacity: 50,
+        ..ReplayConfig::default().replay
+    }
 }
 
 fn filled() -> PrioritizedReplay {
@@ -37,7 +43,8 @@ fn filled() -> PrioritizedReplay {
 }
 
 fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("unload-replay-snap-{}-{name}", std::process::id()));
+    let dir =
+        std::env::temp_dir().join(format!("unload-replay-snap-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir.join("replay.snapshot")
 }
@@ -81,7 +88,10 @@ fn snapshot_of_a_clone_is_isolated_from_later_inserts() {
     }
     copy.write_snapshot(&path).unwrap();
     let restored = PrioritizedReplay::read_snapshot(&path, &params()).unwrap();
-    assert_eq!(restored.keys().map(|k| restored.get(k)).collect::<Vec<_>>(), expected);
+    assert_eq!(
+        restored.keys().map(|k| restored.get(k)).collect::<Vec<_>>(),
+        expected
+    );
     std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
 }
 
@@ -97,11 +107,17 @@ fn bad_files_give_errors() {
 
     let mut version = good.clone();
     version[8] = 99;
-    assert!(matches!(read(&version), SnapshotError::WrongVersion { found: 99, .. }));
+    assert!(matches!(
+        read(&version),
+        SnapshotError::WrongVersion { found: 99, .. }
+    ));
 
     for len in [0, 5, 20, good.len() / 2, good.len() - 1] {
         let e = read(&good[..len]);
-        assert!(matches!(e, SnapshotError::Truncated { .. }), "length {len}: {e}");
+        assert!(
+            matches!(e, SnapshotError::Truncated { .. }),
+            "length {len}: {e}"
+        );
     }
 
     for at in [30, 200, good.len() / 2, good.len() - 10, good.len() - 2] {
@@ -119,7 +135,10 @@ fn bad_files_give_errors() {
     assert!(matches!(e, SnapshotError::NotASnapshot { .. }), "{e}");
 
     std::fs::write(&path, &good).unwrap();
-    let other = ReplayParams { capacity: 51, ..params() };
+    let other = ReplayParams {
+        capacity: 51,
+        ..params()
+    };
     let e = PrioritizedReplay::read_snapshot(&path, &other).unwrap_err();
     assert!(matches!(e, SnapshotError::Mismatch { .. }), "{e}");
     assert!(e.to_string().contains("replay.capacity"), "{e}");

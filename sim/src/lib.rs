@@ -22,7 +22,7 @@ pub mod rollout;
 
 pub use config::{EnvConfig, RewardKind};
 pub use env::{
-    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIZE, Observation, StepInfo, StepResult,
-    StepTimings, UnloadEnv, Workspace,
+    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIZE, Observation, StepInfo, StepResult, StepTimings,
+    UnloadEnv, Workspace,
 };
 pub use policy::{Policy, PolicyKind};

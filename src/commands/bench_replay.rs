@@ -5,10 +5,12 @@
 use std::io::Read;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::Context;
-use unload_replay::{Batch, PrioritizedReplay, ReplayConfig, SampleKey};
+use unload_replay::{
+    Batch, BatchWriter, OBS_BYTES, PrioritizedReplay, ReplayConfig, SampleKey, SampledTransition,
+};
 
 use super::replay_actor::synthetic_transition;
 
@@ -51,6 +53,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         serde_json::json!({
             "insert_per_s": local.insert_per_s,
             "sample64_us": local.sample64_us,
+            "sample64_keys_only_us": local.sample64_keys_only_us,
+            "memcpy64_floor_us": local.memcpy64_floor_us,
             "update64_us": local.update64_us,
             "ipc_transitions_per_s": ipc.transitions_per_s,
             "ipc_lost": ipc.lost,
@@ -69,6 +73,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 struct Local {
     insert_per_s: f64,
     sample64_us: f64,
+    sample64_keys_only_us: f64,
+    memcpy64_floor_us: f64,
     update64_us: f64,
     capacity: usize,
     bytes_per_transition: f64,
@@ -80,7 +86,9 @@ fn in_process() -> anyhow::Result<Local> {
     let mut replay = PrioritizedReplay::new(params);
     // One actor's consecutive decisions (s' = next s), as actors send them.
     let steps = 1024u16;
-    let pool: Vec<_> = (0..steps).map(|s| synthetic_transition(0, 0, s, steps)).collect();
+    let pool: Vec<_> = (0..steps)
+        .map(|s| synthetic_transition(0, 0, s, steps))
+        .collect();
     for i in 0..capacity {
         replay.insert(&pool[i % pool.len()]);
     }
@@ -102,7 +110,18 @@ fn in_process() -> anyhow::Result<Local> {
     }
     let sample64_us = start.elapsed().as_secs_f64() * 1e6 / rounds as f64;
 
-    let keys: Vec<Vec<SampleKey>> = (0..64).map(|_| replay.sample(64).expect("full").keys).collect();
+    // The same draws without copying frames: what the tree and the weights cost.
+    let mut keys_only = KeysOnly::default();
+    let start = Instant::now();
+    for _ in 0..rounds {
+        replay.sample_into(64, &mut keys_only);
+    }
+    let sample64_keys_only_us = start.elapsed().as_secs_f64() * 1e6 / rounds as f64;
+    let memcpy64_floor_us = memcpy_floor(replay.frames_live());
+
+    let keys: Vec<Vec<SampleKey>> = (0..64)
+        .map(|_| replay.sample(64).expect("full").keys)
+        .collect();
     let priorities: Vec<f32> = (0..64).map(|i| 0.01 + i as f32 * 0.1).collect();
     let rounds = 20_000;
     let start = Instant::now();
@@ -110,7 +129,59 @@ fn in_process() -> anyhow::Result<Local> {
         replay.update_priorities(&keys[r % keys.len()], &priorities);
     }
     let update64_us = start.elapsed().as_secs_f64() * 1e6 / rounds as f64;
-    Ok(Local { insert_per_s, sample64_us, update64_us, capacity, bytes_per_transition })
+    Ok(Local {
+        insert_per_s,
+        sample64_us,
+        sample64_keys_only_us,
+        memcpy64_floor_us,
+        update64_us,
+        capacity,
+        bytes_per_transition,
+    })
+}
+
+/// Records keys and weights only.
+#[derive(Default)]
+struct KeysOnly(Vec<(SampleKey, f32)>);
+
+impl BatchWriter for KeysOnly {
+    fn reserve(&mut self, len: usize) {
+        self.0.resize(
+            len,
+            (
+                SampleKey {
+                    slot: 0,
+                    generation: 0,
+                },
+                0.0,
+            ),
+        );
+    }
+    fn write(&mut self, index: usize, item: &SampledTransition<'_>) {
+        self.0[index] = (item.key, item.weight);
+    }
+}
+
+/// Microseconds to copy 128 frames (a batch's s and s') from random places of a
+/// buffer as large as the replay's frames: the memory-bandwidth floor of a gather.
+fn memcpy_floor(frames: usize) -> f64 {
+    let source = vec![1u8; frames * OBS_BYTES];
+    let mut target = vec![0u8; 128 * OBS_BYTES];
+    let mut x = 0x2545_F491_4F6C_DD1Du64;
+    let rounds = 1_000;
+    let start = Instant::now();
+    for _ in 0..rounds {
+        for i in 0..128 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let f = (x % frames as u64) as usize;
+            target[i * OBS_BYTES..(i + 1) * OBS_BYTES]
+                .copy_from_slice(&source[f * OBS_BYTES..(f + 1) * OBS_BYTES]);
+        }
+        std::hint::black_box(&target);
+    }
+    start.elapsed().as_secs_f64() * 1e6 / rounds as f64
 }
 
 struct Ipc {
@@ -143,10 +214,18 @@ fn spawn(exe: &PathBuf, args: &[&str]) -> anyhow::Result<Guard> {
 /// Waits for the child and parses the last stdout line as JSON.
 fn finish(mut guard: Guard, what: &str) -> anyhow::Result<serde_json::Value> {
     let mut out = String::new();
-    guard.0.stdout.take().context("stdout")?.read_to_string(&mut out)?;
+    guard
+        .0
+        .stdout
+        .take()
+        .context("stdout")?
+        .read_to_string(&mut out)?;
     let status = guard.0.wait()?;
     anyhow::ensure!(status.success(), "{what} failed ({status})");
-    let line = out.lines().last().with_context(|| format!("{what} printed nothing"))?;
+    let line = out
+        .lines()
+        .last()
+        .with_context(|| format!("{what} printed nothing"))?;
     serde_json::from_str(line).with_context(|| format!("{what} printed {line:?}"))
 }
 
@@ -163,13 +242,29 @@ fn between_processes(args: &Args) -> anyhow::Result<Ipc> {
             std::process::id()
         ),
     )?;
-    let config = config.to_str().context("temp path is not UTF-8")?.to_string();
+    let config = config
+        .to_str()
+        .context("temp path is not UTF-8")?
+        .to_string();
     let result = (|| {
         let service = spawn(&exe, &["replay", "--config", &config])?;
         let steps = 42u64;
         let episodes = args.ipc_transitions_per_actor.div_ceil(steps).to_string();
         let actors = (0..4)
-            .map(|id| spawn(&exe, &["replay-actor", "--config", &config, "--actor-id", &id.to_string(), "--episodes", &episodes]))
+            .map(|id| {
+                spawn(
+                    &exe,
+                    &[
+                        "replay-actor",
+                        "--config",
+                        &config,
+                        "--actor-id",
+                        &id.to_string(),
+                        "--episodes",
+                        &episodes,
+                    ],
+                )
+            })
             .collect::<anyhow::Result<Vec<_>>>()?;
         let (mut sent, mut first, mut last) = (0u64, f64::INFINITY, 0f64);
         for actor in actors {
@@ -179,8 +274,16 @@ fn between_processes(args: &Args) -> anyhow::Result<Ipc> {
             last = last.max(r["end_unix_s"].as_f64().context("end")?);
         }
         let batches = args.ipc_batches.to_string();
-        let learner = finish(spawn(&exe, &["replay-learner", "--config", &config, "--batches", &batches])?, "learner")?;
-        let status = Command::new("kill").args(["-TERM", &service.0.id().to_string()]).status()?;
+        let learner = finish(
+            spawn(
+                &exe,
+                &["replay-learner", "--config", &config, "--batches", &batches],
+            )?,
+            "learner",
+        )?;
+        let status = Command::new("kill")
+            .args(["-TERM", &service.0.id().to_string()])
+            .status()?;
         anyhow::ensure!(status.success(), "cannot signal the replay service");
         let summary = finish(service, "replay service")?;
         let inserts = summary["inserts"].as_u64().context("inserts")?;

@@ -1,10 +1,41 @@
-//! PLACEHOLDER: replaced by the module's owner.
+//! `unload bench sim`: decisions per second of the scripted policy on one core.
 
-/// Arguments.
-#[derive(clap::Args)]
-pub struct Args {}
+use anyhow::Result;
+use unload_sim::EnvConfig;
+use unload_sim::bench::bench_scripted;
 
-/// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not built yet")
+/// Arguments of `unload bench sim`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Print the result as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Scripted episodes to run (the medians are over these).
+    #[arg(long, default_value_t = 5)]
+    pub episodes: usize,
+    /// Seed of the first episode.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// Runs the benchmark and prints its result.
+pub fn run(args: Args) -> Result<()> {
+    let report = bench_scripted(EnvConfig::default(), args.episodes, args.seed)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!(
+            "{:.0} decisions/s (median of {} scripted episodes, {:.1} picks each), per decision: \
+             physics {:.2} ms, render {:.2} ms, IK {:.2} ms; {:.0}x the reference ({} s/decision)",
+            report.decisions_per_s,
+            report.episodes,
+            report.picks_per_episode,
+            report.physics_ms,
+            report.render_ms,
+            report.ik_ms,
+            report.speedup,
+            report.reference_s_per_decision
+        );
+    }
+    Ok(())
 }

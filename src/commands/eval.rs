@@ -41,11 +41,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();
     let mut summaries = Vec::new();
     for &seed in &seeds {
-        let mut recorder = args.save_frames.as_deref().map(|dir| crate::commands::sim::EpisodeRecorder::create(dir, seed)).transpose()?;
-        let summary = run_episode(&mut env, &mut GreedyPolicy(&mut policy), seed, |step| match &mut recorder {
-            Some(recorder) => recorder.record(&env_frame(step)),
-            None => Ok(()),
-        })?;
+        let summary = run_episode(&mut env, &mut GreedyPolicy(&mut policy), seed, |_| Ok(()))?;
         if args.json {
             println!("{}", serde_json::to_string(&summary)?);
         } else {

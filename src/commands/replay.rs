@@ -49,13 +49,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config.service.snapshot_path = path;
     }
     let shutdown = unload_replay::signal::termination_flag()?;
-    let metrics = ReplayMetrics::register(prometheus::default_registry()).context("cannot register the replay metrics")?;
+    let metrics = ReplayMetrics::register(prometheus::default_registry())
+        .context("cannot register the replay metrics")?;
     if let Some(addr) = args.metrics_addr {
         let bound = crate::metrics_server::spawn(addr)?;
         eprintln!("replay: metrics on http://{bound}/metrics");
     }
     let start = Instant::now();
-    let service = if args.fresh { ReplayService::new(&config) } else { ReplayService::restore_or_new(&config)? };
+    let service = if args.fresh {
+        ReplayService::new(&config)
+    } else {
+        ReplayService::restore_or_new(&config)?
+    };
     let restored = service.replay().len();
     eprintln!(
         "replay: serving {} ({} transitions restored in {:.2} s)",
@@ -64,7 +69,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         start.elapsed().as_secs_f64()
     );
     let mut transport = IpcServer::bind(&config.service)?;
-    let replay = service.with_metrics(metrics).run(&mut transport, shutdown)?;
+    let replay = service
+        .with_metrics(metrics)
+        .run(&mut transport, shutdown)?;
     let c = replay.counters();
     println!(
         "{}",

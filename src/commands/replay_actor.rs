@@ -41,7 +41,10 @@ pub fn synthetic_transition(actor: u32, episode: u64, step: u16, steps: u16) -> 
         f[..4].copy_from_slice(&actor.to_le_bytes());
         f[4..12].copy_from_slice(&episode.to_le_bytes());
         f[12..14].copy_from_slice(&s.to_le_bytes());
-        f[100..].iter_mut().enumerate().for_each(|(i, b)| *b = (i as u64 ^ episode ^ u64::from(s)) as u8);
+        f[100..]
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, b)| *b = (i as u64 ^ episode ^ u64::from(s)) as u8);
         f
     };
     let last = step + 1 == steps;
@@ -74,7 +77,9 @@ pub fn synthetic_identity(obs: &[u8]) -> (u32, u64, u16) {
 }
 
 fn unix_s() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// Sends `episodes * steps` transitions, waits until the service confirmed them all,
@@ -87,7 +92,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut chunk = Vec::with_capacity(args.chunk);
     for episode in 0..args.episodes {
         for step in 0..args.steps {
-            chunk.push(synthetic_transition(args.actor_id, episode, step, args.steps));
+            chunk.push(synthetic_transition(
+                args.actor_id,
+                episode,
+                step,
+                args.steps,
+            ));
             if chunk.len() == args.chunk {
                 sink.send(&chunk)?;
                 chunk.clear();

@@ -43,16 +43,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             learner.sample_into(args.batch_size, timeout, &mut batch)?,
             "batch {n} did not arrive within {timeout:?}"
         );
-        anyhow::ensure!(batch.len() == args.batch_size, "batch {n} has {} transitions", batch.len());
-        for i in 0..batch.len() {
+        anyhow::ensure!(
+            batch.len() == args.batch_size,
+            "batch {n} has {} transitions",
+            batch.len()
+        );
+        for (i, priority) in priorities.iter_mut().enumerate() {
             let (actor, episode, step) = synthetic_identity(&batch.obs[i * OBS_BYTES..]);
             anyhow::ensure!(
-                batch.rewards[i] == synthetic_reward(actor, episode, step) && batch.actions[i] == step,
+                batch.rewards[i] == synthetic_reward(actor, episode, step)
+                    && batch.actions[i] == step,
                 "batch {n} item {i}: reward/action do not match obs of actor {actor} episode {episode} step {step}"
             );
             let (_, _, next_step) = synthetic_identity(&batch.next_obs[i * OBS_BYTES..]);
-            anyhow::ensure!(next_step == step + 1, "batch {n} item {i}: s' is not the next step");
-            priorities[i] = 0.1 + (n + i as u64) as f32 % 5.0;
+            anyhow::ensure!(
+                next_step == step + 1,
+                "batch {n} item {i}: s' is not the next step"
+            );
+            *priority = 0.1 + (n + i as u64) as f32 % 5.0;
         }
         learner.update_priorities(&batch.keys, &priorities)?;
     }

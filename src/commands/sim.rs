@@ -1,10 +1,371 @@
-//! PLACEHOLDER: replaced by the module's owner.
+//! `unload sim`: run simulator episodes with a built-in policy or a recorded action list.
 
-/// Arguments.
-#[derive(clap::Args)]
-pub struct Args {}
+use anyhow::{Context, Result, bail, ensure};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use unload_sim::camera::Frame;
+use unload_sim::recording::{EpisodeGif, save_png};
+use unload_sim::{Action, EnvConfig, EpisodeSummary, OBS_SIZE, PolicyKind, StepResult, UnloadEnv};
 
-/// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not built yet")
+/// Frames per second of the saved episode GIFs.
+const GIF_FPS: u32 = 2;
+
+/// Which built-in policy drives the arm.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PolicyArg {
+    /// The top parcel, middle of its front face (the spec's heuristic).
+    Scripted,
+    /// A uniformly random pixel.
+    Random,
+    /// A uniformly random pixel inside the workspace W_I.
+    RandomSafe,
+}
+
+/// Reward of a successful pick.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum RewardArg {
+    /// R_b = 1.
+    Binary,
+    /// R_v = 1 + 2 z_pick.
+    Vertical,
+}
+
+/// Arguments of `unload sim`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Policy choosing the pixels (ignored with --actions).
+    #[arg(long, value_enum, default_value = "scripted")]
+    pub policy: PolicyArg,
+    /// Number of episodes; episode e uses seed S + e (for the wall and the policy).
+    #[arg(long, default_value_t = 1)]
+    pub episodes: usize,
+    /// Seed of the first episode.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print one JSON object per line instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Play a recorded action list: a JSON array of [u, v] pixel pairs (u = column,
+    /// v = row of the 64 x 64 image), one per decision of one episode.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["policy", "episodes"])]
+    pub actions: Option<PathBuf>,
+    /// Write every observation and the first full frame as PNG and each episode as a GIF.
+    #[arg(long, value_name = "DIR")]
+    pub save_frames: Option<PathBuf>,
+    /// Reward kind (default: the one in assets/episode.toml).
+    #[arg(long, value_enum)]
+    pub reward: Option<RewardArg>,
+}
+
+/// Runs `unload sim`.
+pub fn run(args: Args) -> Result<()> {
+    let mut config = EnvConfig::default();
+    if let Some(reward) = args.reward {
+        config = config.with_reward(match reward {
+            RewardArg::Binary => unload_sim::RewardKind::Binary,
+            RewardArg::Vertical => unload_sim::RewardKind::Vertical,
+        });
+    }
+    if let Some(dir) = &args.save_frames {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the frames directory {}", dir.display()))?;
+    }
+    let mut env = UnloadEnv::new(config.clone())?;
+    if let Some(path) = &args.actions {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the action file {}", path.display()))?;
+        let actions = parse_actions(&text)
+            .with_context(|| format!("in the action file {}", path.display()))?;
+        return play_actions(&mut env, &actions, &args);
+    }
+    ensure!(args.episodes >= 1, "--episodes must be at least 1");
+    let kind = match args.policy {
+        PolicyArg::Scripted => PolicyKind::Scripted,
+        PolicyArg::Random => PolicyKind::Random,
+        PolicyArg::RandomSafe => PolicyKind::RandomSafe,
+    };
+    for episode in 0..args.episodes {
+        let seed = args.seed + episode as u64;
+        let mut policy = kind.build(seed, &config.episode.scripted);
+        let mut recorder = Recorder::new(args.save_frames.as_deref(), episode);
+        let start = Instant::now();
+        let mut observation = env.reset(seed);
+        recorder.first(&env)?;
+        loop {
+            let result = env.step(policy.act(&observation))?;
+            recorder.step(&env)?;
+            if result.done {
+                break;
+            }
+            observation = result.observation;
+        }
+        recorder.finish()?;
+        print_summary(
+            episode,
+            env.summary(),
+            start.elapsed().as_secs_f64(),
+            &args,
+            kind.name(),
+        );
+    }
+    Ok(())
+}
+
+/// Plays `actions` as one episode, printing every step and the summary.
+fn play_actions(env: &mut UnloadEnv, actions: &[Action], args: &Args) -> Result<()> {
+    let start = Instant::now();
+    let mut recorder = Recorder::new(args.save_frames.as_deref(), 0);
+    env.reset(args.seed);
+    recorder.first(env)?;
+    for (i, &action) in actions.iter().enumerate() {
+        if env.is_done() {
+            bail!(
+                "the episode ended after {i} decisions but the action file has {} actions: \
+                 remove the extra ones",
+                actions.len()
+            );
+        }
+        let result = env.step(action)?;
+        recorder.step(env)?;
+        print_step(&result, args.json);
+    }
+    recorder.finish()?;
+    if !env.is_done() {
+        bail!(
+            "too few actions: after all {} the episode is not over (t = {}, {} parcels \
+             remain); add actions",
+            actions.len(),
+            env.t(),
+            env.scene().map_or(0, |s| s.parcels().len())
+        );
+    }
+    print_summary(
+        0,
+        env.summary(),
+        start.elapsed().as_secs_f64(),
+        args,
+        "actions",
+    );
+    Ok(())
+}
+
+/// Parses a JSON array of [u, v] pairs; errors name the action's index and line.
+fn parse_actions(text: &str) -> Result<Vec<Action>> {
+    let values: Vec<Value> = serde_json::from_str(text)
+        .context("expected a JSON array of [u, v] pixel pairs, e.g. [[31, 5], [40, 6]]")?;
+    let lines = element_lines(text);
+    let max = OBS_SIZE - 1;
+    values
+        .iter()
+        .enumerate()
+        .map(|(i, value)| {
+            let line = lines.get(i).copied().unwrap_or(0);
+            let pair = value
+                .as_array()
+                .filter(|a| a.len() == 2)
+                .and_then(|a| Some((a[0].as_u64()?, a[1].as_u64()?)));
+            match pair {
+                Some((u, v)) if u as usize <= max && v as usize <= max => Ok(Action {
+                    u: u as u8,
+                    v: v as u8,
+                }),
+                _ => bail!(
+                    "action {i} (line {line}): expected [u, v] with integers 0..={max}, got {value}"
+                ),
+            }
+        })
+        .collect()
+}
+
+/// The line on which each element of the top-level JSON array starts.
+fn element_lines(text: &str) -> Vec<usize> {
+    let (mut line, mut depth, mut in_string, mut escaped) = (1, 0usize, false, false);
+    let mut expecting = false;
+    let mut lines = Vec::new();
+    for c in text.chars() {
+        if in_string {
+            match (escaped, c) {
+                (true, _) => escaped = false,
+                (false, '\\') => escaped = true,
+                (false, '"') => in_string = false,
+                _ => {}
+            }
+        }
+        if c == '\n' {
+            line += 1;
+            continue;
+        }
+        if in_string || c.is_whitespace() {
+            continue;
+        }
+        if depth == 1 && expecting && c != ']' {
+            lines.push(line);
+            expecting = false;
+        }
+        match c {
+            '"' => in_string = true,
+            '[' | '{' => {
+                depth += 1;
+                if depth == 1 {
+                    expecting = true;
+                }
+            }
+            ']' | '}' => depth = depth.saturating_sub(1),
+            ',' if depth == 1 => expecting = true,
+            _ => {}
+        }
+    }
+    lines
+}
+
+fn print_step(result: &StepResult, as_json: bool) {
+    let i = &result.info;
+    if as_json {
+        let line = json!({
+            "t": i.t,
+            "action": [i.action.u, i.action.v],
+            "pick_point": i.pick_point,
+            "in_workspace": i.in_workspace,
+            "success": i.success,
+            "reward": i.reward,
+            "removed": i.removed,
+            "remaining": i.remaining,
+            "disturbed": i.disturbed,
+            "fallen_out": i.fallen_out,
+            "failure": i.failure,
+        });
+        println!("{line}");
+    } else {
+        println!(
+            "t {:2}  pixel ({:2}, {:2})  p = ({:.3}, {:.3}, {:.3})  {}  reward {:.3}  removed {}  \
+             remaining {}  disturbed {}  fallen {}{}",
+            i.t,
+            i.action.u,
+            i.action.v,
+            i.pick_point[0],
+            i.pick_point[1],
+            i.pick_point[2],
+            if !i.in_workspace {
+                "outside W_I"
+            } else if i.success {
+                "picked"
+            } else {
+                "failed"
+            },
+            i.reward,
+            i.removed,
+            i.remaining,
+            i.disturbed,
+            i.fallen_out,
+            i.failure
+                .as_ref()
+                .map(|f| format!("  ({f})"))
+                .unwrap_or_default()
+        );
+    }
+}
+
+fn print_summary(episode: usize, s: &EpisodeSummary, wall_s: f64, args: &Args, policy: &str) {
+    let rate = s.steps as f64 / wall_s.max(f64::MIN_POSITIVE);
+    if args.json {
+        let line = json!({
+            "episode": episode,
+            "seed": s.seed,
+            "policy": policy,
+            "picks": s.picks,
+            "out_of_workspace": s.out_of_workspace,
+            "fallen": s.fallen,
+            "disturbed": s.disturbed,
+            "steps": s.steps,
+            "return": s.episode_return,
+            "pick_rate": s.pick_rate,
+            "out_of_workspace_rate": s.out_of_workspace_rate,
+            "wall_s": wall_s,
+            "decisions_per_s": rate,
+        });
+        println!("{line}");
+    } else {
+        println!(
+            "episode {episode} (seed {}, {policy}): {} picks, {} outside W_I, {} fallen, {} disturbed, \
+             {} decisions, return {:.3}, {wall_s:.2} s ({rate:.0} decisions/s)",
+            s.seed, s.picks, s.out_of_workspace, s.fallen, s.disturbed, s.steps, s.episode_return
+        );
+    }
+}
+
+/// Writes an episode's frames when --save-frames is given.
+struct Recorder {
+    dir: Option<PathBuf>,
+    episode: usize,
+    gif: Option<EpisodeGif>,
+    frames: usize,
+}
+
+impl Recorder {
+    fn new(dir: Option<&Path>, episode: usize) -> Self {
+        Self {
+            dir: dir.map(Path::to_path_buf),
+            episode,
+            gif: None,
+            frames: 0,
+        }
+    }
+
+    /// The first observation and the full picture of the first step.
+    fn first(&mut self, env: &UnloadEnv) -> Result<()> {
+        let Some(dir) = &self.dir else { return Ok(()) };
+        let full = env.render_full().context("no scene to render")?;
+        save_png(
+            &dir.join(format!("episode{:03}_full.png", self.episode)),
+            &full,
+        )?;
+        self.gif = Some(EpisodeGif::create(
+            &dir.join(format!("episode{:03}.gif", self.episode)),
+            GIF_FPS,
+        )?);
+        self.step(env)
+    }
+
+    /// The observation after a step (before the next decision).
+    fn step(&mut self, env: &UnloadEnv) -> Result<()> {
+        let Some(dir) = &self.dir else { return Ok(()) };
+        let frame: &Frame = env.frame().context("no observation to save")?;
+        let name = format!("episode{:03}_obs{:03}.png", self.episode, self.frames);
+        save_png(&dir.join(name), frame)?;
+        if let Some(gif) = &mut self.gif {
+            gif.push(frame)?;
+        }
+        self.frames += 1;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        match self.gif.take() {
+            Some(gif) => gif.finish(),
+            None => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn action_files_parse_and_bad_ones_name_the_line() {
+        let ok = parse_actions("[\n  [1, 2],\n  [63, 0]\n]").unwrap();
+        assert_eq!(ok, vec![Action { u: 1, v: 2 }, Action { u: 63, v: 0 }]);
+        let err = parse_actions("[\n  [1, 2],\n  [64, 0]\n]")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("action 1") && err.contains("line 3"), "{err}");
+        let err = parse_actions("[[1, 2], [3]]").unwrap_err().to_string();
+        assert!(err.contains("action 1") && err.contains("line 1"), "{err}");
+        let err = format!("{:#}", parse_actions("[[1, 2],\n [3, 4]").unwrap_err());
+        assert!(err.contains("line 2"), "{err}");
+        assert!(parse_actions("[[-1, 2]]").is_err());
+        assert!(parse_actions("[[1.5, 2]]").is_err());
+        assert_eq!(element_lines("[[1,2],\n[3,4],\n\n[5,6]]"), vec![1, 2, 4]);
+    }
 }

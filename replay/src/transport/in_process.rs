@@ -12,6 +12,15 @@ use super::{LearnerReplayClient, SampleRequest, ServerTransport, TransitionSink}
 use crate::prioritized_replay::BatchWriter;
 use crate::{Batch, SampleKey, Transition};
 
+/// A chunk of transitions from an actor.
+type Chunk = Vec<Transition>;
+/// A request with the buffer to fill.
+type Request = (SampleRequest, Batch);
+/// Keys and their new priorities.
+type Update = (Vec<SampleKey>, Vec<f32>);
+/// Request id, batch, and whether it was filled.
+type Answer = (u64, Batch, bool);
+
 /// Creates a connected pair: the service's end, and a factory of actor and learner ends.
 /// `queue` bounds the chunks of transitions in flight (actors block beyond it).
 pub fn channel(queue: usize) -> (InProcessServer, InProcessConnector) {
@@ -19,7 +28,11 @@ pub fn channel(queue: usize) -> (InProcessServer, InProcessConnector) {
     let (requests_tx, requests_rx) = unbounded();
     let (updates_tx, updates_rx) = unbounded();
     let (batches_tx, batches_rx) = unbounded();
-    let keepalive = (transitions_tx.clone(), requests_tx.clone(), updates_tx.clone());
+    let keepalive = (
+        transitions_tx.clone(),
+        requests_tx.clone(),
+        updates_tx.clone(),
+    );
     let server = InProcessServer {
         transitions: transitions_rx,
         requests: requests_rx,
@@ -28,22 +41,29 @@ pub fn channel(queue: usize) -> (InProcessServer, InProcessConnector) {
         buffer: None,
         _keepalive: keepalive,
     };
-    let connector = InProcessConnector { transitions: transitions_tx, requests: requests_tx, updates: updates_tx, batches: Some(batches_rx) };
+    let connector = InProcessConnector {
+        transitions: transitions_tx,
+        requests: requests_tx,
+        updates: updates_tx,
+        batches: Some(batches_rx),
+    };
     (server, connector)
 }
 
 /// Makes actor sinks (any number) and the learner client (one).
 pub struct InProcessConnector {
-    transitions: Sender<Vec<Transition>>,
-    requests: Sender<(SampleRequest, Batch)>,
-    updates: Sender<(Vec<SampleKey>, Vec<f32>)>,
-    batches: Option<Receiver<(u64, Batch, bool)>>,
+    transitions: Sender<Chunk>,
+    requests: Sender<Request>,
+    updates: Sender<Update>,
+    batches: Option<Receiver<Answer>>,
 }
 
 impl InProcessConnector {
     /// A new actor end.
     pub fn sink(&self) -> InProcessSink {
-        InProcessSink { transitions: self.transitions.clone() }
+        InProcessSink {
+            transitions: self.transitions.clone(),
+        }
     }
 
     /// The learner end; `None` after the first call (one learner per replay).
@@ -61,33 +81,43 @@ impl InProcessConnector {
 
 /// Actor end of the in-process transport.
 pub struct InProcessSink {
-    transitions: Sender<Vec<Transition>>,
+    transitions: Sender<Chunk>,
 }
 
 impl TransitionSink for InProcessSink {
     fn send(&mut self, transitions: &[Transition]) -> anyhow::Result<()> {
-        self.transitions
-            .send(transitions.to_vec())
-            .map_err(|_| anyhow::anyhow!("the replay service has stopped; no transition can be delivered"))
+        self.transitions.send(transitions.to_vec()).map_err(|_| {
+            anyhow::anyhow!("the replay service has stopped; no transition can be delivered")
+        })
     }
 }
 
 /// Learner end of the in-process transport.
 pub struct InProcessLearner {
-    requests: Sender<(SampleRequest, Batch)>,
-    updates: Sender<(Vec<SampleKey>, Vec<f32>)>,
-    batches: Receiver<(u64, Batch, bool)>,
+    requests: Sender<Request>,
+    updates: Sender<Update>,
+    batches: Receiver<Answer>,
     next_id: u64,
     pending: Option<SampleRequest>,
 }
 
 impl LearnerReplayClient for InProcessLearner {
-    fn sample_into(&mut self, batch_size: usize, timeout: Duration, out: &mut Batch) -> anyhow::Result<bool> {
+    fn sample_into(
+        &mut self,
+        batch_size: usize,
+        timeout: Duration,
+        out: &mut Batch,
+    ) -> anyhow::Result<bool> {
         let gone = || anyhow::anyhow!("the replay service has stopped");
         if self.pending.is_none() {
-            let request = SampleRequest { id: self.next_id, batch_size };
+            let request = SampleRequest {
+                id: self.next_id,
+                batch_size,
+            };
             self.next_id += 1;
-            self.requests.send((request, std::mem::take(out))).map_err(|_| gone())?;
+            self.requests
+                .send((request, std::mem::take(out)))
+                .map_err(|_| gone())?;
             self.pending = Some(request);
         }
         let deadline = Instant::now() + timeout;
@@ -107,12 +137,21 @@ impl LearnerReplayClient for InProcessLearner {
                 return Ok(true);
             }
             // An older request of another size, or an empty answer: ask again.
-            return self.sample_into(batch_size, deadline.saturating_duration_since(Instant::now()), out);
+            return self.sample_into(
+                batch_size,
+                deadline.saturating_duration_since(Instant::now()),
+                out,
+            );
         }
     }
 
     fn update_priorities(&mut self, keys: &[SampleKey], priorities: &[f32]) -> anyhow::Result<()> {
-        anyhow::ensure!(keys.len() == priorities.len(), "{} keys but {} priorities", keys.len(), priorities.len());
+        anyhow::ensure!(
+            keys.len() == priorities.len(),
+            "{} keys but {} priorities",
+            keys.len(),
+            priorities.len()
+        );
         self.updates
             .send((keys.to_vec(), priorities.to_vec()))
             .map_err(|_| anyhow::anyhow!("the replay service has stopped"))
@@ -121,19 +160,22 @@ impl LearnerReplayClient for InProcessLearner {
 
 /// Service end of the in-process transport.
 pub struct InProcessServer {
-    transitions: Receiver<Vec<Transition>>,
-    requests: Receiver<(SampleRequest, Batch)>,
-    updates: Receiver<(Vec<SampleKey>, Vec<f32>)>,
-    batches: Sender<(u64, Batch, bool)>,
+    transitions: Receiver<Chunk>,
+    requests: Receiver<Request>,
+    updates: Receiver<Update>,
+    batches: Sender<Answer>,
     /// The buffer that came with the request being answered.
     buffer: Option<Batch>,
     /// Own senders, so that the receivers never disconnect (a disconnected channel is
     /// always "ready" and would turn [`ServerTransport::wait`] into a spin).
-    _keepalive: (Sender<Vec<Transition>>, Sender<(SampleRequest, Batch)>, Sender<(Vec<SampleKey>, Vec<f32>)>),
+    _keepalive: (Sender<Chunk>, Sender<Request>, Sender<Update>),
 }
 
 impl ServerTransport for InProcessServer {
-    fn receive_transitions(&mut self, insert: &mut dyn FnMut(&[Transition])) -> anyhow::Result<usize> {
+    fn receive_transitions(
+        &mut self,
+        insert: &mut dyn FnMut(&[Transition]),
+    ) -> anyhow::Result<usize> {
         match self.transitions.try_recv() {
             Ok(chunk) => {
                 insert(&chunk);
@@ -143,7 +185,10 @@ impl ServerTransport for InProcessServer {
         }
     }
 
-    fn receive_priority_updates(&mut self, apply: &mut dyn FnMut(&[SampleKey], &[f32])) -> anyhow::Result<usize> {
+    fn receive_priority_updates(
+        &mut self,
+        apply: &mut dyn FnMut(&[SampleKey], &[f32]),
+    ) -> anyhow::Result<usize> {
         let mut n = 0;
         while let Ok((keys, priorities)) = self.updates.try_recv() {
             apply(&keys, &priorities);

@@ -141,11 +141,16 @@ const SPARE: usize = 4;
 
 fn name(config: &ServiceConfig, topic: &str) -> anyhow::Result<ServiceName> {
     let full = format!("{}/{topic}", config.name);
-    ServiceName::new(&full).map_err(|e| anyhow::anyhow!("bad iceoryx2 service name {full:?}: {e:?}"))
+    ServiceName::new(&full)
+        .map_err(|e| anyhow::anyhow!("bad iceoryx2 service name {full:?}: {e:?}"))
 }
 
 impl Services {
     fn open(config: &ServiceConfig) -> anyhow::Result<Self> {
+        // iceoryx2 warns at every process start that it uses its default config;
+        // errors still show, and IOX2_LOG_LEVEL overrides.
+        static QUIET: std::sync::Once = std::sync::Once::new();
+        QUIET.call_once(|| set_log_level_from_env_or(LogLevel::Error));
         let node = NodeBuilder::new()
             // Signals are the process's business (see `crate::signal`): iceoryx2's own
             // handling swallows SIGTERM after the first wait.
@@ -153,7 +158,12 @@ impl Services {
             .create::<Svc>()
             .context("cannot create an iceoryx2 node (is /dev/shm writable?)")?;
         let nodes = config.max_actors + SPARE;
-        let ctx = |topic: &str| format!("cannot open iceoryx2 service {}/{topic} (a replay with other limits may be using this name; pick another service.name)", config.name);
+        let ctx = |topic: &str| {
+            format!(
+                "cannot open iceoryx2 service {}/{topic} (a replay with other limits may be using this name; pick another service.name)",
+                config.name
+            )
+        };
         let transitions = node
             .service_builder(&name(config, "transitions")?)
             .publish_subscribe::<[Transition]>()
@@ -216,15 +226,30 @@ impl Services {
             .subscriber_max_borrowed_samples(2)
             .open_or_create()
             .with_context(|| ctx("batches"))?;
-        Ok(Self { node, transitions, acks, requests, updates, batches, config: config.clone() })
+        Ok(Self {
+            node,
+            transitions,
+            acks,
+            requests,
+            updates,
+            batches,
+            config: config.clone(),
+        })
     }
 
     /// Backpressure handler: wait up to `send_retry_ms` on a full receiver, then fail
     /// the send so the caller can check whether the receiver is still alive.
-    fn give_up_after(&self, then: BackpressureAction) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
+    fn give_up_after(
+        &self,
+        then: BackpressureAction,
+    ) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
         let limit = Duration::from_millis(self.config.send_retry_ms);
         move |info: &BackpressureInfo| {
-            if info.elapsed_time < limit { BackpressureAction::Retry } else { then }
+            if info.elapsed_time < limit {
+                BackpressureAction::Retry
+            } else {
+                then
+            }
         }
     }
 
@@ -237,9 +262,13 @@ impl Services {
 fn token() -> u64 {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNT: AtomicU64 = AtomicU64::new(0);
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
     let n = COUNT.fetch_add(1, Ordering::Relaxed);
-    (u64::from(std::process::id()) << 32) ^ nanos.rotate_left(17) ^ n.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+    (u64::from(std::process::id()) << 32)
+        ^ nanos.rotate_left(17)
+        ^ n.wrapping_mul(0x9E37_79B9_7F4A_7C15)
 }
 
 /// Sends one sample built by `make`; on a full receiver that does not drain (or a
@@ -265,7 +294,10 @@ fn deliver(
 }
 
 /// Polls `ready` every 20 us-1 ms until it returns `Some` or `deadline` passes.
-fn poll_until<T>(deadline: Instant, mut ready: impl FnMut() -> anyhow::Result<Option<T>>) -> anyhow::Result<Option<T>> {
+fn poll_until<T>(
+    deadline: Instant,
+    mut ready: impl FnMut() -> anyhow::Result<Option<T>>,
+) -> anyhow::Result<Option<T>> {
     let mut idle = 0u32;
     loop {
         if let Some(v) = ready()? {
@@ -307,14 +339,29 @@ impl IpcSink {
             .set_backpressure_handler(services.give_up_after(BackpressureAction::DiscardDataAndFail))
             .create()
             .map_err(|e| anyhow::anyhow!("cannot publish to {}/transitions: {e:?} (more than service.max_actors actors?)", config.name))?;
-        let acks = services.acks.subscriber_builder().create().map_err(|e| anyhow::anyhow!("cannot subscribe to acks: {e:?}"))?;
-        let mut sink = Self { services, publisher, acks, sender: token(), seq: 0, connect_timeout: timeout };
+        let acks = services
+            .acks
+            .subscriber_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot subscribe to acks: {e:?}"))?;
+        let mut sink = Self {
+            services,
+            publisher,
+            acks,
+            sender: token(),
+            seq: 0,
+            connect_timeout: timeout,
+        };
         sink.handshake()?;
         Ok(sink)
     }
 
     fn service_alive(&self) -> bool {
-        self.services.transitions.dynamic_config().number_of_subscribers() > 0
+        self.services
+            .transitions
+            .dynamic_config()
+            .number_of_subscribers()
+            > 0
     }
 
     /// Sends `kind` until the service acks with at least `received`.
@@ -324,14 +371,21 @@ impl IpcSink {
         let (sender, seq) = (self.sender, self.seq);
         let answered = poll_until(deadline, || {
             if Instant::now() >= next_send {
-                let mut sample = self.publisher.loan_slice_uninit(0).map_err(|e| anyhow::anyhow!("loan failed: {e:?}"))?;
+                let mut sample = self
+                    .publisher
+                    .loan_slice_uninit(0)
+                    .map_err(|e| anyhow::anyhow!("loan failed: {e:?}"))?;
                 *sample.user_header_mut() = ChunkHeader { sender, seq, kind };
                 // SAFETY: a slice of length 0 has nothing to initialise.
                 let sample = unsafe { sample.assume_init() };
                 let _ = sample.send();
                 next_send = Instant::now() + Duration::from_millis(20);
             }
-            while let Some(ack) = self.acks.receive().map_err(|e| anyhow::anyhow!("ack receive failed: {e:?}"))? {
+            while let Some(ack) = self
+                .acks
+                .receive()
+                .map_err(|e| anyhow::anyhow!("ack receive failed: {e:?}"))?
+            {
                 if ack.sender == sender && ack.received >= received {
                     return Ok(Some(()));
                 }
@@ -372,15 +426,25 @@ impl IpcSink {
 impl TransitionSink for IpcSink {
     fn send(&mut self, transitions: &[Transition]) -> anyhow::Result<()> {
         for chunk in transitions.chunks(self.services.config.actor_chunk) {
-            let header = ChunkHeader { sender: self.sender, seq: self.seq, kind: ChunkHeader::DATA };
+            let header = ChunkHeader {
+                sender: self.sender,
+                seq: self.seq,
+                kind: ChunkHeader::DATA,
+            };
             let publisher = &self.publisher;
             let delivered = deliver(&self.services, &|| self.service_alive(), || {
-                let mut sample = publisher.loan_slice_uninit(chunk.len()).map_err(SendError::LoanError)?;
+                let mut sample = publisher
+                    .loan_slice_uninit(chunk.len())
+                    .map_err(SendError::LoanError)?;
                 *sample.user_header_mut() = header;
                 sample.write_from_slice(chunk).send()
             })?;
             if !delivered {
-                anyhow::bail!("the replay service {} is gone; {} transitions were not delivered", self.services.config.name, chunk.len());
+                anyhow::bail!(
+                    "the replay service {} is gone; {} transitions were not delivered",
+                    self.services.config.name,
+                    chunk.len()
+                );
             }
             self.seq += chunk.len() as u64;
         }
@@ -409,7 +473,9 @@ impl IpcLearner {
             .publisher_builder()
             .max_loaned_samples(1)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(services.give_up_after(BackpressureAction::DiscardDataAndFail))
+            .set_backpressure_handler(
+                services.give_up_after(BackpressureAction::DiscardDataAndFail),
+            )
             .create()
             .map_err(|e| anyhow::anyhow!("cannot publish requests: {e:?}"))?;
         let updates = services
@@ -418,25 +484,44 @@ impl IpcLearner {
             .initial_max_slice_len(config.max_batch)
             .max_loaned_samples(1)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(services.give_up_after(BackpressureAction::DiscardDataAndFail))
+            .set_backpressure_handler(
+                services.give_up_after(BackpressureAction::DiscardDataAndFail),
+            )
             .create()
             .map_err(|e| anyhow::anyhow!("cannot publish priority updates: {e:?}"))?;
         let batches = services
             .batches
             .subscriber_builder()
             .create()
-            .map_err(|e| anyhow::anyhow!("cannot subscribe to batches (another learner?): {e:?}"))?;
-        let mut learner = Self { services, requests, updates, batches, next_id: token(), pending: None, scratch: Vec::new() };
+            .map_err(|e| {
+                anyhow::anyhow!("cannot subscribe to batches (another learner?): {e:?}")
+            })?;
+        let mut learner = Self {
+            services,
+            requests,
+            updates,
+            batches,
+            next_id: token(),
+            pending: None,
+            scratch: Vec::new(),
+        };
         let hello = learner.next_id;
         learner.next_id += 1;
         let deadline = Instant::now() + timeout;
         let mut next_send = Instant::now();
         let answered = poll_until(deadline, || {
             if Instant::now() >= next_send {
-                let _ = learner.requests.send_copy(RequestMsg { id: hello, batch_size: 0 });
+                let _ = learner.requests.send_copy(RequestMsg {
+                    id: hello,
+                    batch_size: 0,
+                });
                 next_send = Instant::now() + Duration::from_millis(20);
             }
-            while let Some(sample) = learner.batches.receive().map_err(|e| anyhow::anyhow!("batch receive failed: {e:?}"))? {
+            while let Some(sample) = learner
+                .batches
+                .receive()
+                .map_err(|e| anyhow::anyhow!("batch receive failed: {e:?}"))?
+            {
                 if sample.user_header().request_id == hello {
                     return Ok(Some(()));
                 }
@@ -450,11 +535,43 @@ impl IpcLearner {
         );
         Ok(learner)
     }
+}
 
+impl IpcLearner {
+    fn request(&mut self, batch_size: usize) -> anyhow::Result<()> {
+        let request = SampleRequest {
+            id: self.next_id,
+            batch_size,
+        };
+        self.next_id += 1;
+        let msg = RequestMsg {
+            id: request.id,
+            batch_size: batch_size as u64,
+        };
+        let requests = &self.requests;
+        let subscribers = || {
+            self.services
+                .requests
+                .dynamic_config()
+                .number_of_subscribers()
+        };
+        if !deliver(&self.services, &|| subscribers() > 0, || {
+            requests.send_copy(msg)
+        })? {
+            anyhow::bail!("the replay service {} is gone", self.services.config.name);
+        }
+        self.pending = Some(request);
+        Ok(())
+    }
 }
 
 impl LearnerReplayClient for IpcLearner {
-    fn sample_into(&mut self, batch_size: usize, timeout: Duration, out: &mut Batch) -> anyhow::Result<bool> {
+    fn sample_into(
+        &mut self,
+        batch_size: usize,
+        timeout: Duration,
+        out: &mut Batch,
+    ) -> anyhow::Result<bool> {
         let max = self.services.config.max_batch;
         anyhow::ensure!(
             (1..=max).contains(&batch_size),
@@ -463,20 +580,15 @@ impl LearnerReplayClient for IpcLearner {
         let deadline = Instant::now() + timeout;
         loop {
             if self.pending.is_none() {
-                let request = SampleRequest { id: self.next_id, batch_size };
-                self.next_id += 1;
-                let msg = RequestMsg { id: request.id, batch_size: batch_size as u64 };
-                let requests = &self.requests;
-                let subscribers = || self.services.requests.dynamic_config().number_of_subscribers();
-                if !deliver(&self.services, &|| subscribers() > 0, || requests.send_copy(msg))? {
-                    anyhow::bail!("the replay service {} is gone", self.services.config.name);
-                }
-                self.pending = Some(request);
+                self.request(batch_size)?;
             }
             let pending = self.pending.expect("set above");
             let batches = &self.batches;
             let got = poll_until(deadline, || {
-                while let Some(sample) = batches.receive().map_err(|e| anyhow::anyhow!("batch receive failed: {e:?}"))? {
+                while let Some(sample) = batches
+                    .receive()
+                    .map_err(|e| anyhow::anyhow!("batch receive failed: {e:?}"))?
+                {
                     if sample.user_header().request_id == pending.id {
                         let items = sample.payload();
                         copy_items(items, out);
@@ -490,6 +602,10 @@ impl LearnerReplayClient for IpcLearner {
                 Some(len) => {
                     self.pending = None;
                     if len == batch_size {
+                        if self.services.config.learner_prefetch {
+                            // The service gathers the next batch while this one is used.
+                            self.request(batch_size)?;
+                        }
                         return Ok(true);
                     }
                     // An older request of another size, or an empty answer: ask again.
@@ -502,16 +618,38 @@ impl LearnerReplayClient for IpcLearner {
     }
 
     fn update_priorities(&mut self, keys: &[SampleKey], priorities: &[f32]) -> anyhow::Result<()> {
-        anyhow::ensure!(keys.len() == priorities.len(), "{} keys but {} priorities", keys.len(), priorities.len());
+        anyhow::ensure!(
+            keys.len() == priorities.len(),
+            "{} keys but {} priorities",
+            keys.len(),
+            priorities.len()
+        );
         self.scratch.clear();
-        self.scratch.extend(keys.iter().zip(priorities).map(|(&key, &priority)| PriorityUpdate { key, priority }));
+        self.scratch.extend(
+            keys.iter()
+                .zip(priorities)
+                .map(|(&key, &priority)| PriorityUpdate { key, priority }),
+        );
         for chunk in self.scratch.chunks(self.services.config.max_batch) {
             let updates = &self.updates;
-            let subscribers = || self.services.updates.dynamic_config().number_of_subscribers();
+            let subscribers = || {
+                self.services
+                    .updates
+                    .dynamic_config()
+                    .number_of_subscribers()
+            };
             let delivered = deliver(&self.services, &|| subscribers() > 0, || {
-                updates.loan_slice_uninit(chunk.len()).map_err(SendError::LoanError)?.write_from_slice(chunk).send()
+                updates
+                    .loan_slice_uninit(chunk.len())
+                    .map_err(SendError::LoanError)?
+                    .write_from_slice(chunk)
+                    .send()
             })?;
-            anyhow::ensure!(delivered, "the replay service {} is gone", self.services.config.name);
+            anyhow::ensure!(
+                delivered,
+                "the replay service {} is gone",
+                self.services.config.name
+            );
         }
         Ok(())
     }
@@ -565,12 +703,33 @@ impl IpcServer {
         let services = Services::open(config)?;
         services.cleanup_dead_nodes();
         let busy = |what: &str, e: &dyn std::fmt::Debug| {
-            anyhow::anyhow!("cannot {what} on {}: {e:?} (is another replay service running with this service.name?)", config.name)
+            anyhow::anyhow!(
+                "cannot {what} on {}: {e:?} (is another replay service running with this service.name?)",
+                config.name
+            )
         };
-        let transitions = services.transitions.subscriber_builder().buffer_size(config.actor_queue).create().map_err(|e| busy("receive transitions", &e))?;
-        let acks = services.acks.publisher_builder().max_loaned_samples(1).create().map_err(|e| busy("send acks", &e))?;
-        let requests = services.requests.subscriber_builder().create().map_err(|e| busy("receive requests", &e))?;
-        let updates = services.updates.subscriber_builder().create().map_err(|e| busy("receive updates", &e))?;
+        let transitions = services
+            .transitions
+            .subscriber_builder()
+            .buffer_size(config.actor_queue)
+            .create()
+            .map_err(|e| busy("receive transitions", &e))?;
+        let acks = services
+            .acks
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| busy("send acks", &e))?;
+        let requests = services
+            .requests
+            .subscriber_builder()
+            .create()
+            .map_err(|e| busy("receive requests", &e))?;
+        let updates = services
+            .updates
+            .subscriber_builder()
+            .create()
+            .map_err(|e| busy("receive updates", &e))?;
         let batches = services
             .batches
             .publisher_builder()
@@ -604,7 +763,10 @@ impl IpcServer {
 }
 
 impl ServerTransport for IpcServer {
-    fn receive_transitions(&mut self, insert: &mut dyn FnMut(&[Transition])) -> anyhow::Result<usize> {
+    fn receive_transitions(
+        &mut self,
+        insert: &mut dyn FnMut(&[Transition]),
+    ) -> anyhow::Result<usize> {
         loop {
             let sample = match self.transitions.receive() {
                 Ok(Some(sample)) => sample,
@@ -613,7 +775,13 @@ impl ServerTransport for IpcServer {
                 Err(_) => return Ok(0),
             };
             let header = *sample.user_header();
-            let state = self.senders.entry(header.sender).or_insert_with(|| SenderState { next: header.seq, received: 0 });
+            let state = self
+                .senders
+                .entry(header.sender)
+                .or_insert_with(|| SenderState {
+                    next: header.seq,
+                    received: 0,
+                });
             match header.kind {
                 ChunkHeader::DATA => {
                     let payload = sample.payload();
@@ -633,7 +801,10 @@ impl ServerTransport for IpcServer {
         }
     }
 
-    fn receive_priority_updates(&mut self, apply: &mut dyn FnMut(&[SampleKey], &[f32])) -> anyhow::Result<usize> {
+    fn receive_priority_updates(
+        &mut self,
+        apply: &mut dyn FnMut(&[SampleKey], &[f32]),
+    ) -> anyhow::Result<usize> {
         let mut n = 0;
         while let Ok(Some(sample)) = self.updates.receive() {
             self.keys.clear();
@@ -651,7 +822,10 @@ impl ServerTransport for IpcServer {
     fn receive_sample_request(&mut self) -> anyhow::Result<Option<SampleRequest>> {
         while let Ok(Some(sample)) = self.requests.receive() {
             let msg = *sample.payload();
-            let request = SampleRequest { id: msg.id, batch_size: msg.batch_size as usize };
+            let request = SampleRequest {
+                id: msg.id,
+                batch_size: msg.batch_size as usize,
+            };
             if msg.batch_size == 0 {
                 self.send_batch(&request, &mut |_| false)?;
                 continue;
@@ -666,18 +840,29 @@ impl ServerTransport for IpcServer {
         request: &SampleRequest,
         fill: &mut dyn FnMut(&mut dyn BatchWriter) -> bool,
     ) -> anyhow::Result<()> {
-        let header = BatchHeader { request_id: request.id };
+        let header = BatchHeader {
+            request_id: request.id,
+        };
         let len = request.batch_size;
-        let mut sample = self.batches.loan_slice_uninit(len).map_err(|e| anyhow::anyhow!("cannot loan a batch of {len}: {e:?}"))?;
+        let mut sample = self
+            .batches
+            .loan_slice_uninit(len)
+            .map_err(|e| anyhow::anyhow!("cannot loan a batch of {len}: {e:?}"))?;
         *sample.user_header_mut() = header;
-        let mut writer = ShmWriter { items: sample.payload_mut(), written: 0 };
+        let mut writer = ShmWriter {
+            items: sample.payload_mut(),
+            written: 0,
+        };
         let filled = fill(&mut writer) && writer.written == len;
         let result = if filled {
             // SAFETY: `fill` wrote all `len` items (checked through `written`).
             unsafe { sample.assume_init() }.send()
         } else {
             drop(sample);
-            let mut empty = self.batches.loan_slice_uninit(0).map_err(|e| anyhow::anyhow!("cannot loan an empty batch: {e:?}"))?;
+            let mut empty = self
+                .batches
+                .loan_slice_uninit(0)
+                .map_err(|e| anyhow::anyhow!("cannot loan an empty batch: {e:?}"))?;
             *empty.user_header_mut() = header;
             // SAFETY: a slice of length 0 has nothing to initialise.
             unsafe { empty.assume_init() }.send()
@@ -710,7 +895,11 @@ struct ShmWriter<'a> {
 
 impl BatchWriter for ShmWriter<'_> {
     fn reserve(&mut self, len: usize) {
-        assert!(len <= self.items.len(), "batch of {len} in a slice of {}", self.items.len());
+        assert!(
+            len <= self.items.len(),
+            "batch of {len} in a slice of {}",
+            self.items.len()
+        );
     }
 
     fn write(&mut self, index: usize, item: &SampledTransition<'_>) {
@@ -719,8 +908,16 @@ impl BatchWriter for ShmWriter<'_> {
         // is written through a raw pointer without reading or creating a reference to
         // uninitialised memory.
         unsafe {
-            std::ptr::copy_nonoverlapping(item.obs.as_ptr(), (&raw mut (*p).obs).cast::<u8>(), OBS_BYTES);
-            std::ptr::copy_nonoverlapping(item.next_obs.as_ptr(), (&raw mut (*p).next_obs).cast::<u8>(), OBS_BYTES);
+            std::ptr::copy_nonoverlapping(
+                item.obs.as_ptr(),
+                (&raw mut (*p).obs).cast::<u8>(),
+                OBS_BYTES,
+            );
+            std::ptr::copy_nonoverlapping(
+                item.next_obs.as_ptr(),
+                (&raw mut (*p).next_obs).cast::<u8>(),
+                OBS_BYTES,
+            );
             (&raw mut (*p).next_mask).write(*item.next_mask);
             (&raw mut (*p).key).write(item.key);
             (&raw mut (*p).weight).write(item.weight);

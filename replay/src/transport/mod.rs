@@ -24,12 +24,19 @@ pub trait LearnerReplayClient: Send {
     /// `out`'s buffers. Returns false on timeout (the replay is below its minimum size
     /// or the rate limiter holds sampling back); the request stays pending and the next
     /// call collects it.
-    fn sample_into(&mut self, batch_size: usize, timeout: Duration, out: &mut Batch) -> anyhow::Result<bool>;
+    fn sample_into(
+        &mut self,
+        batch_size: usize,
+        timeout: Duration,
+        out: &mut Batch,
+    ) -> anyhow::Result<bool>;
 
     /// [`Self::sample_into`] a new batch; `None` on timeout.
     fn sample(&mut self, batch_size: usize, timeout: Duration) -> anyhow::Result<Option<Batch>> {
         let mut batch = Batch::default();
-        Ok(self.sample_into(batch_size, timeout, &mut batch)?.then_some(batch))
+        Ok(self
+            .sample_into(batch_size, timeout, &mut batch)?
+            .then_some(batch))
     }
 
     /// Sends new priorities (|TD error|) for sampled keys; keys of evicted transitions
@@ -50,10 +57,16 @@ pub struct SampleRequest {
 pub trait ServerTransport {
     /// Hands at most one waiting chunk of transitions to `insert`; returns its length
     /// (0 when nothing waits).
-    fn receive_transitions(&mut self, insert: &mut dyn FnMut(&[Transition])) -> anyhow::Result<usize>;
+    fn receive_transitions(
+        &mut self,
+        insert: &mut dyn FnMut(&[Transition]),
+    ) -> anyhow::Result<usize>;
 
     /// Hands every waiting priority update to `apply`; returns the number of keys.
-    fn receive_priority_updates(&mut self, apply: &mut dyn FnMut(&[SampleKey], &[f32])) -> anyhow::Result<usize>;
+    fn receive_priority_updates(
+        &mut self,
+        apply: &mut dyn FnMut(&[SampleKey], &[f32]),
+    ) -> anyhow::Result<usize>;
 
     /// The oldest waiting sample request, if any.
     fn receive_sample_request(&mut self) -> anyhow::Result<Option<SampleRequest>>;

@@ -91,8 +91,14 @@ impl EpisodeConfig {
         let (min, max) = (self.workspace.min, self.workspace.max);
         finite("workspace.min", &min.map(f64::from))?;
         finite("workspace.max", &max.map(f64::from))?;
-        non_negative("scripted.face_tolerance", self.scripted.face_tolerance.into())?;
-        non_negative("scripted.height_tolerance", self.scripted.height_tolerance.into())?;
+        non_negative(
+            "scripted.face_tolerance",
+            self.scripted.face_tolerance.into(),
+        )?;
+        non_negative(
+            "scripted.height_tolerance",
+            self.scripted.height_tolerance.into(),
+        )?;
         ensure!(
             (0..3).all(|i| min[i] < max[i]),
             "workspace.min {min:?} must be below workspace.max {max:?} on every axis"

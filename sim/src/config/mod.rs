@@ -9,7 +9,8 @@ mod scene;
 
 pub use episode::{EpisodeConfig, RewardKind, ScriptedConfig, WorkspaceConfig};
 pub use robot::{
-    Axis, BaseConfig, ControllerConfig, IkConfig, JointConfig, JOINTS, PlannerConfig, RobotConfig, ToolConfig,
+    Axis, BaseConfig, ControllerConfig, IkConfig, JOINTS, JointConfig, PlannerConfig, RobotConfig,
+    ToolConfig,
 };
 pub use scene::{FloorConfig, ParcelConfig, PhysicsConfig, SceneConfig, WallConfig};
 
@@ -18,8 +19,8 @@ use anyhow::{Context, Result, bail, ensure};
 use serde::de::DeserializeOwned;
 use std::path::Path;
 
-/// Everything an [`crate::UnloadEnv`] is built from.
-#[derive(Debug, Clone)]
+/// Everything an [`crate::UnloadEnv`] is built from; the default is the embedded assets.
+#[derive(Debug, Clone, Default)]
 pub struct EnvConfig {
     /// Wall, parcels, floor and physics settings.
     pub scene: SceneConfig,
@@ -29,17 +30,6 @@ pub struct EnvConfig {
     pub episode: EpisodeConfig,
     /// Camera pose and intrinsics.
     pub camera: CameraConfig,
-}
-
-impl Default for EnvConfig {
-    fn default() -> Self {
-        Self {
-            scene: SceneConfig::default(),
-            robot: RobotConfig::default(),
-            episode: EpisodeConfig::default(),
-            camera: CameraConfig::default(),
-        }
-    }
 }
 
 impl EnvConfig {

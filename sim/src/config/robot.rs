@@ -86,8 +86,10 @@ pub struct ControllerConfig {
     pub approach_speed: f64,
     /// Tool speed limit while lifting and pulling the parcel out (m/s).
     pub pull_speed: f64,
-    /// A motion is done once every joint is this close to its goal (rad) and this slow (rad/s).
+    /// A motion is done once every joint is this close to its goal (rad)...
     pub settle_tolerance: f64,
+    /// ...and this slow (rad/s).
+    pub settle_speed: f64,
     /// Timeout = timeout_factor * planned duration + timeout_slack.
     pub timeout_factor: f64,
     /// See `timeout_factor` (s).
@@ -220,6 +222,7 @@ impl RobotConfig {
         positive("controller.approach_speed", c.approach_speed)?;
         positive("controller.pull_speed", c.pull_speed)?;
         positive("controller.settle_tolerance", c.settle_tolerance)?;
+        positive("controller.settle_speed", c.settle_speed)?;
         ensure!(
             c.timeout_factor >= 1.0,
             "controller.timeout_factor must be at least 1, got {}",
@@ -228,7 +231,10 @@ impl RobotConfig {
         non_negative("controller.timeout_slack", c.timeout_slack)?;
         let ik = &self.ik;
         positive("ik.damping", ik.damping)?;
-        ensure!(ik.max_iterations >= 1, "ik.max_iterations must be at least 1");
+        ensure!(
+            ik.max_iterations >= 1,
+            "ik.max_iterations must be at least 1"
+        );
         positive("ik.max_step", ik.max_step)?;
         positive("ik.position_tolerance", ik.position_tolerance)?;
         positive("ik.orientation_tolerance", ik.orientation_tolerance)?;

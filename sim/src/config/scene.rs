@@ -83,6 +83,8 @@ pub struct PhysicsConfig {
     pub contact_damping_ratio: f32,
     /// Whether rapier may reuse the contacts of pairs that barely moved.
     pub contact_recycling: bool,
+    /// Separation below which rapier creates (predictive) contacts (m).
+    pub prediction_distance: f32,
     /// Time below the sleep speed after which a body sleeps (s).
     pub time_until_sleep: f32,
     /// Longest wait for the scene to come to rest after a decision (s).
@@ -168,6 +170,7 @@ impl SceneConfig {
             "physics.contact_damping_ratio",
             ph.contact_damping_ratio.into(),
         )?;
+        positive("physics.prediction_distance", ph.prediction_distance.into())?;
         positive("physics.time_until_sleep", ph.time_until_sleep.into())?;
         positive("physics.settle_timeout", ph.settle_timeout.into())?;
         Ok(())

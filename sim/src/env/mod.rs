@@ -6,8 +6,7 @@ mod unload_env;
 mod workspace;
 
 pub use types::{
-    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIZE, Observation, StepInfo, StepResult,
-    StepTimings,
+    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIZE, Observation, StepInfo, StepResult, StepTimings,
 };
 pub use unload_env::UnloadEnv;
 pub use workspace::Workspace;

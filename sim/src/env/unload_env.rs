@@ -104,43 +104,44 @@ impl UnloadEnv {
 
         let mut failure = None;
         let mut placed = None;
-        let mut fallen_out = 0;
-        let mut disturbed = 0;
         let mut exempt = Vec::new();
-        if !in_workspace {
-            self.summary.out_of_workspace += 1;
-            exempt.extend(remove_top(scene, self.config.episode.top_tolerance));
-        } else {
-            let start = Instant::now();
+        let start = Instant::now();
+        if in_workspace {
             let [x, y, z] = pick_point.map(f64::from);
             let outcome = self.robot.side_pick(scene, Point3::new(x, y, z));
             placed = outcome.placed;
             failure = outcome.failure.map(|f| f.to_string());
             exempt.extend(placed);
-            if placed.is_none() {
-                exempt.extend(remove_top(scene, self.config.episode.top_tolerance));
-            }
-            scene.settle();
-            let threshold = self.config.episode.disturbed_distance;
-            disturbed = before
-                .iter()
-                .filter(|(id, _)| !exempt.contains(id))
-                .filter(|(id, c)| scene.center(*id).is_some_and(|now| now.distance(*c) > threshold))
-                .count();
-            let gone: Vec<u32> = scene
-                .parcels()
-                .iter()
-                .filter(|p| self.workspace.excludes(&scene.aabb(p)))
-                .map(|p| p.id)
-                .collect();
-            fallen_out = gone.len();
-            for id in gone {
-                scene.remove(id);
-            }
-            let ik = self.robot.take_ik_time();
-            self.timings.ik += ik;
-            self.timings.physics += start.elapsed().saturating_sub(ik);
+        } else {
+            self.summary.out_of_workspace += 1;
         }
+        if placed.is_none() {
+            exempt.extend(remove_top(scene, self.config.episode.top_tolerance));
+        }
+        scene.settle();
+        let threshold = self.config.episode.disturbed_distance;
+        let disturbed = before
+            .iter()
+            .filter(|(id, _)| !exempt.contains(id))
+            .filter(|(id, c)| {
+                scene
+                    .center(*id)
+                    .is_some_and(|now| now.distance(*c) > threshold)
+            })
+            .count();
+        let gone: Vec<u32> = scene
+            .parcels()
+            .iter()
+            .filter(|p| self.workspace.excludes(&scene.aabb(p)))
+            .map(|p| p.id)
+            .collect();
+        let fallen_out = gone.len();
+        for id in gone {
+            scene.remove(id);
+        }
+        let ik = self.robot.take_ik_time();
+        self.timings.ik += ik;
+        self.timings.physics += start.elapsed().saturating_sub(ik);
         let success = placed.is_some();
         let removed = before.len() - scene.parcels().len();
         let remaining = scene.parcels().len();
@@ -266,7 +267,10 @@ fn remove_top(scene: &mut PhysicsScene, tolerance: f32) -> Option<u32> {
         .iter()
         .map(|p| (p.id, scene.pose(p).translation.z))
         .collect();
-    let highest = heights.iter().map(|h| h.1).fold(f32::NEG_INFINITY, f32::max);
+    let highest = heights
+        .iter()
+        .map(|h| h.1)
+        .fold(f32::NEG_INFINITY, f32::max);
     let top = heights
         .iter()
         .filter(|h| h.1 >= highest - tolerance)

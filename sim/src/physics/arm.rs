@@ -19,8 +19,8 @@ pub struct ArmPoses {
 /// Link capsules in their link frames and the sensor at the cup tip.
 #[derive(Debug, Clone)]
 pub struct ArmGeometry {
-    /// Capsule segment ends (link frame) and radius of each link.
-    pub capsules: [(Vector, Vector, f32); JOINTS],
+    /// The capsule of each link, in its link frame.
+    pub capsules: [Capsule; JOINTS],
     /// The contact sensor: a disc of the cup's radius just beyond the tip.
     pub sensor: Cylinder,
     /// Pose of the sensor in the tool frame (its axis along the tool axis).
@@ -36,14 +36,14 @@ impl ArmGeometry {
             let radius = config.joints[i].radius;
             if i == JOINTS - 1 {
                 let length = config.tool.offset as f32;
-                (
+                Capsule::new(
                     Vector::new(cup.min(length / 2.0), 0.0, 0.0),
                     Vector::new((length - cup).max(length / 2.0), 0.0, 0.0),
                     cup,
                 )
             } else {
                 let end = chain.child_offset(i);
-                (
+                Capsule::new(
                     Vector::ZERO,
                     Vector::new(end.x as f32, end.y as f32, end.z as f32),
                     radius,
@@ -75,15 +75,14 @@ impl ArmGeometry {
     /// World boxes around the link capsules.
     pub fn aabbs(&self, poses: &ArmPoses) -> [Aabb; JOINTS] {
         std::array::from_fn(|i| {
-            let (a, b, r) = self.capsules[i];
+            let c = &self.capsules[i];
             let pose = &poses.links[i];
-            Aabb::of_capsule(pose.transform_point(a), pose.transform_point(b), r)
+            Aabb::of_capsule(
+                pose.transform_point(c.segment.a),
+                pose.transform_point(c.segment.b),
+                c.radius,
+            )
         })
-    }
-
-    /// The link capsules as shapes in their link frames.
-    pub fn shapes(&self) -> [Capsule; JOINTS] {
-        self.capsules.map(|(a, b, r)| Capsule::new(a, b, r))
     }
 
     /// World pose of the contact sensor when the tool is at `tool`.

@@ -51,8 +51,10 @@ impl PhysicsScene {
         arm: &ArmPoses,
     ) -> Self {
         let ph = &config.physics;
-        let mut world = PhysicsWorld::default();
-        world.gravity = Vector::new(0.0, 0.0, ph.gravity);
+        let mut world = PhysicsWorld {
+            gravity: Vector::new(0.0, 0.0, ph.gravity),
+            ..PhysicsWorld::default()
+        };
         let params = &mut world.integration_parameters;
         params.dt = ph.dt;
         params.num_solver_iterations = ph.solver_iterations;
@@ -61,6 +63,7 @@ impl PhysicsScene {
         params.static_contact_softness =
             SpringCoefficients::new(ph.static_contact_frequency, ph.contact_damping_ratio);
         params.contact_recycling = ph.contact_recycling;
+        params.normalized_prediction_distance = ph.prediction_distance;
 
         let [fx, fy, fz] = FLOOR_HALF;
         world.insert(
@@ -70,8 +73,11 @@ impl PhysicsScene {
         let (base_radius, base_height) = base;
         world.insert(
             RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, base_height / 2.0)),
-            ColliderBuilder::cylinder(base_height / 2.0, base_radius)
-                .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
+            ColliderBuilder::cylinder(base_height / 2.0, base_radius).rotation(Vector::new(
+                std::f32::consts::FRAC_PI_2,
+                0.0,
+                0.0,
+            )),
         );
 
         let p = &config.parcel;
@@ -98,11 +104,11 @@ impl PhysicsScene {
             .collect();
 
         let arm_handles = std::array::from_fn(|i| {
-            let (a, b, r) = geometry.capsules[i];
+            let c = &geometry.capsules[i];
             world
                 .insert(
                     RigidBodyBuilder::fixed().pose(arm.links[i]),
-                    ColliderBuilder::capsule_from_endpoints(a, b, r),
+                    ColliderBuilder::capsule_from_endpoints(c.segment.a, c.segment.b, c.radius),
                 )
                 .0
         });
@@ -145,7 +151,8 @@ impl PhysicsScene {
 
     /// Centre of the parcel with creation index `id`, if it is still in the scene.
     pub fn center(&self, id: u32) -> Option<Vector> {
-        self.find(id).map(|i| self.pose(&self.parcels[i]).translation)
+        self.find(id)
+            .map(|i| self.pose(&self.parcels[i]).translation)
     }
 
     fn find(&self, id: u32) -> Option<usize> {
@@ -228,7 +235,8 @@ impl PhysicsScene {
 
     /// Box around the held parcel when the tool is at `tool`.
     pub fn held_aabb(&self, tool: &Pose) -> Option<Aabb> {
-        self.held_pose(tool).map(|pose| Aabb::of_cuboid(&pose, self.half))
+        self.held_pose(tool)
+            .map(|pose| Aabb::of_cuboid(&pose, self.half))
     }
 
     /// Pose of the held parcel when the tool is at `tool`.
@@ -335,10 +343,18 @@ impl PhysicsScene {
         let options = ShapeCastOptions::with_max_time_of_impact(max_distance);
         self.free_parcels()
             .filter_map(|p| {
-                cast_shapes(sensor, direction, shape, &self.pose(p), Vector::ZERO, &cube, options)
-                    .ok()
-                    .flatten()
-                    .map(|hit| hit.time_of_impact)
+                cast_shapes(
+                    sensor,
+                    direction,
+                    shape,
+                    &self.pose(p),
+                    Vector::ZERO,
+                    &cube,
+                    options,
+                )
+                .ok()
+                .flatten()
+                .map(|hit| hit.time_of_impact)
             })
             .min_by(f32::total_cmp)
     }

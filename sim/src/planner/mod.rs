@@ -24,8 +24,9 @@ pub struct Robot {
     controller: ControllerConfig,
     ik_config: IkConfig,
     planner: PlannerConfig,
-    /// Upper bound on the distance from any joint to any arm point or the held parcel (m).
-    reach: f64,
+    /// Per joint, an upper bound on the distance from its axis to any point it moves (links
+    /// downstream, the cup and a held parcel) (m).
+    reach: JointVector,
     /// Joint configuration at the out-of-camera waypoint.
     rest: JointVector,
     state: JointState,
@@ -38,14 +39,15 @@ impl Robot {
         let chain = Chain::new(config);
         let ik = IkSolver::new(config.ik.clone());
         let geometry = ArmGeometry::new(&chain, config);
-        let links: f64 = (0..config.joints.len())
-            .map(|i| chain.child_offset(i).norm())
-            .sum();
         let radius = config.joints.iter().map(|j| j.radius).fold(0.0, f32::max);
-        let reach = links
-            + config.tool.offset
-            + f64::from(scene.parcel.edge) * 3f64.sqrt()
-            + f64::from(radius);
+        let beyond_flange =
+            config.tool.offset + f64::from(scene.parcel.edge) * 3f64.sqrt() + f64::from(radius);
+        let reach = JointVector::from_fn(|i, _| {
+            (i..config.joints.len())
+                .map(|k| chain.child_offset(k).norm())
+                .sum::<f64>()
+                + beyond_flange
+        });
         let [x, y, z] = config.planner.out_of_camera;
         let target = ToolOrientation::Down.pose(Point3::new(x, y, z));
         let seed = config
@@ -54,7 +56,10 @@ impl Robot {
             .first()
             .map_or(chain.home(), |s| JointVector::from(*s));
         let rest = ik.solve(&chain, &target, &seed).map_err(|e| {
-            anyhow::anyhow!("the out-of-camera waypoint {:?}: {e}", config.planner.out_of_camera)
+            anyhow::anyhow!(
+                "the out-of-camera waypoint {:?}: {e}",
+                config.planner.out_of_camera
+            )
         })?;
         Ok(Self {
             chain,
@@ -119,7 +124,9 @@ impl Robot {
         seed: &JointVector,
     ) -> Result<JointVector, IkError> {
         let start = std::time::Instant::now();
-        let result = self.ik.solve(&self.chain, &orientation.pose(position), seed);
+        let result = self
+            .ik
+            .solve(&self.chain, &orientation.pose(position), seed);
         self.ik_time += start.elapsed();
         result
     }

@@ -3,17 +3,18 @@
 //!
 //! Far from every parcel in a resting scene nothing can happen, so the controller runs on
 //! its own and the arm's bodies are moved in one jump when physics is needed again. A
-//! conservative bound on how far any arm point travelled (joint rates times the reach)
-//! decides when the (box) clearance must be measured again.
+//! conservative bound on how far any arm point travelled (joint rates times each joint's
+//! reach) decides when the distance to the parcels must be measured again; a tick is
+//! simulated when the arm may have come within the planner's clearance during it.
 
 use super::Robot;
 use crate::control::JointTrajectory;
 use crate::kinematics::{IkError, JointVector, ToolOrientation};
 use crate::physics::{Aabb, ArmGeometry, ArmPoses, PhysicsScene};
+use nalgebra::{Point3, Vector3};
 use rapier3d::math::Pose;
 use rapier3d::parry::query::distance;
 use rapier3d::parry::shape::{Cuboid, Shape};
-use nalgebra::{Point3, Vector3};
 
 /// How a motion ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -110,12 +111,8 @@ impl Robot {
             }
         }
         self.ik_time += timer.elapsed();
-        let trajectory = JointTrajectory::new(
-            points,
-            self.controller.max_joint_speed,
-            reached,
-            speed,
-        );
+        let trajectory =
+            JointTrajectory::new(points, self.controller.max_joint_speed, reached, speed);
         self.run(scene, &trajectory, guard)
     }
 
@@ -131,24 +128,32 @@ impl Robot {
         let h = f64::from(scene.dt()) / substeps as f64;
         let timeout = trajectory.duration() * c.timeout_factor + c.timeout_slack;
         let clearance = self.planner.clearance as f32;
+        let horizon = 2.0 * clearance;
         let mut t = 0.0;
         let mut poses = self.poses();
-        // Lower bound of (distance to the nearest free parcel - clearance); < 0 means near.
-        let mut slack = -1.0f32;
+        // The arm-to-parcel distance at the last measurement, and how far any arm point
+        // may have travelled since.
+        let mut measured = self.gap(scene, &poses, horizon);
+        let mut travelled = 0.0f32;
         loop {
             let awake = scene.any_awake();
-            if slack < 0.0 || awake {
-                slack = self.gap(scene, &poses, 2.0 * clearance) - clearance;
+            if awake {
+                // Parcels move too: the old measurement says nothing.
+                measured = self.gap(scene, &poses, horizon);
+                travelled = 0.0;
             }
-            let near_at_start = slack < 0.0;
             let start = poses;
+            let start_bound = measured - travelled;
+            let mut tick_travel = 0.0f32;
             let mut contact = None;
             for _ in 0..substeps {
                 let (q_ref, qd_ref) = trajectory.sample(t);
-                self.pd.step(&self.chain, &mut self.state, &q_ref, &qd_ref, h);
+                self.pd
+                    .step(&self.chain, &mut self.state, &q_ref, &qd_ref, h);
                 t += h;
-                slack -= (self.reach * self.state.qd.abs().sum() * h) as f32;
-                if slack < 0.0 && guard != Guard::None {
+                let step = self.travel_bound(h);
+                tick_travel += step;
+                if guard != Guard::None && start_bound - tick_travel < clearance {
                     contact = self.guard_triggered(scene, guard);
                     if contact.is_some() {
                         break;
@@ -156,7 +161,16 @@ impl Robot {
                 }
             }
             poses = self.poses();
-            if near_at_start || slack < 0.0 || awake {
+            travelled += tick_travel;
+            // A point that travels L from distance d0 to d1 never comes closer than (d0 + d1 - L) / 2.
+            let mut near = measured - travelled < clearance;
+            if near {
+                let end_gap = self.gap(scene, &poses, horizon);
+                near = (start_bound + end_gap - tick_travel) / 2.0 < clearance;
+                measured = end_gap;
+                travelled = 0.0;
+            }
+            if near || awake {
                 scene.step_with_arm(&start, &poses);
             } else {
                 scene.arm_moved_unseen();
@@ -167,7 +181,7 @@ impl Robot {
             let goal_error = (trajectory.goal() - self.state.q).amax();
             if t >= trajectory.duration()
                 && goal_error <= c.settle_tolerance
-                && self.state.qd.amax() <= c.settle_tolerance
+                && self.state.qd.amax() <= c.settle_speed
             {
                 return Ok(MotionEnd::Done);
             }
@@ -175,6 +189,12 @@ impl Robot {
                 return Err(MotionError::Timeout(t));
             }
         }
+    }
+
+    /// Upper bound on how far any arm point (or the held parcel) moves in `dt` at the
+    /// current joint rates.
+    fn travel_bound(&self, dt: f64) -> f32 {
+        (self.state.qd.abs().dot(&self.reach) * dt) as f32
     }
 
     /// Distance between the arm (with the held parcel) and the nearest free parcel, exact
@@ -185,7 +205,7 @@ impl Robot {
         let held = scene.held_pose(&poses.tool);
         let mut arm: Vec<(Pose, &dyn Shape, Aabb)> = self
             .geometry
-            .shapes()
+            .capsules
             .iter()
             .zip(self.geometry.aabbs(poses))
             .zip(&poses.links)
@@ -202,7 +222,8 @@ impl Robot {
                     nearest = nearest.min(bound);
                     continue;
                 }
-                let exact = distance(pose, *shape, parcel_pose, &cube).map_or(bound, |d| d.distance);
+                let exact =
+                    distance(pose, *shape, parcel_pose, &cube).map_or(bound, |d| d.distance);
                 nearest = nearest.min(exact);
             }
         }
@@ -219,8 +240,8 @@ impl Robot {
                 .map(MotionEnd::Contact),
             Guard::Held => {
                 let held = scene.held_aabb(&tool)?;
-                let touches = held.min.z <= 0.0
-                    || scene.free_aabbs().iter().any(|p| p.gap(&held) <= 1e-3);
+                let touches =
+                    held.min.z <= 0.0 || scene.free_aabbs().iter().any(|p| p.gap(&held) <= 1e-3);
                 touches.then_some(MotionEnd::Done)
             }
         }

@@ -69,7 +69,9 @@ impl Robot {
         let post = side(p + Vector3::from(plan.post_pick_offset));
         let contact = side(p);
         let mut last = None;
-        let seeds: Vec<JointVector> = std::iter::once(self.state.q).chain(self.ik.seeds()).collect();
+        let seeds: Vec<JointVector> = std::iter::once(self.state.q)
+            .chain(self.ik.seeds())
+            .collect();
         let mut result = None;
         for seed in seeds {
             let attempt = self
@@ -98,7 +100,8 @@ impl Robot {
     ) -> Result<u32, PickFailure> {
         let plan = self.planner.clone();
         let speeds = self.controller.clone();
-        let stage = |stage: &'static str| move |error: MotionError| PickFailure::Motion { stage, error };
+        let stage =
+            |stage: &'static str| move |error: MotionError| PickFailure::Motion { stage, error };
         use ToolOrientation::{Down, Side};
 
         let pre_pick = self.plan_pick(p).map_err(|e| PickFailure::Motion {
@@ -112,10 +115,24 @@ impl Robot {
         let sensor = self.geometry.sensor_pose(&tool);
         let limit = plan.approach_limit;
         let free = scene
-            .sensor_clearance(&sensor, &self.geometry.sensor, rapier3d::math::Vector::X, limit as f32)
-            .map_or(limit, |d| (f64::from(d) + plan.approach_overshoot).min(limit));
+            .sensor_clearance(
+                &sensor,
+                &self.geometry.sensor,
+                rapier3d::math::Vector::X,
+                limit as f32,
+            )
+            .map_or(limit, |d| {
+                (f64::from(d) + plan.approach_overshoot).min(limit)
+            });
         let end = self
-            .line(scene, Side.axis() * free, Side, speeds.approach_speed, Guard::Sensor, true)
+            .line(
+                scene,
+                Side.axis() * free,
+                Side,
+                speeds.approach_speed,
+                Guard::Sensor,
+                true,
+            )
             .map_err(stage("approach"))?;
         let MotionEnd::Contact(id) = end else {
             return Err(PickFailure::NoContact);
@@ -127,14 +144,24 @@ impl Robot {
             .map_err(stage("lift"))?;
         let post_pick = p + Vector3::from(plan.post_pick_offset);
         let here = self.tool_position();
-        self.line(scene, post_pick - here, Side, speeds.pull_speed, Guard::None, false)
-            .map_err(stage("post-pick"))?;
+        self.line(
+            scene,
+            post_pick - here,
+            Side,
+            speeds.pull_speed,
+            Guard::None,
+            false,
+        )
+        .map_err(stage("post-pick"))?;
 
         let pre_place = Point3::new(post_pick.x, post_pick.y, plan.pre_place_height);
-        self.transit_to(scene, pre_place, Side).map_err(stage("pre-place"))?;
-        self.transit_to(scene, pre_place, Down).map_err(stage("rotate down"))?;
+        self.transit_to(scene, pre_place, Side)
+            .map_err(stage("pre-place"))?;
+        self.transit_to(scene, pre_place, Down)
+            .map_err(stage("rotate down"))?;
         let place = Point3::from(plan.place);
-        self.transit_to(scene, place, Down).map_err(stage("place"))?;
+        self.transit_to(scene, place, Down)
+            .map_err(stage("place"))?;
         let descent = Vector3::new(0.0, 0.0, plan.release_height - place.z);
         self.line(scene, descent, Down, speeds.tool_speed, Guard::Held, false)
             .map_err(stage("descend"))?;
@@ -142,8 +169,15 @@ impl Robot {
         scene.remove(id);
         let out = Point3::from(plan.out_of_camera);
         let here = self.tool_position();
-        self.line(scene, out - here, Down, speeds.tool_speed, Guard::None, false)
-            .map_err(stage("out-of-camera"))?;
+        self.line(
+            scene,
+            out - here,
+            Down,
+            speeds.tool_speed,
+            Guard::None,
+            false,
+        )
+        .map_err(stage("out-of-camera"))?;
         Ok(id)
     }
 }

@@ -55,9 +55,7 @@ impl FromStr for PolicyKind {
             "scripted" => Ok(Self::Scripted),
             "random" => Ok(Self::Random),
             "random-safe" => Ok(Self::RandomSafe),
-            other => anyhow::bail!(
-                "unknown policy {other:?}: use scripted, random or random-safe"
-            ),
+            other => anyhow::bail!("unknown policy {other:?}: use scripted, random or random-safe"),
         }
     }
 }

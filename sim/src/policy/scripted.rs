@@ -3,7 +3,8 @@
 
 use super::Policy;
 use crate::config::ScriptedConfig;
-use crate::env::{Action, NUM_ACTIONS, OBS_SIZE, Observation};
+use crate::env::{Action, OBS_SIZE, Observation};
+use std::collections::BTreeMap;
 
 /// The spec's scripted heuristic, read off the observation's segmentation and point map.
 #[derive(Debug, Clone)]
@@ -30,20 +31,25 @@ impl ScriptedPolicy {
 
     /// The front faces of the parcels seen in `observation`, ordered by id.
     fn faces(&self, observation: &Observation) -> Vec<Face> {
-        let seg = &observation.segmentation;
         let xyz = |i: usize| &observation.xyz[3 * i..3 * i + 3];
-        let mut ids: Vec<i32> = seg.iter().copied().filter(|&id| id >= 0).collect();
-        ids.sort_unstable();
-        ids.dedup();
-        ids.into_iter()
-            .map(|id| {
-                let all: Vec<usize> = (0..NUM_ACTIONS).filter(|&i| seg[i] == id).collect();
+        let mut pixels: BTreeMap<i32, Vec<usize>> = BTreeMap::new();
+        for (i, &id) in observation.segmentation.iter().enumerate() {
+            if id >= 0 {
+                pixels.entry(id).or_default().push(i);
+            }
+        }
+        pixels
+            .into_iter()
+            .map(|(id, all)| {
                 let front = all.iter().map(|&i| xyz(i)[0]).fold(f32::INFINITY, f32::min);
                 let pixels: Vec<usize> = all
                     .into_iter()
                     .filter(|&i| xyz(i)[0] <= front + self.config.face_tolerance)
                     .collect();
-                let top = pixels.iter().map(|&i| xyz(i)[2]).fold(f32::NEG_INFINITY, f32::max);
+                let top = pixels
+                    .iter()
+                    .map(|&i| xyz(i)[2])
+                    .fold(f32::NEG_INFINITY, f32::max);
                 let y = pixels.iter().map(|&i| xyz(i)[1]).sum::<f32>() / pixels.len() as f32;
                 Face { id, pixels, top, y }
             })
@@ -54,7 +60,10 @@ impl ScriptedPolicy {
 impl Policy for ScriptedPolicy {
     fn act(&mut self, observation: &Observation) -> Action {
         let faces = self.faces(observation);
-        let highest = faces.iter().map(|f| f.top).fold(f32::NEG_INFINITY, f32::max);
+        let highest = faces
+            .iter()
+            .map(|f| f.top)
+            .fold(f32::NEG_INFINITY, f32::max);
         let Some(face) = faces
             .iter()
             .filter(|f| f.top >= highest - self.config.height_tolerance)
@@ -64,8 +73,18 @@ impl Policy for ScriptedPolicy {
             return Action::from_index(0);
         };
         let n = face.pixels.len() as f32;
-        let u = face.pixels.iter().map(|&i| (i % OBS_SIZE) as f32).sum::<f32>() / n;
-        let v = face.pixels.iter().map(|&i| (i / OBS_SIZE) as f32).sum::<f32>() / n;
+        let u = face
+            .pixels
+            .iter()
+            .map(|&i| (i % OBS_SIZE) as f32)
+            .sum::<f32>()
+            / n;
+        let v = face
+            .pixels
+            .iter()
+            .map(|&i| (i / OBS_SIZE) as f32)
+            .sum::<f32>()
+            / n;
         let v = v - self.config.rows_above as f32;
         // The face pixel nearest to the aim (the aim itself when it lies on the face).
         let best = face

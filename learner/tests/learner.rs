@@ -1,0 +1,448 @@
+//! Behaviour of the learner crate on small networks (the paper-sized one only where its
+//! parameter count is needed).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use tch::Tensor;
+use unload_learner::{
+    ActorPolicy, Architecture, Learner, LearnerConfig, NetworkConfig, PolicyWeights, Precision,
+    load_policy_weights, read_meta,
+};
+use unload_replay::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
+use unload_replay::{Batch, SampleKey, Transition, WorkspaceMask};
+
+/// Quick preset, width / 16, fp32 unless a test asks otherwise.
+fn small_config() -> LearnerConfig {
+    let mut config = LearnerConfig::quick();
+    config.network.width_divisor = 16;
+    config.batch_size = 4;
+    config.precision = Precision::Fp32;
+    config
+}
+
+/// Pixels in the left quarter of the image (columns 0..16) are in the workspace.
+fn left_quarter_mask() -> WorkspaceMask {
+    let bits: Vec<bool> = (0..NUM_ACTIONS).map(|i| i % 64 < 16).collect();
+    WorkspaceMask::from_bools(&bits)
+}
+
+fn random_images(rng: &mut ChaCha8Rng, n: usize) -> Vec<u8> {
+    (0..n * OBS_BYTES).map(|_| rng.random()).collect()
+}
+
+fn batch(n: usize, seed: u64) -> Batch {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mask = left_quarter_mask();
+    Batch {
+        obs: random_images(&mut rng, n),
+        next_obs: random_images(&mut rng, n),
+        next_mask: (0..n).flat_map(|_| mask.0).collect(),
+        actions: (0..n)
+            .map(|_| rng.random_range(0..NUM_ACTIONS as u16))
+            .collect(),
+        rewards: (0..n).map(|i| (i % 2) as f32 * 2.0).collect(),
+        discounts: (0..n).map(|i| if i == 0 { 0.0 } else { 1.0 }).collect(),
+        weights: vec![1.0; n],
+        keys: (0..n as u32)
+            .map(|slot| SampleKey {
+                slot,
+                generation: 0,
+            })
+            .collect(),
+    }
+}
+
+fn values(t: &Tensor) -> Vec<f32> {
+    let t = t.detach().contiguous().to_kind(tch::Kind::Float);
+    let mut out = vec![0f32; t.numel()];
+    let n = out.len();
+    t.copy_data(&mut out, n);
+    out
+}
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("unload-learner-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn presets_parse_and_bad_values_are_named() {
+    let paper = LearnerConfig::paper();
+    assert_eq!(
+        (
+            paper.batch_size,
+            paper.learning_rate,
+            paper.gamma,
+            paper.tau,
+            paper.mask_bias,
+            paper.epsilon
+        ),
+        (64, 1e-4, 0.99, 0.005, 100.0, 0.1)
+    );
+    assert_eq!(
+        paper.network,
+        NetworkConfig {
+            critics: 2,
+            width_divisor: 1
+        }
+    );
+    assert!(LearnerConfig::quick().network.width_divisor >= 4);
+    let bad = unload_learner::config::PAPER_TOML.replace("tau = 0.005", "tau = 1.5");
+    let error = format!(
+        "{:#}",
+        LearnerConfig::from_toml_str(&bad, "bad.toml").unwrap_err()
+    );
+    assert!(
+        error.contains("tau") && error.contains("bad.toml"),
+        "{error}"
+    );
+    let unknown = unload_learner::config::PAPER_TOML.replace("tau = 0.005", "tau = 0.005\ntua = 1");
+    assert!(LearnerConfig::from_toml_str(&unknown, "x").is_err());
+}
+
+#[test]
+fn network_maps_images_to_k_q_maps() {
+    let config = small_config();
+    let learner = Learner::new(config).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let maps = learner.online_q(&random_images(&mut rng, 3), 3).unwrap();
+    assert_eq!(maps.len(), 2);
+    for map in &maps {
+        assert_eq!(map.size(), vec![3, 4096]);
+    }
+    assert_ne!(
+        values(&maps[0]),
+        values(&maps[1]),
+        "decoders must have their own weights"
+    );
+}
+
+#[test]
+fn parameter_count_matches_the_architecture() {
+    // Closed form for the paper network: conv(i, o, k) = i*o*k*k + o;
+    // ConvBlock(i -> f, f, f) = conv(i,f,1) + conv(f,f,3) + conv(f,f,1) + conv(i,f,1);
+    // Identity(f) = conv(f,f,1) + conv(f,f,3) + conv(f,f,1).
+    let conv = |i: usize, o: usize, k: usize| i * o * k * k + o;
+    let block = |i, f| conv(i, f, 1) + conv(f, f, 3) + conv(f, f, 1) + conv(i, f, 1);
+    let identity = |f| conv(f, f, 1) + conv(f, f, 3) + conv(f, f, 1);
+    let encoder = conv(3, 64, 3)
+        + block(64, 64)
+        + identity(64)
+        + block(64, 128)
+        + identity(128)
+        + block(128, 256)
+        + identity(256)
+        + block(256, 512)
+        + identity(512);
+    let last = conv(64, 16, 1) + conv(16, 16, 3) + conv(16, 1, 1) + conv(64, 1, 1);
+    let decoder = block(512, 256)
+        + identity(256)
+        + block(256, 128)
+        + identity(128)
+        + block(128, 64)
+        + identity(64)
+        + last
+        + identity(1);
+    let paper = Architecture::new(NetworkConfig {
+        critics: 2,
+        width_divisor: 1,
+    });
+    assert_eq!(paper.param_count(), encoder + 2 * decoder);
+    println!("paper network parameters: {}", paper.param_count());
+
+    let config = small_config();
+    let learner = Learner::new(config.clone()).unwrap();
+    let actual: usize = learner.online_params().iter().map(|t| t.numel()).sum();
+    assert_eq!(actual, Architecture::new(config.network).param_count());
+}
+
+#[test]
+fn one_update_lowers_the_loss_on_its_batch() {
+    let mut config = small_config();
+    config.learning_rate = 1e-3;
+    let mut learner = Learner::new(config).unwrap();
+    let b = batch(4, 2);
+    let before = learner.loss(&b).unwrap();
+    let stats = learner.update(&b).unwrap();
+    let after = learner.loss(&b).unwrap();
+    assert!(
+        (stats.loss - before).abs() < 1e-5 * before.max(1.0),
+        "{} vs {before}",
+        stats.loss
+    );
+    assert!(after < before, "loss {before} -> {after}");
+    assert_eq!(stats.updates, 1);
+    assert_eq!(stats.priorities.len(), 4);
+    assert!(stats.priorities.iter().all(|p| p.is_finite() && *p >= 0.0));
+}
+
+#[test]
+fn bf16_update_lowers_the_loss_and_keeps_fp32_masters() {
+    let mut config = small_config();
+    config.learning_rate = 1e-3;
+    config.precision = Precision::Bf16;
+    let mut learner = Learner::new(config).unwrap();
+    assert_eq!(learner.runtime().compute, tch::Kind::BFloat16);
+    let b = batch(4, 3);
+    let before = learner.loss(&b).unwrap();
+    learner.update(&b).unwrap();
+    assert!(learner.loss(&b).unwrap() < before);
+    assert!(
+        learner
+            .online_params()
+            .iter()
+            .all(|p| p.kind() == tch::Kind::Float)
+    );
+}
+
+#[test]
+fn target_moves_by_exactly_tau_toward_online() {
+    let config = small_config();
+    let tau = config.tau;
+    let mut learner = Learner::new(config).unwrap();
+    learner.update(&batch(4, 4)).unwrap(); // target and online now differ
+    let old_target: Vec<Vec<f32>> = learner.target_params().iter().map(values).collect();
+    learner.update(&batch(4, 5)).unwrap();
+    let mut checked = 0;
+    for ((old, new), online) in old_target
+        .iter()
+        .zip(learner.target_params())
+        .zip(learner.online_params())
+    {
+        let (new, online) = (values(new), values(online));
+        for ((o, n), w) in old.iter().zip(&new).zip(&online) {
+            let expected = o + tau as f32 * (w - o);
+            assert!(
+                (n - expected).abs() <= 1e-6 * (1.0 + expected.abs()),
+                "{n} vs {expected}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 1000);
+}
+
+#[test]
+fn masked_exploration_stays_in_the_workspace_at_the_implied_rate() {
+    let mut config = small_config();
+    let learner = Learner::new(config.clone()).unwrap();
+    let mut policy = ActorPolicy::new(&config, &learner.policy_weights().unwrap()).unwrap();
+    let mask = left_quarter_mask();
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let image = random_images(&mut rng, 1);
+    let q = policy.q_values(&image).unwrap();
+    let samples = 4000;
+    let inside = (0..samples)
+        .filter(|_| mask.contains(policy.explore_from(&q, &mask, &mut rng) as usize))
+        .count();
+    // epsilon branch: always inside; softmax branch: outside mass ~ e^-100.
+    assert!(
+        inside as f64 / samples as f64 >= 0.999,
+        "{inside}/{samples}"
+    );
+    assert!(mask.contains(policy.explore(&image, &mask, &mut rng) as usize));
+
+    // Mask off: the workspace has no pull; about a quarter of the samples fall in it.
+    config.mask = false;
+    let unmasked = ActorPolicy::new(&config, &learner.policy_weights().unwrap()).unwrap();
+    let inside = (0..samples)
+        .filter(|_| mask.contains(unmasked.explore_from(&q, &mask, &mut rng) as usize))
+        .count();
+    let rate = inside as f64 / samples as f64;
+    assert!((0.15..0.40).contains(&rate), "mask off: {rate}");
+}
+
+#[test]
+fn greedy_picks_the_masked_argmax() {
+    let config = small_config();
+    let learner = Learner::new(config.clone()).unwrap();
+    let mut policy = ActorPolicy::new(&config, &learner.policy_weights().unwrap()).unwrap();
+    let mask = left_quarter_mask();
+    let mut q = vec![0.0f32; NUM_ACTIONS];
+    q[40] = 50.0; // best overall, outside the workspace (column 40)
+    q[64 * 3 + 5] = 1.0; // best inside
+    assert_eq!(policy.greedy_from(&q, &mask), 64 * 3 + 5);
+    let image = random_images(&mut ChaCha8Rng::seed_from_u64(7), 1);
+    let q = policy.q_values(&image).unwrap();
+    let expected = (0..NUM_ACTIONS)
+        .filter(|&i| mask.contains(i))
+        .max_by(|&a, &b| q[a].total_cmp(&q[b]))
+        .unwrap();
+    assert_eq!(policy.greedy(&image, &mask) as usize, expected);
+}
+
+#[test]
+fn policy_q_values_equal_the_target_network_and_priority_is_the_td_error() {
+    let config = small_config();
+    let mut learner = Learner::new(config.clone()).unwrap();
+    learner.update(&batch(4, 8)).unwrap();
+    let weights = learner.policy_weights().unwrap();
+    assert_eq!(weights.version, 1);
+    let blob = PolicyWeights::from_bytes(&weights.to_bytes()).unwrap();
+    assert_eq!(blob, weights);
+    let mut policy = ActorPolicy::new(&config, &blob).unwrap();
+    assert_eq!(policy.version(), 1);
+
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (s, s2) = (random_images(&mut rng, 1), random_images(&mut rng, 1));
+    let (q, q2) = (policy.q_values(&s).unwrap(), policy.q_values(&s2).unwrap());
+    let mask = left_quarter_mask();
+    let action = 70u16;
+    let transition = Transition {
+        obs: s.clone().try_into().unwrap(),
+        next_obs: s2.clone().try_into().unwrap(),
+        next_mask: mask,
+        reward: 1.0,
+        discount: 1.0,
+        priority: f32::NAN,
+        action,
+        step: 0,
+        actor_id: 0,
+        episode_id: 0,
+        weight_version: 1,
+    };
+    let best = policy.greedy_from(&q2, &mask) as usize;
+    let expected = (1.0 + config.gamma * q2[best] - q[action as usize]).abs();
+    assert!((policy.initial_priority(&transition) - expected).abs() < 1e-5);
+    let terminal = Transition {
+        discount: 0.0,
+        ..transition
+    };
+    assert!((policy.initial_priority(&terminal) - (1.0 - q[action as usize]).abs()).abs() < 1e-5);
+    assert!(policy.take_error().is_none());
+
+    // The policy's Q-values are the min over the target critics.
+    // (a fresh learner's target equals its online network)
+    let fresh = Learner::new(config.clone()).unwrap();
+    let mut fresh_policy = ActorPolicy::new(&config, &fresh.policy_weights().unwrap()).unwrap();
+    let maps = fresh.online_q(&s, 1).unwrap();
+    let min = values(&maps[0].minimum(&maps[1]));
+    let from_policy = fresh_policy.q_values(&s).unwrap();
+    for (a, b) in min.iter().zip(&from_policy) {
+        assert!((a - b).abs() < 1e-5);
+    }
+
+    // Wrong network shape is refused.
+    let mut other = config.clone();
+    other.network.width_divisor = 8;
+    let wrong = Learner::new(other).unwrap().policy_weights().unwrap();
+    assert!(fresh_policy.set_weights(&wrong).is_err());
+}
+
+#[test]
+fn checkpoint_round_trip_and_resume() {
+    let config = small_config();
+    let mut learner = Learner::new(config.clone()).unwrap();
+    for seed in 0..2 {
+        learner.update(&batch(4, 10 + seed)).unwrap();
+    }
+    let root = temp_dir("roundtrip");
+    let dir = root.join("ckpt");
+    learner
+        .save_checkpoint(&dir, serde_json::json!({"env_steps": 123}))
+        .unwrap();
+    learner
+        .save_checkpoint(&dir, serde_json::json!({"env_steps": 124}))
+        .unwrap(); // replaces
+    let (mut resumed, meta) = Learner::resume(&dir, config.clone()).unwrap();
+    assert_eq!(meta.extra["env_steps"], 124);
+    assert_eq!(resumed.updates(), 2);
+    let image = random_images(&mut ChaCha8Rng::seed_from_u64(11), 2);
+    let (a, b) = (
+        learner.online_q(&image, 2).unwrap(),
+        resumed.online_q(&image, 2).unwrap(),
+    );
+    assert_eq!(values(&a[0]), values(&b[0]));
+    assert_eq!(values(&a[1]), values(&b[1]));
+    // Same next update: weights, target and Adam state were restored exactly.
+    let next = batch(4, 20);
+    let (s1, s2) = (
+        learner.update(&next).unwrap(),
+        resumed.update(&next).unwrap(),
+    );
+    assert_eq!(s1, s2);
+    assert_eq!(resumed.updates(), 3);
+    let (weights, saved_config) = load_policy_weights(&dir).unwrap();
+    assert_eq!((weights.version, saved_config), (2, config));
+    std::fs::remove_dir_all(root).unwrap();
+}
+
+#[test]
+fn missing_partial_and_mismatched_checkpoints_are_clear_errors() {
+    let config = small_config();
+    let learner = Learner::new(config.clone()).unwrap();
+    let root = temp_dir("corrupt");
+    let missing = format!("{:#}", read_meta(&root.join("nothing")).unwrap_err());
+    assert!(missing.contains("no checkpoint"), "{missing}");
+
+    let dir = root.join("ckpt");
+    learner
+        .save_checkpoint(&dir, serde_json::Value::Null)
+        .unwrap();
+    let mut other = config.clone();
+    other.network.critics = 3;
+    let mismatch = format!("{:#}", Learner::resume(&dir, other).err().unwrap());
+    assert!(
+        mismatch.contains("K = 2") && mismatch.contains("K = 3"),
+        "{mismatch}"
+    );
+
+    let file = dir.join("adam_v.safetensors");
+    let len = std::fs::metadata(&file).unwrap().len();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&file)
+        .unwrap()
+        .set_len(len / 2)
+        .unwrap();
+    let partial = format!("{:#}", Learner::resume(&dir, config.clone()).err().unwrap());
+    assert!(partial.contains("partial"), "{partial}");
+
+    std::fs::remove_file(dir.join("checkpoint.json")).unwrap();
+    let incomplete = format!("{:#}", Learner::resume(&dir, config).err().unwrap());
+    assert!(
+        incomplete.contains("not a complete checkpoint"),
+        "{incomplete}"
+    );
+}
+
+#[test]
+fn nan_loss_is_an_error_and_leaves_the_state() {
+    let config = small_config();
+    let mut learner = Learner::new(config).unwrap();
+    learner.update(&batch(4, 30)).unwrap();
+    let before: Vec<Vec<f32>> = learner.online_params().iter().map(values).collect();
+    let mut poisoned = batch(4, 31);
+    poisoned.rewards[2] = f32::NAN;
+    let error = format!("{:#}", learner.update(&poisoned).unwrap_err());
+    assert!(error.contains("NaN"), "{error}");
+    assert_eq!(learner.updates(), 1);
+    let after: Vec<Vec<f32>> = learner.online_params().iter().map(values).collect();
+    assert_eq!(before, after);
+    // Training goes on from the last good state.
+    learner.update(&batch(4, 32)).unwrap();
+    assert_eq!(learner.updates(), 2);
+
+    let mut weights = learner.policy_weights().unwrap();
+    weights.tensors[0].data[0] = f32::INFINITY;
+    assert!(weights.validate().is_err());
+    let bad_batch = Batch {
+        next_mask: vec![0; MASK_WORDS],
+        ..batch(4, 33)
+    };
+    assert!(learner.update(&bad_batch).is_err());
+}
+
+#[test]
+fn cuda_without_a_gpu_is_a_clear_error() {
+    if tch::Cuda::is_available() {
+        return;
+    }
+    let mut config = small_config();
+    config.device = unload_learner::DeviceChoice::Cuda;
+    let error = format!("{:#}", Learner::new(config).err().unwrap());
+    assert!(error.contains("cuda") && error.contains("cpu"), "{error}");
+}

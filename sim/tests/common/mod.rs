@@ -1,0 +1,33 @@
+//! Helpers shared by the simulator's integration tests.
+
+#![allow(dead_code)]
+
+use unload_sim::camera::Frame;
+use unload_sim::{Action, EnvConfig, Observation, UnloadEnv};
+
+/// A fresh environment with the embedded configs.
+pub fn env() -> UnloadEnv {
+    UnloadEnv::new(EnvConfig::default()).expect("the default environment builds")
+}
+
+/// The pixel nearest to where the world point `p` projects, if it lies in the image.
+pub fn pixel_of(env: &UnloadEnv, p: [f32; 3]) -> Option<Action> {
+    let (u, v) = env
+        .camera()
+        .project_observation(nalgebra::Point3::new(p[0], p[1], p[2]))?;
+    let (u, v) = (u.floor(), v.floor());
+    (u >= 0.0 && v >= 0.0 && u < 64.0 && v < 64.0).then_some(Action {
+        u: u as u8,
+        v: v as u8,
+    })
+}
+
+/// A pixel seeing the floor.
+pub fn floor_pixel(observation: &Observation) -> Action {
+    let index = observation
+        .segmentation
+        .iter()
+        .position(|&s| s == Frame::FLOOR)
+        .expect("the floor is visible");
+    Action::from_index(index)
+}

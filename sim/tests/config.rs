@@ -1,0 +1,57 @@
+//! The embedded configs are valid and bad values are clear errors.
+
+use unload_sim::EnvConfig;
+use unload_sim::config::{EpisodeConfig, RobotConfig, SceneConfig};
+
+const SCENE: &str = include_str!("../../assets/scene.toml");
+const ROBOT: &str = include_str!("../../assets/robot.toml");
+const EPISODE: &str = include_str!("../../assets/episode.toml");
+
+#[test]
+fn embedded_configs_hold_the_spec_numbers() {
+    let config = EnvConfig::default();
+    config.validate().unwrap();
+    assert_eq!(config.scene.parcel_count(), 42);
+    assert_eq!(config.episode.horizon, 42);
+    assert_eq!(config.scene.parcel.mass, 0.5);
+    assert_eq!(config.robot.joints.len(), 6);
+    assert_eq!(config.robot.tool.offset, 0.13);
+    assert_eq!(config.episode.lambda, 2.0);
+}
+
+#[test]
+fn bad_values_are_errors_that_name_the_field() {
+    let bad = SCENE.replace("mass = 0.5", "mass = -0.5");
+    let error = format!("{:#}", SceneConfig::from_toml_str(&bad).unwrap_err());
+    assert!(error.contains("parcel.mass"), "{error}");
+
+    let bad = SCENE.replace("column_pitch = 0.251", "column_pitch = 0.2");
+    let error = format!("{:#}", SceneConfig::from_toml_str(&bad).unwrap_err());
+    assert!(error.contains("column_pitch"), "{error}");
+
+    let bad = ROBOT.replace("lower = -2.182", "lower = 2.5");
+    let error = format!("{:#}", RobotConfig::from_toml_str(&bad).unwrap_err());
+    assert!(error.contains("A5"), "{error}");
+
+    let bad = EPISODE.replace("reward = \"vertical\"", "reward = \"height\"");
+    let error = format!("{:#}", EpisodeConfig::from_toml_str(&bad).unwrap_err());
+    assert!(
+        error.contains("reward") || error.contains("height"),
+        "{error}"
+    );
+
+    let bad = EPISODE.replace("horizon = 42", "horizon = 42\nhorizont = 1");
+    let error = format!("{:#}", EpisodeConfig::from_toml_str(&bad).unwrap_err());
+    assert!(error.contains("horizont"), "{error}");
+
+    let mut mismatch = EnvConfig::default();
+    mismatch.episode.horizon = 40;
+    let error = mismatch.validate().unwrap_err().to_string();
+    assert!(error.contains("horizon"), "{error}");
+
+    let error = format!(
+        "{:#}",
+        SceneConfig::load(std::path::Path::new("/nonexistent/scene.toml")).unwrap_err()
+    );
+    assert!(error.contains("/nonexistent/scene.toml"), "{error}");
+}

@@ -1,0 +1,139 @@
+//! Episode rules and the environment API: scripted success, out-of-workspace picks, the
+//! horizon, errors, determinism.
+
+mod common;
+
+use unload_sim::policy::{Policy, RandomPolicy, SafeRandomPolicy, ScriptedPolicy};
+use unload_sim::rollout::run_episode;
+use unload_sim::{Action, EnvConfig, RewardKind};
+
+#[test]
+fn scripted_policy_picks_at_least_41_of_42_on_five_seeds() {
+    let config = EnvConfig::default();
+    let mut env = common::env();
+    for seed in 0..5 {
+        let mut policy = ScriptedPolicy::new(config.episode.scripted.clone());
+        let summary = run_episode(&mut env, &mut policy, seed, |_| Ok(())).unwrap();
+        assert!(
+            summary.picks >= 41,
+            "seed {seed}: only {} picks ({summary:?})",
+            summary.picks
+        );
+        assert_eq!(summary.out_of_workspace, 0, "seed {seed}: {summary:?}");
+    }
+}
+
+#[test]
+fn an_action_outside_the_workspace_removes_the_top_parcel_and_costs_one_step() {
+    let mut env = common::env();
+    let observation = env.reset(11);
+    let before: Vec<_> = {
+        let scene = env.scene().unwrap();
+        scene
+            .parcels()
+            .iter()
+            .map(|p| (p.id, scene.pose(p).translation))
+            .collect()
+    };
+    let result = env.step(common::floor_pixel(&observation)).unwrap();
+    let info = &result.info;
+    assert!(!info.in_workspace && !info.success);
+    assert_eq!((info.removed, info.remaining, info.reward), (1, 41, 0.0));
+    assert_eq!(env.t(), 1);
+    assert_eq!(env.summary().out_of_workspace, 1);
+    let scene = env.scene().unwrap();
+    assert!(
+        scene.center(41).is_none(),
+        "the top-right parcel (k = 6, j = 5) goes first"
+    );
+    for (id, c) in before.iter().filter(|(id, _)| *id != 41) {
+        assert_eq!(
+            scene.center(*id),
+            Some(*c),
+            "parcel {id} moved without any motion"
+        );
+    }
+}
+
+#[test]
+fn an_episode_ends_after_at_most_42_decisions_and_then_refuses_steps() {
+    let mut env = common::env();
+    let mut policy = RandomPolicy::new(4);
+    let mut decisions = 0;
+    let summary = run_episode(&mut env, &mut policy, 4, |result| {
+        decisions += 1;
+        assert!(result.info.removed >= 1);
+        Ok(())
+    })
+    .unwrap();
+    assert!(decisions <= 42 && decisions == summary.steps);
+    assert!(env.is_done());
+    assert_eq!(env.t(), 42);
+    let error = env.step(Action { u: 1, v: 1 }).unwrap_err();
+    assert!(error.to_string().contains("ended"), "{error}");
+}
+
+#[test]
+fn bad_steps_are_errors_not_panics() {
+    let mut env = common::env();
+    assert!(
+        env.step(Action { u: 1, v: 1 }).is_err(),
+        "step before reset"
+    );
+    env.reset(0);
+    let error = env.step(Action { u: 64, v: 0 }).unwrap_err();
+    assert!(error.to_string().contains("outside"), "{error}");
+    assert!(env.step(Action::from_index(4096)).is_err());
+}
+
+#[test]
+fn same_seed_and_actions_give_identical_results() {
+    let run = || {
+        let mut env = common::env();
+        let mut policy = SafeRandomPolicy::new(9);
+        let mut observation = env.reset(21);
+        let mut trace = vec![observation.clone()];
+        let mut infos = Vec::new();
+        for _ in 0..6 {
+            let result = env.step(policy.act(&observation)).unwrap();
+            infos.push(format!("{:?} {}", result.info, result.reward.to_bits()));
+            observation = result.observation;
+            trace.push(observation.clone());
+            if result.done {
+                break;
+            }
+        }
+        (trace, infos, env.summary().clone())
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(a.1, b.1);
+    assert_eq!(a.2, b.2);
+    for (x, y) in a.0.iter().zip(&b.0) {
+        assert_eq!(x.rgb, y.rgb);
+        assert_eq!(x.segmentation, y.segmentation);
+        let bits =
+            |o: &unload_sim::Observation| o.xyz.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(x), bits(y));
+    }
+}
+
+#[test]
+fn observation_mask_matches_the_workspace_and_rewards_follow_the_kind() {
+    let mut env = common::env();
+    let observation = env.reset(2);
+    assert_eq!(observation.rgb.len(), 64 * 64 * 3);
+    assert_eq!(observation.xyz.len(), 64 * 64 * 3);
+    assert_eq!(observation.workspace_mask.len(), 64 * 64);
+    let floor = common::floor_pixel(&observation);
+    assert!(
+        !observation.workspace_mask[floor.index()],
+        "floor pixels are outside W_I"
+    );
+    assert!(observation.workspace_mask.iter().filter(|&&m| m).count() > 500);
+
+    let binary = EnvConfig::default().with_reward(RewardKind::Binary);
+    assert_eq!(binary.episode.reward(true, 1.5), 1.0);
+    let vertical = EnvConfig::default();
+    assert_eq!(vertical.episode.reward(true, 1.5), 1.0 + 2.0 * 1.5);
+    assert_eq!(vertical.episode.reward(false, 1.5), 0.0);
+}

@@ -1,0 +1,94 @@
+//! The wall's physics: it stands at rest, pulled supports make parcels fall, and parcels
+//! that left the workspace are removed with a time penalty.
+
+mod common;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use unload_sim::EnvConfig;
+use unload_sim::physics::{PhysicsScene, WallLayout};
+use unload_sim::planner::Robot;
+
+#[test]
+fn wall_left_alone_for_ten_seconds_stays_put() {
+    let config = EnvConfig::default();
+    let robot = Robot::new(&config.robot, &config.scene).unwrap();
+    for seed in [0, 7] {
+        let layout = WallLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(seed));
+        let base = &config.robot.base;
+        let mut scene = PhysicsScene::new(
+            &config.scene,
+            &layout,
+            robot.geometry(),
+            (base.radius, base.height),
+            &robot.poses(),
+        );
+        let steps = (10.0 / scene.dt()).ceil() as usize;
+        for _ in 0..steps {
+            scene.step();
+        }
+        assert_eq!(scene.parcels().len(), 42);
+        for spawn in &layout.parcels {
+            let now = scene.center(spawn.id).unwrap();
+            let start = rapier3d::math::Vector::from(spawn.center);
+            let moved = now.distance(start);
+            assert!(
+                moved < 0.01,
+                "seed {seed}: parcel {} (row {}, column {}) moved {moved:.4} m",
+                spawn.id,
+                spawn.row,
+                spawn.column
+            );
+        }
+    }
+}
+
+#[test]
+fn pulling_a_bottom_parcel_drops_the_parcels_above() {
+    let mut env = common::env();
+    let observation = env.reset(3);
+    let scene = env.scene().unwrap();
+    // Bottom row, middle column: aim a little above the centre of its front face.
+    let id = 2;
+    let c = scene.center(id).unwrap();
+    let face = [c.x - 0.125, c.y, c.z + 0.07];
+    let action = common::pixel_of(&env, face).unwrap();
+    assert_eq!(observation.segmentation[action.index()], id as i32);
+    let before: Vec<(u32, f32)> = scene
+        .parcels()
+        .iter()
+        .map(|p| (p.id, scene.pose(p).translation.z))
+        .collect();
+    let result = env.step(action).unwrap();
+    assert!(result.info.in_workspace);
+    let scene = env.scene().unwrap();
+    let dropped = before
+        .iter()
+        .filter(|(other, _)| *other != id)
+        .filter_map(|(other, z)| scene.center(*other).map(|c| z - c.z))
+        .fold(0.0f32, f32::max);
+    assert!(
+        dropped >= 0.2,
+        "no parcel above the pulled one fell: largest drop {dropped:.3} m ({:?})",
+        result.info
+    );
+    assert!(result.info.disturbed >= 1, "{:?}", result.info);
+}
+
+#[test]
+fn a_parcel_behind_the_wall_is_removed_with_a_time_penalty() {
+    let mut env = common::env();
+    env.reset(5);
+    // The top-right parcel, put on the floor behind the wall (x = 2.7 > W_I's 2.5).
+    let observation = env.place_parcel(41, [2.7, -0.67, 0.125]).unwrap();
+    assert!(env.scene().unwrap().center(41).is_some());
+    let action = common::floor_pixel(&observation);
+    let result = env.step(action).unwrap();
+    assert!(!result.info.in_workspace);
+    assert_eq!(result.info.fallen_out, 1, "{:?}", result.info);
+    assert_eq!(result.info.removed, 2, "{:?}", result.info);
+    assert_eq!(result.info.remaining, 40);
+    assert_eq!(env.t(), 2, "t advances by the parcels removed");
+    assert!(env.scene().unwrap().center(41).is_none());
+    assert_eq!(env.summary().fallen, 1);
+}
