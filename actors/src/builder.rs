@@ -3,7 +3,7 @@
 //! the same replay, actor and learner code as the multi-process deployment.
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{LazyLock, Mutex};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
@@ -21,6 +21,12 @@ use crate::metrics::LearnerMetrics;
 use crate::report::training_log::{LogRow, TrainingLog};
 use crate::training_config::{EnvSettings, Schedule, TrainConfig};
 use crate::weights_broadcast::WeightsBroadcast;
+
+/// The replay's metrics in the default registry, registered once per process (a
+/// process may train more than once, e.g. resume in tests).
+static REPLAY_METRICS: LazyLock<ReplayMetrics> = LazyLock::new(|| {
+    ReplayMetrics::register(prometheus::default_registry()).expect("replay metrics register once per process")
+});
 
 /// Where a run writes and how it starts.
 #[derive(Clone, Debug)]
@@ -112,7 +118,7 @@ pub fn train_single_process(mut config: TrainConfig, options: RunOptions) -> any
     let env_config = EnvConfig::default().with_reward(config.env.reward);
     let service = ReplayService::restore_or_new(&config.replay)
         .context("cannot restore the replay snapshot of this run")?
-        .with_metrics(ReplayMetrics::register(prometheus::default_registry()).context("replay metrics")?);
+        .with_metrics(REPLAY_METRICS.clone());
     let (mut server, mut connector) = in_process::channel(config.schedule.actors as usize * 2);
     let mut client = connector.learner().context("one learner per replay")?;
 

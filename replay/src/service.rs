@@ -163,6 +163,13 @@ impl ReplayService {
         if let Some(w) = writer.take() {
             let _ = w.join();
         }
+        // What actors had already queued is kept, whatever the rate limiter says.
+        for _ in 0..self.config.max_actors * self.config.actor_queue {
+            let replay = &mut self.replay;
+            if transport.receive_transitions(&mut |chunk| replay.insert_all(chunk))? == 0 {
+                break;
+            }
+        }
         self.report(&mut reported, &mut reported_lost, transport.lost());
         if let Some(path) = self.snapshot_path() {
             let start = Instant::now();

@@ -111,11 +111,11 @@ fn rate_limiter_blocks_and_releases_both_sides() {
     );
     // Each further batch of 4 lets 4 more in.
     let mut batches = 0;
-    while !actor.is_finished() {
-        assert!(
-            learner.sample(4, Duration::from_secs(5)).unwrap().is_some(),
-            "sampling released by inserts"
-        );
+    while sent.load(Ordering::SeqCst) < 30 {
+        let t = Instant::now();
+        let got = learner.sample(4, Duration::from_secs(5)).unwrap().is_some();
+        let now = sent.load(Ordering::SeqCst);
+        assert!(got, "sampling released by inserts (batch {batches}, sent {now}, waited {:?})", t.elapsed());
         batches += 1;
         assert!(batches < 20, "actor never finished");
     }

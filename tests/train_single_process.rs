@@ -1,0 +1,57 @@
+//! A test-sized single-process training run on the real simulator: it completes,
+//! writes its metrics and curves, its greedy policy beats uniform random over all
+//! pixels, and `--resume` continues from the checkpoint.
+
+use unload_actors::builder::{RunOptions, evaluation_seeds, train_single_process};
+use unload_actors::evaluation::evaluate;
+use unload_actors::training_config::TrainConfig;
+use unload_sim::policy::RandomPolicy;
+use unload_sim::{EnvConfig, UnloadEnv};
+
+fn test_config(env_steps: u64) -> TrainConfig {
+    let mut config = TrainConfig::preset("quick").unwrap();
+    config.learner.network.width_divisor = 8;
+    config.learner.batch_size = 8;
+    config.replay.rate_limiter.min_size = 40;
+    config.replay.rate_limiter.samples_per_insert = 8.0;
+    config.replay.rate_limiter.tolerance = 400.0;
+    config.schedule.env_steps = env_steps;
+    config.schedule.random_steps = 40;
+    config.schedule.eval_every_episodes = 2;
+    config.schedule.eval_episodes = 2;
+    config.validate().unwrap();
+    config
+}
+
+#[test]
+fn short_run_learns_something_writes_metrics_and_resumes() {
+    let out = std::env::temp_dir().join(format!("unload-train-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let options = RunOptions { out: out.clone(), resume: None, seed: 3 };
+
+    let first = train_single_process(test_config(100), options.clone()).expect("training runs");
+    assert!(first.env_steps >= 100 && first.updates > 0, "{first:?}");
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert!(csv.lines().count() >= 2, "metrics.csv has a header and rows:\n{csv}");
+    assert!(image::open(out.join("curves.png")).is_ok());
+
+    let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
+    let random = evaluate(&mut env, &evaluation_seeds(3, 2), &mut RandomPolicy::new(3)).unwrap();
+    assert!(
+        first.final_eval.picks > random.picks,
+        "greedy picks {} must beat uniform random over all pixels {}",
+        first.final_eval.picks,
+        random.picks
+    );
+
+    // A fresh run into the same directory is refused; --resume continues the counters.
+    assert!(train_single_process(test_config(100), options.clone()).is_err());
+    let resumed = train_single_process(
+        test_config(first.env_steps + 40),
+        RunOptions { resume: Some(out.join("checkpoint")), ..options },
+    )
+    .expect("resumed training runs");
+    assert!(resumed.env_steps >= first.env_steps + 40, "{resumed:?} after {first:?}");
+    assert!(resumed.updates > first.updates, "the update counter continues: {resumed:?} after {first:?}");
+    std::fs::remove_dir_all(&out).unwrap();
+}
