@@ -101,3 +101,30 @@ impl TrainConfig {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_presets_parse_and_validate() {
+        let paper = TrainConfig::preset("paper").unwrap();
+        assert_eq!((paper.learner.batch_size, paper.replay.replay.capacity, paper.schedule.env_steps), (64, 100_000, 100_000));
+        let quick = TrainConfig::preset("quick").unwrap();
+        assert!(quick.learner.network.width_divisor > 1);
+        // Keys a preset leaves out keep assets/replay.toml's values.
+        assert_eq!(quick.replay.service, unload_replay::ReplayConfig::default().service);
+    }
+
+    #[test]
+    fn bad_values_and_unknown_keys_are_named() {
+        let bad = QUICK_PRESET.replace("actors = 1", "actors = 0");
+        let error = format!("{:#}", TrainConfig::from_toml(&bad).unwrap_err());
+        assert!(error.contains("schedule.actors"), "{error}");
+        let unknown = format!("{QUICK_PRESET}\n[extra]\nfoo = 1\n");
+        let error = format!("{:#}", TrainConfig::from_toml(&unknown).unwrap_err());
+        assert!(error.contains("extra"), "{error}");
+        let bad_replay = QUICK_PRESET.replace("capacity = 10000", "capacity = -3");
+        assert!(TrainConfig::from_toml(&bad_replay).is_err());
+    }
+}

@@ -109,15 +109,25 @@ fn rate_limiter_blocks_and_releases_both_sides() {
         blocked_at,
         "collecting an answer releases nothing"
     );
-    // Each further batch of 4 lets 4 more in.
-    let mut batches = 0;
-    while sent.load(Ordering::SeqCst) < 30 {
-        let t = Instant::now();
-        let got = learner.sample(4, Duration::from_secs(5)).unwrap().is_some();
-        let now = sent.load(Ordering::SeqCst);
-        assert!(got, "sampling released by inserts (batch {batches}, sent {now}, waited {:?})", t.elapsed());
-        batches += 1;
-        assert!(batches < 20, "actor never finished");
+    // Each further batch of 4 lets exactly 4 more in.
+    let mut expected = blocked_at;
+    while expected < 30 {
+        assert!(learner.sample(4, Duration::from_secs(5)).unwrap().is_some());
+        expected = (expected + 4).min(30);
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while sent.load(Ordering::SeqCst) < expected {
+            assert!(
+                Instant::now() < deadline,
+                "a sampled batch did not release the actor"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        assert_eq!(
+            sent.load(Ordering::SeqCst),
+            expected,
+            "one batch released more than 4 inserts"
+        );
     }
     actor.join().unwrap();
     shutdown.store(true, Ordering::SeqCst);
