@@ -9,8 +9,9 @@ use prometheus::{Encoder, TextEncoder};
 /// Binds `addr` (port 0 picks a free port) and serves the default registry from a
 /// background thread. Returns the bound address.
 pub fn spawn(addr: SocketAddr) -> anyhow::Result<SocketAddr> {
-    let listener = TcpListener::bind(addr)
-        .map_err(|e| anyhow::anyhow!("cannot serve metrics on {addr}: {e} (pick another --metrics-addr)"))?;
+    let listener = TcpListener::bind(addr).map_err(|e| {
+        anyhow::anyhow!("cannot serve metrics on {addr}: {e} (pick another --metrics-addr)")
+    })?;
     let bound = listener.local_addr()?;
     std::thread::Builder::new()
         .name("metrics-http".into())
@@ -34,7 +35,11 @@ fn respond(mut stream: TcpStream) -> std::io::Result<()> {
             .map_err(std::io::Error::other)?;
         ("200 OK", TextEncoder::new().format_type().to_string(), body)
     } else {
-        ("404 Not Found", "text/plain".to_string(), b"try /metrics\n".to_vec())
+        (
+            "404 Not Found",
+            "text/plain".to_string(),
+            b"try /metrics\n".to_vec(),
+        )
     };
     write!(
         stream,

@@ -27,12 +27,19 @@ fn test_config(env_steps: u64) -> TrainConfig {
 fn short_run_learns_something_writes_metrics_and_resumes() {
     let out = std::env::temp_dir().join(format!("unload-train-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let options = RunOptions { out: out.clone(), resume: None, seed: 3 };
+    let options = RunOptions {
+        out: out.clone(),
+        resume: None,
+        seed: 3,
+    };
 
     let first = train_single_process(test_config(100), options.clone()).expect("training runs");
     assert!(first.env_steps >= 100 && first.updates > 0, "{first:?}");
     let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
-    assert!(csv.lines().count() >= 2, "metrics.csv has a header and rows:\n{csv}");
+    assert!(
+        csv.lines().count() >= 2,
+        "metrics.csv has a header and rows:\n{csv}"
+    );
     assert!(image::open(out.join("curves.png")).is_ok());
 
     let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
@@ -48,10 +55,19 @@ fn short_run_learns_something_writes_metrics_and_resumes() {
     assert!(train_single_process(test_config(100), options.clone()).is_err());
     let resumed = train_single_process(
         test_config(first.env_steps + 40),
-        RunOptions { resume: Some(out.join("checkpoint")), ..options },
+        RunOptions {
+            resume: Some(out.join("checkpoint")),
+            ..options
+        },
     )
     .expect("resumed training runs");
-    assert!(resumed.env_steps >= first.env_steps + 40, "{resumed:?} after {first:?}");
-    assert!(resumed.updates > first.updates, "the update counter continues: {resumed:?} after {first:?}");
+    assert!(
+        resumed.env_steps >= first.env_steps + 40,
+        "{resumed:?} after {first:?}"
+    );
+    assert!(
+        resumed.updates > first.updates,
+        "the update counter continues: {resumed:?} after {first:?}"
+    );
     std::fs::remove_dir_all(&out).unwrap();
 }

@@ -58,7 +58,11 @@ impl<S: TransitionSink> Actor<S> {
         env_steps: Arc<AtomicU64>,
     ) -> Self {
         let seed = settings.seed ^ (u64::from(settings.id) << 32);
-        let uniform = if settings.mask { PolicyKind::RandomSafe } else { PolicyKind::Random };
+        let uniform = if settings.mask {
+            PolicyKind::RandomSafe
+        } else {
+            PolicyKind::Random
+        };
         let uniform = uniform.build(seed, &env.config().episode.scripted);
         let metrics = ActorMetrics::for_actor(settings.id);
         Self {
@@ -84,7 +88,10 @@ impl<S: TransitionSink> Actor<S> {
             self.refresh_weights()?;
             let mask = WorkspaceMask::from_bools(&obs.workspace_mask);
             let action = self.choose(&obs, &mask);
-            let result = self.env.step(Action::from_index(usize::from(action))).context("simulator step failed")?;
+            let result = self
+                .env
+                .step(Action::from_index(usize::from(action)))
+                .context("simulator step failed")?;
             let mut transition = Transition {
                 obs: rgb_array(&obs)?,
                 next_obs: rgb_array(&result.observation)?,
@@ -106,7 +113,9 @@ impl<S: TransitionSink> Actor<S> {
             self.env_steps.fetch_add(1, Ordering::Relaxed);
             self.metrics.env_steps.inc();
             if self.pending.len() >= self.settings.send_batch || result.done {
-                self.sink.send(&self.pending).context("cannot send transitions to the replay")?;
+                self.sink
+                    .send(&self.pending)
+                    .context("cannot send transitions to the replay")?;
                 self.pending.clear();
             }
             if result.done {
@@ -130,7 +139,9 @@ impl<S: TransitionSink> Actor<S> {
 
     fn refresh_weights(&mut self) -> anyhow::Result<()> {
         if let Some(weights) = self.weights.newer_than(self.policy.version()) {
-            self.policy.set_weights(&weights).context("actor cannot load the learner's weights")?;
+            self.policy
+                .set_weights(&weights)
+                .context("actor cannot load the learner's weights")?;
         }
         Ok(())
     }
@@ -146,5 +157,10 @@ pub fn episode_seed(seed: u64, actor: u32, episode: u64) -> u64 {
 }
 
 fn rgb_array(obs: &Observation) -> anyhow::Result<[u8; OBS_BYTES]> {
-    obs.rgb.as_slice().try_into().map_err(|_| anyhow::anyhow!("observation has {} bytes, expected {OBS_BYTES}", obs.rgb.len()))
+    obs.rgb.as_slice().try_into().map_err(|_| {
+        anyhow::anyhow!(
+            "observation has {} bytes, expected {OBS_BYTES}",
+            obs.rgb.len()
+        )
+    })
 }

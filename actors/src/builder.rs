@@ -3,8 +3,8 @@
 //! the same replay, actor and learner code as the multi-process deployment.
 
 use std::path::{Path, PathBuf};
-use std::sync::{LazyLock, Mutex};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{LazyLock, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
@@ -25,7 +25,8 @@ use crate::weights_broadcast::WeightsBroadcast;
 /// The replay's metrics in the default registry, registered once per process (a
 /// process may train more than once, e.g. resume in tests).
 static REPLAY_METRICS: LazyLock<ReplayMetrics> = LazyLock::new(|| {
-    ReplayMetrics::register(prometheus::default_registry()).expect("replay metrics register once per process")
+    ReplayMetrics::register(prometheus::default_registry())
+        .expect("replay metrics register once per process")
 });
 
 /// Where a run writes and how it starts.
@@ -79,14 +80,20 @@ pub struct RunState {
 
 /// Seeds of the evaluation episodes: fixed per run seed, disjoint from the actors'.
 pub fn evaluation_seeds(seed: u64, episodes: usize) -> Vec<u64> {
-    (0..episodes as u64).map(|i| seed.wrapping_mul(1_000_003).wrapping_add(0xE7A1_0000 + i)).collect()
+    (0..episodes as u64)
+        .map(|i| seed.wrapping_mul(1_000_003).wrapping_add(0xE7A1_0000 + i))
+        .collect()
 }
 
 /// Trains until `config.schedule.env_steps` environment steps, evaluating every
 /// `eval_every_episodes` episodes, checkpointing after each evaluation.
-pub fn train_single_process(mut config: TrainConfig, options: RunOptions) -> anyhow::Result<TrainSummary> {
+pub fn train_single_process(
+    mut config: TrainConfig,
+    options: RunOptions,
+) -> anyhow::Result<TrainSummary> {
     let out = &options.out;
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create output directory {}", out.display()))?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("cannot create output directory {}", out.display()))?;
     let checkpoint_dir = out.join("checkpoint");
     config.learner.seed = options.seed;
     config.replay.service.snapshot_path = out.join("replay.snapshot");
@@ -102,7 +109,11 @@ pub fn train_single_process(mut config: TrainConfig, options: RunOptions) -> any
         }
         None => {
             if checkpoint_dir.exists() || config.replay.service.snapshot_path.exists() {
-                bail!("{} already holds a run: pass --resume {} or choose another --out", out.display(), checkpoint_dir.display());
+                bail!(
+                    "{} already holds a run: pass --resume {} or choose another --out",
+                    out.display(),
+                    checkpoint_dir.display()
+                );
             }
             let state = RunState {
                 env_steps: 0,
@@ -143,22 +154,43 @@ pub fn train_single_process(mut config: TrainConfig, options: RunOptions) -> any
                 mask: config.learner.mask,
                 send_batch: config.schedule.send_batch,
             };
-            let (env_config, sink, weights, env_steps) = (env_config.clone(), connector.sink(), weights.clone(), env_steps.clone());
-            let (learner_config, shutdown, episodes, actor_error) = (&config.learner, &shutdown, &episodes, &actor_error);
+            let (env_config, sink, weights, env_steps) = (
+                env_config.clone(),
+                connector.sink(),
+                weights.clone(),
+                env_steps.clone(),
+            );
+            let (learner_config, shutdown, episodes, actor_error) =
+                (&config.learner, &shutdown, &episodes, &actor_error);
             scope.spawn(move || {
                 let run = || -> anyhow::Result<()> {
-                    let policy = ActorPolicy::new(learner_config, &*weights.latest().context("weights are published before the actors start")?)?;
-                    let mut actor = Actor::new(settings, UnloadEnv::new(env_config)?, policy, sink, weights, env_steps);
+                    let policy = ActorPolicy::new(
+                        learner_config,
+                        &*weights
+                            .latest()
+                            .context("weights are published before the actors start")?,
+                    )?;
+                    let mut actor = Actor::new(
+                        settings,
+                        UnloadEnv::new(env_config)?,
+                        policy,
+                        sink,
+                        weights,
+                        env_steps,
+                    );
                     while !shutdown.load(Ordering::Relaxed) {
                         actor.run_episode()?;
                         episodes.fetch_add(1, Ordering::Relaxed);
                     }
                     Ok(())
                 };
-                if let Err(error) = run() {
-                    if !shutdown.swap(true, Ordering::Relaxed) {
-                        *actor_error.lock().unwrap_or_else(|e| e.into_inner()) = Some(error.context(format!("actor {id} failed")));
-                    }
+                // The first failure stops the run; errors after shutdown are the
+                // replay closing under a blocked actor.
+                if let Err(error) = run()
+                    && !shutdown.swap(true, Ordering::Relaxed)
+                {
+                    *actor_error.lock().unwrap_or_else(|e| e.into_inner()) =
+                        Some(error.context(format!("actor {id} failed")));
                 }
             });
         }
@@ -179,7 +211,9 @@ pub fn train_single_process(mut config: TrainConfig, options: RunOptions) -> any
         .run(&mut learner, &mut client);
         shutdown.store(true, Ordering::Relaxed);
         drop(client);
-        let replay_result = replay_thread.join().map_err(|_| anyhow::anyhow!("the replay thread panicked"))?;
+        let replay_result = replay_thread
+            .join()
+            .map_err(|_| anyhow::anyhow!("the replay thread panicked"))?;
         let summary = learning?;
         replay_result.context("replay service failed")?;
         Ok(summary)
@@ -212,13 +246,21 @@ struct UpdateWindow {
 }
 
 impl LearnerLoop<'_> {
-    fn run(&self, learner: &mut Learner, client: &mut impl LearnerReplayClient) -> anyhow::Result<TrainSummary> {
+    fn run(
+        &self,
+        learner: &mut Learner,
+        client: &mut impl LearnerReplayClient,
+    ) -> anyhow::Result<TrainSummary> {
         let schedule = &self.config.schedule;
         let metrics = LearnerMetrics::get();
         let mut log = TrainingLog::open(self.out)?;
         let mut eval_env = UnloadEnv::new(self.env_config.clone())?;
         let seeds = evaluation_seeds(self.state.seed, schedule.eval_episodes);
-        let baseline = evaluate(&mut eval_env, &seeds, &mut SafeRandomPolicy::new(self.state.seed))?;
+        let baseline = evaluate(
+            &mut eval_env,
+            &seeds,
+            &mut SafeRandomPolicy::new(self.state.seed),
+        )?;
         let mut eval_policy = ActorPolicy::new(&self.config.learner, &learner.policy_weights()?)?;
         let mut next_eval = self.episodes.load(Ordering::Relaxed) + schedule.eval_every_episodes;
         let mut window = UpdateWindow::default();
@@ -226,7 +268,10 @@ impl LearnerLoop<'_> {
         let mut last_status = Instant::now();
         let mut last_eval = Evaluation::default();
 
-        let mut evaluate_now = |learner: &Learner, window: &mut UpdateWindow, last_eval: &mut Evaluation| -> anyhow::Result<()> {
+        let mut evaluate_now = |learner: &Learner,
+                                window: &mut UpdateWindow,
+                                last_eval: &mut Evaluation|
+         -> anyhow::Result<()> {
             eval_policy.set_weights(&learner.policy_weights()?)?;
             *last_eval = evaluate(&mut eval_env, &seeds, &mut GreedyPolicy(&mut eval_policy))?;
             let n = f64::from(window.n.max(1));
@@ -248,18 +293,30 @@ impl LearnerLoop<'_> {
             self.checkpoint(learner)?;
             eprintln!(
                 "eval  env steps {:>7}  updates {:>7}  picks {:.3}  outside W_I {:.3}  return {:.2}  (random in W_I: picks {:.3})",
-                row.env_steps, row.updates, row.eval_picks, row.eval_out_of_workspace, row.eval_return, baseline.picks
+                row.env_steps,
+                row.updates,
+                row.eval_picks,
+                row.eval_out_of_workspace,
+                row.eval_return,
+                baseline.picks
             );
             Ok(())
         };
 
         while self.env_steps.load(Ordering::Relaxed) < schedule.env_steps {
-            anyhow::ensure!(!self.shutdown.load(Ordering::Relaxed), "an actor stopped the run");
+            anyhow::ensure!(
+                !self.shutdown.load(Ordering::Relaxed),
+                "an actor stopped the run"
+            );
             if self.episodes.load(Ordering::Relaxed) >= next_eval {
                 evaluate_now(learner, &mut window, &mut last_eval)?;
                 next_eval += schedule.eval_every_episodes;
             }
-            if client.sample_into(self.config.learner.batch_size, Duration::from_millis(50), &mut batch)? {
+            if client.sample_into(
+                self.config.learner.batch_size,
+                Duration::from_millis(50),
+                &mut batch,
+            )? {
                 let stats = learner.update(&batch).context(
                     "training stopped; the last good checkpoint is kept: resume from it with a lower learning rate",
                 )?;

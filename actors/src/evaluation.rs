@@ -40,7 +40,14 @@ impl Evaluation {
 }
 
 /// Plays one episode per seed with `policy` and averages.
-pub fn evaluate(env: &mut UnloadEnv, seeds: &[u64], policy: &mut dyn Policy) -> anyhow::Result<Evaluation> {
-    let summaries = seeds.iter().map(|&seed| run_episode(env, policy, seed, |_| Ok(()))).collect::<anyhow::Result<Vec<_>>>()?;
+pub fn evaluate(
+    env: &mut UnloadEnv,
+    seeds: &[u64],
+    policy: &mut dyn Policy,
+) -> anyhow::Result<Evaluation> {
+    let summaries = seeds
+        .iter()
+        .map(|&seed| run_episode(env, policy, seed, |_| Ok(())))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     Ok(Evaluation::mean(&summaries))
 }

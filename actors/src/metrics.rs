@@ -7,18 +7,28 @@ use prometheus::{IntCounter, IntCounterVec, register_int_counter_vec};
 use unload_sim::EpisodeSummary;
 
 static ENV_STEPS: LazyLock<IntCounterVec> = LazyLock::new(|| {
-    register_int_counter_vec!("actor_env_steps_total", "Environment steps (decisions) taken", &["actor"])
-        .expect("metric registers once")
+    register_int_counter_vec!(
+        "actor_env_steps_total",
+        "Environment steps (decisions) taken",
+        &["actor"]
+    )
+    .expect("metric registers once")
 });
 static EPISODES: LazyLock<IntCounterVec> = LazyLock::new(|| {
-    register_int_counter_vec!("actor_episodes_total", "Episodes finished", &["actor"]).expect("metric registers once")
+    register_int_counter_vec!("actor_episodes_total", "Episodes finished", &["actor"])
+        .expect("metric registers once")
 });
 static PICKS: LazyLock<IntCounterVec> = LazyLock::new(|| {
-    register_int_counter_vec!("actor_picks_total", "Successful picks", &["actor"]).expect("metric registers once")
+    register_int_counter_vec!("actor_picks_total", "Successful picks", &["actor"])
+        .expect("metric registers once")
 });
 static OUT_OF_WORKSPACE: LazyLock<IntCounterVec> = LazyLock::new(|| {
-    register_int_counter_vec!("actor_out_of_workspace_total", "Attempted picks outside W_I", &["actor"])
-        .expect("metric registers once")
+    register_int_counter_vec!(
+        "actor_out_of_workspace_total",
+        "Attempted picks outside W_I",
+        &["actor"]
+    )
+    .expect("metric registers once")
 });
 
 /// One actor's handles into the shared metric families.
@@ -46,7 +56,8 @@ impl ActorMetrics {
     pub fn record_episode(&self, summary: &EpisodeSummary) {
         self.episodes.inc();
         self.picks.inc_by(summary.picks as u64);
-        self.out_of_workspace.inc_by(summary.out_of_workspace as u64);
+        self.out_of_workspace
+            .inc_by(summary.out_of_workspace as u64);
     }
 }
 
@@ -60,11 +71,17 @@ pub struct LearnerMetrics {
 }
 
 static LEARNER: LazyLock<LearnerMetrics> = LazyLock::new(|| LearnerMetrics {
-    updates: prometheus::register_int_counter!("learner_updates_total", "Learner updates").expect("metric registers once"),
-    loss: prometheus::register_gauge!("learner_loss", "Loss of the last update").expect("metric registers once"),
-    mean_q: prometheus::register_gauge!("learner_mean_q", "Mean min_k Q(s, a) of the last batch").expect("metric registers once"),
-    eval_picks: prometheus::register_gauge!("learner_eval_picks", "Normalised picks of the last evaluation")
+    updates: prometheus::register_int_counter!("learner_updates_total", "Learner updates")
         .expect("metric registers once"),
+    loss: prometheus::register_gauge!("learner_loss", "Loss of the last update")
+        .expect("metric registers once"),
+    mean_q: prometheus::register_gauge!("learner_mean_q", "Mean min_k Q(s, a) of the last batch")
+        .expect("metric registers once"),
+    eval_picks: prometheus::register_gauge!(
+        "learner_eval_picks",
+        "Normalised picks of the last evaluation"
+    )
+    .expect("metric registers once"),
 });
 
 impl LearnerMetrics {

@@ -58,9 +58,12 @@ pub struct Schedule {
     pub send_batch: usize,
 }
 
-fn replay_overrides<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<ReplayConfig, D::Error> {
+fn replay_overrides<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<ReplayConfig, D::Error> {
     let overrides = toml::Table::deserialize(deserializer)?;
-    ReplayConfig::from_toml_str(&overrides.to_string()).map_err(|e| serde::de::Error::custom(format!("{e:#}")))
+    ReplayConfig::from_toml_str(&overrides.to_string())
+        .map_err(|e| serde::de::Error::custom(format!("{e:#}")))
 }
 
 impl TrainConfig {
@@ -69,14 +72,17 @@ impl TrainConfig {
         let text = match name {
             "paper" => PAPER_PRESET,
             "quick" => QUICK_PRESET,
-            other => anyhow::bail!("unknown preset {other:?}: use `paper` or `quick`, or pass --config FILE"),
+            other => anyhow::bail!(
+                "unknown preset {other:?}: use `paper` or `quick`, or pass --config FILE"
+            ),
         };
         Self::from_toml(text).with_context(|| format!("built-in preset {name}"))
     }
 
     /// Reads and validates a config file.
     pub fn from_path(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
         Self::from_toml(&text).with_context(|| format!("bad config {}", path.display()))
     }
 
@@ -93,10 +99,20 @@ impl TrainConfig {
         self.replay.validate()?;
         let s = &self.schedule;
         ensure!(s.env_steps > 0, "schedule.env_steps must be > 0");
-        ensure!(s.eval_every_episodes > 0, "schedule.eval_every_episodes must be > 0");
+        ensure!(
+            s.eval_every_episodes > 0,
+            "schedule.eval_every_episodes must be > 0"
+        );
         ensure!(s.eval_episodes > 0, "schedule.eval_episodes must be > 0");
-        ensure!((1..=64).contains(&s.actors), "schedule.actors must be in 1..=64, got {}", s.actors);
-        ensure!(s.publish_every_updates > 0, "schedule.publish_every_updates must be > 0");
+        ensure!(
+            (1..=64).contains(&s.actors),
+            "schedule.actors must be in 1..=64, got {}",
+            s.actors
+        );
+        ensure!(
+            s.publish_every_updates > 0,
+            "schedule.publish_every_updates must be > 0"
+        );
         ensure!(s.send_batch > 0, "schedule.send_batch must be > 0");
         Ok(())
     }
@@ -109,11 +125,21 @@ mod tests {
     #[test]
     fn both_presets_parse_and_validate() {
         let paper = TrainConfig::preset("paper").unwrap();
-        assert_eq!((paper.learner.batch_size, paper.replay.replay.capacity, paper.schedule.env_steps), (64, 100_000, 100_000));
+        assert_eq!(
+            (
+                paper.learner.batch_size,
+                paper.replay.replay.capacity,
+                paper.schedule.env_steps
+            ),
+            (64, 100_000, 100_000)
+        );
         let quick = TrainConfig::preset("quick").unwrap();
         assert!(quick.learner.network.width_divisor > 1);
         // Keys a preset leaves out keep assets/replay.toml's values.
-        assert_eq!(quick.replay.service, unload_replay::ReplayConfig::default().service);
+        assert_eq!(
+            quick.replay.service,
+            unload_replay::ReplayConfig::default().service
+        );
     }
 
     #[test]

@@ -23,7 +23,10 @@ impl WeightsBroadcast {
 
     /// The newest weights, if any were published.
     pub fn latest(&self) -> Option<Arc<PolicyWeights>> {
-        self.latest.lock().unwrap_or_else(|e| e.into_inner()).clone()
+        self.latest
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
     }
 
     /// The newest weights if their version differs from `have`; a cheap atomic load

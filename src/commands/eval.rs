@@ -33,8 +33,12 @@ pub struct Args {
 /// Plays the episodes and prints their summaries.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let meta = read_meta(&args.checkpoint)?;
-    let state: RunState = serde_json::from_value(meta.extra)
-        .with_context(|| format!("{} was not written by `unload train`", args.checkpoint.display()))?;
+    let state: RunState = serde_json::from_value(meta.extra).with_context(|| {
+        format!(
+            "{} was not written by `unload train`",
+            args.checkpoint.display()
+        )
+    })?;
     let (weights, config) = load_policy_weights(&args.checkpoint)?;
     let mut policy = ActorPolicy::new(&config, &weights)?;
     let mut env = UnloadEnv::new(EnvConfig::default().with_reward(state.env.reward))?;
@@ -54,7 +58,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let mean = Evaluation::mean(&summaries);
     if args.json {
-        println!("{}", serde_json::json!({ "mean": mean, "updates": meta.updates, "env_steps": state.env_steps }));
+        println!(
+            "{}",
+            serde_json::json!({ "mean": mean, "updates": meta.updates, "env_steps": state.env_steps })
+        );
     } else {
         println!(
             "mean over {} episodes: picks {:.3}  outside W_I {:.3}  return {:.2}  (checkpoint after {} updates, {} env steps)",

@@ -59,9 +59,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!("metrics on http://{bound}/metrics");
     }
     let existing = args.out.join("checkpoint");
-    let resume = if args.resume_if_present && existing.is_dir() { Some(existing) } else { args.resume };
-    let summary = train_single_process(config, RunOptions { out: args.out.clone(), resume, seed: args.seed })?;
+    let resume = if args.resume_if_present && existing.is_dir() {
+        Some(existing)
+    } else {
+        args.resume
+    };
+    let summary = train_single_process(
+        config,
+        RunOptions {
+            out: args.out.clone(),
+            resume,
+            seed: args.seed,
+        },
+    )?;
     println!("{}", serde_json::to_string(&summary)?);
-    eprintln!("results in {} (metrics.csv, curves.png, checkpoint/)", args.out.display());
+    eprintln!(
+        "results in {} (metrics.csv, curves.png, checkpoint/)",
+        args.out.display()
+    );
     Ok(())
 }

@@ -35,8 +35,7 @@ pub struct LogRow {
     pub baseline_picks: f32,
 }
 
-const HEADER: &str =
-    "env_steps,updates,episodes,wall_s,eval_picks,eval_out_of_workspace,eval_return,loss,mean_q,baseline_random_safe_picks";
+const HEADER: &str = "env_steps,updates,episodes,wall_s,eval_picks,eval_out_of_workspace,eval_return,loss,mean_q,baseline_random_safe_picks";
 
 /// Appends rows to `metrics.csv` and redraws `curves.png` in the run directory.
 pub struct TrainingLog {
@@ -51,16 +50,26 @@ impl TrainingLog {
     /// its curve), or starts it with a header.
     pub fn open(dir: &Path) -> anyhow::Result<Self> {
         let csv_path = dir.join("metrics.csv");
-        let rows = if csv_path.exists() { read_rows(&csv_path)? } else { Vec::new() };
+        let rows = if csv_path.exists() {
+            read_rows(&csv_path)?
+        } else {
+            Vec::new()
+        };
         let mut csv = OpenOptions::new()
             .create(true)
             .append(true)
             .open(&csv_path)
             .with_context(|| format!("cannot open {}", csv_path.display()))?;
         if rows.is_empty() && csv.metadata()?.len() == 0 {
-            writeln!(csv, "{HEADER}").with_context(|| format!("cannot write {}", csv_path.display()))?;
+            writeln!(csv, "{HEADER}")
+                .with_context(|| format!("cannot write {}", csv_path.display()))?;
         }
-        Ok(Self { csv, csv_path, png_path: dir.join("curves.png"), rows })
+        Ok(Self {
+            csv,
+            csv_path,
+            png_path: dir.join("curves.png"),
+            rows,
+        })
     }
 
     /// The rows so far, oldest first.
@@ -94,7 +103,11 @@ impl TrainingLog {
     fn draw(&self) -> anyhow::Result<()> {
         let curve = |label: &str, color, value: fn(&LogRow) -> f32| Series {
             label: label.into(),
-            points: self.rows.iter().map(|r| (r.env_steps as f64, f64::from(value(r)))).collect(),
+            points: self
+                .rows
+                .iter()
+                .map(|r| (r.env_steps as f64, f64::from(value(r))))
+                .collect(),
             color,
         };
         let charts = [
@@ -111,7 +124,9 @@ impl TrainingLog {
                 title: "picks outside W_I / 42".into(),
                 x_label: "env steps".into(),
                 y_range: Some((0.0, 1.0)),
-                series: vec![curve("greedy (mask)", [40, 40, 200], |r| r.eval_out_of_workspace)],
+                series: vec![curve("greedy (mask)", [40, 40, 200], |r| {
+                    r.eval_out_of_workspace
+                })],
             },
         ];
         line_chart::render(&charts, 480, 320)
@@ -129,7 +144,14 @@ fn read_rows(path: &Path) -> anyhow::Result<Vec<LogRow>> {
             continue;
         }
         let f: Vec<&str> = line.split(',').collect();
-        let bad = || format!("{} line {}: expected {} comma-separated numbers", path.display(), index + 1, HEADER.split(',').count());
+        let bad = || {
+            format!(
+                "{} line {}: expected {} comma-separated numbers",
+                path.display(),
+                index + 1,
+                HEADER.split(',').count()
+            )
+        };
         anyhow::ensure!(f.len() == 10, bad());
         let num = |i: usize| f[i].parse::<f64>().with_context(bad);
         rows.push(LogRow {
@@ -157,15 +179,30 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("unload-log-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let mut log = TrainingLog::open(&dir).unwrap();
-        let row = LogRow { env_steps: 42, updates: 40, eval_picks: 0.5, ..LogRow::default() };
+        let row = LogRow {
+            env_steps: 42,
+            updates: 40,
+            eval_picks: 0.5,
+            ..LogRow::default()
+        };
         log.push(row).unwrap();
         drop(log);
         let mut log = TrainingLog::open(&dir).unwrap();
         assert_eq!(log.rows().len(), 1);
         assert_eq!(log.rows()[0].env_steps, 42);
-        log.push(LogRow { env_steps: 84, ..row }).unwrap();
+        log.push(LogRow {
+            env_steps: 84,
+            ..row
+        })
+        .unwrap();
         assert!(image::open(dir.join("curves.png")).is_ok());
-        assert_eq!(std::fs::read_to_string(dir.join("metrics.csv")).unwrap().lines().count(), 3);
+        assert_eq!(
+            std::fs::read_to_string(dir.join("metrics.csv"))
+                .unwrap()
+                .lines()
+                .count(),
+            3
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -174,7 +211,10 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("unload-log-bad-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("metrics.csv"), format!("{HEADER}\n1,2,oops\n")).unwrap();
-        let error = TrainingLog::open(&dir).err().expect("corrupt file must be refused").to_string();
+        let error = TrainingLog::open(&dir)
+            .err()
+            .expect("corrupt file must be refused")
+            .to_string();
         assert!(error.contains("line 2"), "{error}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
