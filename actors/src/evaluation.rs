@@ -47,7 +47,7 @@ pub fn evaluate(
 ) -> anyhow::Result<Evaluation> {
     let summaries = seeds
         .iter()
-        .map(|&seed| run_episode(env, policy, seed, |_| Ok(())))
+        .map(|&seed| run_episode(env, policy, seed, |_, _| Ok(())))
         .collect::<anyhow::Result<Vec<_>>>()?;
     Ok(Evaluation::mean(&summaries))
 }

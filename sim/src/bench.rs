@@ -46,7 +46,7 @@ pub fn bench_scripted(config: EnvConfig, episodes: usize, seed: u64) -> Result<S
         let mut env = UnloadEnv::new(config.clone())?;
         let mut policy = ScriptedPolicy::new(scripted.clone());
         let start = Instant::now();
-        let summary = run_episode(&mut env, &mut policy, seed + e as u64, |_| Ok(()))?;
+        let summary = run_episode(&mut env, &mut policy, seed + e as u64, |_, _| Ok(()))?;
         let wall = start.elapsed().as_secs_f64();
         let timings = env.timings();
         let per = |d: std::time::Duration| d.as_secs_f64() * 1e3 / summary.steps as f64;

@@ -13,6 +13,7 @@ pub mod camera;
 pub mod config;
 pub mod control;
 pub mod env;
+pub mod episode_recorder;
 pub mod kinematics;
 pub mod physics;
 pub mod planner;

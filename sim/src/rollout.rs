@@ -4,17 +4,19 @@ use crate::env::{EpisodeSummary, StepResult, UnloadEnv};
 use crate::policy::Policy;
 use anyhow::Result;
 
-/// Plays one episode from `reset(seed)` to the end, calling `on_step` after every step.
+/// Plays one episode from `reset(seed)` to the end. `observe` sees the env after the
+/// reset (with `None`) and after every step (with its result), e.g. to record frames.
 pub fn run_episode(
     env: &mut UnloadEnv,
     policy: &mut dyn Policy,
     seed: u64,
-    mut on_step: impl FnMut(&StepResult) -> Result<()>,
+    mut observe: impl FnMut(&UnloadEnv, Option<&StepResult>) -> Result<()>,
 ) -> Result<EpisodeSummary> {
     let mut observation = env.reset(seed);
+    observe(env, None)?;
     loop {
         let result = env.step(policy.act(&observation))?;
-        on_step(&result)?;
+        observe(env, Some(&result))?;
         if result.done {
             return Ok(env.summary().clone());
         }

@@ -13,7 +13,7 @@ fn scripted_policy_picks_at_least_41_of_42_on_five_seeds() {
     let mut env = common::env();
     for seed in 0..5 {
         let mut policy = ScriptedPolicy::new(config.episode.scripted.clone());
-        let summary = run_episode(&mut env, &mut policy, seed, |_| Ok(())).unwrap();
+        let summary = run_episode(&mut env, &mut policy, seed, |_, _| Ok(())).unwrap();
         assert!(
             summary.picks >= 41,
             "seed {seed}: only {} picks ({summary:?})",
@@ -60,7 +60,8 @@ fn an_episode_ends_after_at_most_42_decisions_and_then_refuses_steps() {
     let mut env = common::env();
     let mut policy = RandomPolicy::new(4);
     let mut decisions = 0;
-    let summary = run_episode(&mut env, &mut policy, 4, |result| {
+    let summary = run_episode(&mut env, &mut policy, 4, |_, result| {
+        let Some(result) = result else { return Ok(()) };
         decisions += 1;
         assert!(result.info.removed >= 1);
         Ok(())

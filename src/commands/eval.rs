@@ -7,6 +7,7 @@ use anyhow::Context;
 use unload_actors::builder::RunState;
 use unload_actors::evaluation::{Evaluation, GreedyPolicy};
 use unload_learner::{ActorPolicy, load_policy_weights, read_meta};
+use unload_sim::episode_recorder::EpisodeRecorder;
 use unload_sim::rollout::run_episode;
 use unload_sim::{EnvConfig, UnloadEnv};
 
@@ -43,9 +44,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut policy = ActorPolicy::new(&config, &weights)?;
     let mut env = UnloadEnv::new(EnvConfig::default().with_reward(state.env.reward))?;
     let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();
+    if let Some(dir) = &args.save_frames {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the frames directory {}", dir.display()))?;
+    }
     let mut summaries = Vec::new();
-    for &seed in &seeds {
-        let summary = run_episode(&mut env, &mut GreedyPolicy(&mut policy), seed, |_| Ok(()))?;
+    for (episode, &seed) in seeds.iter().enumerate() {
+        let mut recorder = EpisodeRecorder::new(args.save_frames.as_deref(), episode);
+        let summary = run_episode(&mut env, &mut GreedyPolicy(&mut policy), seed, |env, _| {
+            recorder.record(env)
+        })?;
+        recorder.finish()?;
         if args.json {
             println!("{}", serde_json::to_string(&summary)?);
         } else {

@@ -2,14 +2,11 @@
 
 use anyhow::{Context, Result, bail, ensure};
 use serde_json::{Value, json};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
-use unload_sim::camera::Frame;
-use unload_sim::recording::{EpisodeGif, save_png};
+use unload_sim::episode_recorder::EpisodeRecorder;
+use unload_sim::rollout::run_episode;
 use unload_sim::{Action, EnvConfig, EpisodeSummary, OBS_SIZE, PolicyKind, StepResult, UnloadEnv};
-
-/// Frames per second of the saved episode GIFs.
-const GIF_FPS: u32 = 2;
 
 /// Which built-in policy drives the arm.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -88,22 +85,15 @@ pub fn run(args: Args) -> Result<()> {
     for episode in 0..args.episodes {
         let seed = args.seed + episode as u64;
         let mut policy = kind.build(seed, &config.episode.scripted);
-        let mut recorder = Recorder::new(args.save_frames.as_deref(), episode);
+        let mut recorder = EpisodeRecorder::new(args.save_frames.as_deref(), episode);
         let start = Instant::now();
-        let mut observation = env.reset(seed);
-        recorder.first(&env)?;
-        loop {
-            let result = env.step(policy.act(&observation))?;
-            recorder.step(&env)?;
-            if result.done {
-                break;
-            }
-            observation = result.observation;
-        }
+        let summary = run_episode(&mut env, policy.as_mut(), seed, |env, _| {
+            recorder.record(env)
+        })?;
         recorder.finish()?;
         print_summary(
             episode,
-            env.summary(),
+            &summary,
             start.elapsed().as_secs_f64(),
             &args,
             kind.name(),
@@ -115,9 +105,9 @@ pub fn run(args: Args) -> Result<()> {
 /// Plays `actions` as one episode, printing every step and the summary.
 fn play_actions(env: &mut UnloadEnv, actions: &[Action], args: &Args) -> Result<()> {
     let start = Instant::now();
-    let mut recorder = Recorder::new(args.save_frames.as_deref(), 0);
+    let mut recorder = EpisodeRecorder::new(args.save_frames.as_deref(), 0);
     env.reset(args.seed);
-    recorder.first(env)?;
+    recorder.record(env)?;
     for (i, &action) in actions.iter().enumerate() {
         if env.is_done() {
             bail!(
@@ -127,7 +117,7 @@ fn play_actions(env: &mut UnloadEnv, actions: &[Action], args: &Args) -> Result<
             );
         }
         let result = env.step(action)?;
-        recorder.step(env)?;
+        recorder.record(env)?;
         print_step(&result, args.json);
     }
     recorder.finish()?;
@@ -291,60 +281,6 @@ fn print_summary(episode: usize, s: &EpisodeSummary, wall_s: f64, args: &Args, p
              {} decisions, return {:.3}, {wall_s:.2} s ({rate:.0} decisions/s)",
             s.seed, s.picks, s.out_of_workspace, s.fallen, s.disturbed, s.steps, s.episode_return
         );
-    }
-}
-
-/// Writes an episode's frames when --save-frames is given.
-struct Recorder {
-    dir: Option<PathBuf>,
-    episode: usize,
-    gif: Option<EpisodeGif>,
-    frames: usize,
-}
-
-impl Recorder {
-    fn new(dir: Option<&Path>, episode: usize) -> Self {
-        Self {
-            dir: dir.map(Path::to_path_buf),
-            episode,
-            gif: None,
-            frames: 0,
-        }
-    }
-
-    /// The first observation and the full picture of the first step.
-    fn first(&mut self, env: &UnloadEnv) -> Result<()> {
-        let Some(dir) = &self.dir else { return Ok(()) };
-        let full = env.render_full().context("no scene to render")?;
-        save_png(
-            &dir.join(format!("episode{:03}_full.png", self.episode)),
-            &full,
-        )?;
-        self.gif = Some(EpisodeGif::create(
-            &dir.join(format!("episode{:03}.gif", self.episode)),
-            GIF_FPS,
-        )?);
-        self.step(env)
-    }
-
-    /// The observation after a step (before the next decision).
-    fn step(&mut self, env: &UnloadEnv) -> Result<()> {
-        let Some(dir) = &self.dir else { return Ok(()) };
-        let frame: &Frame = env.frame().context("no observation to save")?;
-        let name = format!("episode{:03}_obs{:03}.png", self.episode, self.frames);
-        save_png(&dir.join(name), frame)?;
-        if let Some(gif) = &mut self.gif {
-            gif.push(frame)?;
-        }
-        self.frames += 1;
-        Ok(())
-    }
-
-    fn finish(&mut self) -> Result<()> {
-        match self.gif.take() {
-            Some(gif) => gif.finish(),
-            None => Ok(()),
-        }
     }
 }
 
