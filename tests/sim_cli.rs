@@ -1,6 +1,6 @@
 //! `unload sim` and `unload bench sim` from the command line: output and bad input.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn unload(args: &[&str]) -> Output {
@@ -10,12 +10,35 @@ fn unload(args: &[&str]) -> Output {
         .expect("the unload binary runs")
 }
 
+/// Runs `unload sim --actions PATH` with the further arguments `rest`.
+fn sim_actions(path: &Path, rest: &[&str]) -> Output {
+    let mut args = vec!["sim", "--actions", path.to_str().unwrap()];
+    args.extend_from_slice(rest);
+    unload(&args)
+}
+
 fn temp_file(name: &str, text: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("unload-sim-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// Fails with the stderr unless the command succeeded.
+fn assert_success(output: &Output) {
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// Fails unless `value` has every key.
+fn assert_keys(value: &serde_json::Value, keys: &[&str]) {
+    for key in keys {
+        assert!(value.get(key).is_some(), "missing {key}: {value}");
+    }
 }
 
 fn json_lines(output: &Output) -> Vec<serde_json::Value> {
@@ -37,28 +60,25 @@ fn scripted_episode_prints_a_json_summary() {
         "3",
         "--json",
     ]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    assert_success(&output);
     let lines = json_lines(&output);
     assert_eq!(lines.len(), 1);
     let summary = &lines[0];
-    for key in [
-        "episode",
-        "seed",
-        "picks",
-        "out_of_workspace",
-        "fallen",
-        "disturbed",
-        "steps",
-        "return",
-        "wall_s",
-        "decisions_per_s",
-    ] {
-        assert!(summary.get(key).is_some(), "missing {key}: {summary}");
-    }
+    assert_keys(
+        summary,
+        &[
+            "episode",
+            "seed",
+            "picks",
+            "out_of_workspace",
+            "fallen",
+            "disturbed",
+            "steps",
+            "return",
+            "wall_s",
+            "decisions_per_s",
+        ],
+    );
     assert!(summary["picks"].as_u64().unwrap() >= 41, "{summary}");
 }
 
@@ -67,36 +87,26 @@ fn recorded_actions_print_each_step_and_the_summary() {
     // Floor pixels (bottom-left corner) are outside W_I: each removes the top parcel.
     let actions: Vec<String> = (0..42).map(|_| "[0, 63]".to_string()).collect();
     let path = temp_file("floor.json", &format!("[\n{}\n]\n", actions.join(",\n")));
-    let output = unload(&[
-        "sim",
-        "--actions",
-        path.to_str().unwrap(),
-        "--seed",
-        "1",
-        "--json",
-    ]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    let output = sim_actions(&path, &["--seed", "1", "--json"]);
+    assert_success(&output);
     let lines = json_lines(&output);
     assert_eq!(lines.len(), 43, "42 steps and the summary");
     let first = &lines[0];
-    for key in [
-        "t",
-        "action",
-        "pick_point",
-        "in_workspace",
-        "success",
-        "reward",
-        "removed",
-        "remaining",
-        "disturbed",
-        "fallen_out",
-    ] {
-        assert!(first.get(key).is_some(), "missing {key}: {first}");
-    }
+    assert_keys(
+        first,
+        &[
+            "t",
+            "action",
+            "pick_point",
+            "in_workspace",
+            "success",
+            "reward",
+            "removed",
+            "remaining",
+            "disturbed",
+            "fallen_out",
+        ],
+    );
     assert_eq!(first["in_workspace"], false);
     assert_eq!(first["remaining"], 41);
     assert_eq!(lines[42]["out_of_workspace"], 42);
@@ -112,14 +122,7 @@ fn bad_action_files_are_clear_errors() {
     ];
     for (name, text, expected) in cases {
         let path = temp_file(name, text);
-        let output = unload(&[
-            "sim",
-            "--actions",
-            path.to_str().unwrap(),
-            "--seed",
-            "0",
-            "--json",
-        ]);
+        let output = sim_actions(&path, &["--seed", "0", "--json"]);
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert!(!output.status.success(), "{name} was accepted");
         assert!(stderr.contains(expected), "{name}: {stderr}");
@@ -135,18 +138,8 @@ fn save_frames_writes_pngs_and_a_gif() {
     let dir = std::env::temp_dir().join(format!("unload-sim-frames-{}", std::process::id()));
     let actions: Vec<&str> = vec!["[0, 63]"; 42];
     let path = temp_file("frames.json", &format!("[{}]", actions.join(",")));
-    let output = unload(&[
-        "sim",
-        "--actions",
-        path.to_str().unwrap(),
-        "--save-frames",
-        dir.to_str().unwrap(),
-    ]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    let output = sim_actions(&path, &["--save-frames", dir.to_str().unwrap()]);
+    assert_success(&output);
     assert!(dir.join("episode000_full.png").is_file());
     assert!(dir.join("episode000_obs000.png").is_file());
     assert!(dir.join("episode000_obs042.png").is_file());
@@ -156,11 +149,7 @@ fn save_frames_writes_pngs_and_a_gif() {
 #[test]
 fn bench_sim_prints_one_json_object() {
     let output = unload(&["bench", "sim", "--json", "--episodes", "1"]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    assert_success(&output);
     let lines = json_lines(&output);
     assert_eq!(lines.len(), 1);
     for key in [

@@ -80,11 +80,17 @@ fn short_run_learns_something_writes_metrics_and_resumes() {
         .arg(&frames)
         .output()
         .unwrap();
-    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
     let stdout = String::from_utf8(eval.stdout).unwrap();
     let mean: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
     assert!(mean["mean"]["picks"].as_f64().unwrap() > 0.0, "{stdout}");
-    assert!(frames.join("episode000.gif").is_file() && frames.join("episode000_full.png").is_file());
+    assert!(
+        frames.join("episode000.gif").is_file() && frames.join("episode000_full.png").is_file()
+    );
     let missing = std::process::Command::new(env!("CARGO_BIN_EXE_unload"))
         .args(["eval", "--checkpoint"])
         .arg(out.join("no-such-checkpoint"))

@@ -3,22 +3,45 @@
 //! snapshot at start and snapshotted on SIGTERM/SIGINT and periodically.
 
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
 use unload_replay::transport::ipc::IpcServer;
 use unload_replay::{ReplayConfig, ReplayMetrics, ReplayService, ServerTransport};
 
-/// Arguments of `unload replay`.
+/// Which replay service a process serves or talks to: `--config` and `--name`, shared by
+/// `unload replay`, `replay-actor` and `replay-learner`.
 #[derive(clap::Args)]
-pub struct Args {
+pub struct ServiceArgs {
     /// Replay config (TOML, keys of assets/replay.toml; missing keys keep the defaults).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Overrides service.name (the iceoryx2 service prefix actors and learner use).
     #[arg(long)]
     pub name: Option<String>,
+}
+
+impl ServiceArgs {
+    /// Loads the config file (or the defaults) and applies the name override.
+    pub fn load(&self) -> anyhow::Result<ReplayConfig> {
+        let mut config = match &self.config {
+            Some(path) => ReplayConfig::load(path)?,
+            None => ReplayConfig::default(),
+        };
+        if let Some(name) = &self.name {
+            config.service.name.clone_from(name);
+        }
+        Ok(config)
+    }
+}
+
+/// Arguments of `unload replay`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The config and service name.
+    #[command(flatten)]
+    pub service: ServiceArgs,
     /// Overrides service.snapshot_path ("" = no snapshots).
     #[arg(long)]
     pub snapshot: Option<PathBuf>,
@@ -30,21 +53,9 @@ pub struct Args {
     pub metrics_addr: Option<SocketAddr>,
 }
 
-/// Loads the config file (or the defaults) and applies a name override.
-pub fn load_config(path: Option<&Path>, name: Option<&str>) -> anyhow::Result<ReplayConfig> {
-    let mut config = match path {
-        Some(path) => ReplayConfig::load(path)?,
-        None => ReplayConfig::default(),
-    };
-    if let Some(name) = name {
-        config.service.name = name.to_string();
-    }
-    Ok(config)
-}
-
 /// Runs the service until SIGTERM/SIGINT; prints a one-line JSON summary on exit.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut config = load_config(args.config.as_deref(), args.name.as_deref())?;
+    let mut config = args.service.load()?;
     if let Some(path) = args.snapshot {
         config.service.snapshot_path = path;
     }

@@ -1,7 +1,6 @@
 //! `unload replay-actor` (hidden): a synthetic actor process that publishes
 //! transitions to a replay service, for tests and `unload bench replay`.
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use unload_replay::transport::ipc::IpcSink;
@@ -10,12 +9,9 @@ use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
 /// Arguments of `unload replay-actor`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Replay config (the service's).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Overrides service.name.
-    #[arg(long)]
-    pub name: Option<String>,
+    /// The service's config and name.
+    #[command(flatten)]
+    pub service: super::replay::ServiceArgs,
     /// This actor's id.
     #[arg(long)]
     pub actor_id: u32,
@@ -85,7 +81,7 @@ fn unix_s() -> f64 {
 /// Sends `episodes * steps` transitions, waits until the service confirmed them all,
 /// and prints `{"actor_id", "sent", "start_unix_s", "end_unix_s"}`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = super::replay::load_config(args.config.as_deref(), args.name.as_deref())?;
+    let config = args.service.load()?;
     let mut sink = IpcSink::connect(&config.service, Duration::from_secs(30))?;
     let start = unix_s();
     let started = Instant::now();

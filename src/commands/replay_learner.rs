@@ -1,7 +1,6 @@
 //! `unload replay-learner` (hidden): a synthetic learner process that samples batches
 //! from a replay service, checks them, and sends priority updates.
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use unload_replay::transport::ipc::IpcLearner;
@@ -12,12 +11,9 @@ use super::replay_actor::{synthetic_identity, synthetic_reward};
 /// Arguments of `unload replay-learner`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Replay config (the service's).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Overrides service.name.
-    #[arg(long)]
-    pub name: Option<String>,
+    /// The service's config and name.
+    #[command(flatten)]
+    pub service: super::replay::ServiceArgs,
     /// Batches to sample.
     #[arg(long, default_value_t = 100)]
     pub batches: u64,
@@ -32,7 +28,7 @@ pub struct Args {
 /// Samples, checks each transition against its synthetic identity, updates
 /// priorities, and prints `{"batches", "seconds", "batches_per_s"}`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = super::replay::load_config(args.config.as_deref(), args.name.as_deref())?;
+    let config = args.service.load()?;
     let timeout = Duration::from_secs_f64(args.timeout_s);
     let mut learner = IpcLearner::connect(&config.service, timeout)?;
     let mut batch = Batch::default();

@@ -18,15 +18,20 @@
 //! send() updates connections, so late joiners are seen; nodes leave signals to us.
 
 use std::collections::HashMap;
+use std::fmt::Debug;
 use std::mem::MaybeUninit;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::{BackpressureAction, BackpressureInfo, SendError};
+use iceoryx2::port::{BackpressureAction, BackpressureInfo, LoanError, SendError};
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    Builder as PubSubBuilder, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSub;
+use iceoryx2::service::port_factory::publisher::PortFactoryPublisher;
 
 use super::{LearnerReplayClient, SampleRequest, ServerTransport, TransitionSink};
 use crate::config::ServiceConfig;
@@ -145,6 +150,84 @@ fn name(config: &ServiceConfig, topic: &str) -> anyhow::Result<ServiceName> {
         .map_err(|e| anyhow::anyhow!("bad iceoryx2 service name {full:?}: {e:?}"))
 }
 
+/// Peer and queue limits of one service.
+struct Limits {
+    /// Lossy: a full subscriber queue drops its oldest sample instead of blocking.
+    safe_overflow: bool,
+    publishers: usize,
+    subscribers: usize,
+    /// Samples a subscriber queues.
+    buffer: usize,
+}
+
+/// Opens or creates the service `topic` of `config` with `limits` (no history, two
+/// borrowed samples per subscriber, room for every actor's node); `open` is the
+/// builder's `open_or_create`, which iceoryx2 defines apart for slices.
+fn open_topic<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
+    node: &Node<Svc>,
+    config: &ServiceConfig,
+    topic: &str,
+    limits: Limits,
+    open: impl FnOnce(
+        PubSubBuilder<P, H, Svc>,
+    ) -> Result<PubSub<Svc, P, H>, PublishSubscribeOpenOrCreateError>,
+) -> anyhow::Result<PubSub<Svc, P, H>> {
+    let builder = node
+        .service_builder(&name(config, topic)?)
+        .publish_subscribe::<P>()
+        .user_header::<H>()
+        .enable_safe_overflow(limits.safe_overflow)
+        .max_publishers(limits.publishers)
+        .max_subscribers(limits.subscribers)
+        .max_nodes(config.max_actors + SPARE)
+        .history_size(0)
+        .subscriber_max_buffer_size(limits.buffer)
+        .subscriber_max_borrowed_samples(2);
+    open(builder).with_context(|| {
+        format!(
+            "cannot open iceoryx2 service {}/{topic} (a replay with other limits may be using this name; pick another service.name)",
+            config.name
+        )
+    })
+}
+
+/// Whether anyone subscribes to `service`.
+fn has_subscribers<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
+    service: &PubSub<Svc, P, H>,
+) -> bool {
+    service.dynamic_config().number_of_subscribers() > 0
+}
+
+/// Sends a sample of no items with `header`; the outer error is the failed loan.
+fn send_header_only<P: Debug + ZeroCopySend, H: Debug + Default + ZeroCopySend>(
+    publisher: &Publisher<Svc, [P], H>,
+    header: H,
+) -> Result<Result<usize, SendError>, LoanError> {
+    let mut sample = publisher.loan_slice_uninit(0)?;
+    *sample.user_header_mut() = header;
+    // SAFETY: a slice of length 0 has nothing to initialise.
+    Ok(unsafe { sample.assume_init() }.send())
+}
+
+/// Calls `send` every 20 ms until `answered` says the answer came (true) or `timeout`
+/// passes (false).
+fn resend_until_answered(
+    timeout: Duration,
+    mut send: impl FnMut() -> anyhow::Result<()>,
+    mut answered: impl FnMut() -> anyhow::Result<bool>,
+) -> anyhow::Result<bool> {
+    let deadline = Instant::now() + timeout;
+    let mut next_send = Instant::now();
+    let answer = poll_until(deadline, || {
+        if Instant::now() >= next_send {
+            send()?;
+            next_send = Instant::now() + Duration::from_millis(20);
+        }
+        Ok(answered()?.then_some(()))
+    })?;
+    Ok(answer.is_some())
+}
+
 impl Services {
     fn open(config: &ServiceConfig) -> anyhow::Result<Self> {
         // iceoryx2 warns at every process start that it uses its default config;
@@ -157,75 +240,51 @@ impl Services {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .context("cannot create an iceoryx2 node (is /dev/shm writable?)")?;
-        let nodes = config.max_actors + SPARE;
-        let ctx = |topic: &str| {
-            format!(
-                "cannot open iceoryx2 service {}/{topic} (a replay with other limits may be using this name; pick another service.name)",
-                config.name
-            )
+        let actors = config.max_actors + SPARE;
+        let lossless = |publishers, subscribers, buffer| Limits {
+            safe_overflow: false,
+            publishers,
+            subscribers,
+            buffer,
         };
-        let transitions = node
-            .service_builder(&name(config, "transitions")?)
-            .publish_subscribe::<[Transition]>()
-            .user_header::<ChunkHeader>()
-            .enable_safe_overflow(false)
-            .max_publishers(config.max_actors + SPARE)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .history_size(0)
-            .subscriber_max_buffer_size(config.actor_queue)
-            .subscriber_max_borrowed_samples(2)
-            .open_or_create()
-            .with_context(|| ctx("transitions"))?;
-        let acks = node
-            .service_builder(&name(config, "acks")?)
-            .publish_subscribe::<Ack>()
-            .enable_safe_overflow(true)
-            .max_publishers(SPARE)
-            .max_subscribers(config.max_actors + SPARE)
-            .max_nodes(nodes)
-            .history_size(0)
-            .subscriber_max_buffer_size(16)
-            .subscriber_max_borrowed_samples(2)
-            .open_or_create()
-            .with_context(|| ctx("acks"))?;
-        let requests = node
-            .service_builder(&name(config, "requests")?)
-            .publish_subscribe::<RequestMsg>()
-            .enable_safe_overflow(false)
-            .max_publishers(SPARE)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .history_size(0)
-            .subscriber_max_buffer_size(16)
-            .subscriber_max_borrowed_samples(2)
-            .open_or_create()
-            .with_context(|| ctx("requests"))?;
-        let updates = node
-            .service_builder(&name(config, "updates")?)
-            .publish_subscribe::<[PriorityUpdate]>()
-            .enable_safe_overflow(false)
-            .max_publishers(SPARE)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .history_size(0)
-            .subscriber_max_buffer_size(16)
-            .subscriber_max_borrowed_samples(2)
-            .open_or_create()
-            .with_context(|| ctx("updates"))?;
-        let batches = node
-            .service_builder(&name(config, "batches")?)
-            .publish_subscribe::<[BatchItem]>()
-            .user_header::<BatchHeader>()
-            .enable_safe_overflow(false)
-            .max_publishers(SPARE)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .history_size(0)
-            .subscriber_max_buffer_size(4)
-            .subscriber_max_borrowed_samples(2)
-            .open_or_create()
-            .with_context(|| ctx("batches"))?;
+        let transitions = open_topic::<[Transition], ChunkHeader>(
+            &node,
+            config,
+            "transitions",
+            lossless(actors, SPARE, config.actor_queue),
+            |b| b.open_or_create(),
+        )?;
+        let acks = open_topic::<Ack, ()>(
+            &node,
+            config,
+            "acks",
+            Limits {
+                safe_overflow: true,
+                ..lossless(SPARE, actors, 16)
+            },
+            |b| b.open_or_create(),
+        )?;
+        let requests = open_topic::<RequestMsg, ()>(
+            &node,
+            config,
+            "requests",
+            lossless(SPARE, SPARE, 16),
+            |b| b.open_or_create(),
+        )?;
+        let updates = open_topic::<[PriorityUpdate], ()>(
+            &node,
+            config,
+            "updates",
+            lossless(SPARE, SPARE, 16),
+            |b| b.open_or_create(),
+        )?;
+        let batches = open_topic::<[BatchItem], BatchHeader>(
+            &node,
+            config,
+            "batches",
+            lossless(SPARE, SPARE, 4),
+            |b| b.open_or_create(),
+        )?;
         Ok(Self {
             node,
             transitions,
@@ -237,20 +296,25 @@ impl Services {
         })
     }
 
-    /// Backpressure handler: wait up to `send_retry_ms` on a full receiver, then fail
-    /// the send so the caller can check whether the receiver is still alive.
-    fn give_up_after(
+    /// Sets up a publisher with one loan that waits up to `send_retry_ms` on a full
+    /// receiver, then does `then`, so the caller can check whether the receiver is still
+    /// alive.
+    fn give_up_after<'f, P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
         &self,
+        builder: PortFactoryPublisher<'f, Svc, P, H>,
         then: BackpressureAction,
-    ) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
+    ) -> PortFactoryPublisher<'f, Svc, P, H> {
         let limit = Duration::from_millis(self.config.send_retry_ms);
-        move |info: &BackpressureInfo| {
-            if info.elapsed_time < limit {
-                BackpressureAction::Retry
-            } else {
-                then
-            }
-        }
+        builder
+            .max_loaned_samples(1)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(move |info: &BackpressureInfo| {
+                if info.elapsed_time < limit {
+                    BackpressureAction::Retry
+                } else {
+                    then
+                }
+            })
     }
 
     fn cleanup_dead_nodes(&self) {
@@ -331,12 +395,13 @@ impl IpcSink {
     pub fn connect(config: &ServiceConfig, timeout: Duration) -> anyhow::Result<Self> {
         let services = Services::open(config)?;
         let publisher = services
-            .transitions
-            .publisher_builder()
-            .initial_max_slice_len(config.actor_chunk)
-            .max_loaned_samples(1)
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(services.give_up_after(BackpressureAction::DiscardDataAndFail))
+            .give_up_after(
+                services
+                    .transitions
+                    .publisher_builder()
+                    .initial_max_slice_len(config.actor_chunk),
+                BackpressureAction::DiscardDataAndFail,
+            )
             .create()
             .map_err(|e| anyhow::anyhow!("cannot publish to {}/transitions: {e:?} (more than service.max_actors actors?)", config.name))?;
         let acks = services
@@ -357,42 +422,32 @@ impl IpcSink {
     }
 
     fn service_alive(&self) -> bool {
-        self.services
-            .transitions
-            .dynamic_config()
-            .number_of_subscribers()
-            > 0
+        has_subscribers(&self.services.transitions)
     }
 
     /// Sends `kind` until the service acks with at least `received`.
     fn round_trip(&mut self, kind: u64, received: u64, timeout: Duration) -> anyhow::Result<bool> {
-        let deadline = Instant::now() + timeout;
-        let mut next_send = Instant::now();
         let (sender, seq) = (self.sender, self.seq);
-        let answered = poll_until(deadline, || {
-            if Instant::now() >= next_send {
-                let mut sample = self
-                    .publisher
-                    .loan_slice_uninit(0)
+        resend_until_answered(
+            timeout,
+            || {
+                let _ = send_header_only(&self.publisher, ChunkHeader { sender, seq, kind })
                     .map_err(|e| anyhow::anyhow!("loan failed: {e:?}"))?;
-                *sample.user_header_mut() = ChunkHeader { sender, seq, kind };
-                // SAFETY: a slice of length 0 has nothing to initialise.
-                let sample = unsafe { sample.assume_init() };
-                let _ = sample.send();
-                next_send = Instant::now() + Duration::from_millis(20);
-            }
-            while let Some(ack) = self
-                .acks
-                .receive()
-                .map_err(|e| anyhow::anyhow!("ack receive failed: {e:?}"))?
-            {
-                if ack.sender == sender && ack.received >= received {
-                    return Ok(Some(()));
+                Ok(())
+            },
+            || {
+                while let Some(ack) = self
+                    .acks
+                    .receive()
+                    .map_err(|e| anyhow::anyhow!("ack receive failed: {e:?}"))?
+                {
+                    if ack.sender == sender && ack.received >= received {
+                        return Ok(true);
+                    }
                 }
-            }
-            Ok(None)
-        })?;
-        Ok(answered.is_some())
+                Ok(false)
+            },
+        )
     }
 
     fn handshake(&mut self) -> anyhow::Result<()> {
@@ -469,23 +524,19 @@ impl IpcLearner {
     pub fn connect(config: &ServiceConfig, timeout: Duration) -> anyhow::Result<Self> {
         let services = Services::open(config)?;
         let requests = services
-            .requests
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(
-                services.give_up_after(BackpressureAction::DiscardDataAndFail),
+            .give_up_after(
+                services.requests.publisher_builder(),
+                BackpressureAction::DiscardDataAndFail,
             )
             .create()
             .map_err(|e| anyhow::anyhow!("cannot publish requests: {e:?}"))?;
         let updates = services
-            .updates
-            .publisher_builder()
-            .initial_max_slice_len(config.max_batch)
-            .max_loaned_samples(1)
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(
-                services.give_up_after(BackpressureAction::DiscardDataAndFail),
+            .give_up_after(
+                services
+                    .updates
+                    .publisher_builder()
+                    .initial_max_slice_len(config.max_batch),
+                BackpressureAction::DiscardDataAndFail,
             )
             .create()
             .map_err(|e| anyhow::anyhow!("cannot publish priority updates: {e:?}"))?;
@@ -507,29 +558,30 @@ impl IpcLearner {
         };
         let hello = learner.next_id;
         learner.next_id += 1;
-        let deadline = Instant::now() + timeout;
-        let mut next_send = Instant::now();
-        let answered = poll_until(deadline, || {
-            if Instant::now() >= next_send {
+        let answered = resend_until_answered(
+            timeout,
+            || {
                 let _ = learner.requests.send_copy(RequestMsg {
                     id: hello,
                     batch_size: 0,
                 });
-                next_send = Instant::now() + Duration::from_millis(20);
-            }
-            while let Some(sample) = learner
-                .batches
-                .receive()
-                .map_err(|e| anyhow::anyhow!("batch receive failed: {e:?}"))?
-            {
-                if sample.user_header().request_id == hello {
-                    return Ok(Some(()));
+                Ok(())
+            },
+            || {
+                while let Some(sample) = learner
+                    .batches
+                    .receive()
+                    .map_err(|e| anyhow::anyhow!("batch receive failed: {e:?}"))?
+                {
+                    if sample.user_header().request_id == hello {
+                        return Ok(true);
+                    }
                 }
-            }
-            Ok(None)
-        })?;
+                Ok(false)
+            },
+        )?;
         anyhow::ensure!(
-            answered.is_some(),
+            answered,
             "no replay service answered on {} within {timeout:?}; start `unload replay` with the same service.name",
             config.name
         );
@@ -549,15 +601,8 @@ impl IpcLearner {
             batch_size: batch_size as u64,
         };
         let requests = &self.requests;
-        let subscribers = || {
-            self.services
-                .requests
-                .dynamic_config()
-                .number_of_subscribers()
-        };
-        if !deliver(&self.services, &|| subscribers() > 0, || {
-            requests.send_copy(msg)
-        })? {
+        let alive = || has_subscribers(&self.services.requests);
+        if !deliver(&self.services, &alive, || requests.send_copy(msg))? {
             anyhow::bail!("the replay service {} is gone", self.services.config.name);
         }
         self.pending = Some(request);
@@ -632,13 +677,8 @@ impl LearnerReplayClient for IpcLearner {
         );
         for chunk in self.scratch.chunks(self.services.config.max_batch) {
             let updates = &self.updates;
-            let subscribers = || {
-                self.services
-                    .updates
-                    .dynamic_config()
-                    .number_of_subscribers()
-            };
-            let delivered = deliver(&self.services, &|| subscribers() > 0, || {
+            let alive = || has_subscribers(&self.services.updates);
+            let delivered = deliver(&self.services, &alive, || {
                 updates
                     .loan_slice_uninit(chunk.len())
                     .map_err(SendError::LoanError)?
@@ -731,13 +771,14 @@ impl IpcServer {
             .create()
             .map_err(|e| busy("receive updates", &e))?;
         let batches = services
-            .batches
-            .publisher_builder()
-            .initial_max_slice_len(config.max_batch)
-            .max_loaned_samples(1)
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            // A learner that stopped reading (or was killed) loses the batch, nothing else.
-            .set_backpressure_handler(services.give_up_after(BackpressureAction::DiscardData))
+            .give_up_after(
+                services
+                    .batches
+                    .publisher_builder()
+                    .initial_max_slice_len(config.max_batch),
+                // A learner that stopped reading (or was killed) loses the batch, nothing else.
+                BackpressureAction::DiscardData,
+            )
             .create()
             .map_err(|e| busy("send batches", &e))?;
         Ok(Self {
@@ -859,13 +900,8 @@ impl ServerTransport for IpcServer {
             unsafe { sample.assume_init() }.send()
         } else {
             drop(sample);
-            let mut empty = self
-                .batches
-                .loan_slice_uninit(0)
-                .map_err(|e| anyhow::anyhow!("cannot loan an empty batch: {e:?}"))?;
-            *empty.user_header_mut() = header;
-            // SAFETY: a slice of length 0 has nothing to initialise.
-            unsafe { empty.assume_init() }.send()
+            send_header_only(&self.batches, header)
+                .map_err(|e| anyhow::anyhow!("cannot loan an empty batch: {e:?}"))?
         };
         match result {
             Ok(_) | Err(SendError::UnableToDeliver) => Ok(()),

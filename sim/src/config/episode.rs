@@ -1,11 +1,9 @@
 //! Episode config: horizon, the workspace W_I and the reward (`assets/episode.toml`).
 
-use super::{finite, load_toml, non_negative, parse_toml, positive};
-use anyhow::{Context, Result, ensure};
+use super::toml_file::toml_config;
+use super::{finite, non_negative, positive};
+use anyhow::{Result, ensure};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
-
-const EMBEDDED: &str = include_str!("../../../assets/episode.toml");
 
 /// Which reward a successful pick earns.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
@@ -59,29 +57,9 @@ pub struct EpisodeConfig {
     pub scripted: ScriptedConfig,
 }
 
-impl Default for EpisodeConfig {
-    fn default() -> Self {
-        Self::from_toml_str(EMBEDDED).expect("the embedded assets/episode.toml is valid")
-    }
-}
+toml_config!(EpisodeConfig, "episode config", "assets/episode.toml");
 
 impl EpisodeConfig {
-    /// Parses and validates an episode config.
-    pub fn from_toml_str(text: &str) -> Result<Self> {
-        let config: Self = parse_toml(text, "episode config")?;
-        config.validate()?;
-        Ok(config)
-    }
-
-    /// Loads and validates the episode config at `path`.
-    pub fn load(path: &Path) -> Result<Self> {
-        let config: Self = load_toml(path)?;
-        config
-            .validate()
-            .with_context(|| format!("in {}", path.display()))?;
-        Ok(config)
-    }
-
     /// Checks the values are meaningful.
     pub fn validate(&self) -> Result<()> {
         ensure!(self.horizon >= 1, "horizon must be at least 1");

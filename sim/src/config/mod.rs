@@ -1,11 +1,13 @@
 //! Typed configuration of the simulator, read from the TOML files in `assets/`.
 //!
 //! Every config type has a `Default` that parses the asset embedded at build time, a
-//! `from_toml_str` and a `load(path)`; all three validate the values and say what is wrong.
+//! `from_toml_str` and a `load(path)` (from `toml_file::toml_config!`); all three validate the
+//! values and say what is wrong.
 
 mod episode;
 mod robot;
 mod scene;
+mod toml_file;
 
 pub use episode::{EpisodeConfig, RewardKind, ScriptedConfig, WorkspaceConfig};
 pub use robot::{
@@ -15,8 +17,7 @@ pub use robot::{
 pub use scene::{FloorConfig, ParcelConfig, PhysicsConfig, SceneConfig, WallConfig};
 
 use crate::camera::CameraConfig;
-use anyhow::{Context, Result, bail, ensure};
-use serde::de::DeserializeOwned;
+use anyhow::{Result, bail, ensure};
 use std::path::Path;
 
 /// Everything an [`crate::UnloadEnv`] is built from; the default is the embedded assets.
@@ -66,18 +67,6 @@ impl EnvConfig {
         );
         Ok(())
     }
-}
-
-/// Parses `text` (named `source` in errors) as a `T`.
-fn parse_toml<T: DeserializeOwned>(text: &str, source: &str) -> Result<T> {
-    toml::from_str(text).with_context(|| format!("{source} is not a valid config file"))
-}
-
-/// Reads and parses the TOML file at `path`.
-fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read config file {}", path.display()))?;
-    parse_toml(&text, &path.display().to_string())
 }
 
 /// Fails unless `value` is finite and strictly positive.

@@ -1,11 +1,9 @@
 //! Robot config: the KR70 chain, limits, tool, controller, IK and planner (`assets/robot.toml`).
 
-use super::{finite, load_toml, non_negative, parse_toml, positive};
-use anyhow::{Context, Result, bail, ensure};
+use super::toml_file::toml_config;
+use super::{finite, non_negative, positive};
+use anyhow::{Result, bail, ensure};
 use serde::Deserialize;
-use std::path::Path;
-
-const EMBEDDED: &str = include_str!("../../../assets/robot.toml");
 
 /// Number of joints of the arm.
 pub const JOINTS: usize = 6;
@@ -162,29 +160,9 @@ pub struct RobotConfig {
     pub planner: PlannerConfig,
 }
 
-impl Default for RobotConfig {
-    fn default() -> Self {
-        Self::from_toml_str(EMBEDDED).expect("the embedded assets/robot.toml is valid")
-    }
-}
+toml_config!(RobotConfig, "robot config", "assets/robot.toml");
 
 impl RobotConfig {
-    /// Parses and validates a robot config.
-    pub fn from_toml_str(text: &str) -> Result<Self> {
-        let config: Self = parse_toml(text, "robot config")?;
-        config.validate()?;
-        Ok(config)
-    }
-
-    /// Loads and validates the robot config at `path`.
-    pub fn load(path: &Path) -> Result<Self> {
-        let config: Self = load_toml(path)?;
-        config
-            .validate()
-            .with_context(|| format!("in {}", path.display()))?;
-        Ok(config)
-    }
-
     /// Checks the values are meaningful.
     pub fn validate(&self) -> Result<()> {
         if self.joints.len() != JOINTS {

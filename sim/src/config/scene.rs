@@ -1,11 +1,9 @@
 //! Scene config: the parcel wall, the floor and the physics settings (`assets/scene.toml`).
 
-use super::{finite, load_toml, non_negative, parse_toml, positive};
-use anyhow::{Context, Result, ensure};
+use super::toml_file::toml_config;
+use super::{finite, non_negative, positive};
+use anyhow::{Result, ensure};
 use serde::Deserialize;
-use std::path::Path;
-
-const EMBEDDED: &str = include_str!("../../../assets/scene.toml");
 
 /// The scene: wall layout, parcel properties, floor and physics.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -91,29 +89,9 @@ pub struct PhysicsConfig {
     pub settle_timeout: f32,
 }
 
-impl Default for SceneConfig {
-    fn default() -> Self {
-        Self::from_toml_str(EMBEDDED).expect("the embedded assets/scene.toml is valid")
-    }
-}
+toml_config!(SceneConfig, "scene config", "assets/scene.toml");
 
 impl SceneConfig {
-    /// Parses and validates a scene config.
-    pub fn from_toml_str(text: &str) -> Result<Self> {
-        let config: Self = parse_toml(text, "scene config")?;
-        config.validate()?;
-        Ok(config)
-    }
-
-    /// Loads and validates the scene config at `path`.
-    pub fn load(path: &Path) -> Result<Self> {
-        let config: Self = load_toml(path)?;
-        config
-            .validate()
-            .with_context(|| format!("in {}", path.display()))?;
-        Ok(config)
-    }
-
     /// Checks the values are physically meaningful.
     pub fn validate(&self) -> Result<()> {
         let w = &self.wall;
