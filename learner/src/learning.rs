@@ -232,15 +232,13 @@ impl Learner {
     }
 
     fn grad_norm(&self) -> anyhow::Result<f64> {
-        let squares = self
+        // One read-only pass per gradient: the norm of the per-tensor norms.
+        let norms = self
             .online
             .iter()
-            .map(|p| Ok(p.f_grad()?.f_square()?.f_sum(Kind::Float)?))
+            .map(|p| Ok(p.f_grad()?.f_norm()?))
             .collect::<anyhow::Result<Vec<_>>>()?;
-        Ok(Tensor::f_stack(&squares, 0)?
-            .f_sum(Kind::Float)?
-            .f_double_value(&[])?
-            .sqrt())
+        Ok(Tensor::f_stack(&norms, 0)?.f_norm()?.f_double_value(&[])?)
     }
 
     fn polyak(&mut self) -> anyhow::Result<()> {
