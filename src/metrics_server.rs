@@ -48,3 +48,42 @@ fn respond(mut stream: TcpStream) -> std::io::Result<()> {
     )?;
     stream.write_all(&body)
 }
+
+#[cfg(test)]
+mod tests {
+    use std::io::Read;
+
+    use super::*;
+
+    fn get(addr: SocketAddr, path: &str) -> String {
+        let mut stream = TcpStream::connect(addr).unwrap();
+        write!(stream, "GET {path} HTTP/1.1\r\nHost: localhost\r\n\r\n").unwrap();
+        let mut response = String::new();
+        stream.read_to_string(&mut response).unwrap();
+        response
+    }
+
+    #[test]
+    fn serves_the_default_registry_as_prometheus_text() {
+        let counter =
+            prometheus::register_int_counter!("metrics_server_test_total", "A test counter")
+                .unwrap();
+        counter.inc_by(7);
+        let addr = spawn("127.0.0.1:0".parse().unwrap()).unwrap();
+        let response = get(addr, "/metrics");
+        assert!(response.starts_with("HTTP/1.1 200 OK"), "{response}");
+        assert!(response.contains("text/plain; version=0.0.4"), "{response}");
+        assert!(
+            response.contains("metrics_server_test_total 7"),
+            "{response}"
+        );
+        assert!(get(addr, "/").starts_with("HTTP/1.1 404"));
+    }
+
+    #[test]
+    fn a_taken_port_is_a_clear_error() {
+        let taken = TcpListener::bind("127.0.0.1:0").unwrap();
+        let error = spawn(taken.local_addr().unwrap()).unwrap_err().to_string();
+        assert!(error.contains("cannot serve metrics"), "{error}");
+    }
+}
