@@ -184,9 +184,15 @@ pub fn train_single_process(
                     }
                     Ok(())
                 };
+                // A panic is a failure like any other: the learner must not wait for an
+                // actor that is gone.
+                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run))
+                    .unwrap_or_else(|panic| {
+                        Err(anyhow::anyhow!("panicked: {}", panic_message(&panic)))
+                    });
                 // The first failure stops the run; errors after shutdown are the
                 // replay closing under a blocked actor.
-                if let Err(error) = run()
+                if let Err(error) = result
                     && !shutdown.swap(true, Ordering::Relaxed)
                 {
                     *actor_error.lock().unwrap_or_else(|e| e.into_inner()) =
@@ -222,6 +228,14 @@ pub fn train_single_process(
         return Err(error);
     }
     result
+}
+
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> &str {
+    panic
+        .downcast_ref::<&str>()
+        .copied()
+        .or_else(|| panic.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("no message")
 }
 
 struct LearnerLoop<'a> {
