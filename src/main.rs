@@ -28,6 +28,10 @@ enum Command {
     ReplayLearner(commands::replay_learner::Args),
     /// Train the Q-network (single-process mode: actors, replay and learner as threads).
     Train(commands::train::Args),
+    /// One actor process: episodes -> transitions to the replay service (iceoryx2).
+    Actor(commands::actor::Args),
+    /// The learner process: batches from the replay service, weights to the actors.
+    Learner(commands::learner::Args),
     /// Evaluate a checkpoint with the greedy masked policy.
     Eval(commands::eval::Args),
     /// Benchmarks that print one JSON object.
@@ -56,6 +60,8 @@ fn main() -> std::process::ExitCode {
         Command::ReplayLearner(args) => commands::replay_learner::run(args),
         Command::Train(args) => commands::train::run(args),
         Command::Eval(args) => commands::eval::run(args),
+        Command::Actor(args) => commands::actor::run(args),
+        Command::Learner(args) => commands::learner::run(args),
         Command::Bench { target } => match target {
             BenchTarget::Sim(args) => commands::bench_sim::run(args),
             BenchTarget::Replay(args) => commands::bench_replay::run(args),

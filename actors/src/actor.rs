@@ -12,7 +12,7 @@ use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, PolicyKind, UnloadEnv};
 
 use crate::metrics::ActorMetrics;
-use crate::weights_broadcast::WeightsBroadcast;
+use crate::weights_source::WeightsSource;
 
 /// How an actor behaves; everything else comes from the policy and the simulator.
 #[derive(Clone, Debug)]
@@ -32,12 +32,12 @@ pub struct ActorSettings {
 }
 
 /// One actor: its simulator, its copy of the target network and its replay sink.
-pub struct Actor<S: TransitionSink> {
+pub struct Actor<S: TransitionSink, W: WeightsSource> {
     settings: ActorSettings,
     env: UnloadEnv,
     policy: ActorPolicy,
     sink: S,
-    weights: WeightsBroadcast,
+    weights: W,
     env_steps: Arc<AtomicU64>,
     rng: ChaCha8Rng,
     uniform: Box<dyn Policy>,
@@ -46,7 +46,7 @@ pub struct Actor<S: TransitionSink> {
     metrics: ActorMetrics,
 }
 
-impl<S: TransitionSink> Actor<S> {
+impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
     /// Wires an actor. `env_steps` is the system-wide environment step counter, shared
     /// by all actors and read by the learner.
     pub fn new(
@@ -54,7 +54,7 @@ impl<S: TransitionSink> Actor<S> {
         env: UnloadEnv,
         policy: ActorPolicy,
         sink: S,
-        weights: WeightsBroadcast,
+        weights: W,
         env_steps: Arc<AtomicU64>,
     ) -> Self {
         let seed = settings.seed ^ (u64::from(settings.id) << 32);
@@ -129,6 +129,11 @@ impl<S: TransitionSink> Actor<S> {
         Ok(summary)
     }
 
+    /// Version of the weights the actor acts with.
+    pub fn weights_version(&self) -> u64 {
+        self.policy.version()
+    }
+
     fn choose(&mut self, obs: &Observation, mask: &WorkspaceMask) -> u16 {
         if self.env_steps.load(Ordering::Relaxed) < self.settings.random_steps {
             self.uniform.act(obs).index() as u16
@@ -138,7 +143,7 @@ impl<S: TransitionSink> Actor<S> {
     }
 
     fn refresh_weights(&mut self) -> anyhow::Result<()> {
-        if let Some(weights) = self.weights.newer_than(self.policy.version()) {
+        if let Some(weights) = self.weights.newer_than(self.policy.version())? {
             self.policy
                 .set_weights(&weights)
                 .context("actor cannot load the learner's weights")?;

@@ -4,12 +4,16 @@
 //!   priorities, to any [`unload_replay::TransitionSink`].
 //! - [`evaluation`]: greedy (or baseline) episodes on fixed seeds.
 //! - [`builder::train_single_process`]: the whole system as threads of one process.
+//! - [`processes`]: the actor and learner roles of a multi-process run.
 //! - [`report`]: `metrics.csv` and `curves.png` of a run.
 
 pub mod actor;
 pub mod builder;
 pub mod evaluation;
 pub mod metrics;
+pub mod processes;
 pub mod report;
 pub mod training_config;
 pub mod weights_broadcast;
+pub mod weights_file;
+pub mod weights_source;

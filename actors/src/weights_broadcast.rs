@@ -6,6 +6,8 @@ use std::sync::{Arc, Mutex};
 
 use unload_learner::PolicyWeights;
 
+use crate::weights_source::WeightsSource;
+
 /// The latest published weights. Cloning gives another handle to the same cell.
 #[derive(Clone, Default)]
 pub struct WeightsBroadcast {
@@ -28,13 +30,14 @@ impl WeightsBroadcast {
             .unwrap_or_else(|e| e.into_inner())
             .clone()
     }
+}
 
-    /// The newest weights if their version differs from `have`; a cheap atomic load
-    /// when nothing changed.
-    pub fn newer_than(&self, have: u64) -> Option<Arc<PolicyWeights>> {
+impl WeightsSource for WeightsBroadcast {
+    /// A cheap atomic load when nothing changed.
+    fn newer_than(&self, have: u64) -> anyhow::Result<Option<Arc<PolicyWeights>>> {
         if self.version.load(Ordering::Acquire) == have {
-            return None;
+            return Ok(None);
         }
-        self.latest()
+        Ok(self.latest())
     }
 }

@@ -11,6 +11,11 @@ extern "C" fn on_signal(_signal: libc::c_int) {
     TERMINATE.store(true, Ordering::SeqCst);
 }
 
+/// Whether SIGTERM/SIGINT arrived (after [`termination_flag`] installed the handlers).
+pub fn termination_requested() -> bool {
+    TERMINATE.load(Ordering::SeqCst)
+}
+
 /// Installs handlers for SIGTERM and SIGINT (once per process) and returns the flag
 /// they set. A second signal is handled the same way (no forced exit).
 pub fn termination_flag() -> anyhow::Result<&'static AtomicBool> {

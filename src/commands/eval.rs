@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use unload_actors::builder::RunState;
 use unload_actors::evaluation::{Evaluation, GreedyPolicy};
+use unload_actors::training_config::EnvSettings;
 use unload_learner::{ActorPolicy, load_policy_weights, read_meta};
 use unload_sim::episode_recorder::EpisodeRecorder;
 use unload_sim::rollout::run_episode;
@@ -34,15 +34,18 @@ pub struct Args {
 /// Plays the episodes and prints their summaries.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let meta = read_meta(&args.checkpoint)?;
-    let state: RunState = serde_json::from_value(meta.extra).with_context(|| {
-        format!(
-            "{} was not written by `unload train`",
-            args.checkpoint.display()
-        )
-    })?;
+    let task: EnvSettings =
+        serde_json::from_value(meta.extra["env"].clone()).with_context(|| {
+            format!(
+                "{} names no task settings: was it written by `unload train` or `unload learner`?",
+                args.checkpoint.display()
+            )
+        })?;
+    // Known for single-process runs; a learner process does not see the actors' steps.
+    let env_steps = meta.extra["env_steps"].as_u64();
     let (weights, config) = load_policy_weights(&args.checkpoint)?;
     let mut policy = ActorPolicy::new(&config, &weights)?;
-    let mut env = UnloadEnv::new(EnvConfig::default().with_reward(state.env.reward))?;
+    let mut env = UnloadEnv::new(EnvConfig::default().with_reward(task.reward))?;
     let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();
     if let Some(dir) = &args.save_frames {
         std::fs::create_dir_all(dir)
@@ -69,17 +72,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.json {
         println!(
             "{}",
-            serde_json::json!({ "mean": mean, "updates": meta.updates, "env_steps": state.env_steps })
+            serde_json::json!({ "mean": mean, "updates": meta.updates, "env_steps": env_steps })
         );
     } else {
         println!(
-            "mean over {} episodes: picks {:.3}  outside W_I {:.3}  return {:.2}  (checkpoint after {} updates, {} env steps)",
+            "mean over {} episodes: picks {:.3}  outside W_I {:.3}  return {:.2}  (checkpoint after {} updates{})",
             seeds.len(),
             mean.picks,
             mean.out_of_workspace,
             mean.episode_return,
             meta.updates,
-            state.env_steps
+            env_steps.map_or(String::new(), |steps| format!(", {steps} env steps"))
         );
     }
     Ok(())

@@ -1,9 +1,11 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run(Args)`.
 
+pub mod actor;
 pub mod bench_learner;
 pub mod bench_replay;
 pub mod bench_sim;
 pub mod eval;
+pub mod learner;
 pub mod replay;
 pub mod replay_actor;
 pub mod replay_learner;

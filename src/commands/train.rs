@@ -13,12 +13,8 @@ pub struct Args {
     /// Run actors, replay and learner as threads of this process (the only mode so far).
     #[arg(long)]
     single_process: bool,
-    /// A training config file (TOML, see assets/train/); overrides --preset.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Built-in preset: `paper` (the paper's hyperparameters) or `quick` (2-core CPU).
-    #[arg(long, default_value = "paper")]
-    preset: String,
+    #[command(flatten)]
+    config: ConfigArgs,
     /// Environment steps to train for (overrides the config's schedule.env_steps).
     #[arg(long)]
     steps: Option<u64>,
@@ -40,16 +36,35 @@ pub struct Args {
     metrics_addr: Option<SocketAddr>,
 }
 
+/// Which training config a role runs with (shared by train, actor and learner).
+#[derive(clap::Args)]
+pub struct ConfigArgs {
+    /// A training config file (TOML, see assets/train/); overrides --preset.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Built-in preset: `paper` (the paper's hyperparameters) or `quick` (2-core CPU).
+    #[arg(long, default_value = "paper")]
+    preset: String,
+}
+
+impl ConfigArgs {
+    /// The config file, or else the preset.
+    pub fn load(&self) -> anyhow::Result<TrainConfig> {
+        match &self.config {
+            Some(path) => TrainConfig::from_path(path),
+            None => TrainConfig::preset(&self.preset),
+        }
+    }
+}
+
 /// Runs training and prints where its results are.
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.single_process,
-        "only --single-process training exists so far: run `unload train --single-process ...`"
+        "`unload train` runs everything in one process: pass --single-process (or run \
+         `unload replay`, `unload learner` and `unload actor` as separate processes)"
     );
-    let mut config = match &args.config {
-        Some(path) => TrainConfig::from_path(path)?,
-        None => TrainConfig::preset(&args.preset)?,
-    };
+    let mut config = args.config.load()?;
     if let Some(steps) = args.steps {
         config.schedule.env_steps = steps;
         config.validate()?;

@@ -487,7 +487,9 @@ impl TransitionSink for IpcSink {
                 kind: ChunkHeader::DATA,
             };
             let publisher = &self.publisher;
-            let delivered = deliver(&self.services, &|| self.service_alive(), || {
+            // A blocked actor (the rate limiter holds inserts back) still stops on SIGTERM.
+            let waiting = || self.service_alive() && !crate::signal::termination_requested();
+            let delivered = deliver(&self.services, &waiting, || {
                 let mut sample = publisher
                     .loan_slice_uninit(chunk.len())
                     .map_err(SendError::LoanError)?;
@@ -495,6 +497,11 @@ impl TransitionSink for IpcSink {
                 sample.write_from_slice(chunk).send()
             })?;
             if !delivered {
+                anyhow::ensure!(
+                    !crate::signal::termination_requested(),
+                    "interrupted by a signal; {} transitions were not delivered",
+                    chunk.len()
+                );
                 anyhow::bail!(
                     "the replay service {} is gone; {} transitions were not delivered",
                     self.services.config.name,

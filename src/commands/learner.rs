@@ -1,0 +1,71 @@
+//! `unload learner`: the learner process of a multi-process run. It samples batches
+//! from the `unload replay` service over iceoryx2, sends priorities back, publishes
+//! the target weights to the `--weights` file for the actors, and checkpoints.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use unload_actors::processes::run_learner_process;
+use unload_actors::weights_file::WeightsFile;
+use unload_learner::Learner;
+use unload_replay::signal::termination_flag;
+use unload_replay::transport::ipc::IpcLearner;
+
+/// Arguments of `unload learner`.
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    config: super::train::ConfigArgs,
+    /// iceoryx2 name of the replay service (default: the config's replay.service.name).
+    #[arg(long)]
+    replay_name: Option<String>,
+    /// Output directory: `weights.bin` (read by the actors) and `checkpoint/`.
+    #[arg(long)]
+    out: PathBuf,
+    /// Updates to do (default: the config's schedule.env_steps, one per env step).
+    #[arg(long)]
+    updates: Option<u64>,
+    /// Continue from OUT/checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// Seconds to wait for the replay service.
+    #[arg(long, default_value_t = 60)]
+    wait_s: u64,
+}
+
+/// Trains until the update budget is spent or SIGTERM/SIGINT; prints a JSON summary.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let shutdown = termination_flag()?;
+    let mut config = args.config.load()?;
+    if let Some(name) = args.replay_name {
+        config.replay.service.name = name;
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let checkpoint = args.out.join("checkpoint");
+    let learner = if args.resume {
+        Learner::resume(&checkpoint, config.learner.clone())?.0
+    } else {
+        anyhow::ensure!(
+            !checkpoint.exists(),
+            "{} exists: pass --resume or choose another --out",
+            checkpoint.display()
+        );
+        Learner::new(config.learner.clone())?
+    };
+    let mut client = IpcLearner::connect(&config.replay.service, Duration::from_secs(args.wait_s))?;
+    let weights = WeightsFile::new(&args.out.join("weights.bin"));
+    let updates = args.updates.unwrap_or(config.schedule.env_steps);
+    let summary = run_learner_process(
+        &config,
+        learner,
+        &mut client,
+        &weights,
+        &checkpoint,
+        updates,
+        shutdown,
+    )?;
+    println!("{}", serde_json::to_string(&summary)?);
+    Ok(())
+}
