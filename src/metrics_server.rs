@@ -24,6 +24,14 @@ pub fn spawn(addr: SocketAddr) -> anyhow::Result<SocketAddr> {
     Ok(bound)
 }
 
+/// Serves the metrics on `addr` when one is given, saying where on stderr.
+pub fn serve_if_asked(addr: Option<SocketAddr>) -> anyhow::Result<()> {
+    if let Some(addr) = addr {
+        eprintln!("metrics on http://{}/metrics", spawn(addr)?);
+    }
+    Ok(())
+}
+
 fn respond(mut stream: TcpStream) -> std::io::Result<()> {
     let mut request_line = String::new();
     BufReader::new(&stream).read_line(&mut request_line)?;

@@ -28,6 +28,9 @@ pub struct Args {
     /// Seed of this actor's episodes and exploration.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Serve Prometheus metrics here (port 0 picks one).
+    #[arg(long)]
+    metrics_addr: Option<std::net::SocketAddr>,
     /// Seconds to wait for the replay service and the first weights.
     #[arg(long, default_value_t = 60)]
     wait_s: u64,
@@ -36,6 +39,7 @@ pub struct Args {
 /// Runs the actor until it is told to stop; prints a JSON summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let shutdown = termination_flag()?;
+    crate::metrics_server::serve_if_asked(args.metrics_addr)?;
     let mut config = args.config.load()?;
     if let Some(name) = args.replay_name {
         config.replay.service.name = name;

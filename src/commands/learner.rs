@@ -29,6 +29,9 @@ pub struct Args {
     /// Continue from OUT/checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Serve Prometheus metrics here (port 0 picks one).
+    #[arg(long)]
+    metrics_addr: Option<std::net::SocketAddr>,
     /// Seconds to wait for the replay service.
     #[arg(long, default_value_t = 60)]
     wait_s: u64,
@@ -37,6 +40,7 @@ pub struct Args {
 /// Trains until the update budget is spent or SIGTERM/SIGINT; prints a JSON summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let shutdown = termination_flag()?;
+    crate::metrics_server::serve_if_asked(args.metrics_addr)?;
     let mut config = args.config.load()?;
     if let Some(name) = args.replay_name {
         config.replay.service.name = name;

@@ -62,10 +62,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let shutdown = unload_replay::signal::termination_flag()?;
     let metrics = ReplayMetrics::register(prometheus::default_registry())
         .context("cannot register the replay metrics")?;
-    if let Some(addr) = args.metrics_addr {
-        let bound = crate::metrics_server::spawn(addr)?;
-        eprintln!("replay: metrics on http://{bound}/metrics");
-    }
+    crate::metrics_server::serve_if_asked(args.metrics_addr)?;
     let start = Instant::now();
     let service = if args.fresh {
         ReplayService::new(&config)

@@ -69,10 +69,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config.schedule.env_steps = steps;
         config.validate()?;
     }
-    if let Some(addr) = args.metrics_addr {
-        let bound = crate::metrics_server::spawn(addr)?;
-        eprintln!("metrics on http://{bound}/metrics");
-    }
+    crate::metrics_server::serve_if_asked(args.metrics_addr)?;
     let existing = args.out.join("checkpoint");
     let resume = if args.resume_if_present && existing.is_dir() {
         Some(existing)
