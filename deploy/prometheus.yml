@@ -8,3 +8,9 @@ scrape_configs:
   - job_name: unload-replay     # `unload replay --metrics-addr 0.0.0.0:9100`
     static_configs:
       - targets: ["replay:9100"]
+  - job_name: unload-learner    # `unload learner --metrics-addr 0.0.0.0:9102`
+    static_configs:
+      - targets: ["replay:9102"]
+  - job_name: unload-actors     # `unload actor --metrics-addr 0.0.0.0:9103`
+    static_configs:
+      - targets: ["replay:9103", "replay:9104"]
