@@ -3,23 +3,20 @@
 //! `unload replay` service over iceoryx2, until SIGTERM/SIGINT.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use unload_actors::actor::ActorSettings;
 use unload_actors::processes::run_actor_process;
 use unload_actors::weights_file::WeightsFile;
-use unload_replay::signal::termination_flag;
 use unload_replay::transport::ipc::IpcSink;
+
+use super::role::Started;
 
 /// Arguments of `unload actor`.
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
-    config: super::train::ConfigArgs,
-    /// iceoryx2 name of the replay service (default: the config's replay.service.name).
-    #[arg(long)]
-    replay_name: Option<String>,
-    /// Weights file the learner publishes (`unload learner --weights`).
+    role: super::role::RoleArgs,
+    /// Weights file the learner publishes (OUT/weights.bin of `unload learner`).
     #[arg(long)]
     weights: PathBuf,
     /// This actor's id (recorded in its transitions; one id per actor process).
@@ -28,23 +25,15 @@ pub struct Args {
     /// Seed of this actor's episodes and exploration.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Serve Prometheus metrics here (port 0 picks one).
-    #[arg(long)]
-    metrics_addr: Option<std::net::SocketAddr>,
-    /// Seconds to wait for the replay service and the first weights.
-    #[arg(long, default_value_t = 60)]
-    wait_s: u64,
 }
 
 /// Runs the actor until it is told to stop; prints a JSON summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let shutdown = termination_flag()?;
-    crate::metrics_server::serve_if_asked(args.metrics_addr)?;
-    let mut config = args.config.load()?;
-    if let Some(name) = args.replay_name {
-        config.replay.service.name = name;
-    }
-    let wait = Duration::from_secs(args.wait_s);
+    let Started {
+        config,
+        wait,
+        shutdown,
+    } = args.role.start()?;
     let sink = IpcSink::connect(&config.replay.service, wait)?;
     let settings = ActorSettings {
         id: args.id,

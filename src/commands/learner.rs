@@ -3,23 +3,20 @@
 //! the target weights to the `--weights` file for the actors, and checkpoints.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Context;
 use unload_actors::processes::run_learner_process;
 use unload_actors::weights_file::WeightsFile;
 use unload_learner::Learner;
-use unload_replay::signal::termination_flag;
 use unload_replay::transport::ipc::IpcLearner;
+
+use super::role::Started;
 
 /// Arguments of `unload learner`.
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
-    config: super::train::ConfigArgs,
-    /// iceoryx2 name of the replay service (default: the config's replay.service.name).
-    #[arg(long)]
-    replay_name: Option<String>,
+    role: super::role::RoleArgs,
     /// Output directory: `weights.bin` (read by the actors) and `checkpoint/`.
     #[arg(long)]
     out: PathBuf,
@@ -29,22 +26,15 @@ pub struct Args {
     /// Continue from OUT/checkpoint.
     #[arg(long)]
     resume: bool,
-    /// Serve Prometheus metrics here (port 0 picks one).
-    #[arg(long)]
-    metrics_addr: Option<std::net::SocketAddr>,
-    /// Seconds to wait for the replay service.
-    #[arg(long, default_value_t = 60)]
-    wait_s: u64,
 }
 
 /// Trains until the update budget is spent or SIGTERM/SIGINT; prints a JSON summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let shutdown = termination_flag()?;
-    crate::metrics_server::serve_if_asked(args.metrics_addr)?;
-    let mut config = args.config.load()?;
-    if let Some(name) = args.replay_name {
-        config.replay.service.name = name;
-    }
+    let Started {
+        config,
+        wait,
+        shutdown,
+    } = args.role.start()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let checkpoint = args.out.join("checkpoint");
@@ -58,7 +48,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
         Learner::new(config.learner.clone())?
     };
-    let mut client = IpcLearner::connect(&config.replay.service, Duration::from_secs(args.wait_s))?;
+    let mut client = IpcLearner::connect(&config.replay.service, wait)?;
     let weights = WeightsFile::new(&args.out.join("weights.bin"));
     let updates = args.updates.unwrap_or(config.schedule.env_steps);
     let summary = run_learner_process(

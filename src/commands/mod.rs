@@ -1,4 +1,5 @@
-//! One module per subcommand; each exposes `Args` (clap) and `run(Args)`.
+//! One module per subcommand; each exposes `Args` (clap) and `run(Args)`. `role` holds
+//! what the process roles share.
 
 pub mod actor;
 pub mod bench_learner;
@@ -9,5 +10,6 @@ pub mod learner;
 pub mod replay;
 pub mod replay_actor;
 pub mod replay_learner;
+pub mod role;
 pub mod sim;
 pub mod train;
