@@ -94,6 +94,8 @@ fn actors_and_learner_processes_train_through_the_replay_service() {
             "out",
             "--updates",
             "30",
+            "--checkpoint-every",
+            "10",
         ],
         &dir,
     );

@@ -102,21 +102,33 @@ pub struct LearnerProcessSummary {
     pub wall_s: f64,
 }
 
-/// Does `updates` learner updates from `client` (or until `shutdown`), publishing the
-/// target weights to `weights` every `schedule.publish_every_updates` updates, and
-/// writes the checkpoint to `checkpoint_dir` at the end.
+/// How long a learner process trains and how often it checkpoints.
+#[derive(Clone, Copy, Debug)]
+pub struct LearnerBudget {
+    /// Updates to do in this invocation.
+    pub updates: u64,
+    /// Write the checkpoint every this many updates (and at the end).
+    pub checkpoint_every: u64,
+}
+
+/// Does `budget.updates` learner updates from `client` (or until `shutdown`),
+/// publishing the target weights to `weights` every `schedule.publish_every_updates`
+/// updates, and writes the checkpoint to `checkpoint_dir` every
+/// `budget.checkpoint_every` updates and at the end (a failed update leaves the last
+/// one in place).
 pub fn run_learner_process(
     config: &TrainConfig,
     mut learner: Learner,
     client: &mut impl LearnerReplayClient,
     weights: &WeightsFile,
     checkpoint_dir: &Path,
-    updates: u64,
+    budget: LearnerBudget,
     shutdown: &AtomicBool,
 ) -> anyhow::Result<LearnerProcessSummary> {
+    let extra = serde_json::json!({ "env": config.env });
     let started = Instant::now();
     let metrics = LearnerMetrics::get();
-    let target = learner.updates() + updates;
+    let target = learner.updates() + budget.updates;
     let mut batch = Batch::default();
     let mut recent = std::collections::VecDeque::with_capacity(100);
     weights.publish(&learner.policy_weights()?)?;
@@ -140,8 +152,11 @@ pub fn run_learner_process(
         if stats.updates % config.schedule.publish_every_updates == 0 {
             weights.publish(&learner.policy_weights()?)?;
         }
+        if stats.updates % budget.checkpoint_every.max(1) == 0 {
+            learner.save_checkpoint(checkpoint_dir, extra.clone())?;
+        }
     }
-    learner.save_checkpoint(checkpoint_dir, serde_json::json!({ "env": config.env }))?;
+    learner.save_checkpoint(checkpoint_dir, extra)?;
     Ok(LearnerProcessSummary {
         updates: learner.updates(),
         loss: recent.iter().sum::<f32>() / recent.len().max(1) as f32,

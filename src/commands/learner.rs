@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use unload_actors::processes::run_learner_process;
+use unload_actors::processes::{LearnerBudget, run_learner_process};
 use unload_actors::weights_file::WeightsFile;
 use unload_learner::Learner;
 use unload_replay::transport::ipc::IpcLearner;
@@ -23,6 +23,9 @@ pub struct Args {
     /// Updates to do (default: the config's schedule.env_steps, one per env step).
     #[arg(long)]
     updates: Option<u64>,
+    /// Write OUT/checkpoint every this many updates (and at the end).
+    #[arg(long, default_value_t = 1000)]
+    checkpoint_every: u64,
     /// Continue from OUT/checkpoint.
     #[arg(long)]
     resume: bool,
@@ -57,7 +60,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &mut client,
         &weights,
         &checkpoint,
-        updates,
+        LearnerBudget {
+            updates,
+            checkpoint_every: args.checkpoint_every,
+        },
         shutdown,
     )?;
     println!("{}", serde_json::to_string(&summary)?);
