@@ -45,6 +45,20 @@ pub(super) struct FullImage {
     pub(super) supersample: usize,
 }
 
+impl FullImage {
+    /// The pinhole model of the full picture.
+    pub(super) fn pinhole(&self) -> super::pinhole::Pinhole {
+        super::pinhole::Pinhole {
+            width: self.width,
+            height: self.height,
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+        }
+    }
+}
+
 /// Camera position and orientation in the world frame.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]

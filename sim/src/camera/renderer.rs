@@ -85,14 +85,7 @@ impl Camera {
     /// observation's sample rays.
     pub fn new(config: &CameraConfig) -> Self {
         let config = &config.values;
-        let full = Pinhole {
-            width: config.full.width,
-            height: config.full.height,
-            fx: config.full.fx,
-            fy: config.full.fy,
-            cx: config.full.cx,
-            cy: config.full.cy,
-        };
+        let full = config.full.pinhole();
         let obs = &config.observation;
         let observation = full.crop_resized(obs.crop_rows, obs.crop_cols, obs.width, obs.height);
         let pose = CameraPose::new(config.pose.position, config.pose.roll_pitch_yaw);
