@@ -3,6 +3,8 @@
 
 use prometheus::{Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, Opts, Registry};
 
+use crate::prioritized_replay::Rejected;
+
 /// The replay service's metrics, registered in one registry.
 #[derive(Clone)]
 pub struct ReplayMetrics {
@@ -26,6 +28,9 @@ pub struct ReplayMetrics {
     pub lost: IntCounter,
     /// Seconds to write one snapshot.
     pub snapshot_seconds: Histogram,
+    /// Transitions refused at insert (failed [`crate::Transition::check`]), by `actor`
+    /// = the actor id they carried; see [`Self::count_rejected`].
+    pub rejected: IntCounterVec,
 }
 
 impl ReplayMetrics {
@@ -43,6 +48,7 @@ impl ReplayMetrics {
         registry.register(Box::new(m.rate_limiter_waits.clone()))?;
         registry.register(Box::new(m.lost.clone()))?;
         registry.register(Box::new(m.snapshot_seconds.clone()))?;
+        registry.register(Box::new(m.rejected.clone()))?;
         Ok(m)
     }
 
@@ -74,6 +80,21 @@ impl ReplayMetrics {
                 HistogramOpts::new("replay_snapshot_seconds", "Time to write one snapshot")
                     .buckets(vec![0.01, 0.1, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0]),
             )?,
+            rejected: IntCounterVec::new(
+                Opts::new(
+                    "replay_rejected_transitions_total",
+                    "Transitions refused at insert (bad action, reward, discount or priority)",
+                ),
+                &["actor"],
+            )?,
         })
+    }
+
+    /// Adds one entry of [`crate::PrioritizedReplay::take_rejections`] to
+    /// `replay_rejected_transitions_total{actor="<actor id>"}`.
+    pub fn count_rejected(&self, rejected: &Rejected) {
+        self.rejected
+            .with_label_values(&[rejected.actor_id.to_string().as_str()])
+            .inc_by(rejected.count);
     }
 }

@@ -11,7 +11,13 @@ use crate::config::ReplayParams;
 use crate::cow_chunks::CowChunks;
 use crate::frame_store::{Frame, FrameStore};
 use crate::priority_tree::PriorityTree;
+use crate::transition::TransitionError;
 use crate::{Batch, SampleKey, Transition, WorkspaceMask};
+
+/// Distinct actor ids whose refusals [`PrioritizedReplay::take_rejections`] reports
+/// between two calls; refusals from further ids are only counted in
+/// [`Counters::rejected`] (a sender with garbage ids cannot grow the map without bound).
+pub const MAX_REJECTING_ACTORS: usize = 256;
 
 /// What one slot of the ring holds besides its two frames.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -103,9 +109,23 @@ pub struct PrioritizedReplay {
     pub(crate) cursor: usize,
     pub(crate) counters: Counters,
     pub(crate) rng: ChaCha8Rng,
+    /// Refusals of [`Self::insert_all`] not yet taken, by actor id.
+    pub(crate) rejections: BTreeMap<u32, Rejected>,
 }
 
-/// Lifetime counters of a replay (kept across snapshots).
+/// Transitions with one actor id that [`PrioritizedReplay::insert_all`] refused since
+/// the last [`PrioritizedReplay::take_rejections`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rejected {
+    /// The actor id the transitions carried.
+    pub actor_id: u32,
+    /// How many were refused.
+    pub count: u64,
+    /// Why the first of them was.
+    pub first: TransitionError,
+}
+
+/// Lifetime counters of a replay (kept across snapshots, but for `rejected`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Counters {
     /// Transitions inserted (also the next generation).
@@ -120,6 +140,10 @@ pub struct Counters {
     pub stale_updates: u64,
     /// Transitions evicted.
     pub evictions: u64,
+    /// Transitions refused by [`PrioritizedReplay::insert_all`] (failed
+    /// [`Transition::check`]). Counted since this process started: snapshots do not
+    /// keep it.
+    pub rejected: u64,
 }
 
 impl PrioritizedReplay {
@@ -134,6 +158,7 @@ impl PrioritizedReplay {
             last_next_obs: BTreeMap::new(),
             cursor: 0,
             counters: Counters::default(),
+            rejections: BTreeMap::new(),
         }
     }
 
@@ -192,8 +217,18 @@ impl PrioritizedReplay {
     }
 
     /// Stores `t`, evicting the oldest transition when full. Its priority is
-    /// `t.priority` when finite and > 0, else [`Self::max_priority`].
+    /// `t.priority` when > 0, else (NaN or 0) [`Self::max_priority`].
+    ///
+    /// # Panics
+    /// When `t` fails [`Transition::check`]. For what actors send, use
+    /// [`Self::insert_all`] or [`Self::try_insert`].
     pub fn insert(&mut self, t: &Transition) -> SampleKey {
+        self.try_insert(t).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// [`Self::insert`], or the reason `t` was refused (nothing is stored then).
+    pub fn try_insert(&mut self, t: &Transition) -> Result<SampleKey, TransitionError> {
+        t.check()?;
         let priority = if t.priority.is_finite() && t.priority > 0.0 {
             f64::from(t.priority)
         } else {
@@ -236,17 +271,43 @@ impl PrioritizedReplay {
         self.set_priority(index, priority);
         self.cursor = (index + 1) % self.params.capacity;
         self.counters.inserts += 1;
-        SampleKey {
+        Ok(SampleKey {
             slot: index as u32,
             generation: slot.generation,
+        })
+    }
+
+    /// Stores each transition in order, skipping those that fail [`Transition::check`]:
+    /// they are counted in [`Counters::rejected`] and reported, per actor id, by
+    /// [`Self::take_rejections`].
+    pub fn insert_all(&mut self, transitions: &[Transition]) {
+        for t in transitions {
+            if let Err(error) = self.try_insert(t) {
+                self.counters.rejected += 1;
+                let room = self.rejections.len() < MAX_REJECTING_ACTORS;
+                match self.rejections.get_mut(&error.actor_id) {
+                    Some(r) => r.count += 1,
+                    None if room => {
+                        self.rejections.insert(
+                            error.actor_id,
+                            Rejected {
+                                actor_id: error.actor_id,
+                                count: 1,
+                                first: error,
+                            },
+                        );
+                    }
+                    None => {}
+                }
+            }
         }
     }
 
-    /// Stores each transition in order.
-    pub fn insert_all(&mut self, transitions: &[Transition]) {
-        for t in transitions {
-            self.insert(t);
-        }
+    /// The refusals of [`Self::insert_all`] since the last call, one per actor id
+    /// (ascending), and forgets them. The service logs each (naming the actor and the
+    /// first reason) and adds its count to its metrics.
+    pub fn take_rejections(&mut self) -> Vec<Rejected> {
+        std::mem::take(&mut self.rejections).into_values().collect()
     }
 
     fn set_priority(&mut self, index: usize, priority: f64) {

@@ -17,6 +17,7 @@ use crate::cow_chunks::CowChunks;
 use crate::frame_store::{Frame, FrameStore};
 use crate::prioritized_replay::{Counters, PrioritizedReplay, Slot};
 use crate::priority_tree::PriorityTree;
+use crate::transition::{TransitionError, check_stored};
 use crate::{MASK_WORDS, OBS_BYTES, WorkspaceMask};
 
 const MAGIC: &[u8; 8] = b"UNLOADRP";
@@ -75,6 +76,19 @@ pub enum SnapshotError {
         path: PathBuf,
         /// What was wrong.
         reason: String,
+    },
+    /// Intact, but a stored transition fails [`crate::Transition::check`] (written by a
+    /// build that did not check): restored, it would stop the learner that samples it.
+    #[error(
+        "snapshot {path} holds a bad transition in slot {slot}: {error}. A learner cannot train on it: delete the snapshot (the replay starts empty) or restore an older copy"
+    )]
+    BadTransition {
+        /// The file.
+        path: PathBuf,
+        /// Ring index of the transition.
+        slot: usize,
+        /// What is wrong with it.
+        error: TransitionError,
     },
     /// Valid, but made with parameters that cannot be combined with the config.
     #[error(
@@ -215,6 +229,11 @@ impl PrioritizedReplay {
                 snapshot,
                 config,
             }),
+            Err(BodyError::BadTransition { slot, error }) => Err(SnapshotError::BadTransition {
+                path: p(),
+                slot,
+                error,
+            }),
             Err(e) => Err(corrupt(e.to_string())),
             Ok(_) if left != 0 => Err(corrupt(format!("{left} unread body bytes"))),
             Ok(replay) => Ok(replay),
@@ -304,6 +323,8 @@ enum BodyError {
         snapshot: String,
         config: String,
     },
+    #[error("slot {slot}: {error}")]
+    BadTransition { slot: usize, error: TransitionError },
 }
 
 fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedReplay, BodyError> {
@@ -339,6 +360,7 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
         updates: c[3],
         stale_updates: c[4],
         evictions: c[5],
+        rejected: 0,
     };
     let cursor = c[6] as usize;
     let mut seed = [0u8; 32];
@@ -382,6 +404,8 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
         if !(raw.is_finite() && raw >= priority_epsilon) {
             return Err(invalid(format!("priority {raw} of slot {i}")));
         }
+        check_stored(actor_id, episode_id, step, action, reward, discount)
+            .map_err(|error| BodyError::BadTransition { slot: i, error })?;
         tree.set(i, raw.powf(alpha), raw);
         slots.push(Slot {
             obs,
@@ -451,6 +475,7 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
         cursor,
         counters,
         rng,
+        rejections: BTreeMap::new(),
     })
 }
 

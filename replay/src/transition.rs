@@ -58,8 +58,8 @@ pub struct Transition {
     /// Discount for bootstrapping from s': 0 at episode end, else 1 (the learner
     /// multiplies by its gamma).
     pub discount: f32,
-    /// Initial priority computed by the actor; NaN or <= 0 means "none given" and the
-    /// replay uses its current max priority.
+    /// Initial priority computed by the actor (|TD error|); NaN or 0 means "none given"
+    /// and the replay uses its current max priority. Negative or infinite is refused.
     pub priority: f32,
     /// Pixel index of the action, `row * 64 + col`, in 0..4096.
     pub action: u16,
@@ -71,4 +71,92 @@ pub struct Transition {
     pub episode_id: u64,
     /// Version of the weights that chose the action.
     pub weight_version: u64,
+}
+
+impl Transition {
+    /// Checks what the replay and the learner rely on: `action` < [`NUM_ACTIONS`],
+    /// `reward` finite, `discount` finite in [0, 1], `priority` NaN or finite >= 0.
+    /// The other fields (frames, mask, step, ids, weight version) take any value.
+    pub fn check(&self) -> Result<(), TransitionError> {
+        check_stored(
+            self.actor_id,
+            self.episode_id,
+            self.step,
+            self.action,
+            self.reward,
+            self.discount,
+        )?;
+        let p = self.priority;
+        if !(p.is_nan() || (p.is_finite() && p >= 0.0)) {
+            return Err(TransitionError {
+                actor_id: self.actor_id,
+                episode_id: self.episode_id,
+                step: self.step,
+                field: "priority",
+                value: p.to_string(),
+                expected: "NaN or 0 (none given: the replay uses its max) or a finite |TD error| > 0",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why a transition was refused: the field, its value, what it must be, and who sent it.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "transition from actor {actor_id} (episode {episode_id}, step {step}) has {field} = {value}; it must be {expected}"
+)]
+pub struct TransitionError {
+    /// The sending actor's [`Transition::actor_id`].
+    pub actor_id: u32,
+    /// Its [`Transition::episode_id`].
+    pub episode_id: u64,
+    /// Its [`Transition::step`].
+    pub step: u16,
+    /// The bad field, as named in [`Transition`].
+    pub field: &'static str,
+    /// The field's value, printed.
+    pub value: String,
+    /// What the value must be.
+    pub expected: &'static str,
+}
+
+/// The checks of [`Transition::check`] on the fields a stored transition keeps (all
+/// but the initial priority), for what a snapshot holds.
+pub(crate) fn check_stored(
+    actor_id: u32,
+    episode_id: u64,
+    step: u16,
+    action: u16,
+    reward: f32,
+    discount: f32,
+) -> Result<(), TransitionError> {
+    let bad = |field, value: String, expected| {
+        Err(TransitionError {
+            actor_id,
+            episode_id,
+            step,
+            field,
+            value,
+            expected,
+        })
+    };
+    if usize::from(action) >= NUM_ACTIONS {
+        return bad(
+            "action",
+            action.to_string(),
+            "a pixel index row * 64 + col below 4096",
+        );
+    }
+    if !reward.is_finite() {
+        return bad("reward", reward.to_string(), "finite");
+    }
+    if !(0.0..=1.0).contains(&discount) {
+        return bad(
+            "discount",
+            discount.to_string(),
+            "in [0, 1] (0 at episode end, else 1)",
+        );
+    }
+    Ok(())
 }

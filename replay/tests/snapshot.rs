@@ -144,3 +144,98 @@ fn bad_files_give_errors() {
     assert!(e.to_string().contains("replay.capacity"), "{e}");
     std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
 }
+
+/// Byte offset of slot `slot`'s fields in a snapshot of a replay with `actors`
+/// entries in its per-actor frame map: header 20, params 56, counters 56, RNG 56,
+/// map 8 + 8 per actor, slot count 8, then 568 bytes per slot (frames 4 + 4,
+/// generation 8, mask 512, then reward, discount, action, ...).
+fn slot_offset(actors: usize, slot: usize) -> usize {
+    20 + 3 * 56 + 8 + 8 * actors + 8 + 568 * slot
+}
+const REWARD: usize = 528;
+const DISCOUNT: usize = 532;
+const ACTION: usize = 536;
+
+/// Recomputes the CRC-32 of the body (all but the 20-byte header and the 4-byte sum).
+fn fix_crc(bytes: &mut [u8]) {
+    let end = bytes.len() - 4;
+    let sum = crc32fast::hash(&bytes[20..end]);
+    bytes[end..].copy_from_slice(&sum.to_le_bytes());
+}
+
+#[test]
+fn a_snapshot_with_a_bad_transition_is_refused() {
+    let path = temp("poisoned");
+    // One actor, so the frame map has one entry; rewards 0.5 * step.
+    let mut replay = PrioritizedReplay::new(params());
+    for step in 0..6u16 {
+        let mut next = [0u8; OBS_BYTES];
+        next[0] = step as u8 + 1;
+        let mut obs = [0u8; OBS_BYTES];
+        obs[0] = step as u8;
+        replay.insert(&Transition {
+            obs,
+            next_obs: next,
+            next_mask: WorkspaceMask([0; 64]),
+            reward: 0.5 * f32::from(step),
+            discount: 1.0,
+            priority: 1.0,
+            action: 100 + step,
+            step,
+            actor_id: 9,
+            episode_id: 2,
+            weight_version: 0,
+        });
+    }
+    replay.write_snapshot(&path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    // The offsets point where this test thinks they do.
+    for slot in 0..6 {
+        let at = slot_offset(1, slot);
+        let reward = f32::from_le_bytes(good[at + REWARD..at + REWARD + 4].try_into().unwrap());
+        let action = u16::from_le_bytes(good[at + ACTION..at + ACTION + 2].try_into().unwrap());
+        assert_eq!((reward, action), (0.5 * slot as f32, 100 + slot as u16));
+    }
+    let mut same = good.clone();
+    fix_crc(&mut same);
+    assert_eq!(same, good);
+
+    let patches: [(usize, usize, &[u8], &str, &str); 3] = [
+        (1, REWARD, &f32::NAN.to_le_bytes(), "reward", "NaN"),
+        (3, ACTION, &5000u16.to_le_bytes(), "action", "5000"),
+        (4, DISCOUNT, &2.0f32.to_le_bytes(), "discount", "2"),
+    ];
+    for (slot, field_at, value, field, shown) in patches {
+        let mut bytes = good.clone();
+        let at = slot_offset(1, slot) + field_at;
+        bytes[at..at + value.len()].copy_from_slice(value);
+        fix_crc(&mut bytes);
+        std::fs::write(&path, &bytes).unwrap();
+        let e = PrioritizedReplay::read_snapshot(&path, &params()).unwrap_err();
+        let message = e.to_string();
+        match e {
+            SnapshotError::BadTransition {
+                slot: s, ref error, ..
+            } => {
+                assert_eq!((s, error.field, error.value.as_str()), (slot, field, shown));
+                assert_eq!((error.actor_id, error.step), (9, slot as u16));
+            }
+            other => panic!("{field}: expected BadTransition, got {other}"),
+        }
+        for part in [
+            format!("slot {slot}"),
+            format!("{field} = {shown}"),
+            "delete the snapshot".into(),
+            "older copy".into(),
+        ] {
+            assert!(message.contains(&part), "{message}");
+        }
+        // Without the fixed checksum the file is merely corrupt.
+        let end = bytes.len() - 4;
+        bytes[end..].copy_from_slice(&good[end..]);
+        std::fs::write(&path, &bytes).unwrap();
+        let e = PrioritizedReplay::read_snapshot(&path, &params()).unwrap_err();
+        assert!(matches!(e, SnapshotError::Corrupt { .. }), "{e}");
+    }
+    std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
+}
