@@ -1,9 +1,6 @@
 //! An Ape-X actor: runs unloading episodes with the exploration policy and sends
 //! every transition, with its initial priority, to the replay.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use anyhow::Context;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -22,13 +19,25 @@ pub struct ActorSettings {
     /// Seed of this actor's episodes and exploration; episode `e` is reset with a seed
     /// derived from (seed, id, e), so runs are reproducible.
     pub seed: u64,
-    /// Uniformly random actions (among in-workspace pixels when the mask is on) until the
-    /// whole system has taken this many environment steps (the paper's first 500).
+    /// Uniformly random actions (among in-workspace pixels when the mask is on) for this
+    /// actor's first this many environment steps: its share of the paper's first 500
+    /// ([`crate::training_config::Schedule::random_steps_of`]).
     pub random_steps: u64,
     /// Whether the uniform phase draws only in-workspace pixels (the safety mask on).
     pub mask: bool,
     /// Transitions sent per message to the replay.
     pub send_batch: usize,
+    /// Where a restarted actor goes on: its episodes and steps so far.
+    pub resume: ActorProgress,
+}
+
+/// How far one actor has got; a restarted actor continues from it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ActorProgress {
+    /// Episodes finished (the next episode's number).
+    pub episodes: u64,
+    /// Environment steps taken.
+    pub env_steps: u64,
 }
 
 /// One actor: its simulator, its copy of the target network and its replay sink.
@@ -38,24 +47,21 @@ pub struct Actor<S: TransitionSink, W: WeightsSource> {
     policy: ActorPolicy,
     sink: S,
     weights: W,
-    env_steps: Arc<AtomicU64>,
     rng: ChaCha8Rng,
     uniform: Box<dyn Policy>,
-    episode: u64,
+    progress: ActorProgress,
     pending: Vec<Transition>,
     metrics: ActorMetrics,
 }
 
 impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
-    /// Wires an actor. `env_steps` is the system-wide environment step counter, shared
-    /// by all actors and read by the learner.
+    /// Wires an actor.
     pub fn new(
         settings: ActorSettings,
         env: UnloadEnv,
         policy: ActorPolicy,
         sink: S,
         weights: W,
-        env_steps: Arc<AtomicU64>,
     ) -> Self {
         let seed = settings.seed ^ (u64::from(settings.id) << 32);
         let uniform = if settings.mask {
@@ -68,13 +74,12 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         Self {
             rng: ChaCha8Rng::seed_from_u64(seed),
             uniform,
+            progress: settings.resume,
             settings,
             env,
             policy,
             sink,
             weights,
-            env_steps,
-            episode: 0,
             pending: Vec::new(),
             metrics,
         }
@@ -82,10 +87,14 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
 
     /// Runs one episode to its end and returns its metrics.
     pub fn run_episode(&mut self) -> anyhow::Result<EpisodeSummary> {
-        let seed = episode_seed(self.settings.seed, self.settings.id, self.episode);
+        let seed = episode_seed(
+            self.settings.seed,
+            self.settings.id,
+            self.progress.episodes,
+        );
         let mut obs = self.env.reset(seed);
         for step in 0u16.. {
-            self.refresh_weights()?;
+            self.refresh_weights();
             let mask = WorkspaceMask::from_bools(&obs.workspace_mask);
             let action = self.choose(&obs, &mask);
             let result = self
@@ -102,7 +111,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
                 action,
                 step,
                 actor_id: self.settings.id,
-                episode_id: self.episode,
+                episode_id: self.progress.episodes,
                 weight_version: self.policy.version(),
             };
             transition.priority = self.policy.initial_priority(&transition);
@@ -110,7 +119,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
                 return Err(error.context("the actor's network failed"));
             }
             self.pending.push(transition);
-            self.env_steps.fetch_add(1, Ordering::Relaxed);
+            self.progress.env_steps += 1;
             self.metrics.env_steps.inc();
             if self.pending.len() >= self.settings.send_batch || result.done {
                 self.sink
@@ -123,10 +132,15 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             }
             obs = result.observation;
         }
-        self.episode += 1;
+        self.progress.episodes += 1;
         let summary = self.env.summary().clone();
         self.metrics.record_episode(&summary);
         Ok(summary)
+    }
+
+    /// Episodes and steps so far (including those before a restart).
+    pub fn progress(&self) -> ActorProgress {
+        self.progress
     }
 
     /// Version of the weights the actor acts with.
@@ -135,20 +149,31 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
     }
 
     fn choose(&mut self, obs: &Observation, mask: &WorkspaceMask) -> u16 {
-        if self.env_steps.load(Ordering::Relaxed) < self.settings.random_steps {
+        if self.progress.env_steps < self.settings.random_steps {
             self.uniform.act(obs).index() as u16
         } else {
             self.policy.explore(&obs.rgb, mask, &mut self.rng)
         }
     }
 
-    fn refresh_weights(&mut self) -> anyhow::Result<()> {
-        if let Some(weights) = self.weights.newer_than(self.policy.version())? {
-            self.policy
-                .set_weights(&weights)
-                .context("actor cannot load the learner's weights")?;
+    /// Loads newer weights if there are any. Weights that cannot be read or loaded are
+    /// refused (logged and counted): the actor keeps acting with what it has.
+    fn refresh_weights(&mut self) {
+        let loaded = self
+            .weights
+            .newer_than(self.policy.version())
+            .and_then(|newer| match newer {
+                Some(weights) => self.policy.set_weights(&weights),
+                None => Ok(()),
+            });
+        if let Err(error) = loaded {
+            self.metrics.weights_refused.inc();
+            eprintln!(
+                "actor {}: refused new weights, acting on with version {}: {error:#}",
+                self.settings.id,
+                self.policy.version()
+            );
         }
-        Ok(())
     }
 }
 

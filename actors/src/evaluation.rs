@@ -6,7 +6,7 @@ use unload_sim::rollout::run_episode;
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, UnloadEnv};
 
 /// Means over the evaluation episodes, in the paper's terms.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Evaluation {
     /// Mean successful picks / 42.
     pub picks: f32,

@@ -4,16 +4,20 @@
 //!   priorities, to any [`unload_replay::TransitionSink`].
 //! - [`evaluation`]: greedy (or baseline) episodes on fixed seeds.
 //! - [`builder::train_single_process`]: the whole system as threads of one process.
+//! - [`learning_loop::LearnerLoop`]: the one learner loop of every deployment.
 //! - [`processes`]: the actor and learner roles of a multi-process run.
+//! - [`launcher`]: `unload train --actors N`, the supervised multi-process run.
 //! - [`report`]: `metrics.csv` and `curves.png` of a run.
 
 pub mod actor;
 pub mod builder;
 pub mod evaluation;
+pub mod launcher;
+pub mod learning_loop;
 pub mod metrics;
 pub mod processes;
 pub mod report;
 pub mod training_config;
 pub mod weights_broadcast;
-pub mod weights_file;
+pub mod weights_ipc;
 pub mod weights_source;

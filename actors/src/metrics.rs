@@ -2,7 +2,7 @@
 
 use std::sync::LazyLock;
 
-use prometheus::{IntCounter, IntCounterVec, register_int_counter_vec};
+use prometheus::{IntCounter, IntCounterVec, IntGauge, register_int_counter_vec};
 
 use unload_sim::EpisodeSummary;
 
@@ -31,8 +31,19 @@ static OUT_OF_WORKSPACE: LazyLock<IntCounterVec> = LazyLock::new(|| {
     .expect("metric registers once")
 });
 
+static WEIGHTS_REFUSED: LazyLock<IntCounterVec> = LazyLock::new(|| {
+    register_int_counter_vec!(
+        "actor_weights_refused_total",
+        "Weights payloads refused (corrupt or mismatched); the actor kept its old weights",
+        &["actor"]
+    )
+    .expect("metric registers once")
+});
+
 /// One actor's handles into the shared metric families.
 pub struct ActorMetrics {
+    /// Weights refused by this actor.
+    pub weights_refused: IntCounter,
     /// Environment steps of this actor.
     pub env_steps: IntCounter,
     episodes: IntCounter,
@@ -45,6 +56,7 @@ impl ActorMetrics {
     pub fn for_actor(actor: u32) -> Self {
         let label = actor.to_string();
         Self {
+            weights_refused: WEIGHTS_REFUSED.with_label_values(&[&label]),
             env_steps: ENV_STEPS.with_label_values(&[&label]),
             episodes: EPISODES.with_label_values(&[&label]),
             picks: PICKS.with_label_values(&[&label]),
@@ -68,6 +80,10 @@ pub struct LearnerMetrics {
     mean_q: prometheus::Gauge,
     /// Normalised picks of the last greedy evaluation.
     pub eval_picks: prometheus::Gauge,
+    /// Normalised picks outside W_I of the last greedy evaluation.
+    pub eval_out_of_workspace: prometheus::Gauge,
+    env_steps: IntGauge,
+    episodes: IntGauge,
 }
 
 static LEARNER: LazyLock<LearnerMetrics> = LazyLock::new(|| LearnerMetrics {
@@ -82,12 +98,33 @@ static LEARNER: LazyLock<LearnerMetrics> = LazyLock::new(|| LearnerMetrics {
         "Normalised picks of the last evaluation"
     )
     .expect("metric registers once"),
+    eval_out_of_workspace: prometheus::register_gauge!(
+        "learner_eval_out_of_workspace",
+        "Normalised picks outside W_I of the last evaluation"
+    )
+    .expect("metric registers once"),
+    env_steps: prometheus::register_int_gauge!(
+        "learner_env_steps",
+        "Environment steps of the whole system, as the replay counts them"
+    )
+    .expect("metric registers once"),
+    episodes: prometheus::register_int_gauge!(
+        "learner_episodes",
+        "Episodes of the whole system, as the replay counts them"
+    )
+    .expect("metric registers once"),
 });
 
 impl LearnerMetrics {
     /// The process's learner metrics.
     pub fn get() -> &'static Self {
         &LEARNER
+    }
+
+    /// Records the system's progress.
+    pub fn record_progress(&self, env_steps: u64, episodes: u64) {
+        self.env_steps.set(env_steps as i64);
+        self.episodes.set(episodes as i64);
     }
 
     /// Records one update.

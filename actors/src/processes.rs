@@ -1,165 +1,191 @@
 //! The roles of a multi-process run: actor processes and one learner process that
-//! reach a `unload replay` service over iceoryx2 and share weights through a file.
-//! The same [`Actor`] and [`Learner`] as the single-process mode.
+//! reach a `unload replay` service over iceoryx2 (transitions, batches, weights). The
+//! same [`Actor`] and [`LearnerLoop`] as the single-process mode.
 
-use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use serde::Serialize;
-use unload_learner::{ActorPolicy, Learner};
-use unload_replay::{Batch, LearnerReplayClient, TransitionSink};
+use serde::{Deserialize, Serialize};
+use unload_learner::{ActorPolicy, checkpoint_exists};
+use unload_replay::transport::ipc::{IpcLearner, IpcSink};
+use unload_replay::{Shutdown, TransitionSink};
 use unload_sim::{EnvConfig, UnloadEnv};
 
-use crate::actor::{Actor, ActorSettings};
-use crate::metrics::LearnerMetrics;
+use crate::actor::{Actor, ActorProgress, ActorSettings};
+use crate::builder::start_learner;
+use crate::learning_loop::{LearnerLoop, TrainSummary};
 use crate::training_config::TrainConfig;
-use crate::weights_file::WeightsFile;
+use crate::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use crate::weights_source::WeightsSource;
 
-/// What an actor process did.
-#[derive(Clone, Debug, Serialize)]
+/// What an actor process did (all its incarnations, when it keeps a state file).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ActorProcessSummary {
+    /// The actor's id.
+    pub id: u32,
     /// Episodes finished.
     pub episodes: u64,
     /// Environment steps taken.
     pub env_steps: u64,
-    /// Successful picks.
+    /// Successful picks in this incarnation.
     pub picks: u64,
-    /// Version of the last weights loaded.
+    /// Version of the weights acted with at the end.
     pub weights_version: u64,
 }
 
+/// An actor process: who it is and where it keeps its progress.
+#[derive(Clone, Debug)]
+pub struct ActorRole {
+    /// Actor id (unique in the run).
+    pub id: u32,
+    /// Seed of the run (episode seeds derive from it, the id and the episode number).
+    pub seed: u64,
+    /// A file holding [`ActorProgress`], rewritten after every episode, so a restarted
+    /// actor continues its episode numbering.
+    pub state: Option<PathBuf>,
+}
+
+/// Reads an actor's progress file (none yet: a fresh actor).
+pub fn read_actor_progress(path: &Path) -> anyhow::Result<ActorProgress> {
+    match std::fs::read(path) {
+        Ok(bytes) => serde_json::from_slice(&bytes).with_context(|| {
+            format!(
+                "corrupt actor state {}: delete it to restart this actor's episode numbering",
+                path.display()
+            )
+        }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(ActorProgress::default()),
+        Err(e) => Err(e).with_context(|| format!("cannot read {}", path.display())),
+    }
+}
+
+fn write_actor_progress(path: &Path, progress: ActorProgress) -> anyhow::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, serde_json::to_vec(&progress)?)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .with_context(|| format!("cannot write actor state {}", path.display()))
+}
+
 /// Plays episodes until `shutdown` (checked between episodes), sending transitions to
-/// `sink`, acting with the newest weights in `weights` (waits up to `wait` for the
-/// learner's first ones).
+/// the replay service and acting with the newest weights the learner published
+/// (waits up to `wait` for the replay and the first weights).
 pub fn run_actor_process(
+    config: &TrainConfig,
+    role: &ActorRole,
+    shutdown: &Shutdown,
+    wait: Duration,
+) -> anyhow::Result<ActorProcessSummary> {
+    let resume = match &role.state {
+        Some(path) => read_actor_progress(path)?,
+        None => ActorProgress::default(),
+    };
+    let sink = IpcSink::connect(&config.replay, shutdown.clone(), wait)?;
+    let weights = IpcWeightsIn::open(&config.replay.service)?;
+    let started = Instant::now();
+    let first = loop {
+        match weights.newer_than(u64::MAX) {
+            Ok(Some(first)) => break first,
+            Ok(None) => {}
+            Err(error) => eprintln!("actor {}: {error:#}; waiting for the next version", role.id),
+        }
+        anyhow::ensure!(
+            started.elapsed() < wait && !shutdown.requested(),
+            "no weights were published within {wait:?}: is `unload learner` running on this replay?"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let settings = ActorSettings {
+        id: role.id,
+        seed: role.seed,
+        random_steps: config.schedule.random_steps_of(role.id),
+        mask: config.learner.mask,
+        send_batch: config.schedule.send_batch,
+        resume,
+    };
+    play(config, settings, sink, weights, &first, role, shutdown)
+}
+
+fn play(
     config: &TrainConfig,
     settings: ActorSettings,
     sink: impl TransitionSink,
-    weights: WeightsFile,
-    shutdown: &AtomicBool,
-    wait: Duration,
+    weights: impl WeightsSource,
+    first: &unload_learner::PolicyWeights,
+    role: &ActorRole,
+    shutdown: &Shutdown,
 ) -> anyhow::Result<ActorProcessSummary> {
-    let started = Instant::now();
-    let first = loop {
-        if let Some(first) = weights.newer_than(u64::MAX)? {
-            break first;
-        }
-        anyhow::ensure!(
-            started.elapsed() < wait && !shutdown.load(Ordering::Relaxed),
-            "no weights were published within {wait:?}: start `unload learner` with the same --weights file"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    let policy = ActorPolicy::new(&config.learner, &first)?;
+    let policy = ActorPolicy::new(&config.learner, first)?;
     let env = UnloadEnv::new(EnvConfig::default().with_reward(config.env.reward))?;
-    let env_steps = Arc::new(AtomicU64::new(0));
     let id = settings.id;
-    let mut actor = Actor::new(settings, env, policy, sink, weights, env_steps.clone());
-    let mut summary = ActorProcessSummary {
-        episodes: 0,
-        env_steps: 0,
-        picks: 0,
-        weights_version: actor.weights_version(),
-    };
-    while !shutdown.load(Ordering::Relaxed) {
+    let mut actor = Actor::new(settings, env, policy, sink, weights);
+    let mut picks = 0;
+    let mut version = actor.weights_version();
+    while !shutdown.requested() {
         let episode = match actor.run_episode() {
             Ok(episode) => episode,
             // Stopped while waiting to deliver: the unfinished episode is dropped.
-            Err(_) if shutdown.load(Ordering::Relaxed) => break,
+            Err(_) if shutdown.requested() => break,
             Err(error) => return Err(error),
         };
-        summary.episodes += 1;
-        summary.picks += episode.picks as u64;
-        if actor.weights_version() != summary.weights_version {
-            summary.weights_version = actor.weights_version();
-            eprintln!(
-                "actor {id}: acting with weights version {}",
-                summary.weights_version
-            );
+        picks += episode.picks as u64;
+        if let Some(path) = &role.state {
+            write_actor_progress(path, actor.progress())?;
+        }
+        if actor.weights_version() != version {
+            version = actor.weights_version();
+            eprintln!("actor {id}: acting with weights version {version}");
         }
         eprintln!(
             "actor {id}: episode {} picks {}/42 return {:.2}",
-            summary.episodes, episode.picks, episode.episode_return
+            actor.progress().episodes,
+            episode.picks,
+            episode.episode_return
         );
     }
-    summary.env_steps = env_steps.load(Ordering::Relaxed);
-    summary.weights_version = actor.weights_version();
-    Ok(summary)
+    let progress = actor.progress();
+    Ok(ActorProcessSummary {
+        id,
+        episodes: progress.episodes,
+        env_steps: progress.env_steps,
+        picks,
+        weights_version: actor.weights_version(),
+    })
 }
 
-/// What the learner process did.
-#[derive(Clone, Debug, Serialize)]
-pub struct LearnerProcessSummary {
-    /// Updates done (all runs of this checkpoint).
-    pub updates: u64,
-    /// Mean loss of the last 100 updates.
-    pub loss: f32,
-    /// Seconds of this invocation.
-    pub wall_s: f64,
-}
-
-/// How long a learner process trains and how often it checkpoints.
-#[derive(Clone, Copy, Debug)]
-pub struct LearnerBudget {
-    /// Updates to do in this invocation.
-    pub updates: u64,
-    /// Write the checkpoint every this many updates (and at the end).
-    pub checkpoint_every: u64,
-}
-
-/// Does `budget.updates` learner updates from `client` (or until `shutdown`),
-/// publishing the target weights to `weights` every `schedule.publish_every_updates`
-/// updates, and writes the checkpoint to `checkpoint_dir` every
-/// `budget.checkpoint_every` updates and at the end (a failed update leaves the last
-/// one in place).
+/// The learner process: trains from the replay service until the system has taken
+/// the schedule's env steps (or shutdown), writing `out/checkpoint`,
+/// `out/metrics.csv` and `out/curves.png`. With `resume_if_present` it continues
+/// from `out/checkpoint` when there is one (a restarted learner).
 pub fn run_learner_process(
     config: &TrainConfig,
-    mut learner: Learner,
-    client: &mut impl LearnerReplayClient,
-    weights: &WeightsFile,
-    checkpoint_dir: &Path,
-    budget: LearnerBudget,
-    shutdown: &AtomicBool,
-) -> anyhow::Result<LearnerProcessSummary> {
-    let extra = serde_json::json!({ "env": config.env });
-    let started = Instant::now();
-    let metrics = LearnerMetrics::get();
-    let target = learner.updates() + budget.updates;
-    let mut batch = Batch::default();
-    let mut recent = std::collections::VecDeque::with_capacity(100);
-    weights.publish(&learner.policy_weights()?)?;
-    while learner.updates() < target && !shutdown.load(Ordering::Relaxed) {
-        if !client.sample_into(
-            config.learner.batch_size,
-            Duration::from_millis(100),
-            &mut batch,
-        )? {
-            continue;
-        }
-        let stats = learner
-            .update(&batch)
-            .context("training stopped; no checkpoint was written for this run")?;
-        client.update_priorities(&batch.keys, &stats.priorities)?;
-        metrics.record(&stats);
-        if recent.len() == 100 {
-            recent.pop_front();
-        }
-        recent.push_back(stats.loss);
-        if stats.updates % config.schedule.publish_every_updates == 0 {
-            weights.publish(&learner.policy_weights()?)?;
-        }
-        if stats.updates % budget.checkpoint_every.max(1) == 0 {
-            learner.save_checkpoint(checkpoint_dir, extra.clone())?;
-        }
+    out: &Path,
+    seed: u64,
+    resume_if_present: bool,
+    shutdown: &Shutdown,
+    wait: Duration,
+) -> anyhow::Result<TrainSummary> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let checkpoint = out.join("checkpoint");
+    let resume = (resume_if_present && checkpoint_exists(&checkpoint)).then_some(checkpoint);
+    // The replay's snapshot belongs to the replay process: only the checkpoint counts.
+    let mut own = config.clone();
+    own.replay.service.snapshot_path = PathBuf::new();
+    let (mut learner, state) = start_learner(&own, out, resume.as_deref(), seed)?;
+    eprintln!(
+        "learner: {} at {} updates, {} env steps",
+        if resume.is_some() { "resumed" } else { "started" },
+        learner.updates(),
+        state.env_steps
+    );
+    let mut client = IpcLearner::connect(&config.replay, shutdown.clone(), wait)?;
+    let mut weights = IpcWeightsOut::open(&config.replay.service)?;
+    LearnerLoop {
+        config,
+        client: &mut client,
+        weights: &mut weights,
+        out,
+        shutdown,
     }
-    learner.save_checkpoint(checkpoint_dir, extra)?;
-    Ok(LearnerProcessSummary {
-        updates: learner.updates(),
-        loss: recent.iter().sum::<f32>() / recent.len().max(1) as f32,
-        wall_s: started.elapsed().as_secs_f64(),
-    })
+    .run(&mut learner, state)
 }

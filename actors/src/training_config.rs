@@ -14,8 +14,8 @@ pub const PAPER_PRESET: &str = include_str!("../../assets/train/paper.toml");
 /// A preset that shows learning on a 2-core CPU in about 10 minutes.
 pub const QUICK_PRESET: &str = include_str!("../../assets/train/quick.toml");
 
-/// A training run: learner, replay, environment and schedule.
-#[derive(Clone, Debug, Deserialize)]
+/// A training run: learner, replay, environment, schedule and supervision.
+#[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
     /// Network, loss and optimiser.
@@ -28,6 +28,36 @@ pub struct TrainConfig {
     pub env: EnvSettings,
     /// How long to train and when to evaluate.
     pub schedule: Schedule,
+    /// How the multi-process launcher supervises its roles.
+    #[serde(default)]
+    pub launcher: LauncherConfig,
+}
+
+/// Supervision of a multi-process run (`unload train --actors N`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LauncherConfig {
+    /// Give up (stop everything, exit with an error) after this many crashes of the
+    /// roles within `restart_window_s`.
+    pub max_restarts: u32,
+    /// The window of `max_restarts`, seconds.
+    pub restart_window_s: u64,
+    /// Seconds between status lines.
+    pub status_every_s: u64,
+    /// How long a role waits for its peers (the replay, the first weights), including
+    /// a restarted replay, seconds.
+    pub connect_timeout_s: u64,
+}
+
+impl Default for LauncherConfig {
+    fn default() -> Self {
+        Self {
+            max_restarts: 10,
+            restart_window_s: 300,
+            status_every_s: 5,
+            connect_timeout_s: 120,
+        }
+    }
 }
 
 /// Task settings chosen per run.
@@ -50,12 +80,30 @@ pub struct Schedule {
     pub eval_every_episodes: u64,
     /// Greedy episodes per evaluation (the paper: 3).
     pub eval_episodes: usize,
-    /// Actor threads in single-process mode.
+    /// Actors: threads in single-process mode, processes in multi-process mode
+    /// (`--actors` overrides). The random phase is split between them.
     pub actors: u32,
     /// Publish the target weights to the actors after every this many updates.
     pub publish_every_updates: u64,
     /// Transitions per message from an actor to the replay.
     pub send_batch: usize,
+    /// The learner writes its checkpoint every this many updates (and after every
+    /// evaluation): the most updates a learner crash can lose.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every_updates: u64,
+}
+
+fn default_checkpoint_every() -> u64 {
+    500
+}
+
+impl Schedule {
+    /// The uniformly random steps actor `id` of `actors` takes: `random_steps` split
+    /// as evenly as possible, so the whole system takes `random_steps`.
+    pub fn random_steps_of(&self, id: u32) -> u64 {
+        let n = u64::from(self.actors.max(1));
+        self.random_steps / n + u64::from(u64::from(id) % n < self.random_steps % n)
+    }
 }
 
 fn replay_overrides<'de, D: serde::Deserializer<'de>>(
@@ -86,6 +134,11 @@ impl TrainConfig {
         Self::from_toml(&text).with_context(|| format!("bad config {}", path.display()))
     }
 
+    /// The config as TOML, complete (every key), for DIR/config.toml.
+    pub fn to_toml(&self) -> anyhow::Result<String> {
+        Ok(toml::to_string(self)?)
+    }
+
     /// Parses and validates TOML.
     pub fn from_toml(text: &str) -> anyhow::Result<Self> {
         let config: Self = toml::from_str(text)?;
@@ -114,6 +167,32 @@ impl TrainConfig {
             "schedule.publish_every_updates must be > 0"
         );
         ensure!(s.send_batch > 0, "schedule.send_batch must be > 0");
+        ensure!(
+            s.checkpoint_every_updates > 0,
+            "schedule.checkpoint_every_updates must be > 0"
+        );
+        ensure!(
+            self.learner.batch_size <= self.replay.service.max_batch,
+            "learner.batch_size = {} exceeds replay.service.max_batch = {}: raise max_batch or lower the batch",
+            self.learner.batch_size,
+            self.replay.service.max_batch
+        );
+        ensure!(
+            (s.actors as usize) <= self.replay.service.max_actors,
+            "schedule.actors = {} exceeds replay.service.max_actors = {}",
+            s.actors,
+            self.replay.service.max_actors
+        );
+        let l = &self.launcher;
+        ensure!(
+            l.restart_window_s > 0 && l.status_every_s > 0,
+            "launcher.restart_window_s and launcher.status_every_s must be > 0"
+        );
+        ensure!(
+            (1..=86_400).contains(&l.connect_timeout_s),
+            "launcher.connect_timeout_s must be in 1..=86400, got {}",
+            l.connect_timeout_s
+        );
         Ok(())
     }
 }
@@ -143,6 +222,29 @@ mod tests {
     }
 
     #[test]
+    fn the_resolved_config_round_trips_through_toml() {
+        let mut quick = TrainConfig::preset("quick").unwrap();
+        quick.schedule.actors = 3;
+        quick.replay.service.name = "unload/run-x".into();
+        let text = quick.to_toml().unwrap();
+        let back = TrainConfig::from_toml(&text).unwrap();
+        assert_eq!(back.to_toml().unwrap(), text);
+        assert_eq!(back.replay, quick.replay);
+        assert_eq!(back.schedule.actors, 3);
+    }
+
+    #[test]
+    fn the_random_phase_is_split_between_actors() {
+        let mut schedule = TrainConfig::preset("quick").unwrap().schedule;
+        schedule.random_steps = 301;
+        schedule.actors = 3;
+        let shares: Vec<u64> = (0..3).map(|id| schedule.random_steps_of(id)).collect();
+        assert_eq!(shares, [101, 100, 100]);
+        schedule.actors = 1;
+        assert_eq!(schedule.random_steps_of(0), 301);
+    }
+
+    #[test]
     fn bad_values_and_unknown_keys_are_named() {
         let bad = QUICK_PRESET.replace("actors = 1", "actors = 0");
         let error = format!("{:#}", TrainConfig::from_toml(&bad).unwrap_err());
@@ -152,5 +254,8 @@ mod tests {
         assert!(error.contains("extra"), "{error}");
         let bad_replay = QUICK_PRESET.replace("capacity = 10000", "capacity = -3");
         assert!(TrainConfig::from_toml(&bad_replay).is_err());
+        let too_big = QUICK_PRESET.replace("batch_size = 16", "batch_size = 300");
+        let error = format!("{:#}", TrainConfig::from_toml(&too_big).unwrap_err());
+        assert!(error.contains("max_batch"), "{error}");
     }
 }

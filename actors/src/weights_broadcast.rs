@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 
 use unload_learner::PolicyWeights;
 
-use crate::weights_source::WeightsSource;
+use crate::weights_source::{WeightsPublisher, WeightsSource};
 
 /// The latest published weights. Cloning gives another handle to the same cell.
 #[derive(Clone, Default)]
@@ -39,5 +39,12 @@ impl WeightsSource for WeightsBroadcast {
             return Ok(None);
         }
         Ok(self.latest())
+    }
+}
+
+impl WeightsPublisher for WeightsBroadcast {
+    fn publish(&mut self, weights: PolicyWeights) -> anyhow::Result<()> {
+        WeightsBroadcast::publish(self, weights);
+        Ok(())
     }
 }

@@ -32,6 +32,8 @@ pub struct Batch {
     pub weights: Vec<f32>,
     /// Keys for [`crate::PrioritizedReplay::update_priorities`].
     pub keys: Vec<SampleKey>,
+    /// The system's progress when the batch was drawn.
+    pub progress: crate::transport::ReplayProgress,
 }
 
 impl Batch {

@@ -24,7 +24,7 @@ pub mod prioritized_replay;
 mod priority_tree;
 pub mod rate_limiter;
 pub mod service;
-pub mod signal;
+pub mod shutdown;
 pub mod snapshot;
 pub mod transition;
 pub mod transport;
@@ -32,9 +32,16 @@ pub mod transport;
 pub use batch::{Batch, SampleKey};
 pub use config::{RateLimiterConfig, ReplayConfig, ReplayParams, ServiceConfig};
 pub use metrics::ReplayMetrics;
-pub use prioritized_replay::{BatchWriter, Counters, PrioritizedReplay, SampledTransition};
+pub use prioritized_replay::{
+    BatchWriter, Counters, PrioritizedReplay, Rejected, SampledTransition,
+};
 pub use rate_limiter::RateLimiter;
 pub use service::ReplayService;
+pub use shutdown::Shutdown;
 pub use snapshot::SnapshotError;
-pub use transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES, OBS_SIDE, Transition, WorkspaceMask};
-pub use transport::{LearnerReplayClient, SampleRequest, ServerTransport, TransitionSink};
+pub use transition::{
+    MASK_WORDS, NUM_ACTIONS, OBS_BYTES, OBS_SIDE, Transition, TransitionError, WorkspaceMask,
+};
+pub use transport::{
+    LearnerReplayClient, ReplayProgress, SampleRequest, ServerTransport, TransitionSink,
+};

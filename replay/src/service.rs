@@ -2,7 +2,6 @@
 //! actors and a learner over any [`ServerTransport`] with the same loop.
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -11,7 +10,8 @@ use crate::metrics::ReplayMetrics;
 use crate::prioritized_replay::{Counters, PrioritizedReplay};
 use crate::rate_limiter::RateLimiter;
 use crate::snapshot::SnapshotError;
-use crate::transport::{SampleRequest, ServerTransport};
+use crate::shutdown::Shutdown;
+use crate::transport::{ReplayProgress, SampleRequest, ServerTransport};
 
 /// Chunks of transitions taken per loop turn before requests are looked at again.
 const CHUNKS_PER_TURN: usize = 64;
@@ -22,6 +22,11 @@ pub struct ReplayService {
     limiter: RateLimiter,
     metrics: ReplayMetrics,
     config: ServiceConfig,
+    /// Episode ends inserted.
+    episodes: u64,
+    /// Counters as last reported to the metrics.
+    reported: Counters,
+    reported_lost: u64,
 }
 
 impl ReplayService {
@@ -40,6 +45,9 @@ impl ReplayService {
             replay,
             metrics: ReplayMetrics::unregistered().expect("metric names are valid"),
             config: config.service.clone(),
+            episodes: 0,
+            reported: Counters::default(),
+            reported_lost: 0,
         }
     }
 
@@ -66,18 +74,38 @@ impl ReplayService {
     }
 
     /// Serves until `shutdown` is set, then writes a final snapshot (when a path is
-    /// configured) and returns the replay.
+    /// configured) and returns the replay. An error of the transport stops serving
+    /// but still keeps what was received: the snapshot is written before it is
+    /// returned.
     ///
-    /// Each turn: apply waiting priority updates; answer the pending sample request if
-    /// the rate limiter allows (else keep it: the learner waits); take transitions
-    /// while the limiter allows (else leave them queued: the actors wait); every
+    /// Each turn: answer control messages (hellos, flushes, pings: never held back);
+    /// apply waiting priority updates; answer the pending sample request if the rate
+    /// limiter allows (else keep it: the learner waits); take transitions while the
+    /// limiter allows (else leave them queued: the actors wait); every
     /// `dead_node_check_ms` do transport upkeep and refresh the metrics; every
     /// `snapshot_period_s` start a background snapshot from a cheap clone.
     pub fn run(
         mut self,
         transport: &mut dyn ServerTransport,
-        shutdown: &AtomicBool,
+        shutdown: &Shutdown,
     ) -> anyhow::Result<PrioritizedReplay> {
+        let mut writer = None;
+        let served = self.serve(transport, shutdown, &mut writer);
+        if let Some(w) = writer.take() {
+            let _ = w.join();
+        }
+        let saved = self.finish(transport);
+        served?;
+        saved?;
+        Ok(self.replay)
+    }
+
+    fn serve(
+        &mut self,
+        transport: &mut dyn ServerTransport,
+        shutdown: &Shutdown,
+        writer: &mut Option<JoinHandle<()>>,
+    ) -> anyhow::Result<()> {
         let idle = Duration::from_micros(self.config.idle_sleep_us.max(1));
         let upkeep = Duration::from_millis(self.config.dead_node_check_ms.max(1));
         let period = Duration::from_secs(self.config.snapshot_period_s);
@@ -85,11 +113,8 @@ impl ReplayService {
         let (mut sample_waiting, mut insert_waiting) = (false, false);
         let mut last_upkeep = Instant::now();
         let mut last_snapshot = Instant::now();
-        let mut writer: Option<JoinHandle<()>> = None;
-        let mut reported = Counters::default();
-        let mut reported_lost = 0;
-        while !shutdown.load(Ordering::Relaxed) {
-            let mut busy = false;
+        while !shutdown.requested() {
+            let mut busy = transport.answer_control()?;
             let replay = &mut self.replay;
             busy |= transport.receive_priority_updates(&mut |keys, priorities| {
                 replay.update_priorities(keys, priorities);
@@ -102,11 +127,14 @@ impl ReplayService {
                 let n = request.batch_size;
                 if n > self.config.max_batch {
                     // Cannot be answered; an empty batch tells the learner so.
-                    transport.send_batch(&request, &mut |_| false)?;
+                    transport.send_batch(&request, self.progress(), &mut |_| false)?;
                     pending = None;
                 } else if self.limiter.can_sample(n, self.replay.len()) {
+                    let progress = self.progress();
                     let replay = &mut self.replay;
-                    transport.send_batch(&request, &mut |writer| replay.sample_into(n, writer))?;
+                    transport.send_batch(&request, progress, &mut |writer| {
+                        replay.sample_into(n, writer)
+                    })?;
                     self.limiter.on_sample(n);
                     pending = None;
                     sample_waiting = false;
@@ -132,19 +160,17 @@ impl ReplayService {
                     break;
                 }
                 insert_waiting = false;
-                let replay = &mut self.replay;
-                let n = transport.receive_transitions(&mut |chunk| replay.insert_all(chunk))?;
-                if n == 0 {
+                let Some(stored) = self.receive_chunk(transport)? else {
                     break;
-                }
-                self.limiter.on_insert(n);
+                };
+                self.limiter.on_insert(stored);
                 busy = true;
             }
 
             if last_upkeep.elapsed() >= upkeep {
                 last_upkeep = Instant::now();
                 transport.housekeeping()?;
-                self.report(&mut reported, &mut reported_lost, transport.lost());
+                self.report(transport.lost());
             }
             if !period.is_zero()
                 && last_snapshot.elapsed() >= period
@@ -154,23 +180,45 @@ impl ReplayService {
                 if let Some(w) = writer.take() {
                     let _ = w.join();
                 }
-                writer = self.spawn_snapshot()?;
+                *writer = self.spawn_snapshot()?;
             }
             if !busy {
                 transport.wait(idle, self.limiter.can_insert(self.replay.len()));
             }
         }
-        if let Some(w) = writer.take() {
-            let _ = w.join();
-        }
-        // What actors had already queued is kept, whatever the rate limiter says.
+        Ok(())
+    }
+
+    /// Takes one waiting chunk into the replay; returns how many transitions were
+    /// stored (bad ones are refused: see [`PrioritizedReplay::insert_all`]), `None`
+    /// when nothing was waiting.
+    fn receive_chunk(
+        &mut self,
+        transport: &mut dyn ServerTransport,
+    ) -> anyhow::Result<Option<usize>> {
+        let before = self.replay.counters().inserts;
+        let (replay, episodes) = (&mut self.replay, &mut self.episodes);
+        let received = transport.receive_transitions(&mut |chunk| {
+            *episodes += chunk
+                .iter()
+                .filter(|t| t.discount == 0.0 && t.check().is_ok())
+                .count() as u64;
+            replay.insert_all(chunk);
+        })?;
+        let stored = (self.replay.counters().inserts - before) as usize;
+        Ok((received > 0).then_some(stored))
+    }
+
+    /// Keeps what actors had already queued (whatever the rate limiter says), then
+    /// writes the final snapshot.
+    fn finish(&mut self, transport: &mut dyn ServerTransport) -> anyhow::Result<()> {
         for _ in 0..self.config.max_actors * self.config.actor_queue {
-            let replay = &mut self.replay;
-            if transport.receive_transitions(&mut |chunk| replay.insert_all(chunk))? == 0 {
-                break;
+            match self.receive_chunk(transport) {
+                Ok(None) | Err(_) => break,
+                Ok(Some(_)) => {}
             }
         }
-        self.report(&mut reported, &mut reported_lost, transport.lost());
+        self.report(transport.lost());
         if let Some(path) = self.snapshot_path() {
             let start = Instant::now();
             self.replay.write_snapshot(&path)?;
@@ -178,7 +226,15 @@ impl ReplayService {
                 .snapshot_seconds
                 .observe(start.elapsed().as_secs_f64());
         }
-        Ok(self.replay)
+        Ok(())
+    }
+
+    /// The system's progress as this replay counts it.
+    pub fn progress(&self) -> ReplayProgress {
+        ReplayProgress {
+            inserts: self.replay.counters().inserts,
+            episodes: self.episodes,
+        }
     }
 
     fn snapshot_path(&self) -> Option<PathBuf> {
@@ -207,7 +263,15 @@ impl ReplayService {
         Ok(Some(handle))
     }
 
-    fn report(&self, reported: &mut Counters, reported_lost: &mut u64, lost: u64) {
+    fn report(&mut self, lost: u64) {
+        for rejected in self.replay.take_rejections() {
+            eprintln!(
+                "warning: replay refused {} transition(s) from actor {}; first: {}",
+                rejected.count, rejected.actor_id, rejected.first
+            );
+            self.metrics.count_rejected(&rejected);
+        }
+        let (reported, reported_lost) = (&mut self.reported, &mut self.reported_lost);
         let c = self.replay.counters();
         let m = &self.metrics;
         m.inserts.inc_by(c.inserts - reported.inserts);

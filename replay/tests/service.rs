@@ -2,14 +2,14 @@
 //! iceoryx2 round trip (threads here; processes in the root crate's tests).
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use unload_replay::transport::in_process;
 use unload_replay::transport::ipc::{IpcLearner, IpcServer, IpcSink};
 use unload_replay::{
-    LearnerReplayClient, OBS_BYTES, ReplayConfig, ReplayService, Transition, TransitionSink,
-    WorkspaceMask,
+    LearnerReplayClient, OBS_BYTES, ReplayConfig, ReplayService, Shutdown, Transition,
+    TransitionSink, WorkspaceMask,
 };
 
 fn transition(actor: u32, step: u16) -> Transition {
@@ -49,7 +49,7 @@ fn rate_limiter_blocks_and_releases_both_sides() {
     )
     .unwrap();
     let (mut server, mut connector) = in_process::channel(1);
-    let shutdown = Arc::new(AtomicBool::new(false));
+    let shutdown = Shutdown::new();
     let service = {
         let (config, shutdown) = (config.clone(), shutdown.clone());
         std::thread::spawn(move || {
@@ -130,7 +130,7 @@ fn rate_limiter_blocks_and_releases_both_sides() {
         );
     }
     actor.join().unwrap();
-    shutdown.store(true, Ordering::SeqCst);
+    shutdown.request();
     let replay = service.join().unwrap();
     assert_eq!(replay.len(), 40);
 }
@@ -141,8 +141,8 @@ fn ipc_round_trip_between_threads() {
     let config = config(&format!(
         "name = \"{name}\"\n[rate_limiter]\nmin_size = 1\ntolerance = inf\n"
     ));
-    let shutdown = Arc::new(AtomicBool::new(false));
-    let mut server = IpcServer::bind(&config.service).unwrap();
+    let shutdown = Shutdown::new();
+    let mut server = IpcServer::bind(&config).unwrap();
     let service = {
         let (config, shutdown) = (config.clone(), shutdown.clone());
         std::thread::spawn(move || {
@@ -155,9 +155,9 @@ fn ipc_round_trip_between_threads() {
     let timeout = Duration::from_secs(10);
     let actors: Vec<_> = (0..2u32)
         .map(|actor| {
-            let service = config.service.clone();
+            let config = config.clone();
             std::thread::spawn(move || {
-                let mut sink = IpcSink::connect(&service, timeout).unwrap();
+                let mut sink = IpcSink::connect(&config, Shutdown::new(), timeout).unwrap();
                 for s in (0..300u16).step_by(3) {
                     let chunk: Vec<_> = (s..s + 3).map(|s| transition(actor, s)).collect();
                     sink.send(&chunk).unwrap();
@@ -166,7 +166,7 @@ fn ipc_round_trip_between_threads() {
             })
         })
         .collect();
-    let mut learner = IpcLearner::connect(&config.service, timeout).unwrap();
+    let mut learner = IpcLearner::connect(&config, Shutdown::new(), timeout).unwrap();
     let start = Instant::now();
     let mut batch = Default::default();
     let mut got = 0;
@@ -191,7 +191,7 @@ fn ipc_round_trip_between_threads() {
         a.join().unwrap();
     }
     std::thread::sleep(Duration::from_millis(100));
-    shutdown.store(true, Ordering::SeqCst);
+    shutdown.request();
     let (replay, server) = service.join().unwrap();
     use unload_replay::ServerTransport;
     assert_eq!(server.lost(), 0);

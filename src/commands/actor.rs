@@ -1,13 +1,10 @@
 //! `unload actor`: one actor process of a multi-process run. It plays episodes with
-//! the newest weights of the `--weights` file and publishes transitions to the
-//! `unload replay` service over iceoryx2, until SIGTERM/SIGINT.
+//! the newest weights the learner publishes over iceoryx2 and sends transitions to
+//! the `unload replay` service, until SIGTERM/SIGINT.
 
 use std::path::PathBuf;
 
-use unload_actors::actor::ActorSettings;
-use unload_actors::processes::run_actor_process;
-use unload_actors::weights_file::WeightsFile;
-use unload_replay::transport::ipc::IpcSink;
+use unload_actors::processes::{ActorRole, run_actor_process};
 
 use super::role::Started;
 
@@ -16,15 +13,16 @@ use super::role::Started;
 pub struct Args {
     #[command(flatten)]
     role: super::role::RoleArgs,
-    /// Weights file the learner publishes (OUT/weights.bin of `unload learner`).
-    #[arg(long)]
-    weights: PathBuf,
     /// This actor's id (recorded in its transitions; one id per actor process).
     #[arg(long, default_value_t = 0)]
     id: u32,
-    /// Seed of this actor's episodes and exploration.
+    /// Seed of the run (this actor's episodes derive from it, its id and the episode number).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Progress file: read at start and rewritten after every episode, so a restarted
+    /// actor continues its episode numbering.
+    #[arg(long)]
+    state: Option<PathBuf>,
 }
 
 /// Runs the actor until it is told to stop; prints a JSON summary.
@@ -34,22 +32,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         wait,
         shutdown,
     } = args.role.start()?;
-    let sink = IpcSink::connect(&config.replay.service, wait)?;
-    let settings = ActorSettings {
+    let role = ActorRole {
         id: args.id,
         seed: args.seed,
-        random_steps: config.schedule.random_steps,
-        mask: config.learner.mask,
-        send_batch: config.schedule.send_batch,
+        state: args.state,
     };
-    let summary = run_actor_process(
-        &config,
-        settings,
-        sink,
-        WeightsFile::new(&args.weights),
-        shutdown,
-        wait,
-    )?;
+    let summary = run_actor_process(&config, &role, &shutdown, wait)?;
     println!("{}", serde_json::to_string(&summary)?);
     Ok(())
 }

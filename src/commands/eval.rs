@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use unload_actors::evaluation::{Evaluation, GreedyPolicy};
-use unload_actors::training_config::EnvSettings;
+use unload_actors::learning_loop::RunState;
 use unload_learner::{ActorPolicy, load_policy_weights, read_meta};
 use unload_sim::episode_recorder::EpisodeRecorder;
 use unload_sim::rollout::run_episode;
@@ -34,18 +34,11 @@ pub struct Args {
 /// Plays the episodes and prints their summaries.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let meta = read_meta(&args.checkpoint)?;
-    let task: EnvSettings =
-        serde_json::from_value(meta.extra["env"].clone()).with_context(|| {
-            format!(
-                "{} names no task settings: was it written by `unload train` or `unload learner`?",
-                args.checkpoint.display()
-            )
-        })?;
-    // Known for single-process runs; a learner process does not see the actors' steps.
-    let env_steps = meta.extra["env_steps"].as_u64();
+    let state = RunState::from_checkpoint(meta.extra.clone(), &args.checkpoint)?;
+    let env_steps = Some(state.env_steps);
     let (weights, config) = load_policy_weights(&args.checkpoint)?;
     let mut policy = ActorPolicy::new(&config, &weights)?;
-    let mut env = UnloadEnv::new(EnvConfig::default().with_reward(task.reward))?;
+    let mut env = UnloadEnv::new(EnvConfig::default().with_reward(state.env.reward))?;
     let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();
     if let Some(dir) = &args.save_frames {
         std::fs::create_dir_all(dir)

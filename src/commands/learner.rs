@@ -1,14 +1,10 @@
 //! `unload learner`: the learner process of a multi-process run. It samples batches
 //! from the `unload replay` service over iceoryx2, sends priorities back, publishes
-//! the target weights to the `--weights` file for the actors, and checkpoints.
+//! the acting weights to the actors, evaluates and checkpoints.
 
 use std::path::PathBuf;
 
-use anyhow::Context;
-use unload_actors::processes::{LearnerBudget, run_learner_process};
-use unload_actors::weights_file::WeightsFile;
-use unload_learner::Learner;
-use unload_replay::transport::ipc::IpcLearner;
+use unload_actors::processes::run_learner_process;
 
 use super::role::Started;
 
@@ -17,54 +13,32 @@ use super::role::Started;
 pub struct Args {
     #[command(flatten)]
     role: super::role::RoleArgs,
-    /// Output directory: `weights.bin` (read by the actors) and `checkpoint/`.
+    /// Run directory: `checkpoint/`, `metrics.csv`, `curves.png`.
     #[arg(long)]
     out: PathBuf,
-    /// Updates to do (default: the config's schedule.env_steps, one per env step).
+    /// Seed of the run: network init and evaluation seeds.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Continue from OUT/checkpoint when it exists (a restarted learner).
     #[arg(long)]
-    updates: Option<u64>,
-    /// Write OUT/checkpoint every this many updates (and at the end).
-    #[arg(long, default_value_t = 1000)]
-    checkpoint_every: u64,
-    /// Continue from OUT/checkpoint.
-    #[arg(long)]
-    resume: bool,
+    resume_if_present: bool,
 }
 
-/// Trains until the update budget is spent or SIGTERM/SIGINT; prints a JSON summary.
+/// Trains until the system has taken the schedule's env steps or SIGTERM/SIGINT;
+/// prints a JSON summary (`complete` says which).
 pub fn run(args: Args) -> anyhow::Result<()> {
     let Started {
         config,
         wait,
         shutdown,
     } = args.role.start()?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let checkpoint = args.out.join("checkpoint");
-    let learner = if args.resume {
-        Learner::resume(&checkpoint, config.learner.clone())?.0
-    } else {
-        anyhow::ensure!(
-            !checkpoint.exists(),
-            "{} exists: pass --resume or choose another --out",
-            checkpoint.display()
-        );
-        Learner::new(config.learner.clone())?
-    };
-    let mut client = IpcLearner::connect(&config.replay.service, wait)?;
-    let weights = WeightsFile::new(&args.out.join("weights.bin"));
-    let updates = args.updates.unwrap_or(config.schedule.env_steps);
     let summary = run_learner_process(
         &config,
-        learner,
-        &mut client,
-        &weights,
-        &checkpoint,
-        LearnerBudget {
-            updates,
-            checkpoint_every: args.checkpoint_every,
-        },
-        shutdown,
+        &args.out,
+        args.seed,
+        args.resume_if_present,
+        &shutdown,
+        wait,
     )?;
     println!("{}", serde_json::to_string(&summary)?);
     Ok(())

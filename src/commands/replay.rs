@@ -8,15 +8,20 @@ use std::time::Instant;
 
 use anyhow::Context;
 use unload_replay::transport::ipc::IpcServer;
-use unload_replay::{ReplayConfig, ReplayMetrics, ReplayService, ServerTransport};
+use unload_actors::training_config::TrainConfig;
+use unload_replay::{ReplayConfig, ReplayMetrics, ReplayService, ServerTransport, Shutdown};
 
-/// Which replay service a process serves or talks to: `--config` and `--name`, shared by
-/// `unload replay`, `replay-actor` and `replay-learner`.
+/// Which replay service a process serves or talks to: `--config` (or `--train-config`)
+/// and `--name`, shared by `unload replay`, `replay-actor` and `replay-learner`.
 #[derive(clap::Args)]
 pub struct ServiceArgs {
     /// Replay config (TOML, keys of assets/replay.toml; missing keys keep the defaults).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "train_config")]
     pub config: Option<PathBuf>,
+    /// A training config (e.g. the DIR/config.toml a launcher wrote): its [replay.*]
+    /// sections, so the replay agrees with the learner and the actors.
+    #[arg(long)]
+    pub train_config: Option<PathBuf>,
     /// Overrides service.name (the iceoryx2 service prefix actors and learner use).
     #[arg(long)]
     pub name: Option<String>,
@@ -25,12 +30,14 @@ pub struct ServiceArgs {
 impl ServiceArgs {
     /// Loads the config file (or the defaults) and applies the name override.
     pub fn load(&self) -> anyhow::Result<ReplayConfig> {
-        let mut config = match &self.config {
-            Some(path) => ReplayConfig::load(path)?,
-            None => ReplayConfig::default(),
+        let mut config = match (&self.config, &self.train_config) {
+            (Some(path), _) => ReplayConfig::load(path)?,
+            (None, Some(path)) => TrainConfig::from_path(path)?.replay,
+            (None, None) => ReplayConfig::default(),
         };
         if let Some(name) = &self.name {
             config.service.name.clone_from(name);
+            config.validate().context("--name")?;
         }
         Ok(config)
     }
@@ -44,7 +51,7 @@ pub struct Args {
     pub service: ServiceArgs,
     /// Overrides service.snapshot_path ("" = no snapshots).
     #[arg(long)]
-    pub snapshot: Option<PathBuf>,
+    pub snapshot: Option<String>,
     /// Starts empty even when the snapshot file exists (it is overwritten on exit).
     #[arg(long)]
     pub fresh: bool,
@@ -57,9 +64,9 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut config = args.service.load()?;
     if let Some(path) = args.snapshot {
-        config.service.snapshot_path = path;
+        config.service.snapshot_path = PathBuf::from(path);
     }
-    let shutdown = unload_replay::signal::termination_flag()?;
+    let shutdown = Shutdown::on_signals()?;
     let metrics = ReplayMetrics::register(prometheus::default_registry())
         .context("cannot register the replay metrics")?;
     crate::metrics_server::serve_if_asked(args.metrics_addr)?;
@@ -76,10 +83,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         restored,
         start.elapsed().as_secs_f64()
     );
-    let mut transport = IpcServer::bind(&config.service)?;
+    let mut transport = IpcServer::bind(&config)?;
     let replay = service
         .with_metrics(metrics)
-        .run(&mut transport, shutdown)?;
+        .run(&mut transport, &shutdown)?;
     let c = replay.counters();
     println!(
         "{}",
@@ -91,6 +98,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "priority_updates": c.updates,
             "evictions": c.evictions,
             "lost": transport.lost(),
+            "refused": transport.refused(),
         })
     );
     Ok(())

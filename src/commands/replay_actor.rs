@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use unload_replay::transport::ipc::IpcSink;
-use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
+use unload_replay::{OBS_BYTES, Shutdown, Transition, TransitionSink, WorkspaceMask};
 
 /// Arguments of `unload replay-actor`.
 #[derive(clap::Args)]
@@ -82,7 +82,7 @@ fn unix_s() -> f64 {
 /// and prints `{"actor_id", "sent", "start_unix_s", "end_unix_s"}`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = args.service.load()?;
-    let mut sink = IpcSink::connect(&config.service, Duration::from_secs(30))?;
+    let mut sink = IpcSink::connect(&config, Shutdown::on_signals()?, Duration::from_secs(30))?;
     let start = unix_s();
     let started = Instant::now();
     let mut chunk = Vec::with_capacity(args.chunk);

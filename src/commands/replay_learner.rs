@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant};
 
 use unload_replay::transport::ipc::IpcLearner;
-use unload_replay::{Batch, LearnerReplayClient, OBS_BYTES};
+use unload_replay::{Batch, LearnerReplayClient, OBS_BYTES, Shutdown};
 
 use super::replay_actor::{synthetic_identity, synthetic_reward};
 
@@ -30,7 +30,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = args.service.load()?;
     let timeout = Duration::from_secs_f64(args.timeout_s);
-    let mut learner = IpcLearner::connect(&config.service, timeout)?;
+    let mut learner = IpcLearner::connect(&config, Shutdown::on_signals()?, timeout)?;
     let mut batch = Batch::default();
     let mut priorities = vec![0.0f32; args.batch_size];
     let start = Instant::now();

@@ -2,10 +2,10 @@
 //! share on the command line and at start.
 
 use std::net::SocketAddr;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use unload_actors::training_config::TrainConfig;
+use unload_replay::Shutdown;
 
 /// Arguments every process role takes.
 #[derive(clap::Args)]
@@ -18,33 +18,36 @@ pub struct RoleArgs {
     /// Serve Prometheus metrics here (port 0 picks one).
     #[arg(long)]
     metrics_addr: Option<SocketAddr>,
-    /// Seconds to wait for the replay service (and, for an actor, the first weights).
-    #[arg(long, default_value_t = 60)]
-    wait_s: u64,
+    /// Seconds to wait for the replay service (also when it restarts) and, for an
+    /// actor, the first weights (default: the config's launcher.connect_timeout_s).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    wait_s: Option<u64>,
 }
 
-/// A started role: its config, how long to wait for peers, and the SIGTERM/SIGINT flag.
+/// A started role: its config, how long to wait for peers, and the stop signal.
 pub struct Started {
     /// The training config, with the replay name applied.
     pub config: TrainConfig,
     /// How long to wait for peers.
     pub wait: Duration,
     /// Set by SIGTERM/SIGINT.
-    pub shutdown: &'static AtomicBool,
+    pub shutdown: Shutdown,
 }
 
 impl RoleArgs {
     /// Installs the signal handlers, serves metrics if asked and loads the config.
     pub fn start(&self) -> anyhow::Result<Started> {
-        let shutdown = unload_replay::signal::termination_flag()?;
+        let shutdown = Shutdown::on_signals()?;
         crate::metrics_server::serve_if_asked(self.metrics_addr)?;
         let mut config = self.config.load()?;
         if let Some(name) = &self.replay_name {
             config.replay.service.name.clone_from(name);
+            config.validate()?;
         }
+        let wait_s = self.wait_s.unwrap_or(config.launcher.connect_timeout_s);
         Ok(Started {
             config,
-            wait: Duration::from_secs(self.wait_s),
+            wait: Duration::from_secs(wait_s),
             shutdown,
         })
     }

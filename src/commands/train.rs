@@ -1,18 +1,27 @@
-//! `unload train --single-process`: actors, replay and learner as threads of one
-//! process, through the in-process transport.
+//! `unload train`: the multi-process Ape-X run on this machine (replay, learner and
+//! `--actors N` actor processes, supervised by a launcher), or with
+//! `--single-process` the same code as threads of one process.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
+use anyhow::Context;
 use unload_actors::builder::{RunOptions, train_single_process};
+use unload_actors::launcher::{LaunchOptions, launch};
 use unload_actors::training_config::TrainConfig;
 
 /// Arguments of `unload train`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Run actors, replay and learner as threads of this process (the only mode so far).
+    /// Run actors, replay and learner as threads of this process (tests, laptops).
     #[arg(long)]
     single_process: bool,
+    /// Actor processes (default: the config's schedule.actors).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    actors: Option<u32>,
+    /// Print the final summary as one JSON line (the last line of stdout).
+    #[arg(long)]
+    json: bool,
     #[command(flatten)]
     config: ConfigArgs,
     /// Environment steps to train for (overrides the config's schedule.env_steps).
@@ -31,7 +40,8 @@ pub struct Args {
     /// under a supervisor such as Kubernetes).
     #[arg(long, conflicts_with = "resume")]
     resume_if_present: bool,
-    /// Serve Prometheus metrics here (port 0 picks one).
+    /// Serve Prometheus metrics here (port 0 picks one); in multi-process mode every
+    /// role serves on this host at a free port (listed in OUT/prometheus-targets.json).
     #[arg(long)]
     metrics_addr: Option<SocketAddr>,
 }
@@ -59,32 +69,60 @@ impl ConfigArgs {
 
 /// Runs training and prints where its results are.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.single_process,
-        "`unload train` runs everything in one process: pass --single-process (or run \
-         `unload replay`, `unload learner` and `unload actor` as separate processes)"
-    );
     let mut config = args.config.load()?;
     if let Some(steps) = args.steps {
         config.schedule.env_steps = steps;
-        config.validate()?;
     }
-    crate::metrics_server::serve_if_asked(args.metrics_addr)?;
-    let existing = args.out.join("checkpoint");
-    let resume = if args.resume_if_present && existing.is_dir() {
-        Some(existing)
+    if let Some(actors) = args.actors {
+        config.schedule.actors = actors;
+    }
+    config.validate()?;
+    let summary = if args.single_process {
+        crate::metrics_server::serve_if_asked(args.metrics_addr)?;
+        let existing = args.out.join("checkpoint");
+        let resume = if args.resume_if_present && unload_learner::checkpoint_exists(&existing) {
+            Some(existing)
+        } else {
+            args.resume
+        };
+        let summary = train_single_process(
+            config,
+            RunOptions {
+                out: args.out.clone(),
+                resume,
+                seed: args.seed,
+            },
+        )?;
+        serde_json::to_string(&summary)?
     } else {
-        args.resume
+        anyhow::ensure!(
+            args.resume.is_none(),
+            "--resume is for --single-process; a multi-process run continues with --resume-if-present"
+        );
+        let metrics = args
+            .metrics_addr
+            .unwrap_or_else(|| SocketAddr::from(([127, 0, 0, 1], 0)));
+        let bound = crate::metrics_server::spawn(metrics)?;
+        eprintln!("metrics on http://{bound}/metrics");
+        let summary = launch(
+            config.clone(),
+            LaunchOptions {
+                out: args.out.clone(),
+                actors: config.schedule.actors,
+                seed: args.seed,
+                metrics_host: bound.ip(),
+                launcher_metrics: Some(bound.to_string()),
+                resume_if_present: args.resume_if_present,
+                binary: std::env::current_exe().context("cannot find the unload binary")?,
+            },
+        )?;
+        serde_json::to_string(&summary)?
     };
-    let summary = train_single_process(
-        config,
-        RunOptions {
-            out: args.out.clone(),
-            resume,
-            seed: args.seed,
-        },
-    )?;
-    println!("{}", serde_json::to_string(&summary)?);
+    if args.json {
+        println!("{summary}");
+    } else {
+        eprintln!("{summary}");
+    }
     eprintln!(
         "results in {} (metrics.csv, curves.png, checkpoint/)",
         args.out.display()

@@ -8,7 +8,9 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use crossbeam_channel::{Receiver, Select, Sender, TryRecvError, bounded, unbounded};
 
-use super::{LearnerReplayClient, SampleRequest, ServerTransport, TransitionSink};
+use super::{
+    LearnerReplayClient, ReplayProgress, SampleRequest, ServerTransport, TransitionSink,
+};
 use crate::prioritized_replay::BatchWriter;
 use crate::{Batch, SampleKey, Transition};
 
@@ -207,10 +209,12 @@ impl ServerTransport for InProcessServer {
     fn send_batch(
         &mut self,
         request: &SampleRequest,
+        progress: ReplayProgress,
         fill: &mut dyn FnMut(&mut dyn BatchWriter) -> bool,
     ) -> anyhow::Result<()> {
         let mut batch = self.buffer.take().unwrap_or_default();
         let filled = fill(&mut batch);
+        batch.progress = progress;
         // A learner that went away is not the service's failure.
         let _ = self.batches.send((request.id, batch, filled));
         Ok(())

@@ -44,6 +44,17 @@ pub trait LearnerReplayClient: Send {
     fn update_priorities(&mut self, keys: &[SampleKey], priorities: &[f32]) -> anyhow::Result<()>;
 }
 
+/// How far the whole system has got, as the replay counts it (lifetime counters,
+/// kept in snapshots): sent to the learner with every batch, so env steps, episodes
+/// and evaluation cadence are system-wide in every deployment.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ReplayProgress {
+    /// Transitions inserted: environment steps of all actors.
+    pub inserts: u64,
+    /// Episode ends inserted: episodes of all actors.
+    pub episodes: u64,
+}
+
 /// A learner's request for one batch.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SampleRequest {
@@ -76,8 +87,15 @@ pub trait ServerTransport {
     fn send_batch(
         &mut self,
         request: &SampleRequest,
+        progress: ReplayProgress,
         fill: &mut dyn FnMut(&mut dyn BatchWriter) -> bool,
     ) -> anyhow::Result<()>;
+
+    /// Answers control messages (hellos, flushes, pings) that must never wait for the
+    /// rate limiter; returns whether there were any.
+    fn answer_control(&mut self) -> anyhow::Result<bool> {
+        Ok(false)
+    }
 
     /// Waits up to `timeout` for something to arrive (transitions only when
     /// `transitions` is true: the rate limiter may be holding them back); may return early.

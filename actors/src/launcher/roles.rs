@@ -1,0 +1,259 @@
+//! One supervised role: the command line of each kind, and the task that runs it,
+//! restarts it with backoff when it dies, and stops it with SIGTERM when told to.
+
+use std::path::{Path, PathBuf};
+use std::process::{ExitStatus, Stdio};
+use std::time::Duration;
+
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::process::{Child, Command};
+use tokio::sync::{mpsc, watch};
+
+/// Which role a process plays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RoleKind {
+    /// The prioritized replay service.
+    Replay,
+    /// The learner (with its evaluation).
+    Learner,
+    /// Actor `id`.
+    Actor(u32),
+}
+
+impl RoleKind {
+    /// The `role` label (and log file stem).
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Replay => "replay",
+            Self::Learner => "learner",
+            Self::Actor(_) => "actor",
+        }
+    }
+
+    /// A name for logs: `replay`, `learner`, `actor-3`.
+    pub fn name(self) -> String {
+        match self {
+            Self::Actor(id) => format!("actor-{id}"),
+            other => other.label().to_string(),
+        }
+    }
+}
+
+/// What a role task reports to the supervisor.
+#[derive(Debug)]
+pub enum Event {
+    /// The role serves metrics at this address.
+    Metrics(RoleKind, String),
+    /// The role died unasked; it is being restarted after a backoff.
+    Crashed(RoleKind, String),
+    /// The role exited cleanly on its own; its last stdout line.
+    Finished(RoleKind, String),
+    /// The role was stopped as asked; its last stdout line (empty if none).
+    Stopped(RoleKind, String),
+}
+
+/// How to start one role.
+pub struct RoleSpec {
+    /// Which role.
+    pub kind: RoleKind,
+    /// The `unload` binary.
+    pub binary: PathBuf,
+    /// Its arguments.
+    pub args: Vec<String>,
+    /// Where its stderr goes (appended across restarts).
+    pub log: PathBuf,
+}
+
+impl RoleSpec {
+    fn spawn(&self) -> std::io::Result<Child> {
+        let mut command = Command::new(&self.binary);
+        command
+            .args(&self.args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .kill_on_drop(true)
+            // Its own process group: a terminal's Ctrl-C reaches only the launcher,
+            // which stops the roles in order.
+            .process_group(0);
+        // SAFETY: prctl is async-signal-safe; it only sets this child's own
+        // parent-death signal, so a launcher killed with -9 leaves no role behind.
+        unsafe {
+            command.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        command.spawn()
+    }
+}
+
+/// Runs `spec` until `stop` turns true: restarts it after `backoff` (doubling to 10 s)
+/// whenever it dies, reports through `events`. A role that exits 0 on its own is
+/// finished (not restarted) unless `restart_clean_exit` says otherwise.
+pub async fn supervise(
+    spec: RoleSpec,
+    events: mpsc::UnboundedSender<Event>,
+    mut stop: watch::Receiver<bool>,
+    restart_clean_exit: impl Fn(&str) -> bool,
+) {
+    let mut backoff = Duration::from_millis(250);
+    loop {
+        if *stop.borrow() {
+            let _ = events.send(Event::Stopped(spec.kind, String::new()));
+            return;
+        }
+        let mut child = match spec.spawn() {
+            Ok(child) => child,
+            Err(e) => {
+                let _ = events.send(Event::Crashed(spec.kind, format!("cannot start: {e}")));
+                if sleep_or_stop(backoff, &mut stop).await {
+                    continue;
+                }
+                backoff = (backoff * 2).min(Duration::from_secs(10));
+                continue;
+            }
+        };
+        let started = tokio::time::Instant::now();
+        let last_line = tokio::spawn(last_stdout_line(child.stdout.take()));
+        let log = tokio::spawn(copy_stderr(
+            child.stderr.take(),
+            spec.log.clone(),
+            spec.kind,
+            events.clone(),
+        ));
+        let asked = tokio::select! {
+            _ = child.wait() => false,
+            _ = stopped(&mut stop) => true,
+        };
+        let status = if asked {
+            terminate(&mut child).await
+        } else {
+            child.wait().await
+        };
+        let line = last_line.await.unwrap_or_default();
+        let _ = log.await;
+        let status = describe(status);
+        if asked {
+            let _ = events.send(Event::Stopped(spec.kind, line));
+            return;
+        }
+        if status.is_none() && !restart_clean_exit(&line) {
+            let _ = events.send(Event::Finished(spec.kind, line));
+            return;
+        }
+        let why = status.unwrap_or_else(|| "exited before its work was done".into());
+        let _ = events.send(Event::Crashed(spec.kind, why));
+        if started.elapsed() > Duration::from_secs(60) {
+            backoff = Duration::from_millis(250);
+        }
+        sleep_or_stop(backoff, &mut stop).await;
+        backoff = (backoff * 2).min(Duration::from_secs(10));
+    }
+}
+
+/// Returns when `stop` turns true (or its sender is gone).
+async fn stopped(stop: &mut watch::Receiver<bool>) {
+    let _ = stop.wait_for(|stop| *stop).await;
+}
+
+/// Sleeps `duration`; returns early (true) when `stop` turns true.
+async fn sleep_or_stop(duration: Duration, stop: &mut watch::Receiver<bool>) -> bool {
+    tokio::select! {
+        _ = tokio::time::sleep(duration) => false,
+        _ = stopped(stop) => true,
+    }
+}
+
+/// SIGTERM, then SIGKILL if the role has not exited within 60 s (a learner writes a
+/// checkpoint and the replay a snapshot on SIGTERM: that takes seconds, not minutes).
+async fn terminate(child: &mut Child) -> std::io::Result<ExitStatus> {
+    if let Some(pid) = child.id() {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(pid as libc::pid_t, libc::SIGTERM);
+        }
+    }
+    match tokio::time::timeout(Duration::from_secs(60), child.wait()).await {
+        Ok(status) => status,
+        Err(_) => {
+            child.kill().await?;
+            child.wait().await
+        }
+    }
+}
+
+/// `None` for a clean exit, else what happened.
+fn describe(status: std::io::Result<ExitStatus>) -> Option<String> {
+    use std::os::unix::process::ExitStatusExt;
+    match status {
+        Ok(s) if s.success() => None,
+        Ok(s) => Some(match (s.code(), s.signal()) {
+            (Some(code), _) => format!("exited with code {code}"),
+            (None, Some(signal)) => format!("killed by signal {signal}"),
+            _ => "ended".into(),
+        }),
+        Err(e) => Some(format!("cannot be waited for: {e}")),
+    }
+}
+
+async fn last_stdout_line(stdout: Option<tokio::process::ChildStdout>) -> String {
+    let Some(stdout) = stdout else {
+        return String::new();
+    };
+    let mut lines = BufReader::new(stdout).lines();
+    let mut last = String::new();
+    while let Ok(Some(line)) = lines.next_line().await {
+        if !line.trim().is_empty() {
+            last = line;
+        }
+    }
+    last
+}
+
+/// Appends the role's stderr to its log file, reporting its metrics address.
+async fn copy_stderr(
+    stderr: Option<tokio::process::ChildStderr>,
+    log: PathBuf,
+    kind: RoleKind,
+    events: mpsc::UnboundedSender<Event>,
+) {
+    let Some(stderr) = stderr else { return };
+    let mut file = open_log(&log).await;
+    let mut lines = BufReader::new(stderr).lines();
+    while let Ok(Some(line)) = lines.next_line().await {
+        if let Some(addr) = metrics_address(&line) {
+            let _ = events.send(Event::Metrics(kind, addr.to_string()));
+        }
+        if let Some(file) = file.as_mut() {
+            let _ = file.write_all(format!("{line}\n").as_bytes()).await;
+        }
+    }
+    if let Some(mut file) = file {
+        let _ = file.flush().await;
+    }
+}
+
+async fn open_log(path: &Path) -> Option<tokio::fs::File> {
+    tokio::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .await
+        .ok()
+}
+
+/// The `HOST:PORT` of a `metrics on http://HOST:PORT/metrics` line.
+pub fn metrics_address(line: &str) -> Option<&str> {
+    line.strip_prefix("metrics on http://")?
+        .strip_suffix("/metrics")
+}
+
+/// The last `lines` lines of a role's log, for an error message.
+pub fn log_tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let all: Vec<&str> = text.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}

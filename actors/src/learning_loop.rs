@@ -1,0 +1,281 @@
+//! The one learner loop of every deployment (threads or processes): sample a batch ->
+//! update -> send priorities -> metrics -> publish weights -> evaluate and checkpoint,
+//! generic over the replay client and the weights publisher. Env steps and episodes
+//! are the whole system's, as the replay counts them (they come with every batch).
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use unload_learner::{ActorPolicy, Learner};
+use unload_replay::{Batch, LearnerReplayClient, ReplayProgress, Shutdown};
+use unload_sim::policy::SafeRandomPolicy;
+use unload_sim::{EnvConfig, UnloadEnv};
+
+use crate::evaluation::{Evaluation, GreedyPolicy, evaluate};
+use crate::metrics::LearnerMetrics;
+use crate::report::training_log::{LogRow, TrainingLog};
+use crate::training_config::{EnvSettings, Schedule, TrainConfig};
+use crate::weights_source::WeightsPublisher;
+
+/// What the run achieved, printed as JSON at the end.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainSummary {
+    /// Environment steps taken (all actors).
+    pub env_steps: u64,
+    /// Learner updates.
+    pub updates: u64,
+    /// Actor episodes finished.
+    pub episodes: u64,
+    /// Seconds of this invocation.
+    pub wall_s: f64,
+    /// Whether the schedule's env steps were reached (false: stopped early).
+    pub complete: bool,
+    /// The last greedy evaluation.
+    pub final_eval: Evaluation,
+    /// Uniform random over in-workspace pixels on the same evaluation seeds.
+    pub baseline_random_safe: Evaluation,
+    /// Network parameters.
+    pub params: usize,
+    /// Device and precision of the learner.
+    pub mode: String,
+}
+
+/// Run state stored in the checkpoint next to the learner's own.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunState {
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Actor episodes so far.
+    pub episodes: u64,
+    /// The run's seed.
+    pub seed: u64,
+    /// Wall seconds of earlier invocations.
+    pub wall_s: f64,
+    /// The task settings of the run (eval needs the reward).
+    pub env: EnvSettings,
+    /// The schedule of the run.
+    pub schedule: Schedule,
+}
+
+impl RunState {
+    /// The state of a run that has not started.
+    pub fn fresh(config: &TrainConfig, seed: u64) -> Self {
+        Self {
+            env_steps: 0,
+            episodes: 0,
+            seed,
+            wall_s: 0.0,
+            env: config.env.clone(),
+            schedule: config.schedule.clone(),
+        }
+    }
+
+    /// Reads the run state a checkpoint's metadata holds.
+    pub fn from_checkpoint(extra: serde_json::Value, dir: &Path) -> anyhow::Result<Self> {
+        serde_json::from_value(extra).with_context(|| {
+            format!(
+                "{} holds no run state: was it written by `unload train` or `unload learner`?",
+                dir.display()
+            )
+        })
+    }
+}
+
+/// Seeds of the evaluation episodes: fixed per run seed, disjoint from the actors'.
+pub fn evaluation_seeds(seed: u64, episodes: usize) -> Vec<u64> {
+    (0..episodes as u64)
+        .map(|i| seed.wrapping_mul(1_000_003).wrapping_add(0xE7A1_0000 + i))
+        .collect()
+}
+
+/// The learner loop of one run.
+pub struct LearnerLoop<'a, C: LearnerReplayClient, P: WeightsPublisher> {
+    /// The run's config.
+    pub config: &'a TrainConfig,
+    /// Where batches come from and priorities go.
+    pub client: &'a mut C,
+    /// Where the acting weights go.
+    pub weights: &'a mut P,
+    /// Run directory: metrics.csv, curves.png, checkpoint/.
+    pub out: &'a Path,
+    /// Stops the loop (checkpoint written, summary returned with `complete: false`).
+    pub shutdown: &'a Shutdown,
+}
+
+/// Running means of the update statistics between two log rows.
+#[derive(Default)]
+struct UpdateWindow {
+    loss: f64,
+    q: f64,
+    n: u32,
+}
+
+/// Greedy evaluation on the run's fixed seeds, against uniform random in W_I.
+struct Evaluator {
+    env: UnloadEnv,
+    seeds: Vec<u64>,
+    policy: ActorPolicy,
+    baseline: Evaluation,
+    last: Evaluation,
+}
+
+impl Evaluator {
+    fn new(config: &TrainConfig, learner: &Learner, seed: u64) -> anyhow::Result<Self> {
+        let mut env = UnloadEnv::new(EnvConfig::default().with_reward(config.env.reward))?;
+        let seeds = evaluation_seeds(seed, config.schedule.eval_episodes);
+        let baseline = evaluate(&mut env, &seeds, &mut SafeRandomPolicy::new(seed))?;
+        Ok(Self {
+            policy: ActorPolicy::new(&config.learner, &learner.policy_weights()?)?,
+            env,
+            seeds,
+            baseline,
+            last: Evaluation::default(),
+        })
+    }
+
+    fn run(&mut self, learner: &Learner) -> anyhow::Result<Evaluation> {
+        self.policy.set_weights(&learner.policy_weights()?)?;
+        let result = evaluate(&mut self.env, &self.seeds, &mut GreedyPolicy(&mut self.policy))?;
+        // A failed forward pass would otherwise play the argmax of zeros.
+        if let Some(error) = self.policy.take_error() {
+            return Err(error.context("the evaluation's network failed"));
+        }
+        self.last = result;
+        Ok(result)
+    }
+}
+
+impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
+    /// Trains `learner` from `state` until the system has taken
+    /// `schedule.env_steps` environment steps (or shutdown), evaluating every
+    /// `eval_every_episodes` episodes and checkpointing after each evaluation and
+    /// every `checkpoint_every_updates` updates.
+    pub fn run(self, learner: &mut Learner, state: RunState) -> anyhow::Result<TrainSummary> {
+        let started = Instant::now();
+        let schedule = &self.config.schedule;
+        let checkpoint_dir = self.out.join("checkpoint");
+        let metrics = LearnerMetrics::get();
+        let mut log = TrainingLog::open(self.out)?;
+        let mut evaluator = Evaluator::new(self.config, learner, state.seed)?;
+        let mut progress = ReplayProgress {
+            inserts: state.env_steps,
+            episodes: state.episodes,
+        };
+        let mut next_eval = progress.episodes + schedule.eval_every_episodes;
+        let mut window = UpdateWindow::default();
+        let mut batch = Batch::default();
+        let mut last_status = Instant::now();
+        let wall_s = |state: &RunState| state.wall_s + started.elapsed().as_secs_f64();
+        let checkpoint = |learner: &Learner, progress: ReplayProgress| {
+            let state = RunState {
+                env_steps: progress.inserts,
+                episodes: progress.episodes,
+                wall_s: wall_s(&state),
+                ..state.clone()
+            };
+            learner.save_checkpoint(&checkpoint_dir, serde_json::to_value(state)?)
+        };
+        let mut evaluate_now = |learner: &Learner,
+                                progress: ReplayProgress,
+                                window: &mut UpdateWindow|
+         -> anyhow::Result<()> {
+            let eval = evaluator.run(learner)?;
+            let n = f64::from(window.n.max(1));
+            let row = LogRow {
+                env_steps: progress.inserts,
+                updates: learner.updates(),
+                episodes: progress.episodes,
+                wall_s: wall_s(&state),
+                eval_picks: eval.picks,
+                eval_out_of_workspace: eval.out_of_workspace,
+                eval_return: eval.episode_return,
+                loss: (window.loss / n) as f32,
+                mean_q: (window.q / n) as f32,
+                baseline_picks: evaluator.baseline.picks,
+            };
+            *window = UpdateWindow::default();
+            metrics.eval_picks.set(f64::from(row.eval_picks));
+            metrics
+                .eval_out_of_workspace
+                .set(f64::from(row.eval_out_of_workspace));
+            log.push(row)?;
+            checkpoint(learner, progress)?;
+            eprintln!(
+                "eval  env steps {:>7}  updates {:>7}  picks {:.3}  outside W_I {:.3}  return {:.2}  (random in W_I: picks {:.3})",
+                row.env_steps,
+                row.updates,
+                row.eval_picks,
+                row.eval_out_of_workspace,
+                row.eval_return,
+                evaluator.baseline.picks
+            );
+            Ok(())
+        };
+
+        self.weights.publish(learner.policy_weights()?)?;
+        while progress.inserts < schedule.env_steps && !self.shutdown.requested() {
+            self.weights.serve_late_joiners();
+            if progress.episodes >= next_eval {
+                evaluate_now(learner, progress, &mut window)?;
+                next_eval = progress.episodes + schedule.eval_every_episodes;
+            }
+            if self.client.sample_into(
+                self.config.learner.batch_size,
+                Duration::from_millis(50),
+                &mut batch,
+            )? {
+                // A restored replay may count a little less than we saw: keep the max.
+                progress.inserts = progress.inserts.max(batch.progress.inserts);
+                progress.episodes = progress.episodes.max(batch.progress.episodes);
+                metrics.record_progress(progress.inserts, progress.episodes);
+                // Trap: a NaN loss must not overwrite the last good checkpoint.
+                let stats = learner.update(&batch).context(
+                    "training stopped; the last good checkpoint is kept: resume from it with a lower learning rate",
+                )?;
+                self.client.update_priorities(&batch.keys, &stats.priorities)?;
+                window.loss += f64::from(stats.loss);
+                window.q += f64::from(stats.mean_q);
+                window.n += 1;
+                metrics.record(&stats);
+                if stats.updates % schedule.publish_every_updates == 0 {
+                    self.weights.publish(learner.policy_weights()?)?;
+                }
+                if stats.updates % schedule.checkpoint_every_updates == 0 {
+                    checkpoint(learner, progress)?;
+                }
+            }
+            if last_status.elapsed() >= Duration::from_secs(10) {
+                last_status = Instant::now();
+                eprintln!(
+                    "train env steps {:>7}/{} ({:.0}%)  updates {:>7}  episodes {:>5}  loss {:.4}  {:.0} s",
+                    progress.inserts,
+                    schedule.env_steps,
+                    100.0 * progress.inserts as f64 / schedule.env_steps as f64,
+                    learner.updates(),
+                    progress.episodes,
+                    window.loss / f64::from(window.n.max(1)),
+                    wall_s(&state)
+                );
+            }
+        }
+        let complete = progress.inserts >= schedule.env_steps;
+        if complete {
+            evaluate_now(learner, progress, &mut window)?;
+        } else {
+            checkpoint(learner, progress)?;
+        }
+        Ok(TrainSummary {
+            env_steps: progress.inserts,
+            updates: learner.updates(),
+            episodes: progress.episodes,
+            wall_s: started.elapsed().as_secs_f64(),
+            complete,
+            final_eval: evaluator.last,
+            baseline_random_safe: evaluator.baseline,
+            params: learner.architecture().param_count(),
+            mode: learner.runtime().mode(),
+        })
+    }
+}

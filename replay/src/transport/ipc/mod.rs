@@ -1,0 +1,78 @@
+//! iceoryx2 transport between processes: zero-copy shared-memory payloads of
+//! [`Transition`]s (actors -> service), [`messages::BatchItem`]s (service -> learner)
+//! and weights (learner -> actors), one file per end:
+//! - [`IpcSink`]: an actor's end; reconnects when the replay restarts;
+//! - [`IpcLearner`]: the learner's end; re-sends its request after a replay restart;
+//! - [`IpcServer`]: the replay service's end; refuses peers with another config;
+//! - [`IpcWeightsPublisher`] / [`IpcWeightsSubscriber`]: the newest weights, versioned;
+//! - `services`: the services under the prefix `service.name`, all with explicit limits.
+//!
+//! Handling of iceoryx2 0.10's traps: every sender waits at most `send_retry_ms` on a
+//! full receiver, then cleans up dead nodes and retries only if the receiver still
+//! exists, so `kill -9` of any peer blocks nobody; a client only sends data after a
+//! hello round trip (a subscriber can miss what was sent before its first receive);
+//! send() updates connections, so late joiners are seen; nodes leave signals to us.
+//!
+//! Trust boundary: the shared memory belongs to the Unix user running the roles. A
+//! peer is assumed to be this build; everything a receiver can check (config
+//! fingerprint, lengths, checksums, values) is checked, the rest (the layout of a
+//! `repr(C)` payload) is trusted.
+
+mod learner;
+pub mod messages;
+mod server;
+mod services;
+mod sink;
+mod weights;
+
+pub use learner::IpcLearner;
+pub use server::IpcServer;
+pub use sink::IpcSink;
+pub use weights::{IpcWeightsPublisher, IpcWeightsSubscriber};
+
+use iceoryx2::prelude::*;
+
+use crate::config::ReplayConfig;
+use crate::{MASK_WORDS, OBS_BYTES, SampleKey, Transition, WorkspaceMask};
+
+type Svc = ipc_threadsafe::Service;
+
+// SAFETY: plain `repr(C)` data without pointers or references; every bit pattern of
+// the fields is valid.
+unsafe impl ZeroCopySend for Transition {}
+// SAFETY: as above.
+unsafe impl ZeroCopySend for WorkspaceMask {}
+// SAFETY: as above.
+unsafe impl ZeroCopySend for SampleKey {}
+
+/// 64-bit FNV-1a of `bytes`: stable across builds and machines.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// Fingerprint of everything in `config` that peers of one replay must agree on: the
+/// replay and rate-limiter parameters, the transport's sizes and the transition
+/// layout. Names, paths and timings are left out.
+pub fn config_fingerprint(config: &ReplayConfig) -> u64 {
+    let s = &config.service;
+    let text = format!(
+        "{:?}|{:?}|actors {} chunk {} queue {} batch {}|obs {OBS_BYTES} mask {MASK_WORDS} transition {}",
+        config.replay,
+        config.rate_limiter,
+        s.max_actors,
+        s.actor_chunk,
+        s.actor_queue,
+        s.max_batch,
+        size_of::<Transition>(),
+    );
+    fnv1a(text.as_bytes())
+}
+
+/// Removes what killed processes left of `config`'s services in shared memory, so a
+/// new run starts cleanly.
+pub fn cleanup_stale(config: &ReplayConfig) -> anyhow::Result<()> {
+    services::Services::open(&config.service)?.cleanup_dead_nodes();
+    Ok(())
+}

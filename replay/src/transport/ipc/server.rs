@@ -1,0 +1,368 @@
+//! Service end of the iceoryx2 transport: takes transitions, answers hellos,
+//! flushes and sample requests, and refuses peers whose config differs.
+
+use std::collections::{HashMap, VecDeque};
+use std::mem::MaybeUninit;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, SendError};
+
+use super::Svc;
+use super::messages::{
+    Ack, BatchHeader, BatchItem, ChunkHeader, PriorityUpdate, RequestMsg, STATUS_CONFIG_MISMATCH,
+    STATUS_OK, STATUS_TOO_LARGE,
+};
+use super::services::{Services, has_subscribers, send_header_only, token};
+use crate::config::ReplayConfig;
+use crate::prioritized_replay::{BatchWriter, SampledTransition};
+use crate::transport::{ReplayProgress, SampleRequest, ServerTransport};
+use crate::{OBS_BYTES, SampleKey, Transition};
+
+/// A sender not heard from for this long is forgotten (its counts restart if it
+/// comes back, which only matters for loss accounting of a paused actor).
+const FORGET_AFTER: Duration = Duration::from_secs(600);
+/// Sample requests kept waiting at most (the learner has one or two in flight).
+const MAX_QUEUED_REQUESTS: usize = 16;
+
+/// What the service knows about one actor connection.
+struct SenderState {
+    /// Sequence number of the next expected transition.
+    next: u64,
+    received: u64,
+    last_seen: Instant,
+}
+
+/// Service end of the iceoryx2 transport.
+pub struct IpcServer {
+    services: Services,
+    transitions: Subscriber<Svc, [Transition], ChunkHeader>,
+    control: Subscriber<Svc, ChunkHeader, ()>,
+    acks: Publisher<Svc, Ack, ()>,
+    requests: Subscriber<Svc, RequestMsg, ()>,
+    updates: Subscriber<Svc, [PriorityUpdate], ()>,
+    batches: Publisher<Svc, [BatchItem], BatchHeader>,
+    senders: HashMap<u64, SenderState>,
+    queued: VecDeque<SampleRequest>,
+    lost: u64,
+    refused: u64,
+    fingerprint: u64,
+    incarnation: u64,
+    idle_sleep: Duration,
+    idle_turns: u32,
+    keys: Vec<SampleKey>,
+    priorities: Vec<f32>,
+}
+
+impl IpcServer {
+    /// Opens (or creates) the services named in `config` and subscribes as the
+    /// replay. Refused when another live replay serves the same name.
+    pub fn bind(config: &ReplayConfig) -> anyhow::Result<Self> {
+        let service = &config.service;
+        let services = Services::open(service)?;
+        services.cleanup_dead_nodes();
+        anyhow::ensure!(
+            !has_subscribers(&services.transitions),
+            "another replay service is already serving {}: stop it, or give this one another service.name (--name)",
+            service.name
+        );
+        let busy = |what: &str, e: &dyn std::fmt::Debug| {
+            anyhow::anyhow!(
+                "cannot {what} on {}: {e:?} (is another replay service running with this service.name?)",
+                service.name
+            )
+        };
+        let transitions = services
+            .transitions
+            .subscriber_builder()
+            .buffer_size(service.actor_queue)
+            .create()
+            .map_err(|e| busy("receive transitions", &e))?;
+        let control = services
+            .control
+            .subscriber_builder()
+            .create()
+            .map_err(|e| busy("receive hellos", &e))?;
+        let acks = services
+            .acks
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| busy("send acks", &e))?;
+        let requests = services
+            .requests
+            .subscriber_builder()
+            .create()
+            .map_err(|e| busy("receive requests", &e))?;
+        let updates = services
+            .updates
+            .subscriber_builder()
+            .create()
+            .map_err(|e| busy("receive updates", &e))?;
+        let batches = services
+            .give_up_after(
+                services
+                    .batches
+                    .publisher_builder()
+                    .initial_max_slice_len(service.max_batch),
+                // A learner that stopped reading (or was killed) loses the batch, nothing else.
+                BackpressureAction::DiscardData,
+            )
+            .create()
+            .map_err(|e| busy("send batches", &e))?;
+        Ok(Self {
+            transitions,
+            control,
+            acks,
+            requests,
+            updates,
+            batches,
+            senders: HashMap::new(),
+            queued: VecDeque::new(),
+            lost: 0,
+            refused: 0,
+            fingerprint: super::config_fingerprint(config),
+            incarnation: token(),
+            idle_sleep: Duration::from_micros(service.idle_sleep_us),
+            idle_turns: 0,
+            keys: Vec::new(),
+            priorities: Vec::new(),
+            services,
+        })
+    }
+
+    /// Chunks and requests refused because the peer's config differs.
+    pub fn refused(&self) -> u64 {
+        self.refused
+    }
+
+    fn sender(&mut self, header: &ChunkHeader) -> &mut SenderState {
+        let state = self
+            .senders
+            .entry(header.sender)
+            .or_insert_with(|| SenderState {
+                next: header.seq,
+                received: 0,
+                last_seen: Instant::now(),
+            });
+        state.last_seen = Instant::now();
+        state
+    }
+
+    fn header(&self, request_id: u64, status: u64, progress: ReplayProgress) -> BatchHeader {
+        BatchHeader {
+            request_id,
+            status,
+            incarnation: self.incarnation,
+            config: self.fingerprint,
+            inserts: progress.inserts,
+            episodes: progress.episodes,
+        }
+    }
+
+    /// Answers `request_id` with no items and `status`.
+    fn answer_empty(&self, request_id: u64, status: u64) -> anyhow::Result<()> {
+        let header = self.header(request_id, status, ReplayProgress::default());
+        match send_header_only(&self.batches, header)
+            .map_err(|e| anyhow::anyhow!("cannot loan an empty batch: {e:?}"))?
+        {
+            Ok(_) | Err(SendError::UnableToDeliver) => Ok(()),
+            Err(e) => Err(anyhow::anyhow!("cannot send an answer: {e:?}")),
+        }
+    }
+}
+
+impl ServerTransport for IpcServer {
+    fn receive_transitions(
+        &mut self,
+        insert: &mut dyn FnMut(&[Transition]),
+    ) -> anyhow::Result<usize> {
+        loop {
+            let sample = match self.transitions.receive() {
+                Ok(Some(sample)) => sample,
+                Ok(None) => return Ok(0),
+                // A peer's connection went bad (e.g. killed mid-send): skip it this round.
+                Err(_) => return Ok(0),
+            };
+            self.idle_turns = 0;
+            let header = *sample.user_header();
+            if header.config != self.fingerprint || header.kind != ChunkHeader::DATA {
+                self.refused += 1;
+                continue;
+            }
+            let payload = sample.payload();
+            let state = self.sender(&header);
+            let gap = header.seq.saturating_sub(state.next);
+            state.next = header.seq + payload.len() as u64;
+            state.received += payload.len() as u64;
+            self.lost += gap;
+            insert(payload);
+            return Ok(payload.len());
+        }
+    }
+
+    fn answer_control(&mut self) -> anyhow::Result<bool> {
+        let mut any = false;
+        while let Ok(Some(sample)) = self.control.receive() {
+            any = true;
+            let header = *sample.payload();
+            let (received, status) = if header.config == self.fingerprint {
+                (self.sender(&header).received, STATUS_OK)
+            } else {
+                self.refused += 1;
+                eprintln!(
+                    "replay: refused an actor whose config fingerprint {:016x} is not ours ({:016x})",
+                    header.config, self.fingerprint
+                );
+                (0, STATUS_CONFIG_MISMATCH)
+            };
+            // Lossy service: never blocks; the actor repeats its hello/flush.
+            let _ = self.acks.send_copy(Ack {
+                sender: header.sender,
+                received,
+                status,
+                config: self.fingerprint,
+            });
+        }
+        while let Ok(Some(sample)) = self.requests.receive() {
+            any = true;
+            let msg = *sample.payload();
+            if msg.config != self.fingerprint {
+                self.refused += 1;
+                self.answer_empty(msg.id, STATUS_CONFIG_MISMATCH)?;
+            } else if msg.batch_size == 0 {
+                self.answer_empty(msg.id, STATUS_OK)?;
+            } else if msg.batch_size > self.services.config.max_batch as u64 {
+                self.answer_empty(msg.id, STATUS_TOO_LARGE)?;
+            } else if self.queued.len() < MAX_QUEUED_REQUESTS {
+                self.queued.push_back(SampleRequest {
+                    id: msg.id,
+                    batch_size: msg.batch_size as usize,
+                });
+            }
+        }
+        if any {
+            self.idle_turns = 0;
+        }
+        Ok(any)
+    }
+
+    fn receive_priority_updates(
+        &mut self,
+        apply: &mut dyn FnMut(&[SampleKey], &[f32]),
+    ) -> anyhow::Result<usize> {
+        let mut n = 0;
+        while let Ok(Some(sample)) = self.updates.receive() {
+            self.keys.clear();
+            self.priorities.clear();
+            for u in sample.payload() {
+                self.keys.push(u.key);
+                self.priorities.push(u.priority);
+            }
+            apply(&self.keys, &self.priorities);
+            n += self.keys.len();
+        }
+        if n > 0 {
+            self.idle_turns = 0;
+        }
+        Ok(n)
+    }
+
+    fn receive_sample_request(&mut self) -> anyhow::Result<Option<SampleRequest>> {
+        self.answer_control()?;
+        Ok(self.queued.pop_front())
+    }
+
+    fn send_batch(
+        &mut self,
+        request: &SampleRequest,
+        progress: ReplayProgress,
+        fill: &mut dyn FnMut(&mut dyn BatchWriter) -> bool,
+    ) -> anyhow::Result<()> {
+        let header = self.header(request.id, STATUS_OK, progress);
+        let len = request.batch_size;
+        let mut sample = self
+            .batches
+            .loan_slice_uninit(len)
+            .map_err(|e| anyhow::anyhow!("cannot loan a batch of {len}: {e:?}"))?;
+        *sample.user_header_mut() = header;
+        let mut writer = ShmWriter {
+            items: sample.payload_mut(),
+            written: 0,
+        };
+        let filled = fill(&mut writer) && writer.written == len;
+        let result = if filled {
+            // SAFETY: `fill` wrote all `len` items (checked through `written`).
+            unsafe { sample.assume_init() }.send()
+        } else {
+            drop(sample);
+            send_header_only(&self.batches, header)
+                .map_err(|e| anyhow::anyhow!("cannot loan an empty batch: {e:?}"))?
+        };
+        match result {
+            Ok(_) | Err(SendError::UnableToDeliver) => Ok(()),
+            Err(e) => Err(anyhow::anyhow!("cannot send a batch: {e:?}")),
+        }
+    }
+
+    fn wait(&mut self, timeout: Duration, _transitions: bool) {
+        // Idle for a while: back off from idle_sleep_us to 2 ms between polls.
+        self.idle_turns = self.idle_turns.saturating_add(1);
+        let backoff = self.idle_sleep * (1 << (self.idle_turns / 64).min(6));
+        std::thread::sleep(timeout.min(backoff).min(Duration::from_millis(2)));
+    }
+
+    fn housekeeping(&mut self) -> anyhow::Result<()> {
+        self.services.cleanup_dead_nodes();
+        self.senders
+            .retain(|_, state| state.last_seen.elapsed() < FORGET_AFTER);
+        Ok(())
+    }
+
+    fn lost(&self) -> u64 {
+        self.lost
+    }
+}
+
+/// Writes sampled transitions straight into a loaned shared-memory slice.
+struct ShmWriter<'a> {
+    items: &'a mut [MaybeUninit<BatchItem>],
+    written: usize,
+}
+
+impl BatchWriter for ShmWriter<'_> {
+    fn reserve(&mut self, len: usize) {
+        assert!(
+            len <= self.items.len(),
+            "batch of {len} in a slice of {}",
+            self.items.len()
+        );
+    }
+
+    fn write(&mut self, index: usize, item: &SampledTransition<'_>) {
+        let p = self.items[index].as_mut_ptr();
+        // SAFETY: `p` points at one properly aligned, writable `BatchItem`; each field
+        // is written through a raw pointer without reading or creating a reference to
+        // uninitialised memory.
+        unsafe {
+            std::ptr::copy_nonoverlapping(
+                item.obs.as_ptr(),
+                (&raw mut (*p).obs).cast::<u8>(),
+                OBS_BYTES,
+            );
+            std::ptr::copy_nonoverlapping(
+                item.next_obs.as_ptr(),
+                (&raw mut (*p).next_obs).cast::<u8>(),
+                OBS_BYTES,
+            );
+            (&raw mut (*p).next_mask).write(*item.next_mask);
+            (&raw mut (*p).key).write(item.key);
+            (&raw mut (*p).weight).write(item.weight);
+            (&raw mut (*p).reward).write(item.reward);
+            (&raw mut (*p).discount).write(item.discount);
+            (&raw mut (*p).action).write(item.action);
+        }
+        self.written += 1;
+    }
+}

@@ -1,0 +1,293 @@
+//! The iceoryx2 services of one replay, opened or created with explicit limits (the
+//! defaults of iceoryx2 0.10 are lossy and tiny), and the send/poll helpers every end
+//! uses.
+
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo, LoanError, SendError};
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    Builder as PubSubBuilder, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSub;
+use iceoryx2::service::port_factory::publisher::PortFactoryPublisher;
+
+use super::Svc;
+use super::messages::{
+    Ack, BatchHeader, BatchItem, ChunkHeader, PriorityUpdate, RequestMsg, WeightsHeader,
+};
+use crate::Transition;
+use crate::config::ServiceConfig;
+
+/// Peers per service besides the actors: the service, a learner, an evaluator, and
+/// spares for restarting processes whose dead nodes are not cleaned up yet.
+pub(super) const SPARE: usize = 6;
+
+/// The iceoryx2 services of one replay.
+pub(super) struct Services {
+    pub node: Node<Svc>,
+    /// Actors -> service: transitions (lossless: a slow service makes actors wait).
+    pub transitions: PubSub<Svc, [Transition], ChunkHeader>,
+    /// Actors -> service: hellos and flushes, read whatever the rate limiter says.
+    pub control: PubSub<Svc, ChunkHeader, ()>,
+    /// Service -> actors: answers to hellos and flushes (lossy; actors repeat).
+    pub acks: PubSub<Svc, Ack, ()>,
+    /// Learner -> service: sample requests and hellos.
+    pub requests: PubSub<Svc, RequestMsg, ()>,
+    /// Learner -> service: new priorities.
+    pub updates: PubSub<Svc, [PriorityUpdate], ()>,
+    /// Service -> learner: one batch per request.
+    pub batches: PubSub<Svc, [BatchItem], BatchHeader>,
+    /// Learner -> actors: the newest acting weights (lossy, history of one).
+    pub weights: PubSub<Svc, [u8], WeightsHeader>,
+    pub config: ServiceConfig,
+}
+
+fn name(config: &ServiceConfig, topic: &str) -> anyhow::Result<ServiceName> {
+    let full = format!("{}/{topic}", config.name);
+    ServiceName::new(&full)
+        .map_err(|e| anyhow::anyhow!("bad iceoryx2 service name {full:?}: {e:?}"))
+}
+
+/// Peer and queue limits of one service.
+struct Limits {
+    /// Lossy: a full subscriber queue drops its oldest sample instead of blocking.
+    safe_overflow: bool,
+    publishers: usize,
+    subscribers: usize,
+    /// Samples a subscriber queues.
+    buffer: usize,
+    /// Samples a late subscriber gets at once.
+    history: usize,
+}
+
+impl Limits {
+    fn lossless(publishers: usize, subscribers: usize, buffer: usize) -> Self {
+        Self {
+            safe_overflow: false,
+            publishers,
+            subscribers,
+            buffer,
+            history: 0,
+        }
+    }
+}
+
+/// Opens or creates the service `topic` of `config` with `limits` (room for every
+/// actor's node); `open` is the builder's `open_or_create`, which iceoryx2 defines
+/// apart for slices.
+fn open_topic<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
+    node: &Node<Svc>,
+    config: &ServiceConfig,
+    topic: &str,
+    limits: Limits,
+    open: impl FnOnce(
+        PubSubBuilder<P, H, Svc>,
+    ) -> Result<PubSub<Svc, P, H>, PublishSubscribeOpenOrCreateError>,
+) -> anyhow::Result<PubSub<Svc, P, H>> {
+    let builder = node
+        .service_builder(&name(config, topic)?)
+        .publish_subscribe::<P>()
+        .user_header::<H>()
+        .enable_safe_overflow(limits.safe_overflow)
+        .max_publishers(limits.publishers)
+        .max_subscribers(limits.subscribers)
+        .max_nodes(config.max_actors + SPARE)
+        .history_size(limits.history)
+        .subscriber_max_buffer_size(limits.buffer)
+        .subscriber_max_borrowed_samples(2);
+    open(builder).with_context(|| {
+        format!(
+            "cannot open iceoryx2 service {}/{topic} (a replay with other limits may be using this name; pick another service.name)",
+            config.name
+        )
+    })
+}
+
+/// Whether anyone subscribes to `service`.
+pub(super) fn has_subscribers<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
+    service: &PubSub<Svc, P, H>,
+) -> bool {
+    service.dynamic_config().number_of_subscribers() > 0
+}
+
+/// Sends a sample of no items with `header`; the outer error is the failed loan.
+pub(super) fn send_header_only<P: Debug + ZeroCopySend, H: Debug + Default + ZeroCopySend>(
+    publisher: &Publisher<Svc, [P], H>,
+    header: H,
+) -> Result<Result<usize, SendError>, LoanError> {
+    let mut sample = publisher.loan_slice_uninit(0)?;
+    *sample.user_header_mut() = header;
+    // SAFETY: a slice of length 0 has nothing to initialise.
+    Ok(unsafe { sample.assume_init() }.send())
+}
+
+/// Calls `send` every 20 ms until `answered` returns an answer or `timeout` passes.
+pub(super) fn resend_until_answered<T>(
+    timeout: Duration,
+    mut send: impl FnMut() -> anyhow::Result<()>,
+    mut answered: impl FnMut() -> anyhow::Result<Option<T>>,
+) -> anyhow::Result<Option<T>> {
+    let deadline = Instant::now() + timeout;
+    let mut next_send = Instant::now();
+    poll_until(deadline, || {
+        if Instant::now() >= next_send {
+            send()?;
+            next_send = Instant::now() + Duration::from_millis(20);
+        }
+        answered()
+    })
+}
+
+impl Services {
+    pub fn open(config: &ServiceConfig) -> anyhow::Result<Self> {
+        // iceoryx2 warns at every process start that it uses its default config;
+        // errors still show, and IOX2_LOG_LEVEL overrides.
+        static QUIET: std::sync::Once = std::sync::Once::new();
+        QUIET.call_once(|| set_log_level_from_env_or(LogLevel::Error));
+        let node = NodeBuilder::new()
+            // Signals are the process's business (see `crate::Shutdown`): iceoryx2's
+            // own handling swallows SIGTERM after the first wait.
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .context("cannot create an iceoryx2 node (is /dev/shm writable?)")?;
+        let actors = config.max_actors + SPARE;
+        let lossy = |publishers, subscribers, buffer| Limits {
+            safe_overflow: true,
+            ..Limits::lossless(publishers, subscribers, buffer)
+        };
+        Ok(Self {
+            transitions: open_topic::<[Transition], ChunkHeader>(
+                &node,
+                config,
+                "transitions",
+                Limits::lossless(actors, SPARE, config.actor_queue),
+                |b| b.open_or_create(),
+            )?,
+            control: open_topic::<ChunkHeader, ()>(&node, config, "control", lossy(actors, SPARE, 64), |b| {
+                b.open_or_create()
+            })?,
+            acks: open_topic::<Ack, ()>(&node, config, "acks", lossy(SPARE, actors, 16), |b| {
+                b.open_or_create()
+            })?,
+            requests: open_topic::<RequestMsg, ()>(
+                &node,
+                config,
+                "requests",
+                Limits::lossless(SPARE, SPARE, 16),
+                |b| b.open_or_create(),
+            )?,
+            updates: open_topic::<[PriorityUpdate], ()>(
+                &node,
+                config,
+                "updates",
+                Limits::lossless(SPARE, SPARE, 16),
+                |b| b.open_or_create(),
+            )?,
+            batches: open_topic::<[BatchItem], BatchHeader>(
+                &node,
+                config,
+                "batches",
+                Limits::lossless(SPARE, SPARE, 4),
+                |b| b.open_or_create(),
+            )?,
+            weights: open_topic::<[u8], WeightsHeader>(
+                &node,
+                config,
+                "weights",
+                Limits {
+                    history: 1,
+                    ..lossy(SPARE, actors, 1)
+                },
+                |b| b.open_or_create(),
+            )?,
+            node,
+            config: config.clone(),
+        })
+    }
+
+    /// Sets up a publisher with one loan that waits up to `send_retry_ms` on a full
+    /// receiver, then does `then`, so the caller can check whether the receiver is still
+    /// alive.
+    pub fn give_up_after<'f, P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
+        &self,
+        builder: PortFactoryPublisher<'f, Svc, P, H>,
+        then: BackpressureAction,
+    ) -> PortFactoryPublisher<'f, Svc, P, H> {
+        let limit = Duration::from_millis(self.config.send_retry_ms);
+        builder
+            .max_loaned_samples(1)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(move |info: &BackpressureInfo| {
+                if info.elapsed_time < limit {
+                    BackpressureAction::Retry
+                } else {
+                    then
+                }
+            })
+    }
+
+    pub fn cleanup_dead_nodes(&self) {
+        self.node.try_cleanup_dead_nodes();
+    }
+}
+
+/// A token no other sink, learner or replay uses.
+pub(super) fn token() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNT: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let n = COUNT.fetch_add(1, Ordering::Relaxed);
+    (u64::from(std::process::id()) << 32)
+        ^ nanos.rotate_left(17)
+        ^ n.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+/// Sends one sample built by `send`; on a full receiver that does not drain (or a
+/// dead one), cleans dead nodes and retries while `alive()` says the receiver exists.
+/// Returns false when no receiver is left.
+pub(super) fn deliver(
+    services: &Services,
+    alive: &dyn Fn() -> bool,
+    mut send: impl FnMut() -> Result<usize, SendError>,
+) -> anyhow::Result<bool> {
+    loop {
+        match send() {
+            Ok(n) if n > 0 => return Ok(true),
+            Ok(_) | Err(SendError::UnableToDeliver) => {
+                services.cleanup_dead_nodes();
+                if !alive() {
+                    return Ok(false);
+                }
+            }
+            Err(e) => return Err(anyhow::anyhow!("iceoryx2 send failed: {e:?}")),
+        }
+    }
+}
+
+/// Polls `ready` every 20 us-1 ms until it returns `Some` or `deadline` passes.
+pub(super) fn poll_until<T>(
+    deadline: Instant,
+    mut ready: impl FnMut() -> anyhow::Result<Option<T>>,
+) -> anyhow::Result<Option<T>> {
+    let mut idle = 0u32;
+    loop {
+        if let Some(v) = ready()? {
+            return Ok(Some(v));
+        }
+        if Instant::now() >= deadline {
+            return Ok(None);
+        }
+        idle += 1;
+        if idle < 64 {
+            std::thread::yield_now();
+        } else {
+            std::thread::sleep(Duration::from_micros(if idle < 1000 { 20 } else { 500 }));
+        }
+    }
+}

@@ -1,0 +1,220 @@
+//! Actor end: publishes transitions to the replay service, and reconnects (same
+//! sequence numbering) when the service restarts.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, SendError};
+
+use super::Svc;
+use super::messages::{Ack, ChunkHeader, STATUS_CONFIG_MISMATCH};
+use super::services::{Services, deliver, has_subscribers, resend_until_answered, token};
+use crate::config::ReplayConfig;
+use crate::{Shutdown, Transition, TransitionSink};
+
+/// Actor end: publishes transitions to the replay service.
+pub struct IpcSink {
+    services: Services,
+    publisher: Publisher<Svc, [Transition], ChunkHeader>,
+    control: Publisher<Svc, ChunkHeader, ()>,
+    acks: Subscriber<Svc, Ack, ()>,
+    sender: u64,
+    seq: u64,
+    fingerprint: u64,
+    /// How long to wait for a (restarted) service to answer.
+    timeout: Duration,
+    shutdown: Shutdown,
+    reconnects: u64,
+}
+
+impl IpcSink {
+    /// Connects to the replay service of `config` (waiting up to `timeout` for it to
+    /// answer a hello; the same bound applies when it restarts later). A replay whose
+    /// config differs in what matters refuses the connection.
+    pub fn connect(
+        config: &ReplayConfig,
+        shutdown: Shutdown,
+        timeout: Duration,
+    ) -> anyhow::Result<Self> {
+        let services = Services::open(&config.service)?;
+        let name = &config.service.name;
+        let publisher = services
+            .give_up_after(
+                services
+                    .transitions
+                    .publisher_builder()
+                    .initial_max_slice_len(config.service.actor_chunk),
+                BackpressureAction::DiscardDataAndFail,
+            )
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot publish to {name}/transitions: {e:?} (more than service.max_actors actors?)"))?;
+        let control = services
+            .control
+            .publisher_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot publish to {name}/control: {e:?}"))?;
+        let acks = services
+            .acks
+            .subscriber_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot subscribe to {name}/acks: {e:?}"))?;
+        let mut sink = Self {
+            services,
+            publisher,
+            control,
+            acks,
+            sender: token(),
+            seq: 0,
+            fingerprint: super::config_fingerprint(config),
+            timeout,
+            shutdown,
+            reconnects: 0,
+        };
+        sink.handshake()?;
+        Ok(sink)
+    }
+
+    fn service_alive(&self) -> bool {
+        has_subscribers(&self.services.transitions)
+    }
+
+    /// Sends `kind` on `control` until the service acks with at least `received`.
+    fn round_trip(&mut self, kind: u64, received: u64, timeout: Duration) -> anyhow::Result<bool> {
+        let header = ChunkHeader {
+            sender: self.sender,
+            seq: self.seq,
+            kind,
+            config: self.fingerprint,
+        };
+        let answer = resend_until_answered(
+            timeout,
+            || {
+                // Lossy service: a full queue drops the oldest; we repeat anyway.
+                let _ = self.control.send_copy(header);
+                Ok(())
+            },
+            || {
+                while let Some(ack) = self
+                    .acks
+                    .receive()
+                    .map_err(|e| anyhow::anyhow!("ack receive failed: {e:?}"))?
+                {
+                    if ack.sender != header.sender {
+                        continue;
+                    }
+                    if ack.status == STATUS_CONFIG_MISMATCH {
+                        return Ok(Some(Err(ack.config)));
+                    }
+                    if ack.received >= received {
+                        return Ok(Some(Ok(())));
+                    }
+                }
+                Ok(None)
+            },
+        )?;
+        match answer {
+            None => Ok(false),
+            Some(Ok(())) => Ok(true),
+            Some(Err(theirs)) => anyhow::bail!(
+                "the replay service {} refused this actor: its config (fingerprint {theirs:016x}) differs from ours ({:016x}) in the replay, rate limiter, transport sizes or observation layout; start every role from the same config (the launcher writes DIR/config.toml)",
+                self.services.config.name,
+                self.fingerprint
+            ),
+        }
+    }
+
+    fn handshake(&mut self) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.round_trip(ChunkHeader::HELLO, 0, self.timeout)?,
+            "no replay service answered on {} within {:?}; start `unload replay` with the same service.name",
+            self.services.config.name,
+            self.timeout
+        );
+        Ok(())
+    }
+
+    /// Waits for a restarted service (up to the connect timeout) and shakes hands
+    /// again; what the old one had queued is lost (counted by nobody: the new service
+    /// starts counting at our current sequence number).
+    fn reconnect(&mut self) -> anyhow::Result<()> {
+        let deadline = Instant::now() + self.timeout;
+        eprintln!(
+            "actor sink: the replay service {} is gone; waiting up to {:?} for it to come back",
+            self.services.config.name, self.timeout
+        );
+        while !self.service_alive() {
+            anyhow::ensure!(
+                !self.shutdown.requested(),
+                "stopped while waiting for the replay service"
+            );
+            anyhow::ensure!(
+                Instant::now() < deadline,
+                "the replay service {} did not come back within {:?}",
+                self.services.config.name,
+                self.timeout
+            );
+            self.services.cleanup_dead_nodes();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        self.handshake()?;
+        self.reconnects += 1;
+        Ok(())
+    }
+
+    /// Waits until the service has received everything sent so far.
+    pub fn flush(&mut self, timeout: Duration) -> anyhow::Result<()> {
+        let seq = self.seq;
+        anyhow::ensure!(
+            self.round_trip(ChunkHeader::FLUSH, seq, timeout)?,
+            "the replay service did not confirm {seq} transitions within {timeout:?}"
+        );
+        Ok(())
+    }
+
+    /// Transitions sent so far.
+    pub fn sent(&self) -> u64 {
+        self.seq
+    }
+
+    /// Times this sink reconnected to a restarted service.
+    pub fn reconnects(&self) -> u64 {
+        self.reconnects
+    }
+}
+
+impl TransitionSink for IpcSink {
+    fn send(&mut self, transitions: &[Transition]) -> anyhow::Result<()> {
+        for chunk in transitions.chunks(self.services.config.actor_chunk) {
+            loop {
+                let header = ChunkHeader {
+                    sender: self.sender,
+                    seq: self.seq,
+                    kind: ChunkHeader::DATA,
+                    config: self.fingerprint,
+                };
+                let publisher = &self.publisher;
+                // A blocked actor (the rate limiter holds inserts back) still stops.
+                let waiting = || self.service_alive() && !self.shutdown.requested();
+                let delivered = deliver(&self.services, &waiting, || {
+                    let mut sample = publisher
+                        .loan_slice_uninit(chunk.len())
+                        .map_err(SendError::LoanError)?;
+                    *sample.user_header_mut() = header;
+                    sample.write_from_slice(chunk).send()
+                })?;
+                if delivered {
+                    break;
+                }
+                anyhow::ensure!(
+                    !self.shutdown.requested(),
+                    "stopped; {} transitions were not delivered",
+                    chunk.len()
+                );
+                self.reconnect()?;
+            }
+            self.seq += chunk.len() as u64;
+        }
+        Ok(())
+    }
+}

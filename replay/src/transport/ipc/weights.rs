@@ -1,0 +1,124 @@
+//! The newest acting weights, learner -> actors, as one versioned shared-memory
+//! payload of bytes (the format is the learner's; this end only moves and checks it).
+//! Lossy with a history of one: a slow or dead actor never blocks the learner, and an
+//! actor that joins late gets the newest version at once.
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+
+use super::Svc;
+use super::messages::WeightsHeader;
+use super::services::Services;
+use crate::config::ServiceConfig;
+
+/// The learner's end.
+pub struct IpcWeightsPublisher {
+    services: Services,
+    /// Created at the first publish, sized for that payload (the network's size is
+    /// fixed for a run).
+    publisher: Option<Publisher<Svc, [u8], WeightsHeader>>,
+}
+
+impl IpcWeightsPublisher {
+    /// Opens the `weights` service of the replay named in `config`.
+    pub fn open(config: &ServiceConfig) -> anyhow::Result<Self> {
+        Ok(Self {
+            services: Services::open(config)?,
+            publisher: None,
+        })
+    }
+
+    /// Makes `bytes` (version `version`) the newest weights.
+    pub fn publish(&mut self, version: u64, bytes: &[u8]) -> anyhow::Result<()> {
+        if self.publisher.is_none() {
+            let publisher = self
+                .services
+                .weights
+                .publisher_builder()
+                .initial_max_slice_len(bytes.len())
+                .max_loaned_samples(1)
+                .create()
+                .map_err(|e| anyhow::anyhow!("cannot publish weights: {e:?} (another learner on this replay?)"))?;
+            self.publisher = Some(publisher);
+        }
+        let publisher = self.publisher.as_ref().expect("created above");
+        let mut sample = publisher
+            .loan_slice_uninit(bytes.len())
+            .map_err(|e| anyhow::anyhow!("cannot loan {} bytes for weights: {e:?}", bytes.len()))?;
+        *sample.user_header_mut() = WeightsHeader {
+            version,
+            checksum: u64::from(crc32fast::hash(bytes)),
+        };
+        sample
+            .write_from_slice(bytes)
+            .send()
+            .map_err(|e| anyhow::anyhow!("cannot send weights: {e:?}"))?;
+        Ok(())
+    }
+
+    /// Hands the newest weights to subscribers that joined since the last publish.
+    pub fn serve_late_joiners(&self) {
+        if let Some(publisher) = &self.publisher {
+            let _ = publisher.update_connections();
+        }
+    }
+}
+
+/// An actor's (or evaluator's) end.
+pub struct IpcWeightsSubscriber {
+    _services: Services,
+    subscriber: Subscriber<Svc, [u8], WeightsHeader>,
+}
+
+impl IpcWeightsSubscriber {
+    /// Subscribes to the `weights` service of the replay named in `config`.
+    pub fn open(config: &ServiceConfig) -> anyhow::Result<Self> {
+        let services = Services::open(config)?;
+        let subscriber = services
+            .weights
+            .subscriber_builder()
+            .buffer_size(1)
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot subscribe to weights: {e:?} (more than service.max_actors actors?)"))?;
+        Ok(Self {
+            _services: services,
+            subscriber,
+        })
+    }
+
+    /// Calls `read(version, bytes)` on the newest weights received since the last call
+    /// whose version differs from `have`, straight from shared memory. A payload whose
+    /// checksum does not match is an error (the caller keeps what it has).
+    pub fn newest<T>(
+        &self,
+        have: u64,
+        read: impl FnOnce(u64, &[u8]) -> anyhow::Result<T>,
+    ) -> anyhow::Result<Option<T>> {
+        let mut newest = None;
+        while let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(|e| anyhow::anyhow!("weights receive failed: {e:?}"))?
+        {
+            newest = Some(sample);
+        }
+        let Some(sample) = newest else {
+            return Ok(None);
+        };
+        let header = *sample.user_header();
+        if header.version == have {
+            return Ok(None);
+        }
+        let bytes = sample.payload();
+        let checksum = u64::from(crc32fast::hash(bytes));
+        anyhow::ensure!(
+            checksum == header.checksum,
+            "weights version {} arrived corrupt ({} bytes, checksum {checksum:08x} instead of {:08x})",
+            header.version,
+            bytes.len(),
+            header.checksum
+        );
+        read(header.version, bytes).map(Some)
+    }
+}
