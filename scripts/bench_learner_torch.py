@@ -56,8 +56,9 @@ class Critics(nn.Module):
                 Block(w(512), s(256)), Block(w(256), s(256), conv=False), Up(),
                 Block(w(256), s(128)), Block(w(128), s(128), conv=False), Up(),
                 Block(w(128), s(64)), Block(w(64), s(64), conv=False), Up(),
+                # ravens' ResNet43_8s head: conv and identity blocks [16, 16, 1], no ReLU
                 Block(w(64), [w(16), w(16), 1], final_relu=False),
-                Block(1, [1, 1, 1], conv=False, final_relu=False),
+                Block(1, [w(16), w(16), 1], conv=False, final_relu=False),
             )
             for _ in range(k)
         )

@@ -6,7 +6,7 @@ use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unload_replay::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
-use unload_replay::{Batch, SampleKey, WorkspaceMask};
+use unload_replay::{Batch, WorkspaceMask};
 
 use crate::config::LearnerConfig;
 use crate::learning::Learner;
@@ -118,11 +118,7 @@ fn random_batch(n: usize, rng: &mut ChaCha8Rng) -> Batch {
         rewards: (0..n).map(|_| rng.random()).collect(),
         discounts: vec![1.0; n],
         weights: vec![1.0; n],
-        keys: (0..n as u32)
-            .map(|slot| SampleKey {
-                slot,
-                generation: 0,
-            })
-            .collect(),
+        // Sample keys and other replay bookkeeping: unused by the learner.
+        ..Default::default()
     }
 }

@@ -3,10 +3,21 @@
 //!
 //! Layout: `online.safetensors`, `target.safetensors`, `adam_m.safetensors`,
 //! `adam_v.safetensors` (fp32, NCHW, named as [`crate::Architecture::param_specs`]),
-//! and `checkpoint.json` (format, counters, config, caller's extra data, file sizes).
+//! and `checkpoint.json` (format, counters, config, caller's extra data, file sizes and
+//! checksums).
+//!
+//! Rotation: a save writes `.NAME.tmp` next to `NAME`, moves `NAME` to `.NAME.old`,
+//! moves `.NAME.tmp` to `NAME`, then removes `.NAME.old`, syncing each step. A process
+//! that dies in between leaves `.NAME.old` as the only checkpoint: loading `NAME` then
+//! falls back to it (and says so on stderr), and the next save replaces it.
+//!
+//! Checksums: each tensor file's FNV-1a 64 is stored in the manifest and checked when
+//! the file is loaded, so bytes corrupted in place are refused. Format 1 checkpoints
+//! (before checksums) still load, with a warning that they cannot be checked.
 
 use std::collections::BTreeMap;
 use std::fs;
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail, ensure};
@@ -18,7 +29,10 @@ use crate::learning::Learner;
 use crate::networks::Architecture;
 use crate::weights::PolicyWeights;
 
-const FORMAT: u32 = 1;
+/// Layout written: format 1 plus `checksums`.
+const FORMAT: u32 = 2;
+/// The layout without checksums, still read.
+const FORMAT_UNCHECKED: u32 = 1;
 const MANIFEST: &str = "checkpoint.json";
 const PARTS: [&str; 4] = ["online", "target", "adam_m", "adam_v"];
 
@@ -39,12 +53,27 @@ pub struct CheckpointMeta {
     pub extra: serde_json::Value,
     /// Byte size of each tensor file: a shorter file means a partial checkpoint.
     pub files: BTreeMap<String, u64>,
+    /// FNV-1a 64 of each tensor file's bytes, 16 hex digits (empty in format 1).
+    #[serde(default)]
+    pub checksums: BTreeMap<String, String>,
 }
 
 impl Learner {
     /// Writes a checkpoint of the whole learner state plus `extra` to `dir`, replacing
-    /// an existing one only once the new one is complete.
+    /// an existing one only once the new one is complete and synced. At every moment
+    /// `dir` or its fallback `.NAME.old` holds a good checkpoint (see the module docs).
     pub fn save_checkpoint(&self, dir: &Path, extra: serde_json::Value) -> anyhow::Result<()> {
+        self.save_checkpoint_with(dir, extra, &mut |_| Ok(()))
+    }
+
+    /// [`Learner::save_checkpoint`], calling `before(step)` ahead of each change to
+    /// the rotation; an error from it stops the save there, as a crash would (tests).
+    fn save_checkpoint_with(
+        &self,
+        dir: &Path,
+        extra: serde_json::Value,
+        before: &mut dyn FnMut(&str) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
         let tmp = sibling(dir, "tmp")?;
         if tmp.exists() {
             fs::remove_dir_all(&tmp)
@@ -58,6 +87,7 @@ impl Learner {
             .map(|s| s.name)
             .collect();
         let mut files = BTreeMap::new();
+        let mut checksums = BTreeMap::new();
         for (part, tensors) in
             PARTS
                 .iter()
@@ -77,7 +107,8 @@ impl Learner {
             let named: Vec<(&str, &Tensor)> = names.iter().map(String::as_str).zip(&host).collect();
             Tensor::write_safetensors(&named, &path)
                 .with_context(|| format!("writing {}", path.display()))?;
-            files.insert(file, sync(&path)?);
+            files.insert(file.clone(), sync(&path)?);
+            checksums.insert(file, checksum(&path)?);
         }
         let meta = CheckpointMeta {
             format: FORMAT,
@@ -87,47 +118,35 @@ impl Learner {
             config: self.config.clone(),
             extra,
             files,
+            checksums,
         };
         let manifest = tmp.join(MANIFEST);
         fs::write(&manifest, serde_json::to_vec_pretty(&meta)?)
             .with_context(|| format!("writing {}", manifest.display()))?;
         sync(&manifest)?;
-        let old = sibling(dir, "old")?;
-        if dir.exists() {
-            if old.exists() {
-                fs::remove_dir_all(&old)
-                    .with_context(|| format!("removing stale {}", old.display()))?;
-            }
-            fs::rename(dir, &old).with_context(|| {
-                format!("moving the previous checkpoint {} aside", dir.display())
-            })?;
-        }
-        fs::rename(&tmp, dir)
-            .with_context(|| format!("moving the new checkpoint into {}", dir.display()))?;
-        if old.exists() {
-            fs::remove_dir_all(&old)
-                .with_context(|| format!("removing the previous checkpoint {}", old.display()))?;
-        }
-        Ok(())
+        sync_dir(&tmp)?;
+        rotate(&tmp, dir, before)
     }
 
-    /// Restores a learner from `dir`: weights, target, Adam state and counters exactly
-    /// as saved. `config` must describe the same network (K, width divisor); its other
-    /// values (device, precision, hyperparameters) apply from here on.
+    /// Restores a learner from `dir` (or its fallback, see [`checkpoint_exists`]):
+    /// weights, target, Adam state and counters exactly as saved, every file checked
+    /// against its checksum. `config` must describe the same network (K, width
+    /// divisor); its other values (device, precision, hyperparameters) apply from here
+    /// on.
     pub fn resume(dir: &Path, config: LearnerConfig) -> anyhow::Result<(Self, CheckpointMeta)> {
-        let meta = read_meta(dir)?;
+        let (found, meta) = open(dir)?;
         ensure!(
             meta.config.network == config.network,
             "checkpoint {} holds a network with K = {}, width divisor {}, but the config asks for \
              K = {}, width divisor {}: resume with the run's own config",
-            dir.display(),
+            found.display(),
             meta.config.network.critics,
             meta.config.network.width_divisor,
             config.network.critics,
             config.network.width_divisor
         );
         let arch = Architecture::new(config.network);
-        let [online, target, m, v] = PARTS.map(|part| read_part(dir, part, &arch));
+        let [online, target, m, v] = PARTS.map(|part| read_part(&found, &meta, part, &arch));
         let learner = Learner::from_parts(
             config,
             &online?,
@@ -139,21 +158,110 @@ impl Learner {
     }
 }
 
-/// Reads and checks the manifest of `dir` (complete, known format, files present with
-/// the recorded sizes).
+/// Whether a checkpoint is stored at `dir`, or at its fallback `.NAME.old` (left when
+/// a save was interrupted between its two renames). Launchers should resume when this
+/// is true rather than start fresh: a fresh run's first save would replace it. True
+/// does not promise an intact checkpoint; [`Learner::resume`] checks that and says
+/// what is wrong.
+pub fn checkpoint_exists(dir: &Path) -> bool {
+    dir.is_dir() || sibling(dir, "old").is_ok_and(|old| old.is_dir())
+}
+
+/// Reads and checks the manifest of the checkpoint at `dir`, or at its fallback
+/// (complete, known format, files present with the recorded sizes). The files'
+/// checksums are checked when they are loaded ([`Learner::resume`],
+/// [`load_policy_weights`]).
 pub fn read_meta(dir: &Path) -> anyhow::Result<CheckpointMeta> {
-    if !dir.is_dir() {
-        let old = sibling(dir, "old")?;
-        if old.is_dir() {
-            bail!(
-                "no checkpoint at {}, but {} exists: a save was interrupted; rename it to {} to use it",
-                dir.display(),
-                old.display(),
-                dir.display()
-            );
+    Ok(open(dir)?.1)
+}
+
+/// The target critics of the checkpoint in `dir` (or its fallback) as policy weights
+/// (for evaluation), with the config they were trained with.
+pub fn load_policy_weights(dir: &Path) -> anyhow::Result<(PolicyWeights, LearnerConfig)> {
+    let (found, meta) = open(dir)?;
+    let arch = Architecture::new(meta.config.network);
+    let target = read_part(&found, &meta, "target", &arch)?;
+    let weights = PolicyWeights::from_tensors(meta.updates, meta.config.network, &target)?;
+    weights
+        .validate()
+        .with_context(|| format!("checkpoint {}", found.display()))?;
+    Ok((weights, meta.config))
+}
+
+/// Moves the complete checkpoint `tmp` to `dir` so that a crash at any step leaves a
+/// good checkpoint at `dir` or its fallback; `before` runs ahead of each step.
+fn rotate(
+    tmp: &Path,
+    dir: &Path,
+    before: &mut dyn FnMut(&str) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let old = sibling(dir, "old")?;
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if dir.exists() && old.exists() {
+        // An earlier save stopped before removing the fallback: keep an intact one.
+        if verify(dir).is_ok() {
+            before("remove the stale fallback")?;
+            remove(&old)?;
+        } else {
+            before("remove the broken checkpoint")?;
+            remove(dir)?;
         }
-        bail!("no checkpoint directory at {}", dir.display());
+        sync_dir(parent)?;
     }
+    if dir.exists() {
+        before("move the checkpoint to the fallback")?;
+        fs::rename(dir, &old)
+            .with_context(|| format!("moving the previous checkpoint {} aside", dir.display()))?;
+        sync_dir(parent)?;
+    }
+    before("move the new checkpoint into place")?;
+    fs::rename(tmp, dir)
+        .with_context(|| format!("moving the new checkpoint into {}", dir.display()))?;
+    sync_dir(parent)?;
+    if old.exists() {
+        before("remove the fallback")?;
+        remove(&old)?;
+        sync_dir(parent)?;
+    }
+    Ok(())
+}
+
+/// `dir` when it is a directory, else its fallback when that is (with a note on
+/// stderr), else an error.
+fn locate(dir: &Path) -> anyhow::Result<PathBuf> {
+    if dir.is_dir() {
+        return Ok(dir.to_path_buf());
+    }
+    let old = sibling(dir, "old")?;
+    if old.is_dir() {
+        eprintln!(
+            "no checkpoint at {}: using {}, the previous checkpoint left by an interrupted \
+             save (the next save replaces it)",
+            dir.display(),
+            old.display()
+        );
+        return Ok(old);
+    }
+    bail!(
+        "no checkpoint directory at {} (nor its fallback {})",
+        dir.display(),
+        old.display()
+    )
+}
+
+/// The checkpoint directory found for `dir` and its checked manifest.
+fn open(dir: &Path) -> anyhow::Result<(PathBuf, CheckpointMeta)> {
+    let found = locate(dir)?;
+    let meta = check_manifest(&found)?;
+    Ok((found, meta))
+}
+
+/// Reads the manifest of the directory `dir` and checks its format, config, file
+/// sizes and (from format 2) that every file has a checksum.
+fn check_manifest(dir: &Path) -> anyhow::Result<CheckpointMeta> {
     let manifest = dir.join(MANIFEST);
     let text = fs::read_to_string(&manifest).with_context(|| {
         format!(
@@ -163,12 +271,19 @@ pub fn read_meta(dir: &Path) -> anyhow::Result<CheckpointMeta> {
     })?;
     let meta: CheckpointMeta = serde_json::from_str(&text)
         .with_context(|| format!("{} is corrupt", manifest.display()))?;
-    ensure!(
-        meta.format == FORMAT,
-        "checkpoint {} has format {}, this build reads {FORMAT}",
-        dir.display(),
-        meta.format
-    );
+    match meta.format {
+        FORMAT => {}
+        FORMAT_UNCHECKED => eprintln!(
+            "warning: checkpoint {} has format {FORMAT_UNCHECKED}, without checksums: its \
+             files load unchecked (the next save writes format {FORMAT})",
+            dir.display()
+        ),
+        other => bail!(
+            "checkpoint {} has format {other}, this build reads formats {FORMAT_UNCHECKED} \
+             and {FORMAT}",
+            dir.display()
+        ),
+    }
     meta.config
         .validate()
         .with_context(|| format!("checkpoint {} holds an invalid config", dir.display()))?;
@@ -177,6 +292,11 @@ pub fn read_meta(dir: &Path) -> anyhow::Result<CheckpointMeta> {
         let Some(&expected) = meta.files.get(&file) else {
             bail!("checkpoint {} lists no {file}", dir.display())
         };
+        ensure!(
+            meta.format == FORMAT_UNCHECKED || meta.checksums.contains_key(&file),
+            "checkpoint {} is corrupt: its {MANIFEST} has no checksum for {file}",
+            dir.display()
+        );
         let path = dir.join(&file);
         let found = fs::metadata(&path)
             .with_context(|| format!("checkpoint {} is partial: {file} is missing", dir.display()))?
@@ -190,21 +310,53 @@ pub fn read_meta(dir: &Path) -> anyhow::Result<CheckpointMeta> {
     Ok(meta)
 }
 
-/// The target critics of the checkpoint in `dir` as policy weights (for evaluation),
-/// with the config they were trained with.
-pub fn load_policy_weights(dir: &Path) -> anyhow::Result<(PolicyWeights, LearnerConfig)> {
-    let meta = read_meta(dir)?;
-    let arch = Architecture::new(meta.config.network);
-    let target = read_part(dir, "target", &arch)?;
-    let weights = PolicyWeights::from_tensors(meta.updates, meta.config.network, &target)?;
-    weights
-        .validate()
-        .with_context(|| format!("checkpoint {}", dir.display()))?;
-    Ok((weights, meta.config))
+/// Whether the directory `dir` is a complete checkpoint whose files match their
+/// checksums.
+fn verify(dir: &Path) -> anyhow::Result<()> {
+    let meta = check_manifest(dir)?;
+    PARTS
+        .iter()
+        .try_for_each(|part| verify_file(dir, &meta, part))
 }
 
-/// One tensor file, checked against the architecture (names, shapes, finite values).
-fn read_part(dir: &Path, part: &str, arch: &Architecture) -> anyhow::Result<Vec<Tensor>> {
+/// Checks one tensor file against the manifest's checksum (format 1: nothing to check).
+fn verify_file(dir: &Path, meta: &CheckpointMeta, part: &str) -> anyhow::Result<()> {
+    let file = format!("{part}.safetensors");
+    let Some(expected) = meta.checksums.get(&file) else {
+        return Ok(());
+    };
+    let path = dir.join(&file);
+    let found = checksum(&path)?;
+    if found == *expected {
+        return Ok(());
+    }
+    let fallback = sibling(dir, "old")
+        .ok()
+        .filter(|old| old.is_dir())
+        .map(|old| {
+            format!(
+                " ({} holds the previous checkpoint: move {} away to resume from it)",
+                old.display(),
+                dir.display()
+            )
+        })
+        .unwrap_or_default();
+    bail!(
+        "checkpoint file {} is corrupt: its checksum is {found}, the manifest recorded \
+         {expected}; resume from an older checkpoint or start fresh{fallback}",
+        path.display()
+    )
+}
+
+/// One tensor file, checked against its checksum and the architecture (names, shapes,
+/// finite values).
+fn read_part(
+    dir: &Path,
+    meta: &CheckpointMeta,
+    part: &str,
+    arch: &Architecture,
+) -> anyhow::Result<Vec<Tensor>> {
+    verify_file(dir, meta, part)?;
     let path = dir.join(format!("{part}.safetensors"));
     let mut by_name: BTreeMap<String, Tensor> = Tensor::read_safetensors(&path)
         .with_context(|| {
@@ -254,10 +406,143 @@ fn sibling(dir: &Path, tag: &str) -> anyhow::Result<PathBuf> {
     Ok(dir.with_file_name(format!(".{}.{tag}", name.to_string_lossy())))
 }
 
+fn remove(dir: &Path) -> anyhow::Result<()> {
+    fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))
+}
+
 /// Flushes `path` to disk and returns its size.
 fn sync(path: &Path) -> anyhow::Result<u64> {
     let file = fs::File::open(path).with_context(|| format!("reopening {}", path.display()))?;
     file.sync_all()
         .with_context(|| format!("syncing {}", path.display()))?;
     Ok(file.metadata()?.len())
+}
+
+/// Flushes the entries of directory `dir` (renames, new and removed files) to disk.
+fn sync_dir(dir: &Path) -> anyhow::Result<()> {
+    fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .with_context(|| format!("syncing directory {}", dir.display()))
+}
+
+/// FNV-1a 64 of a file's bytes, as 16 hex digits.
+fn checksum(path: &Path) -> anyhow::Result<String> {
+    let mut file = fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut buf = vec![0u8; 1 << 20];
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    loop {
+        let n = file
+            .read(&mut buf)
+            .with_context(|| format!("reading {}", path.display()))?;
+        if n == 0 {
+            break;
+        }
+        for &byte in &buf[..n] {
+            hash = (hash ^ u64::from(byte)).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    Ok(format!("{hash:016x}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Precision;
+
+    /// A small fresh learner whose counter says `updates`.
+    fn learner(updates: u64) -> Learner {
+        let mut config = LearnerConfig::quick();
+        config.network.width_divisor = 16;
+        config.precision = Precision::Fp32;
+        let mut learner = Learner::new(config).unwrap();
+        learner.updates = updates;
+        learner
+    }
+
+    fn copy_dir(from: &Path, to: &Path) {
+        fs::create_dir_all(to).unwrap();
+        for entry in fs::read_dir(from).unwrap() {
+            let entry = entry.unwrap();
+            fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+        }
+    }
+
+    /// Flips one byte in the middle of `file` (same size).
+    fn flip_byte(file: &Path) {
+        let mut bytes = fs::read(file).unwrap();
+        let at = bytes.len() / 2;
+        bytes[at] ^= 0x01;
+        fs::write(file, bytes).unwrap();
+    }
+
+    #[test]
+    fn fnv1a_matches_the_reference_values() {
+        let dir = std::env::temp_dir().join(format!("unload-fnv-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        for (text, hash) in [("", "cbf29ce484222325"), ("a", "af63dc4c8601ec8c")] {
+            let path = dir.join("f");
+            fs::write(&path, text).unwrap();
+            assert_eq!(checksum(&path).unwrap(), hash, "{text:?}");
+        }
+        fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_crash_at_any_step_of_a_save_leaves_a_good_checkpoint() {
+        let root = std::env::temp_dir().join(format!("unload-rotate-{}", std::process::id()));
+        let (previous, next) = (learner(1), learner(2));
+        // Start states: a checkpoint; only its fallback (a crash between the renames);
+        // both (a crash before removing the fallback); a corrupt one over a good fallback.
+        for start in [
+            "checkpoint",
+            "fallback only",
+            "both",
+            "corrupt over fallback",
+        ] {
+            for crash_at in 0.. {
+                let _ = fs::remove_dir_all(&root);
+                let (dir, old) = (root.join("ckpt"), root.join(".ckpt.old"));
+                previous
+                    .save_checkpoint(&dir, serde_json::Value::Null)
+                    .unwrap();
+                match start {
+                    "fallback only" => fs::rename(&dir, &old).unwrap(),
+                    "both" => copy_dir(&dir, &old),
+                    "corrupt over fallback" => {
+                        copy_dir(&dir, &old);
+                        flip_byte(&dir.join("online.safetensors"));
+                    }
+                    _ => {}
+                }
+                let (mut steps, mut crashed) = (0, false);
+                let result =
+                    next.save_checkpoint_with(&dir, serde_json::Value::Null, &mut |step| {
+                        crashed = steps == crash_at;
+                        ensure!(!crashed, "crash before: {step}");
+                        steps += 1;
+                        Ok(())
+                    });
+                let good: Vec<u64> = [&dir, &old]
+                    .into_iter()
+                    .filter(|d| verify(d).is_ok())
+                    .map(|d| check_manifest(d).unwrap().updates)
+                    .collect();
+                let context = format!("start {start:?}, crash at step {crash_at}: {result:?}");
+                assert!(result.is_ok() || crashed, "the save failed; {context}");
+                assert!(!good.is_empty(), "no good checkpoint left; {context}");
+                if start != "corrupt over fallback" {
+                    // What a resume would load is intact.
+                    let (found, meta) = open(&dir).unwrap();
+                    verify(&found).unwrap();
+                    assert!([1, 2].contains(&meta.updates), "{context}");
+                }
+                if result.is_ok() {
+                    assert_eq!(good, [2], "{context}");
+                    assert!(!old.exists() && !sibling(&dir, "tmp").unwrap().exists());
+                    break;
+                }
+            }
+        }
+        fs::remove_dir_all(root).unwrap();
+    }
 }

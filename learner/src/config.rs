@@ -158,6 +158,13 @@ impl LearnerConfig {
         }
         self.network.validate()
     }
+
+    /// Whether V(s') is taken at the masked greedy action (`mask` and `masked_target`
+    /// both on): the one switch for the learner's TD target and the actors' initial
+    /// priority, so the two cannot disagree.
+    pub fn uses_masked_target(&self) -> bool {
+        self.mask && self.masked_target
+    }
 }
 
 impl NetworkConfig {

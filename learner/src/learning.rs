@@ -273,7 +273,7 @@ impl Learner {
             Ok(Tensor::f_from_slice(v)?.f_to_device(device)?)
         };
         let actions: Vec<i64> = batch.actions.iter().map(|&a| a as i64).collect();
-        let next_bias = if self.config.mask && self.config.masked_target {
+        let next_bias = if self.config.uses_masked_target() {
             let b = self.config.mask_bias;
             let bias: Vec<f32> = (0..n * NUM_ACTIONS)
                 .map(|i| {

@@ -15,7 +15,7 @@ pub mod policy;
 pub mod weights;
 
 pub use adam::Adam;
-pub use checkpoint::{CheckpointMeta, load_policy_weights, read_meta};
+pub use checkpoint::{CheckpointMeta, checkpoint_exists, load_policy_weights, read_meta};
 pub use config::{DeviceChoice, LearnerConfig, NetworkConfig, Precision};
 pub use device::Runtime;
 pub use learning::{Learner, UpdateStats};

@@ -112,8 +112,10 @@ impl Architecture {
             conv(w(128), same(64), 1, true),
             identity(same(64), true),
             Layer::Upsample,
+            // As ravens' ResNet43_8s: conv_block and identity_block with filters
+            // [16, 16, 1], no final ReLU (the identity block widens 1 -> 16 -> 16 -> 1).
             conv(w(64), [w(16), w(16), 1], 1, false),
-            identity([1, 1, 1], false),
+            identity([w(16), w(16), 1], false),
         ];
         Self {
             config,

@@ -29,6 +29,7 @@ pub struct ActorPolicy {
     epsilon: f64,
     mask: bool,
     mask_bias: f32,
+    /// [`LearnerConfig::uses_masked_target`].
     masked_target: bool,
     gamma: f32,
     cache: Vec<(Box<[u8]>, Vec<f32>)>,
@@ -47,7 +48,7 @@ impl ActorPolicy {
             epsilon: config.epsilon,
             mask: config.mask,
             mask_bias: config.mask_bias,
-            masked_target: config.masked_target,
+            masked_target: config.uses_masked_target(),
             gamma: config.gamma,
             cache: Vec::new(),
             error: None,
@@ -219,6 +220,8 @@ impl ActorPolicy {
     /// |r + gamma * discount * V(s') - q(a)| from Q-values already at hand: `q` at s,
     /// `next` = (Q-values, mask) at s' (`None` at episode end). V(s') is the learner's
     /// target: q' at the masked greedy action with the masked target on, else max q'.
+    /// This is the slice twin of [`losses::td_targets`] and [`losses::priorities`];
+    /// the test `actor_initial_priority_equals_the_learner_priority` keeps them equal.
     pub fn priority_from(
         &self,
         q: &[f32],
@@ -229,7 +232,7 @@ impl ActorPolicy {
     ) -> f32 {
         let bootstrap = match next {
             Some((q_next, mask)) if discount != 0.0 => {
-                let best = if self.mask && self.masked_target {
+                let best = if self.masked_target {
                     self.greedy_from(q_next, mask) as usize
                 } else {
                     argmax(q_next)

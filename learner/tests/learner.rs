@@ -6,10 +6,10 @@ use rand_chacha::ChaCha8Rng;
 use tch::Tensor;
 use unload_learner::{
     ActorPolicy, Architecture, Learner, LearnerConfig, NetworkConfig, PolicyWeights, Precision,
-    load_policy_weights, read_meta,
+    checkpoint_exists, load_policy_weights, read_meta,
 };
 use unload_replay::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
-use unload_replay::{Batch, SampleKey, Transition, WorkspaceMask};
+use unload_replay::{Batch, Transition, WorkspaceMask};
 
 /// Quick preset, width / 16, fp32 unless a test asks otherwise.
 fn small_config() -> LearnerConfig {
@@ -43,12 +43,8 @@ fn batch(n: usize, seed: u64) -> Batch {
         rewards: (0..n).map(|i| (i % 2) as f32 * 2.0).collect(),
         discounts: (0..n).map(|i| if i == 0 { 0.0 } else { 1.0 }).collect(),
         weights: vec![1.0; n],
-        keys: (0..n as u32)
-            .map(|slot| SampleKey {
-                slot,
-                generation: 0,
-            })
-            .collect(),
+        // Sample keys and other replay bookkeeping: unused by the learner.
+        ..Default::default()
     }
 }
 
@@ -122,36 +118,50 @@ fn network_maps_images_to_k_q_maps() {
 
 #[test]
 fn parameter_count_matches_the_architecture() {
-    // Closed form for the paper network: conv(i, o, k) = i*o*k*k + o;
+    // Closed form, widths divided by d: conv(i, o, k) = i*o*k*k + o;
     // ConvBlock(i -> f, f, f) = conv(i,f,1) + conv(f,f,3) + conv(f,f,1) + conv(i,f,1);
-    // Identity(f) = conv(f,f,1) + conv(f,f,3) + conv(f,f,1).
-    let conv = |i: usize, o: usize, k: usize| i * o * k * k + o;
-    let block = |i, f| conv(i, f, 1) + conv(f, f, 3) + conv(f, f, 1) + conv(i, f, 1);
-    let identity = |f| conv(f, f, 1) + conv(f, f, 3) + conv(f, f, 1);
-    let encoder = conv(3, 64, 3)
-        + block(64, 64)
-        + identity(64)
-        + block(64, 128)
-        + identity(128)
-        + block(128, 256)
-        + identity(256)
-        + block(256, 512)
-        + identity(512);
-    let last = conv(64, 16, 1) + conv(16, 16, 3) + conv(16, 1, 1) + conv(64, 1, 1);
-    let decoder = block(512, 256)
-        + identity(256)
-        + block(256, 128)
-        + identity(128)
-        + block(128, 64)
-        + identity(64)
-        + last
-        + identity(1);
-    let paper = Architecture::new(NetworkConfig {
-        critics: 2,
-        width_divisor: 1,
-    });
-    assert_eq!(paper.param_count(), encoder + 2 * decoder);
-    println!("paper network parameters: {}", paper.param_count());
+    // Identity(f) = conv(f,f,1) + conv(f,f,3) + conv(f,f,1). Each decoder ends as
+    // ravens' ResNet43_8s: ConvBlock(64 -> 16, 16, 1) then Identity(1 -> 16, 16, 1).
+    let closed_form = |d: usize| {
+        let w = |c: usize| (c / d).max(1);
+        let conv = |i: usize, o: usize, k: usize| i * o * k * k + o;
+        let block = |i, f| conv(i, f, 1) + conv(f, f, 3) + conv(f, f, 1) + conv(i, f, 1);
+        let identity = |f| conv(f, f, 1) + conv(f, f, 3) + conv(f, f, 1);
+        let encoder = conv(3, w(64), 3)
+            + block(w(64), w(64))
+            + identity(w(64))
+            + block(w(64), w(128))
+            + identity(w(128))
+            + block(w(128), w(256))
+            + identity(w(256))
+            + block(w(256), w(512))
+            + identity(w(512));
+        let (c16, c64) = (w(16), w(64));
+        let last_conv = conv(c64, c16, 1) + conv(c16, c16, 3) + conv(c16, 1, 1) + conv(c64, 1, 1);
+        let last_identity = conv(1, c16, 1) + conv(c16, c16, 3) + conv(c16, 1, 1);
+        let decoder = block(w(512), w(256))
+            + identity(w(256))
+            + block(w(256), w(128))
+            + identity(w(128))
+            + block(w(128), w(64))
+            + identity(w(64))
+            + last_conv
+            + last_identity;
+        encoder + 2 * decoder
+    };
+    let count = |width_divisor| {
+        Architecture::new(NetworkConfig {
+            critics: 2,
+            width_divisor,
+        })
+        .param_count()
+    };
+    for d in [1, 2, 4, 8, 16] {
+        assert_eq!(count(d), closed_form(d), "width divisor {d}");
+    }
+    // The paper network (K = 2, full width) and the quick preset's width (/ 4).
+    assert_eq!(count(1), 11_990_822);
+    assert_eq!(count(4), 752_270);
 
     let config = small_config();
     let learner = Learner::new(config.clone()).unwrap();
@@ -332,6 +342,61 @@ fn policy_q_values_equal_the_target_network_and_priority_is_the_td_error() {
     assert!(fresh_policy.set_weights(&wrong).is_err());
 }
 
+/// Transition `i` of `batch`, as an actor would have recorded it.
+fn transition_of(batch: &Batch, i: usize) -> Transition {
+    let (o, m) = (OBS_BYTES, Batch::MASK_STRIDE);
+    Transition {
+        obs: batch.obs[i * o..(i + 1) * o].try_into().unwrap(),
+        next_obs: batch.next_obs[i * o..(i + 1) * o].try_into().unwrap(),
+        next_mask: WorkspaceMask(batch.next_mask[i * m..(i + 1) * m].try_into().unwrap()),
+        reward: batch.rewards[i],
+        discount: batch.discounts[i],
+        priority: f32::NAN,
+        action: batch.actions[i],
+        step: 0,
+        actor_id: 0,
+        episode_id: 0,
+        weight_version: 0,
+    }
+}
+
+#[test]
+fn actor_initial_priority_equals_the_learner_priority() {
+    // On a fresh learner the online and target critics are equal, so the actors'
+    // |r + gamma d V(s') - min_k Qbar_k(s, a)| and the learner's |y - min_k Q_k(s, a)|
+    // are the same number: the two TD-target definitions must not drift apart.
+    let b = batch(6, 40);
+    let mut by_setting = Vec::new();
+    for masked_target in [true, false] {
+        let mut config = small_config();
+        config.masked_target = masked_target;
+        let mut learner = Learner::new(config.clone()).unwrap();
+        let mut policy = ActorPolicy::new(&config, &learner.policy_weights().unwrap()).unwrap();
+        let actor: Vec<f32> = (0..b.len())
+            .map(|i| policy.initial_priority(&transition_of(&b, i)))
+            .collect();
+        assert!(policy.take_error().is_none());
+        let learned = learner.update(&b).unwrap().priorities;
+        for (i, (a, l)) in actor.iter().zip(&learned).enumerate() {
+            assert!(
+                (a - l).abs() <= 1e-4 * (1.0 + l.abs()),
+                "masked_target = {masked_target}, transition {i}: actor {a}, learner {l}"
+            );
+        }
+        by_setting.push(learned);
+    }
+    // The data must tell the two targets apart, or the check above proves nothing.
+    let gap = by_setting[0]
+        .iter()
+        .zip(&by_setting[1])
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
+    assert!(
+        gap > 1e-3,
+        "masked and raw targets agree on this batch ({gap})"
+    );
+}
+
 #[test]
 fn checkpoint_round_trip_and_resume() {
     let config = small_config();
@@ -407,6 +472,164 @@ fn missing_partial_and_mismatched_checkpoints_are_clear_errors() {
         incomplete.contains("not a complete checkpoint"),
         "{incomplete}"
     );
+    std::fs::remove_dir_all(root).unwrap();
+}
+
+/// Two updates on the small network, so that weights, target and Adam state are set.
+fn trained_learner() -> Learner {
+    let mut learner = Learner::new(small_config()).unwrap();
+    for seed in 0..2 {
+        learner.update(&batch(4, 50 + seed)).unwrap();
+    }
+    learner
+}
+
+#[test]
+fn a_crash_between_the_renames_resumes_from_the_previous_checkpoint() {
+    let learner = trained_learner();
+    let root = temp_dir("interrupted");
+    let (dir, old) = (root.join("ckpt"), root.join(".ckpt.old"));
+    assert!(!checkpoint_exists(&dir));
+    learner
+        .save_checkpoint(&dir, serde_json::json!({"env_steps": 7}))
+        .unwrap();
+    assert!(checkpoint_exists(&dir));
+    // The state a save leaves when it dies after moving the checkpoint aside.
+    std::fs::rename(&dir, &old).unwrap();
+    assert!(checkpoint_exists(&dir));
+    assert_eq!(read_meta(&dir).unwrap().updates, 2);
+    let (resumed, meta) = Learner::resume(&dir, small_config()).unwrap();
+    assert_eq!(
+        (resumed.updates(), &meta.extra["env_steps"]),
+        (2, &7.into())
+    );
+    let image = random_images(&mut ChaCha8Rng::seed_from_u64(12), 1);
+    assert_eq!(
+        values(&learner.online_q(&image, 1).unwrap()[0]),
+        values(&resumed.online_q(&image, 1).unwrap()[0])
+    );
+    assert_eq!(load_policy_weights(&dir).unwrap().0.version, 2);
+    std::fs::remove_dir_all(root).unwrap();
+}
+
+#[test]
+fn saving_after_an_interrupted_save_keeps_a_good_checkpoint() {
+    let mut learner = trained_learner();
+    let root = temp_dir("resave");
+    let (dir, old, tmp) = (
+        root.join("ckpt"),
+        root.join(".ckpt.old"),
+        root.join(".ckpt.tmp"),
+    );
+    learner
+        .save_checkpoint(&dir, serde_json::Value::Null)
+        .unwrap();
+    // After the first rename, with the next save's directory half written.
+    std::fs::rename(&dir, &old).unwrap();
+    std::fs::create_dir(&tmp).unwrap();
+    std::fs::write(tmp.join("online.safetensors"), b"partial").unwrap();
+    learner.update(&batch(4, 60)).unwrap();
+    learner
+        .save_checkpoint(&dir, serde_json::Value::Null)
+        .unwrap();
+    assert_eq!(
+        Learner::resume(&dir, small_config()).unwrap().0.updates(),
+        3
+    );
+    assert!(!old.exists() && !tmp.exists());
+
+    // Both present (a save died before removing the fallback), the checkpoint
+    // truncated: the save replaces both.
+    std::fs::create_dir(&old).unwrap();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), old.join(entry.file_name())).unwrap();
+    }
+    let file = dir.join("target.safetensors");
+    let len = std::fs::metadata(&file).unwrap().len();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&file)
+        .unwrap()
+        .set_len(len / 2)
+        .unwrap();
+    learner.update(&batch(4, 61)).unwrap();
+    learner
+        .save_checkpoint(&dir, serde_json::Value::Null)
+        .unwrap();
+    assert_eq!(
+        Learner::resume(&dir, small_config()).unwrap().0.updates(),
+        4
+    );
+    assert!(!old.exists());
+    std::fs::remove_dir_all(root).unwrap();
+}
+
+/// Flips one byte in the middle of `file`, keeping its size.
+fn flip_byte(file: &std::path::Path) {
+    let mut bytes = std::fs::read(file).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x01;
+    std::fs::write(file, bytes).unwrap();
+}
+
+#[test]
+fn a_tensor_file_corrupted_in_place_is_refused() {
+    let learner = trained_learner();
+    let root = temp_dir("bitflip");
+    let dir = root.join("ckpt");
+    for part in ["online", "target", "adam_m", "adam_v"] {
+        learner
+            .save_checkpoint(&dir, serde_json::Value::Null)
+            .unwrap();
+        let file = format!("{part}.safetensors");
+        flip_byte(&dir.join(&file));
+        let error = format!("{:#}", Learner::resume(&dir, small_config()).err().unwrap());
+        assert!(
+            error.contains(&file)
+                && error.contains("corrupt")
+                && error.contains("older checkpoint or start fresh"),
+            "{error}"
+        );
+    }
+    // Evaluation reads only the target critics, and checks them too.
+    learner
+        .save_checkpoint(&dir, serde_json::Value::Null)
+        .unwrap();
+    flip_byte(&dir.join("target.safetensors"));
+    let error = format!("{:#}", load_policy_weights(&dir).unwrap_err());
+    assert!(
+        error.contains("target.safetensors") && error.contains("corrupt"),
+        "{error}"
+    );
+    std::fs::remove_dir_all(root).unwrap();
+}
+
+#[test]
+fn format_1_checkpoints_load_without_checksums() {
+    let learner = trained_learner();
+    let root = temp_dir("format1");
+    let dir = root.join("ckpt");
+    learner
+        .save_checkpoint(&dir, serde_json::Value::Null)
+        .unwrap();
+    let manifest = dir.join("checkpoint.json");
+    let mut meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&manifest).unwrap()).unwrap();
+    assert_eq!(meta["format"], 2);
+    meta.as_object_mut().unwrap().remove("checksums");
+    std::fs::write(&manifest, serde_json::to_vec(&meta).unwrap()).unwrap();
+    // Format 2 without checksums is a damaged manifest.
+    let error = format!("{:#}", read_meta(&dir).unwrap_err());
+    assert!(error.contains("no checksum"), "{error}");
+    // Format 1 (written before checksums) loads, with a warning on stderr.
+    meta["format"] = 1.into();
+    std::fs::write(&manifest, serde_json::to_vec(&meta).unwrap()).unwrap();
+    assert_eq!(
+        Learner::resume(&dir, small_config()).unwrap().0.updates(),
+        2
+    );
+    std::fs::remove_dir_all(root).unwrap();
 }
 
 #[test]
