@@ -2,7 +2,8 @@
 //! writes its metrics and curves, its greedy policy beats uniform random over all
 //! pixels, and `--resume` continues from the checkpoint.
 
-use unload_actors::builder::{RunOptions, evaluation_seeds, train_single_process};
+use unload_actors::builder::{RunOptions, train_single_process};
+use unload_actors::learning_loop::evaluation_seeds;
 use unload_actors::evaluation::evaluate;
 use unload_actors::training_config::TrainConfig;
 use unload_sim::policy::RandomPolicy;

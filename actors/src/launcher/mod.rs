@@ -106,10 +106,9 @@ pub struct LaunchSummary {
 }
 
 /// The config every role of the run reads: `config` with the actor count, a replay
-/// service name of this run directory, and the snapshot in it.
+/// service name of this run directory (`options.out`, absolute), and the snapshot in it.
 pub fn resolve_config(mut config: TrainConfig, options: &LaunchOptions) -> anyhow::Result<TrainConfig> {
-    let out = std::fs::canonicalize(&options.out)
-        .with_context(|| format!("cannot resolve {}", options.out.display()))?;
+    let out = &options.out;
     config.schedule.actors = options.actors;
     let id = unload_replay::transport::ipc::fnv1a(out.as_os_str().as_encoded_bytes());
     config.replay.service.name = format!("unload/{id:016x}");
@@ -120,10 +119,12 @@ pub fn resolve_config(mut config: TrainConfig, options: &LaunchOptions) -> anyho
 
 /// Runs the whole system until the learner has trained for the schedule's env steps
 /// or a signal stops it; see the module docs.
-pub fn launch(config: TrainConfig, options: LaunchOptions) -> anyhow::Result<LaunchSummary> {
+pub fn launch(config: TrainConfig, mut options: LaunchOptions) -> anyhow::Result<LaunchSummary> {
     std::fs::create_dir_all(options.out.join("logs"))
         .and_then(|()| std::fs::create_dir_all(options.out.join("actors")))
         .with_context(|| format!("cannot create {}", options.out.display()))?;
+    // Roles get absolute paths: they do not depend on the working directory.
+    options.out = std::fs::canonicalize(&options.out)?;
     let config = resolve_config(config, &options)?;
     let used = unload_learner::checkpoint_exists(&options.out.join("checkpoint"))
         || config.replay.service.snapshot_path.exists();
@@ -165,7 +166,7 @@ impl Supervisor {
         let (sender, events) = mpsc::unbounded_channel();
         let mut targets = BTreeMap::new();
         if let Some(addr) = &options.launcher_metrics {
-            targets.insert("launcher".into(), (RoleKind::Replay, addr.clone()));
+            targets.insert("launcher".into(), (RoleKind::Launcher, addr.clone()));
         }
         Self {
             config,
@@ -198,6 +199,7 @@ impl Supervisor {
                 o.seed.to_string(),
                 "--resume-if-present".into(),
             ],
+            RoleKind::Launcher => unreachable!("the launcher is not started as a role"),
             RoleKind::Actor(id) => vec![
                 "actor".into(),
                 "--config".into(),
@@ -305,7 +307,7 @@ impl Supervisor {
                 let count = match kind {
                     RoleKind::Replay => &mut self.restarts.replay,
                     RoleKind::Learner => &mut self.restarts.learner,
-                    RoleKind::Actor(_) => &mut self.restarts.actor,
+                    RoleKind::Actor(_) | RoleKind::Launcher => &mut self.restarts.actor,
                 };
                 *count += 1;
                 RESTARTS.with_label_values(&[kind.label()]).inc();
@@ -347,7 +349,7 @@ impl Supervisor {
                     self.actor_summaries.insert(id, summary);
                 }
             }
-            RoleKind::Learner => {}
+            RoleKind::Learner | RoleKind::Launcher => {}
         }
     }
 
@@ -437,9 +439,4 @@ impl Supervisor {
                 .unwrap_or(0),
         }
     }
-}
-
-/// Whether `path` looks like a run directory a launcher wrote.
-pub fn is_run_dir(path: &Path) -> bool {
-    path.join("config.toml").is_file()
 }

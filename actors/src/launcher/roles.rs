@@ -18,6 +18,8 @@ pub enum RoleKind {
     Learner,
     /// Actor `id`.
     Actor(u32),
+    /// The launcher itself (listed with the roles' endpoints, never started).
+    Launcher,
 }
 
 impl RoleKind {
@@ -27,6 +29,7 @@ impl RoleKind {
             Self::Replay => "replay",
             Self::Learner => "learner",
             Self::Actor(_) => "actor",
+            Self::Launcher => "launcher",
         }
     }
 

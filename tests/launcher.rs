@@ -1,0 +1,480 @@
+//! The multi-process system as a user runs it: `unload train --actors N` with real
+//! processes (replay, learner, actors on the real simulator) over real iceoryx2, real
+//! HTTP metrics checked by `promtool`, a real Prometheus scraping through file_sd,
+//! roles killed with -9, SIGTERM to the launcher, and the same first episode as
+//! single-process mode. The tests run one at a time (each is a whole system).
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// A small network and replay so a run takes seconds; `changes` are (from, to) text
+/// replacements on top.
+fn write_config(dir: &Path, changes: &[(&str, &str)]) -> PathBuf {
+    let quick = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/train/quick.toml"),
+    )
+    .unwrap();
+    let config = quick
+        .replace("width_divisor = 4", "width_divisor = 8")
+        .replace("batch_size = 16", "batch_size = 8")
+        .replace("samples_per_insert = 16.0", "samples_per_insert = 8.0")
+        .replace("tolerance = 1600.0", "tolerance = 400.0")
+        .replace("min_size = 100", "min_size = 40")
+        .replace("random_steps = 300", "random_steps = 40")
+        .replace("eval_every_episodes = 5", "eval_every_episodes = 2")
+        .replace("eval_episodes = 3", "eval_episodes = 1")
+        .replace("send_batch = 4", "send_batch = 4\ncheckpoint_every_updates = 10");
+    let config = changes
+        .iter()
+        .fold(config, |config, (from, to)| config.replace(from, to));
+    let path = dir.join("train.toml");
+    std::fs::write(&path, config).unwrap();
+    path
+}
+
+fn fresh_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("unload-launcher-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A launched `unload train`; killed (with every role) if the test fails first.
+struct Launch {
+    child: Option<Child>,
+    dir: PathBuf,
+    out: PathBuf,
+}
+
+impl Launch {
+    fn start(dir: &Path, run: &str, args: &[&str]) -> Self {
+        let out = dir.join(run);
+        let stdout = std::fs::File::create(dir.join(format!("{run}.stdout"))).unwrap();
+        let stderr = std::fs::File::create(dir.join(format!("{run}.stderr"))).unwrap();
+        std::fs::create_dir_all(&out).unwrap();
+        let out = std::fs::canonicalize(out).unwrap();
+        let child = Command::new(UNLOAD)
+            .arg("train")
+            .args(["--config", "train.toml", "--out", run, "--json"])
+            .args(args)
+            .current_dir(dir)
+            .stdout(stdout)
+            .stderr(stderr)
+            .spawn()
+            .unwrap();
+        Self {
+            child: Some(child),
+            dir: dir.to_path_buf(),
+            out,
+        }
+    }
+
+    fn stderr(&self) -> String {
+        let run = self.out.file_name().unwrap().to_string_lossy();
+        std::fs::read_to_string(self.dir.join(format!("{run}.stderr"))).unwrap_or_default()
+    }
+
+    /// Waits for the exit (at most `limit`), asserts success, returns the JSON summary.
+    fn finish(&mut self, limit: Duration) -> serde_json::Value {
+        let mut child = self.child.take().unwrap();
+        let deadline = Instant::now() + limit;
+        let status = loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                break status;
+            }
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                panic!("the run did not finish within {limit:?}:\n{}", self.stderr());
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        let run = self.out.file_name().unwrap().to_string_lossy();
+        let stdout = std::fs::read_to_string(self.dir.join(format!("{run}.stdout"))).unwrap();
+        assert!(status.success(), "unload train failed ({status}):\n{}", self.stderr());
+        serde_json::from_str(stdout.lines().last().unwrap_or_default())
+            .unwrap_or_else(|e| panic!("no JSON summary ({e}): {stdout}"))
+    }
+
+    fn signal(&self, signal: &str) {
+        let pid = self.child.as_ref().unwrap().id().to_string();
+        assert!(Command::new("kill").args([signal, &pid]).status().unwrap().success());
+    }
+
+    /// Every endpoint of prometheus-targets.json: (role, address).
+    fn targets(&self) -> Vec<(String, String)> {
+        let Ok(bytes) = std::fs::read(self.out.join("prometheus-targets.json")) else {
+            return Vec::new();
+        };
+        let groups: serde_json::Value = serde_json::from_slice(&bytes).unwrap_or_default();
+        groups
+            .as_array()
+            .map(|groups| {
+                groups
+                    .iter()
+                    .map(|g| {
+                        let role = g["labels"]["role"].as_str().unwrap_or_default();
+                        let role = match g["labels"]["actor"].as_str() {
+                            Some(id) => format!("{role}-{id}"),
+                            None => role.to_string(),
+                        };
+                        (role, g["targets"][0].as_str().unwrap_or_default().to_string())
+                    })
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    fn address(&self, role: &str) -> Option<String> {
+        self.targets().into_iter().find(|(r, _)| r == role).map(|(_, a)| a)
+    }
+
+    /// A metric of `role` (summed over label sets), if it answers.
+    fn metric(&self, role: &str, name: &str) -> Option<f64> {
+        let body = get(&self.address(role)?, "/metrics").ok()?;
+        metric_sum(&body, name)
+    }
+}
+
+impl Drop for Launch {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+        for pid in pids_running_in(&self.out) {
+            let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+        }
+    }
+}
+
+/// Processes whose command line names `out` (the roles of that run).
+fn pids_running_in(out: &Path) -> Vec<u32> {
+    let needle = out.to_string_lossy().to_string();
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        let zombie = std::fs::read_to_string(entry.path().join("stat"))
+            .is_ok_and(|stat| stat.split(' ').nth(2) == Some("Z"));
+        if cmdline.contains(&needle) && cmdline.contains(UNLOAD) && !zombie {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+/// The pid of role `role` ("replay", "learner", "actor --config ... --id 0") of a run.
+fn role_pid(out: &Path, subcommand: &str, id: Option<u32>) -> u32 {
+    for pid in pids_running_in(out) {
+        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        let args: Vec<String> = String::from_utf8_lossy(&cmdline)
+            .split('\0')
+            .map(str::to_string)
+            .collect();
+        let id_matches = id.is_none_or(|id| {
+            args.windows(2)
+                .any(|w| w[0] == "--id" && w[1] == id.to_string())
+        });
+        if args.get(1).map(String::as_str) == Some(subcommand) && id_matches {
+            return pid;
+        }
+    }
+    panic!("no {subcommand} process of {}", out.display());
+}
+
+fn kill9(pid: u32) {
+    assert!(Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap().success());
+}
+
+fn get(addr: &str, path: &str) -> std::io::Result<String> {
+    let mut stream = TcpStream::connect(addr)?;
+    stream.set_read_timeout(Some(Duration::from_secs(5)))?;
+    write!(stream, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n")?;
+    let mut response = String::new();
+    stream.read_to_string(&mut response)?;
+    Ok(response
+        .split_once("\r\n\r\n")
+        .map_or(String::new(), |(_, body)| body.to_string()))
+}
+
+fn metric_sum(body: &str, name: &str) -> Option<f64> {
+    let mut found = None;
+    for line in body.lines().filter(|l| !l.starts_with('#')) {
+        if let Some(rest) = line.strip_prefix(name)
+            && (rest.starts_with(' ') || rest.starts_with('{'))
+            && let Some(v) = rest.rsplit(' ').next().and_then(|v| v.parse::<f64>().ok())
+        {
+            *found.get_or_insert(0.0) += v;
+        }
+    }
+    found
+}
+
+/// Polls `ready` until it returns `Some` or `limit` passes (then panics with `what`).
+fn wait_for<T>(limit: Duration, what: &str, mut ready: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + limit;
+    loop {
+        if let Some(value) = ready() {
+            return value;
+        }
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = fresh_dir("scraped");
+    write_config(&dir, &[]);
+    let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "200"]);
+    let roles = ["launcher", "replay", "learner", "actor-0", "actor-1"];
+    let targets = wait_for(Duration::from_secs(120), "every role's endpoint", || {
+        let targets = run.targets();
+        roles
+            .iter()
+            .all(|r| targets.iter().any(|(role, _)| role == r))
+            .then_some(targets)
+    });
+    for (role, addr) in &targets {
+        let body = get(addr, "/metrics").unwrap_or_else(|e| panic!("{role} at {addr}: {e}"));
+        let mut promtool = Command::new("promtool")
+            .args(["check", "metrics"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("promtool (Debian's prometheus package; scripts/setup.sh installs it)");
+        promtool.stdin.take().unwrap().write_all(body.as_bytes()).unwrap();
+        let checked = promtool.wait_with_output().unwrap();
+        assert!(
+            checked.status.success(),
+            "promtool check metrics failed for {role}:\n{}{}",
+            String::from_utf8_lossy(&checked.stdout),
+            String::from_utf8_lossy(&checked.stderr)
+        );
+    }
+
+    // A real Prometheus finds every role through file_sd and scrapes it.
+    let listen = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let prometheus_addr = listen.local_addr().unwrap().to_string();
+    drop(listen);
+    std::fs::write(
+        dir.join("prometheus.yml"),
+        format!(
+            "global:\n  scrape_interval: 1s\nscrape_configs:\n  - job_name: unload\n    file_sd_configs:\n      - files: ['{}']\n        refresh_interval: 1s\n",
+            run.out.join("prometheus-targets.json").display()
+        ),
+    )
+    .unwrap();
+    let mut prometheus = Command::new("prometheus")
+        .arg(format!("--config.file={}", dir.join("prometheus.yml").display()))
+        .arg(format!("--storage.tsdb.path={}", dir.join("tsdb").display()))
+        .arg(format!("--web.listen-address={prometheus_addr}"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("prometheus (Debian's prometheus package; scripts/setup.sh installs it)");
+    let up = wait_for(Duration::from_secs(60), "Prometheus: up == 1 for every role", || {
+        let body = get(&prometheus_addr, "/api/v1/query?query=up").ok()?;
+        let answer: serde_json::Value = serde_json::from_str(&body).ok()?;
+        let results = answer["data"]["result"].as_array()?.clone();
+        let up = |r: &str| {
+            results.iter().any(|s| {
+                let labels = &s["metric"];
+                let role = match labels["actor"].as_str() {
+                    Some(id) => format!("{}-{id}", labels["role"].as_str().unwrap_or("")),
+                    None => labels["role"].as_str().unwrap_or("").to_string(),
+                };
+                role == r && s["value"][1] == "1"
+            })
+        };
+        roles.iter().all(|r| up(r)).then_some(results.len())
+    });
+    let _ = prometheus.kill();
+    let _ = prometheus.wait();
+    assert!(up >= roles.len());
+
+    let summary = run.finish(Duration::from_secs(600));
+    assert_eq!(summary["complete"], true, "{summary}");
+    assert!(summary["env_steps"].as_u64().unwrap() >= 200, "{summary}");
+    assert!(summary["updates"].as_u64().unwrap() > 0, "{summary}");
+    assert_eq!(summary["lost"], 0, "{summary}");
+    for actor in summary["actors"].as_array().unwrap() {
+        assert!(actor["env_steps"].as_u64().unwrap() > 0, "{summary}");
+        assert!(
+            actor["weights_version"].as_u64().unwrap() > 0,
+            "actor {} never got weights the learner published after its start: {summary}",
+            actor["id"]
+        );
+    }
+    let csv = std::fs::read_to_string(run.out.join("metrics.csv")).unwrap();
+    assert!(csv.lines().count() >= 2, "metrics.csv has evaluation rows:\n{csv}");
+    assert!(run.out.join("curves.png").is_file());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = fresh_dir("killed");
+    write_config(&dir, &[("snapshot_period_s = 60", "snapshot_period_s = 2")]);
+    let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "400"]);
+    let minute = Duration::from_secs(180);
+    let restarts = |run: &Launch, role: &str| {
+        let body = get(&run.address("launcher")?, "/metrics").ok()?;
+        let line = body
+            .lines()
+            .find(|l| l.starts_with(&format!("launcher_restarts_total{{role=\"{role}\"}}")))?;
+        line.rsplit(' ').next()?.parse::<f64>().ok()
+    };
+
+    wait_for(minute, "60 transitions in the replay", || {
+        (run.metric("replay", "replay_inserts_total")? >= 60.0).then_some(())
+    });
+    kill9(role_pid(&run.out, "actor", Some(0)));
+    wait_for(minute, "the actor's restart", || (restarts(&run, "actor")? >= 1.0).then_some(()));
+
+    let before = wait_for(minute, "25 learner updates", || {
+        let updates = run.metric("learner", "learner_updates_total")?;
+        (updates >= 25.0).then_some(updates)
+    });
+    kill9(role_pid(&run.out, "learner", None));
+    wait_for(minute, "the learner's restart", || {
+        (restarts(&run, "learner")? >= 1.0).then_some(())
+    });
+    let log = run.out.join("logs/learner.log");
+    let resumed: f64 = wait_for(minute, "the learner resuming", || {
+        let text = std::fs::read_to_string(&log).ok()?;
+        let line = text.lines().find(|l| l.starts_with("learner: resumed at "))?;
+        line.split_whitespace().nth(3)?.parse().ok()
+    });
+    assert!(
+        resumed + 10.0 >= before,
+        "the learner went back from {before} to {resumed} updates: more than its checkpoint interval (10)"
+    );
+
+    let inserted = run.metric("replay", "replay_inserts_total").unwrap();
+    kill9(role_pid(&run.out, "replay", None));
+    wait_for(minute, "the replay's restart", || {
+        (restarts(&run, "replay")? >= 1.0).then_some(())
+    });
+    let log = run.out.join("logs/replay.log");
+    let restored: f64 = wait_for(minute, "the replay restoring its snapshot", || {
+        let text = std::fs::read_to_string(&log).ok()?;
+        let starts: Vec<&str> = text.lines().filter(|l| l.starts_with("replay: serving")).collect();
+        let line = starts.get(1)?;
+        line.split('(').nth(1)?.split_whitespace().next()?.parse().ok()
+    });
+    assert!(
+        restored > 0.0 && restored <= inserted,
+        "restored {restored} of {inserted} transitions from the snapshot"
+    );
+
+    let summary = run.finish(Duration::from_secs(900));
+    assert_eq!(summary["complete"], true, "{summary}");
+    assert_eq!(summary["restarts"]["actor"], 1, "{summary}");
+    assert_eq!(summary["restarts"]["learner"], 1, "{summary}");
+    assert_eq!(summary["restarts"]["replay"], 1, "{summary}");
+    assert!(summary["env_steps"].as_u64().unwrap() >= 400, "{summary}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = fresh_dir("sigterm");
+    write_config(&dir, &[]);
+    let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "100000"]);
+    wait_for(Duration::from_secs(180), "3 learner updates", || {
+        (run.metric("learner", "learner_updates_total")? >= 3.0).then_some(())
+    });
+    assert_eq!(pids_running_in(&run.out).len(), 4, "replay, learner, 2 actors");
+    run.signal("-TERM");
+    let first = run.finish(Duration::from_secs(120));
+    assert_eq!(first["complete"], false, "{first}");
+    let left = pids_running_in(&run.out);
+    assert!(left.is_empty(), "processes left behind: {left:?}");
+    assert!(run.out.join("checkpoint").is_dir() && run.out.join("replay.snapshot").is_file());
+
+    // The same run continues in the same directory (no stale shared memory in the way).
+    let steps = (first["env_steps"].as_u64().unwrap() + 60).to_string();
+    let mut second = Launch::start(
+        &dir,
+        "run",
+        &["--actors", "2", "--steps", &steps, "--resume-if-present"],
+    );
+    let resumed = second.finish(Duration::from_secs(600));
+    assert_eq!(resumed["complete"], true, "{resumed}");
+    assert!(
+        resumed["updates"].as_u64().unwrap() >= first["updates"].as_u64().unwrap(),
+        "{first} -> {resumed}"
+    );
+    // Without --resume-if-present a used directory is refused with a clear error.
+    let refused = Command::new(UNLOAD)
+        .args(["train", "--config", "train.toml", "--out", "run", "--actors", "1"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume-if-present"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn one_actor_plays_the_same_first_episode_in_both_modes() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = fresh_dir("same-episode");
+    let config = write_config(&dir, &[]);
+    let text = std::fs::read_to_string(&config).unwrap();
+    // The whole first episode (at most 42 decisions) in the random phase.
+    std::fs::write(&config, text.replace("random_steps = 40", "random_steps = 60")).unwrap();
+    let single = Command::new(UNLOAD)
+        .args(["train", "--single-process", "--config", "train.toml", "--steps", "45"])
+        .args(["--seed", "5", "--out", "single"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(single.status.success(), "{}", String::from_utf8_lossy(&single.stderr));
+    Launch::start(&dir, "multi", &["--actors", "1", "--steps", "45", "--seed", "5"])
+        .finish(Duration::from_secs(300));
+
+    let params = unload_actors::training_config::TrainConfig::from_path(&config)
+        .unwrap()
+        .replay
+        .replay;
+    let first_episode = |run: &str| {
+        let replay = unload_replay::PrioritizedReplay::read_snapshot(
+            &dir.join(run).join("replay.snapshot"),
+            &params,
+        )
+        .unwrap();
+        let mut steps: Vec<(u16, u16, u32, u32)> = replay
+            .keys()
+            .map(|k| replay.get(k).unwrap())
+            .filter(|t| t.actor_id == 0 && t.episode_id == 0)
+            .map(|t| (t.step, t.action, t.reward.to_bits(), t.discount.to_bits()))
+            .collect();
+        steps.sort();
+        steps
+    };
+    let (single, multi) = (first_episode("single"), first_episode("multi"));
+    assert!(
+        single.last().is_some_and(|last| f32::from_bits(last.3) == 0.0),
+        "the single-process snapshot holds a whole first episode: {single:?}"
+    );
+    assert_eq!(single, multi, "same seed, same actions and rewards");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
