@@ -1,11 +1,20 @@
 #!/usr/bin/env bash
 # Installs what the build needs into the project: libtorch (from the torch wheel on
-# PyPI) in a project-local venv, and a .cargo/config.toml that points tch at it.
-# Safe to run again: it skips what is already there.
+# PyPI) in a project-local venv, and a .cargo/config.toml that points tch at it; and
+# Debian's `prometheus` package (promtool and prometheus, used by the tests and to
+# watch a run). Safe to run again: it skips what is already there.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 venv="$root/.venv"
 torch_version=2.11.0
+
+if ! command -v promtool >/dev/null || ! command -v prometheus >/dev/null; then
+  echo "setup: installing Debian's prometheus package (promtool, prometheus)"
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends prometheus >/dev/null \
+    || { $sudo apt-get update >/dev/null && $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends prometheus >/dev/null; }
+fi
 
 if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv"

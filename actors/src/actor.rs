@@ -1,6 +1,8 @@
 //! An Ape-X actor: runs unloading episodes with the exploration policy and sends
 //! every transition, with its initial priority, to the replay.
 
+use std::time::Instant;
+
 use anyhow::Context;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -122,9 +124,13 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             self.progress.env_steps += 1;
             self.metrics.env_steps.inc();
             if self.pending.len() >= self.settings.send_batch || result.done {
+                let sending = Instant::now();
                 self.sink
                     .send(&self.pending)
                     .context("cannot send transitions to the replay")?;
+                self.metrics
+                    .send_seconds
+                    .inc_by(sending.elapsed().as_secs_f64());
                 self.pending.clear();
             }
             if result.done {

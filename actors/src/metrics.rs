@@ -2,7 +2,10 @@
 
 use std::sync::LazyLock;
 
-use prometheus::{IntCounter, IntCounterVec, IntGauge, register_int_counter_vec};
+use prometheus::{
+    Counter, CounterVec, IntCounter, IntCounterVec, IntGauge, register_counter_vec,
+    register_int_counter_vec,
+};
 
 use unload_sim::EpisodeSummary;
 
@@ -30,6 +33,14 @@ static OUT_OF_WORKSPACE: LazyLock<IntCounterVec> = LazyLock::new(|| {
     )
     .expect("metric registers once")
 });
+static SEND_SECONDS: LazyLock<CounterVec> = LazyLock::new(|| {
+    register_counter_vec!(
+        "actor_send_seconds_total",
+        "Seconds spent handing transitions to the replay (sink.send)",
+        &["actor"]
+    )
+    .expect("metric registers once")
+});
 
 static WEIGHTS_REFUSED: LazyLock<IntCounterVec> = LazyLock::new(|| {
     register_int_counter_vec!(
@@ -46,6 +57,8 @@ pub struct ActorMetrics {
     pub weights_refused: IntCounter,
     /// Environment steps of this actor.
     pub env_steps: IntCounter,
+    /// Seconds this actor spent in `sink.send`.
+    pub send_seconds: Counter,
     episodes: IntCounter,
     picks: IntCounter,
     out_of_workspace: IntCounter,
@@ -58,6 +71,7 @@ impl ActorMetrics {
         Self {
             weights_refused: WEIGHTS_REFUSED.with_label_values(&[&label]),
             env_steps: ENV_STEPS.with_label_values(&[&label]),
+            send_seconds: SEND_SECONDS.with_label_values(&[&label]),
             episodes: EPISODES.with_label_values(&[&label]),
             picks: PICKS.with_label_values(&[&label]),
             out_of_workspace: OUT_OF_WORKSPACE.with_label_values(&[&label]),

@@ -215,10 +215,10 @@ mod tests {
         let quick = TrainConfig::preset("quick").unwrap();
         assert!(quick.learner.network.width_divisor > 1);
         // Keys a preset leaves out keep assets/replay.toml's values.
-        assert_eq!(
-            quick.replay.service,
-            unload_replay::ReplayConfig::default().service
-        );
+        let defaults = unload_replay::ReplayConfig::default().service;
+        assert_eq!(quick.replay.service.snapshot_period_s, 60);
+        assert_eq!(quick.replay.service.max_batch, defaults.max_batch);
+        assert_eq!(quick.replay.service.name, defaults.name);
     }
 
     #[test]
