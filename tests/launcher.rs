@@ -30,7 +30,10 @@ fn write_config(dir: &Path, changes: &[(&str, &str)]) -> PathBuf {
         .replace("random_steps = 300", "random_steps = 40")
         .replace("eval_every_episodes = 5", "eval_every_episodes = 2")
         .replace("eval_episodes = 3", "eval_episodes = 1")
-        .replace("send_batch = 4", "send_batch = 4\ncheckpoint_every_updates = 10");
+        .replace(
+            "send_batch = 4",
+            "send_batch = 4\ncheckpoint_every_updates = 10",
+        );
     let config = changes
         .iter()
         .fold(config, |config, (from, to)| config.replace(from, to));
@@ -91,20 +94,33 @@ impl Launch {
             }
             if Instant::now() > deadline {
                 let _ = child.kill();
-                panic!("the run did not finish within {limit:?}:\n{}", self.stderr());
+                panic!(
+                    "the run did not finish within {limit:?}:\n{}",
+                    self.stderr()
+                );
             }
             std::thread::sleep(Duration::from_millis(100));
         };
         let run = self.out.file_name().unwrap().to_string_lossy();
         let stdout = std::fs::read_to_string(self.dir.join(format!("{run}.stdout"))).unwrap();
-        assert!(status.success(), "unload train failed ({status}):\n{}", self.stderr());
+        assert!(
+            status.success(),
+            "unload train failed ({status}):\n{}",
+            self.stderr()
+        );
         serde_json::from_str(stdout.lines().last().unwrap_or_default())
             .unwrap_or_else(|e| panic!("no JSON summary ({e}): {stdout}"))
     }
 
     fn signal(&self, signal: &str) {
         let pid = self.child.as_ref().unwrap().id().to_string();
-        assert!(Command::new("kill").args([signal, &pid]).status().unwrap().success());
+        assert!(
+            Command::new("kill")
+                .args([signal, &pid])
+                .status()
+                .unwrap()
+                .success()
+        );
     }
 
     /// Every endpoint of prometheus-targets.json: (role, address).
@@ -124,7 +140,10 @@ impl Launch {
                             Some(id) => format!("{role}-{id}"),
                             None => role.to_string(),
                         };
-                        (role, g["targets"][0].as_str().unwrap_or_default().to_string())
+                        (
+                            role,
+                            g["targets"][0].as_str().unwrap_or_default().to_string(),
+                        )
                     })
                     .collect()
             })
@@ -132,7 +151,10 @@ impl Launch {
     }
 
     fn address(&self, role: &str) -> Option<String> {
-        self.targets().into_iter().find(|(r, _)| r == role).map(|(_, a)| a)
+        self.targets()
+            .into_iter()
+            .find(|(r, _)| r == role)
+            .map(|(_, a)| a)
     }
 
     /// A metric of `role` (summed over label sets), if it answers.
@@ -195,7 +217,13 @@ fn role_pid(out: &Path, subcommand: &str, id: Option<u32>) -> u32 {
 }
 
 fn kill9(pid: u32) {
-    assert!(Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap().success());
+    assert!(
+        Command::new("kill")
+            .args(["-9", &pid.to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
 }
 
 fn get(addr: &str, path: &str) -> std::io::Result<String> {
@@ -257,7 +285,12 @@ fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
             .stderr(Stdio::piped())
             .spawn()
             .expect("promtool (Debian's prometheus package; scripts/setup.sh installs it)");
-        promtool.stdin.take().unwrap().write_all(body.as_bytes()).unwrap();
+        promtool
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(body.as_bytes())
+            .unwrap();
         let checked = promtool.wait_with_output().unwrap();
         assert!(
             checked.status.success(),
@@ -280,29 +313,39 @@ fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
     )
     .unwrap();
     let mut prometheus = Command::new("prometheus")
-        .arg(format!("--config.file={}", dir.join("prometheus.yml").display()))
-        .arg(format!("--storage.tsdb.path={}", dir.join("tsdb").display()))
+        .arg(format!(
+            "--config.file={}",
+            dir.join("prometheus.yml").display()
+        ))
+        .arg(format!(
+            "--storage.tsdb.path={}",
+            dir.join("tsdb").display()
+        ))
         .arg(format!("--web.listen-address={prometheus_addr}"))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .expect("prometheus (Debian's prometheus package; scripts/setup.sh installs it)");
-    let up = wait_for(Duration::from_secs(60), "Prometheus: up == 1 for every role", || {
-        let body = get(&prometheus_addr, "/api/v1/query?query=up").ok()?;
-        let answer: serde_json::Value = serde_json::from_str(&body).ok()?;
-        let results = answer["data"]["result"].as_array()?.clone();
-        let up = |r: &str| {
-            results.iter().any(|s| {
-                let labels = &s["metric"];
-                let role = match labels["actor"].as_str() {
-                    Some(id) => format!("{}-{id}", labels["role"].as_str().unwrap_or("")),
-                    None => labels["role"].as_str().unwrap_or("").to_string(),
-                };
-                role == r && s["value"][1] == "1"
-            })
-        };
-        roles.iter().all(|r| up(r)).then_some(results.len())
-    });
+    let up = wait_for(
+        Duration::from_secs(60),
+        "Prometheus: up == 1 for every role",
+        || {
+            let body = get(&prometheus_addr, "/api/v1/query?query=up").ok()?;
+            let answer: serde_json::Value = serde_json::from_str(&body).ok()?;
+            let results = answer["data"]["result"].as_array()?.clone();
+            let up = |r: &str| {
+                results.iter().any(|s| {
+                    let labels = &s["metric"];
+                    let role = match labels["actor"].as_str() {
+                        Some(id) => format!("{}-{id}", labels["role"].as_str().unwrap_or("")),
+                        None => labels["role"].as_str().unwrap_or("").to_string(),
+                    };
+                    role == r && s["value"][1] == "1"
+                })
+            };
+            roles.iter().all(|r| up(r)).then_some(results.len())
+        },
+    );
     let _ = prometheus.kill();
     let _ = prometheus.wait();
     assert!(up >= roles.len());
@@ -321,7 +364,10 @@ fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
         );
     }
     let csv = std::fs::read_to_string(run.out.join("metrics.csv")).unwrap();
-    assert!(csv.lines().count() >= 2, "metrics.csv has evaluation rows:\n{csv}");
+    assert!(
+        csv.lines().count() >= 2,
+        "metrics.csv has evaluation rows:\n{csv}"
+    );
     assert!(run.out.join("curves.png").is_file());
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -345,7 +391,9 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
         (run.metric("replay", "replay_inserts_total")? >= 60.0).then_some(())
     });
     kill9(role_pid(&run.out, "actor", Some(0)));
-    wait_for(minute, "the actor's restart", || (restarts(&run, "actor")? >= 1.0).then_some(()));
+    wait_for(minute, "the actor's restart", || {
+        (restarts(&run, "actor")? >= 1.0).then_some(())
+    });
 
     let before = wait_for(minute, "25 learner updates", || {
         let updates = run.metric("learner", "learner_updates_total")?;
@@ -358,7 +406,9 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     let log = run.out.join("logs/learner.log");
     let resumed: f64 = wait_for(minute, "the learner resuming", || {
         let text = std::fs::read_to_string(&log).ok()?;
-        let line = text.lines().find(|l| l.starts_with("learner: resumed at "))?;
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("learner: resumed at "))?;
         line.split_whitespace().nth(3)?.parse().ok()
     });
     assert!(
@@ -374,9 +424,17 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     let log = run.out.join("logs/replay.log");
     let restored: f64 = wait_for(minute, "the replay restoring its snapshot", || {
         let text = std::fs::read_to_string(&log).ok()?;
-        let starts: Vec<&str> = text.lines().filter(|l| l.starts_with("replay: serving")).collect();
+        let starts: Vec<&str> = text
+            .lines()
+            .filter(|l| l.starts_with("replay: serving"))
+            .collect();
         let line = starts.get(1)?;
-        line.split('(').nth(1)?.split_whitespace().next()?.parse().ok()
+        line.split('(')
+            .nth(1)?
+            .split_whitespace()
+            .next()?
+            .parse()
+            .ok()
     });
     assert!(
         restored > 0.0 && restored <= inserted,
@@ -401,7 +459,11 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
     wait_for(Duration::from_secs(180), "3 learner updates", || {
         (run.metric("learner", "learner_updates_total")? >= 3.0).then_some(())
     });
-    assert_eq!(pids_running_in(&run.out).len(), 4, "replay, learner, 2 actors");
+    assert_eq!(
+        pids_running_in(&run.out).len(),
+        4,
+        "replay, learner, 2 actors"
+    );
     run.signal("-TERM");
     let first = run.finish(Duration::from_secs(120));
     assert_eq!(first["complete"], false, "{first}");
@@ -424,7 +486,15 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
     );
     // Without --resume-if-present a used directory is refused with a clear error.
     let refused = Command::new(UNLOAD)
-        .args(["train", "--config", "train.toml", "--out", "run", "--actors", "1"])
+        .args([
+            "train",
+            "--config",
+            "train.toml",
+            "--out",
+            "run",
+            "--actors",
+            "1",
+        ])
         .current_dir(&dir)
         .output()
         .unwrap();
@@ -440,16 +510,35 @@ fn one_actor_plays_the_same_first_episode_in_both_modes() {
     let config = write_config(&dir, &[]);
     let text = std::fs::read_to_string(&config).unwrap();
     // The whole first episode (at most 42 decisions) in the random phase.
-    std::fs::write(&config, text.replace("random_steps = 40", "random_steps = 60")).unwrap();
+    std::fs::write(
+        &config,
+        text.replace("random_steps = 40", "random_steps = 60"),
+    )
+    .unwrap();
     let single = Command::new(UNLOAD)
-        .args(["train", "--single-process", "--config", "train.toml", "--steps", "45"])
+        .args([
+            "train",
+            "--single-process",
+            "--config",
+            "train.toml",
+            "--steps",
+            "45",
+        ])
         .args(["--seed", "5", "--out", "single"])
         .current_dir(&dir)
         .output()
         .unwrap();
-    assert!(single.status.success(), "{}", String::from_utf8_lossy(&single.stderr));
-    Launch::start(&dir, "multi", &["--actors", "1", "--steps", "45", "--seed", "5"])
-        .finish(Duration::from_secs(300));
+    assert!(
+        single.status.success(),
+        "{}",
+        String::from_utf8_lossy(&single.stderr)
+    );
+    Launch::start(
+        &dir,
+        "multi",
+        &["--actors", "1", "--steps", "45", "--seed", "5"],
+    )
+    .finish(Duration::from_secs(300));
 
     let params = unload_actors::training_config::TrainConfig::from_path(&config)
         .unwrap()
@@ -472,7 +561,9 @@ fn one_actor_plays_the_same_first_episode_in_both_modes() {
     };
     let (single, multi) = (first_episode("single"), first_episode("multi"));
     assert!(
-        single.last().is_some_and(|last| f32::from_bits(last.3) == 0.0),
+        single
+            .last()
+            .is_some_and(|last| f32::from_bits(last.3) == 0.0),
         "the single-process snapshot holds a whole first episode: {single:?}"
     );
     assert_eq!(single, multi, "same seed, same actions and rewards");

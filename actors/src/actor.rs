@@ -89,11 +89,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
 
     /// Runs one episode to its end and returns its metrics.
     pub fn run_episode(&mut self) -> anyhow::Result<EpisodeSummary> {
-        let seed = episode_seed(
-            self.settings.seed,
-            self.settings.id,
-            self.progress.episodes,
-        );
+        let seed = episode_seed(self.settings.seed, self.settings.id, self.progress.episodes);
         let mut obs = self.env.reset(seed);
         for step in 0u16.. {
             self.refresh_weights();

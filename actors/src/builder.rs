@@ -78,7 +78,8 @@ pub fn train_single_process(
     config.replay.service.snapshot_path = out.join("replay.snapshot");
     config.replay.service.snapshot_period_s = 0;
 
-    let (mut learner, state) = start_learner(&config, out, options.resume.as_deref(), options.seed)?;
+    let (mut learner, state) =
+        start_learner(&config, out, options.resume.as_deref(), options.seed)?;
     let env_config = EnvConfig::default().with_reward(config.env.reward);
     let service = ReplayService::restore_or_new(&config.replay)
         .context("cannot restore the replay snapshot of this run")?
@@ -121,13 +122,8 @@ pub fn train_single_process(
                             .latest()
                             .context("weights are published before the actors start")?,
                     )?;
-                    let mut actor = Actor::new(
-                        settings,
-                        UnloadEnv::new(env_config)?,
-                        policy,
-                        sink,
-                        weights,
-                    );
+                    let mut actor =
+                        Actor::new(settings, UnloadEnv::new(env_config)?, policy, sink, weights);
                     while !shutdown.requested() {
                         actor.run_episode()?;
                     }

@@ -137,7 +137,11 @@ impl Evaluator {
 
     fn run(&mut self, learner: &Learner) -> anyhow::Result<Evaluation> {
         self.policy.set_weights(&learner.policy_weights()?)?;
-        let result = evaluate(&mut self.env, &self.seeds, &mut GreedyPolicy(&mut self.policy))?;
+        let result = evaluate(
+            &mut self.env,
+            &self.seeds,
+            &mut GreedyPolicy(&mut self.policy),
+        )?;
         // A failed forward pass would otherwise play the argmax of zeros.
         if let Some(error) = self.policy.take_error() {
             return Err(error.context("the evaluation's network failed"));
@@ -234,7 +238,8 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
                 let stats = learner.update(&batch).context(
                     "training stopped; the last good checkpoint is kept: resume from it with a lower learning rate",
                 )?;
-                self.client.update_priorities(&batch.keys, &stats.priorities)?;
+                self.client
+                    .update_priorities(&batch.keys, &stats.priorities)?;
                 window.loss += f64::from(stats.loss);
                 window.q += f64::from(stats.mean_q);
                 window.n += 1;

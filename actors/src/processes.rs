@@ -174,7 +174,11 @@ pub fn run_learner_process(
     let (mut learner, state) = start_learner(&own, out, resume.as_deref(), seed)?;
     eprintln!(
         "learner: {} at {} updates, {} env steps",
-        if resume.is_some() { "resumed" } else { "started" },
+        if resume.is_some() {
+            "resumed"
+        } else {
+            "started"
+        },
         learner.updates(),
         state.env_steps
     );

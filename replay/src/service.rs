@@ -9,8 +9,8 @@ use crate::config::{ReplayConfig, ServiceConfig};
 use crate::metrics::ReplayMetrics;
 use crate::prioritized_replay::{Counters, PrioritizedReplay};
 use crate::rate_limiter::RateLimiter;
-use crate::snapshot::SnapshotError;
 use crate::shutdown::Shutdown;
+use crate::snapshot::SnapshotError;
 use crate::transport::{ReplayProgress, SampleRequest, ServerTransport};
 
 /// Chunks of transitions taken per loop turn before requests are looked at again.

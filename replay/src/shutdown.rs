@@ -66,6 +66,7 @@ impl Shutdown {
 
     /// Whether a stop was requested (or a signal arrived).
     pub fn requested(&self) -> bool {
-        self.requested.load(Ordering::Relaxed) || (self.signals && SIGNALLED.load(Ordering::Relaxed))
+        self.requested.load(Ordering::Relaxed)
+            || (self.signals && SIGNALLED.load(Ordering::Relaxed))
     }
 }

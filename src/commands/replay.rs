@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use unload_replay::transport::ipc::IpcServer;
 use unload_actors::training_config::TrainConfig;
+use unload_replay::transport::ipc::IpcServer;
 use unload_replay::{ReplayConfig, ReplayMetrics, ReplayService, ServerTransport, Shutdown};
 
 /// Which replay service a process serves or talks to: `--config` (or `--train-config`)

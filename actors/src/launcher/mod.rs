@@ -26,8 +26,8 @@ use crate::evaluation::Evaluation;
 use crate::learning_loop::TrainSummary;
 use crate::processes::{ActorProcessSummary, read_actor_progress};
 use crate::training_config::TrainConfig;
-pub use observe::{metric_sum, scrape};
 use observe::{Reading, write_targets};
+pub use observe::{metric_sum, scrape};
 use roles::{Event, RoleKind, RoleSpec, log_tail, supervise};
 
 static RESTARTS: LazyLock<IntCounterVec> = LazyLock::new(|| {
@@ -107,7 +107,10 @@ pub struct LaunchSummary {
 
 /// The config every role of the run reads: `config` with the actor count, a replay
 /// service name of this run directory (`options.out`, absolute), and the snapshot in it.
-pub fn resolve_config(mut config: TrainConfig, options: &LaunchOptions) -> anyhow::Result<TrainConfig> {
+pub fn resolve_config(
+    mut config: TrainConfig,
+    options: &LaunchOptions,
+) -> anyhow::Result<TrainConfig> {
     let out = &options.out;
     config.schedule.actors = options.actors;
     let id = unload_replay::transport::ipc::fnv1a(out.as_os_str().as_encoded_bytes());
@@ -222,7 +225,10 @@ impl Supervisor {
     }
 
     fn actor_state(&self, id: u32) -> PathBuf {
-        self.options.out.join("actors").join(format!("actor-{id}.json"))
+        self.options
+            .out
+            .join("actors")
+            .join(format!("actor-{id}.json"))
     }
 
     fn start(&self, kind: RoleKind, stop: &watch::Receiver<bool>) -> tokio::task::JoinHandle<()> {
@@ -259,7 +265,8 @@ impl Supervisor {
         );
         let mut interrupt = signal(SignalKind::interrupt())?;
         let mut terminate = signal(SignalKind::terminate())?;
-        let mut status = tokio::time::interval(Duration::from_secs(self.config.launcher.status_every_s));
+        let mut status =
+            tokio::time::interval(Duration::from_secs(self.config.launcher.status_every_s));
         status.tick().await;
         let mut last = (Instant::now(), Reading::default());
         let failure = loop {
@@ -279,7 +286,12 @@ impl Supervisor {
         };
         // In order: actors (nothing new arrives), learner (checkpoint), replay (snapshot).
         for (stop, kinds) in [
-            (&stop_actors, (0..self.options.actors).map(RoleKind::Actor).collect::<Vec<_>>()),
+            (
+                &stop_actors,
+                (0..self.options.actors)
+                    .map(RoleKind::Actor)
+                    .collect::<Vec<_>>(),
+            ),
             (&stop_learner, vec![RoleKind::Learner]),
             (&stop_replay, vec![RoleKind::Replay]),
         ] {
@@ -300,7 +312,10 @@ impl Supervisor {
         match event {
             Event::Metrics(kind, addr) => {
                 self.targets.insert(kind.name(), (kind, addr));
-                write_targets(&self.options.out.join("prometheus-targets.json"), &self.targets)?;
+                write_targets(
+                    &self.options.out.join("prometheus-targets.json"),
+                    &self.targets,
+                )?;
             }
             Event::Crashed(kind, why) => {
                 self.targets.remove(&kind.name());
@@ -336,7 +351,9 @@ impl Supervisor {
                 self.learner = serde_json::from_str(&line).ok().or(self.learner.take());
                 return Ok(true);
             }
-            Event::Finished(kind, line) | Event::Stopped(kind, line) => self.record_stop(kind, &line),
+            Event::Finished(kind, line) | Event::Stopped(kind, line) => {
+                self.record_stop(kind, &line)
+            }
         }
         Ok(false)
     }
@@ -360,7 +377,9 @@ impl Supervisor {
             return;
         }
         while !waiting.is_empty() {
-            let Some(event) = self.events.recv().await else { return };
+            let Some(event) = self.events.recv().await else {
+                return;
+            };
             let kind = match &event {
                 Event::Stopped(kind, _) | Event::Finished(kind, _) => Some(*kind),
                 _ => None,
@@ -389,7 +408,11 @@ impl Supervisor {
         let now = Reading::from_bodies(replay.as_deref(), learner.as_deref(), &last.1);
         let dt = last.0.elapsed().as_secs_f64().max(1e-9);
         let inserted = now.inserts - last.1.inserts;
-        let ratio = if inserted > 0.0 { (now.sampled - last.1.sampled) / inserted } else { 0.0 };
+        let ratio = if inserted > 0.0 {
+            (now.sampled - last.1.sampled) / inserted
+        } else {
+            0.0
+        };
         let r = &self.restarts;
         eprintln!(
             "[{:>6.0} s] env steps {:>7} ({:.1}/s)  updates {:>7} ({:.1}/s)  replay {:>6}  ratio {:.1}/{:.1}  eval picks {}  restarts replay {} learner {} actors {}",

@@ -12,7 +12,10 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use super::roles::RoleKind;
 
 /// Writes `targets` (role -> address) as a Prometheus file_sd list, atomically.
-pub fn write_targets(path: &Path, targets: &BTreeMap<String, (RoleKind, String)>) -> anyhow::Result<()> {
+pub fn write_targets(
+    path: &Path,
+    targets: &BTreeMap<String, (RoleKind, String)>,
+) -> anyhow::Result<()> {
     let groups: Vec<serde_json::Value> = targets
         .values()
         .map(|(kind, addr)| {
@@ -125,7 +128,10 @@ mod tests {
             serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
         let groups = groups.as_array().unwrap();
         assert_eq!(groups.len(), 2);
-        let actor = groups.iter().find(|g| g["labels"]["role"] == "actor").unwrap();
+        let actor = groups
+            .iter()
+            .find(|g| g["labels"]["role"] == "actor")
+            .unwrap();
         assert_eq!(actor["labels"]["actor"], "2");
         assert_eq!(actor["targets"][0], "127.0.0.1:2");
         std::fs::remove_dir_all(&dir).unwrap();

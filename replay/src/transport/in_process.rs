@@ -8,9 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use crossbeam_channel::{Receiver, Select, Sender, TryRecvError, bounded, unbounded};
 
-use super::{
-    LearnerReplayClient, ReplayProgress, SampleRequest, ServerTransport, TransitionSink,
-};
+use super::{LearnerReplayClient, ReplayProgress, SampleRequest, ServerTransport, TransitionSink};
 use crate::prioritized_replay::BatchWriter;
 use crate::{Batch, SampleKey, Transition};
 

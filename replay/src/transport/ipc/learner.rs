@@ -183,7 +183,9 @@ impl IpcLearner {
                 }
                 self.incarnation = header.incarnation;
             }
-            let Some(pending) = self.pending else { continue };
+            let Some(pending) = self.pending else {
+                continue;
+            };
             let items = sample.payload();
             if header.request_id == pending.id {
                 self.pending = None;

@@ -167,9 +167,13 @@ impl Services {
                 Limits::lossless(actors, SPARE, config.actor_queue),
                 |b| b.open_or_create(),
             )?,
-            control: open_topic::<ChunkHeader, ()>(&node, config, "control", lossy(actors, SPARE, 64), |b| {
-                b.open_or_create()
-            })?,
+            control: open_topic::<ChunkHeader, ()>(
+                &node,
+                config,
+                "control",
+                lossy(actors, SPARE, 64),
+                |b| b.open_or_create(),
+            )?,
             acks: open_topic::<Ack, ()>(&node, config, "acks", lossy(SPARE, actors, 16), |b| {
                 b.open_or_create()
             })?,

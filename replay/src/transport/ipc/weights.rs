@@ -39,7 +39,11 @@ impl IpcWeightsPublisher {
                 .initial_max_slice_len(bytes.len())
                 .max_loaned_samples(1)
                 .create()
-                .map_err(|e| anyhow::anyhow!("cannot publish weights: {e:?} (another learner on this replay?)"))?;
+                .map_err(|e| {
+                    anyhow::anyhow!(
+                        "cannot publish weights: {e:?} (another learner on this replay?)"
+                    )
+                })?;
             self.publisher = Some(publisher);
         }
         let publisher = self.publisher.as_ref().expect("created above");
@@ -80,7 +84,11 @@ impl IpcWeightsSubscriber {
             .subscriber_builder()
             .buffer_size(1)
             .create()
-            .map_err(|e| anyhow::anyhow!("cannot subscribe to weights: {e:?} (more than service.max_actors actors?)"))?;
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "cannot subscribe to weights: {e:?} (more than service.max_actors actors?)"
+                )
+            })?;
         Ok(Self {
             _services: services,
             subscriber,
