@@ -8,14 +8,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use unload_learner::{ActorPolicy, Learner};
+use unload_learner::Learner;
 use unload_replay::{Batch, LearnerReplayClient, ReplayProgress, Shutdown};
-use unload_sim::policy::SafeRandomPolicy;
-use unload_sim::{EnvConfig, UnloadEnv};
 
-use crate::evaluation::{Evaluation, GreedyPolicy, evaluate};
+use crate::evaluation::Evaluation;
+use crate::evaluator::Evaluator;
 use crate::metrics::LearnerMetrics;
-use crate::report::training_log::{LogRow, TrainingLog};
+use crate::report::training_log::LogRow;
 use crate::training_config::{EnvSettings, Schedule, TrainConfig};
 use crate::weights_source::WeightsPublisher;
 
@@ -112,45 +111,6 @@ struct UpdateWindow {
     n: u32,
 }
 
-/// Greedy evaluation on the run's fixed seeds, against uniform random in W_I.
-struct Evaluator {
-    env: UnloadEnv,
-    seeds: Vec<u64>,
-    policy: ActorPolicy,
-    baseline: Evaluation,
-    last: Evaluation,
-}
-
-impl Evaluator {
-    fn new(config: &TrainConfig, learner: &Learner, seed: u64) -> anyhow::Result<Self> {
-        let mut env = UnloadEnv::new(EnvConfig::default().with_reward(config.env.reward))?;
-        let seeds = evaluation_seeds(seed, config.schedule.eval_episodes);
-        let baseline = evaluate(&mut env, &seeds, &mut SafeRandomPolicy::new(seed))?;
-        Ok(Self {
-            policy: ActorPolicy::new(&config.learner, &learner.policy_weights()?)?,
-            env,
-            seeds,
-            baseline,
-            last: Evaluation::default(),
-        })
-    }
-
-    fn run(&mut self, learner: &Learner) -> anyhow::Result<Evaluation> {
-        self.policy.set_weights(&learner.policy_weights()?)?;
-        let result = evaluate(
-            &mut self.env,
-            &self.seeds,
-            &mut GreedyPolicy(&mut self.policy),
-        )?;
-        // A failed forward pass would otherwise play the argmax of zeros.
-        if let Some(error) = self.policy.take_error() {
-            return Err(error.context("the evaluation's network failed"));
-        }
-        self.last = result;
-        Ok(result)
-    }
-}
-
 impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
     /// Trains `learner` from `state` until the system has taken
     /// `schedule.env_steps` environment steps (or shutdown), evaluating every
@@ -161,8 +121,8 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
         let schedule = &self.config.schedule;
         let checkpoint_dir = self.out.join("checkpoint");
         let metrics = LearnerMetrics::get();
-        let mut log = TrainingLog::open(self.out)?;
-        let mut evaluator = Evaluator::new(self.config, learner, state.seed)?;
+        let mut evaluator =
+            Evaluator::spawn(self.config, &learner.policy_weights()?, state.seed, self.out)?;
         let mut progress = ReplayProgress {
             inserts: state.env_steps,
             episodes: state.episodes,
@@ -181,31 +141,27 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
             };
             learner.save_checkpoint(&checkpoint_dir, serde_json::to_value(state)?)
         };
-        let mut evaluate_now = |learner: &Learner,
-                                progress: ReplayProgress,
-                                window: &mut UpdateWindow|
-         -> anyhow::Result<()> {
-            let eval = evaluator.run(learner)?;
+        // The row of an evaluation of the weights as they are now (the evaluator
+        // fills in the evaluation's columns).
+        let row = |learner: &Learner, progress: ReplayProgress, window: &mut UpdateWindow| {
             let n = f64::from(window.n.max(1));
             let row = LogRow {
                 env_steps: progress.inserts,
                 updates: learner.updates(),
                 episodes: progress.episodes,
                 wall_s: wall_s(&state),
-                eval_picks: eval.picks,
-                eval_out_of_workspace: eval.out_of_workspace,
-                eval_return: eval.episode_return,
                 loss: (window.loss / n) as f32,
                 mean_q: (window.q / n) as f32,
-                baseline_picks: evaluator.baseline.picks,
+                ..LogRow::default()
             };
             *window = UpdateWindow::default();
+            row
+        };
+        let report = |row: LogRow| {
             metrics.eval_picks.set(f64::from(row.eval_picks));
             metrics
                 .eval_out_of_workspace
                 .set(f64::from(row.eval_out_of_workspace));
-            log.push(row)?;
-            checkpoint(learner, progress)?;
             eprintln!(
                 "eval  env steps {:>7}  updates {:>7}  picks {:.3}  outside W_I {:.3}  return {:.2}  (random in W_I: picks {:.3})",
                 row.env_steps,
@@ -213,16 +169,20 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
                 row.eval_picks,
                 row.eval_out_of_workspace,
                 row.eval_return,
-                evaluator.baseline.picks
+                row.baseline_picks
             );
-            Ok(())
         };
 
         self.weights.publish(learner.policy_weights()?)?;
         while progress.inserts < schedule.env_steps && !self.shutdown.requested() {
             self.weights.serve_late_joiners();
-            if progress.episodes >= next_eval {
-                evaluate_now(learner, progress, &mut window)?;
+            if let Some(done) = evaluator.poll()? {
+                report(done);
+            }
+            if progress.episodes >= next_eval
+                && evaluator.try_start(learner.policy_weights()?, row(learner, progress, &mut window))?
+            {
+                checkpoint(learner, progress)?;
                 next_eval = progress.episodes + schedule.eval_every_episodes;
             }
             if self.client.sample_into(
@@ -266,10 +226,13 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
             }
         }
         let complete = progress.inserts >= schedule.env_steps;
+        if let Some(done) = evaluator.wait()? {
+            report(done);
+        }
+        checkpoint(learner, progress)?;
         if complete {
-            evaluate_now(learner, progress, &mut window)?;
-        } else {
-            checkpoint(learner, progress)?;
+            let last = row(learner, progress, &mut window);
+            report(evaluator.run_now(learner.policy_weights()?, last)?);
         }
         Ok(TrainSummary {
             env_steps: progress.inserts,

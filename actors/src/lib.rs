@@ -12,6 +12,7 @@
 pub mod actor;
 pub mod builder;
 pub mod evaluation;
+pub mod evaluator;
 pub mod launcher;
 pub mod learning_loop;
 pub mod metrics;
