@@ -1,52 +1,26 @@
-# Single-process training with Prometheus and Grafana:
-#   docker compose -f deploy/compose.yaml up train prometheus grafana
-# Multi-process (replay service, learner, actors over iceoryx2 shared memory):
-#   docker compose -f deploy/compose.yaml --profile ipc up
+# A supervised multi-process run (launcher, replay, learner, 2 actors over iceoryx2
+# shared memory in one container) with Prometheus and Grafana:
+#   docker compose -f deploy/compose.yaml up
 # Grafana on http://localhost:3000 (dashboard "unload-rl"), Prometheus on :9090.
-x-unload: &unload
-  build: { context: .., dockerfile: deploy/Dockerfile }
-  volumes: ["runs:/runs", "iceoryx2:/tmp/iceoryx2"]
+# Prometheus shares the training container's network namespace, so the loopback
+# addresses in /runs/quick/prometheus-targets.json are reachable from it.
 services:
   train:
-    <<: *unload
-    command: ["train", "--single-process", "--preset", "quick", "--out", "/runs/quick", "--resume-if-present", "--metrics-addr", "0.0.0.0:9101"]
-  # iceoryx2 needs one host IPC namespace and shared /dev/shm and /tmp/iceoryx2: the
-  # learner and actors join the replay container's network and IPC namespaces.
-  replay:
-    <<: *unload
-    command: ["replay", "--metrics-addr", "0.0.0.0:9100"]
-    ipc: shareable
+    build: { context: .., dockerfile: deploy/Dockerfile }
+    command: ["train", "--actors", "2", "--preset", "quick", "--out", "/runs/quick", "--resume-if-present", "--metrics-addr", "127.0.0.1:9101"]
     shm_size: 4gb
-    profiles: ["ipc"]
-  learner:
-    <<: *unload
-    command: ["learner", "--preset", "quick", "--out", "/runs/ipc", "--metrics-addr", "0.0.0.0:9102"]
-    ipc: "service:replay"
-    network_mode: "service:replay"
-    profiles: ["ipc"]
-  actor-0:
-    <<: *unload
-    command: ["actor", "--preset", "quick", "--weights", "/runs/ipc/weights.bin", "--id", "0", "--seed", "0", "--metrics-addr", "0.0.0.0:9103"]
-    ipc: "service:replay"
-    network_mode: "service:replay"
-    profiles: ["ipc"]
-  actor-1:
-    <<: *unload
-    command: ["actor", "--preset", "quick", "--weights", "/runs/ipc/weights.bin", "--id", "1", "--seed", "1", "--metrics-addr", "0.0.0.0:9104"]
-    ipc: "service:replay"
-    network_mode: "service:replay"
-    profiles: ["ipc"]
+    volumes: ["runs:/runs"]
+    ports: ["9090:9090", "3000:3000"]
   prometheus:
     image: prom/prometheus:v2.55.1
-    volumes: ["./prometheus.yml:/etc/prometheus/prometheus.yml:ro"]
-    ports: ["9090:9090"]
+    network_mode: "service:train"
+    volumes: ["./prometheus.yml:/etc/prometheus/prometheus.yml:ro", "runs:/runs:ro"]
   grafana:
     image: grafana/grafana:11.3.0
+    network_mode: "service:train"
     environment: { GF_AUTH_ANONYMOUS_ENABLED: "true", GF_AUTH_ANONYMOUS_ORG_ROLE: Viewer }
     volumes:
       - ./grafana/provisioning:/etc/grafana/provisioning:ro
       - ./grafana/dashboards:/var/lib/grafana/dashboards:ro
-    ports: ["3000:3000"]
 volumes:
   runs: {}
-  iceoryx2: {}

@@ -76,6 +76,7 @@ pub fn run_actor_process(
     shutdown: &Shutdown,
     wait: Duration,
 ) -> anyhow::Result<ActorProcessSummary> {
+    unload_learner::device::set_cpu_threads(1);
     let resume = match &role.state {
         Some(path) => read_actor_progress(path)?,
         None => ActorProgress::default(),

@@ -1,6 +1,9 @@
-# One training pod (single-process mode) scraped by Prometheus through annotations.
-# iceoryx2 roles must share a node's shared memory, so multi-process roles go in one
-# pod as containers sharing the `shm` volume below.
+# One training pod running the supervised multi-process run (launcher, replay, learner
+# and actors as processes sharing the pod's /dev/shm, a memory emptyDir). Kubernetes
+# restarts the pod if the launcher itself dies; --resume-if-present continues from the
+# volume. The launcher's own endpoint (port 9101) is scraped through annotations; a
+# Prometheus in the pod (or with the volume mounted) can use
+# /runs/quick/prometheus-targets.json to scrape every role.
 apiVersion: v1
 kind: PersistentVolumeClaim
 metadata: { name: unload-runs }
@@ -22,7 +25,7 @@ spec:
       containers:
         - name: train
           image: unload-rl:latest
-          args: ["train", "--single-process", "--preset", "quick", "--out", "/runs/quick", "--resume-if-present", "--metrics-addr", "0.0.0.0:9101"]
+          args: ["train", "--actors", "2", "--preset", "quick", "--out", "/runs/quick", "--resume-if-present", "--metrics-addr", "0.0.0.0:9101"]
           ports: [{ containerPort: 9101, name: metrics }]
           resources: { requests: { cpu: "2", memory: 4Gi } }
           volumeMounts:

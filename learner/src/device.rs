@@ -210,3 +210,10 @@ fn bf16_conv_runs(device: Device) -> anyhow::Result<()> {
         .context("bf16 convolution")?;
     Ok(())
 }
+
+/// Limits libtorch's CPU thread pool of this process to `threads` (an actor process
+/// runs batch-1 forward passes: one thread each keeps N actors and a learner from
+/// oversubscribing the cores).
+pub fn set_cpu_threads(threads: usize) {
+    tch::set_num_threads(threads.max(1) as i32);
+}

@@ -3,5 +3,5 @@ datasources:
   - name: Prometheus
     type: prometheus
     uid: prometheus
-    url: http://prometheus:9090
+    url: http://localhost:9090
     isDefault: true
