@@ -40,50 +40,61 @@ fn config(extra: &str) -> ReplayConfig {
     .unwrap()
 }
 
+/// Polls `ready` every millisecond until it holds, or panics with `what` after 10 s.
+fn wait_until(what: &str, mut ready: impl FnMut() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !ready() {
+        assert!(Instant::now() < deadline, "timed out waiting until {what}");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
 #[test]
 fn rate_limiter_blocks_and_releases_both_sides() {
-    // min size 10, one sampled transition per insert, drift up to 8.
+    // min size 10, one sampled transition per insert, drift up to 8; metrics reported
+    // every millisecond so the test can watch the service's own counters.
     let config = ReplayConfig::from_toml_str(
         "[rate_limiter]\nmin_size = 10\nsamples_per_insert = 1.0\ntolerance = 8.0\n\
-         [service]\nsnapshot_path = \"\"\nmax_batch = 8\n",
+         [service]\nsnapshot_path = \"\"\nmax_batch = 8\ndead_node_check_ms = 1\n",
     )
     .unwrap();
+    let metrics = unload_replay::ReplayMetrics::unregistered().unwrap();
+    let inserts = metrics.inserts.clone();
+    let insert_waits = metrics.rate_limiter_waits.with_label_values(&["insert"]);
+    let sample_waits = metrics.rate_limiter_waits.with_label_values(&["sample"]);
     let (mut server, mut connector) = in_process::channel(1);
     let shutdown = Shutdown::new();
     let service = {
         let (config, shutdown) = (config.clone(), shutdown.clone());
         std::thread::spawn(move || {
             ReplayService::new(&config)
+                .with_metrics(metrics)
                 .run(&mut server, &shutdown)
                 .unwrap()
         })
     };
     let mut learner = connector.learner().unwrap();
-    let short = Duration::from_millis(150);
+    let short = Duration::from_millis(50);
 
-    // Below the minimum size the learner waits and times out.
+    // Below the minimum size the learner's request waits (the service says so).
     assert!(learner.sample(4, short).unwrap().is_none());
+    wait_until("sampling waits below min_size", || sample_waits.get() >= 1);
     let mut sink = connector.sink();
     sink.send(&(0..10).map(|s| transition(0, s)).collect::<Vec<_>>())
         .unwrap();
     // The pending request is answered once the size is reached.
-    assert_eq!(
-        learner
-            .sample(4, Duration::from_secs(5))
-            .unwrap()
-            .unwrap()
-            .len(),
-        4
-    );
+    let first = learner.sample(4, Duration::from_secs(5)).unwrap().unwrap();
+    assert_eq!(first.len(), 4);
     // Debt -4: one more batch of 4 may run ahead (to -8), then sampling waits.
     assert!(learner.sample(4, Duration::from_secs(5)).unwrap().is_some());
-    assert!(
-        learner.sample(4, short).unwrap().is_none(),
-        "sampling must wait at debt -8"
-    );
+    let waits = sample_waits.get();
+    assert!(learner.sample(4, short).unwrap().is_none());
+    wait_until("sampling waits at debt -8", || sample_waits.get() > waits);
 
     // The actor may now insert until the debt reaches +8; on the way (after 4
-    // inserts) the held request is answered: 4 + 16 = 20 inserts, then it waits.
+    // inserts) the held request is answered: 10 + 4 + 16 = 30 inserts, then inserts
+    // wait, with the actor's next chunk queued in the channel.
+    assert_eq!(insert_waits.get(), 0);
     let sent = Arc::new(AtomicUsize::new(0));
     let actor = {
         let sent = sent.clone();
@@ -94,42 +105,34 @@ fn rate_limiter_blocks_and_releases_both_sides() {
             }
         })
     };
-    std::thread::sleep(Duration::from_millis(300));
-    let blocked_at = sent.load(Ordering::SeqCst);
-    // 20 inserted + at most 1 queued in the channel (capacity 1).
-    assert!(
-        (20..=21).contains(&blocked_at),
-        "actor sent {blocked_at} before blocking"
-    );
-    // The request that timed out above was answered meanwhile; collect it.
+    // The service counts a wait when the limiter holds inserts back; its insert
+    // counter is reported every millisecond and then holds the final number.
+    let blocked = |expected: u64, waits: u64| {
+        wait_until(&format!("inserts wait near {expected}"), || {
+            insert_waits.get() > waits
+        });
+        wait_until(&format!("{expected} inserts reported"), || {
+            inserts.get() >= expected
+        });
+        assert_eq!(inserts.get(), expected, "the limiter let the wrong number in");
+    };
+    blocked(30, 0);
+    // The request that timed out above was answered meanwhile; collecting it
+    // releases nothing.
     assert!(learner.sample(4, Duration::from_secs(5)).unwrap().is_some());
-    std::thread::sleep(Duration::from_millis(100));
-    assert_eq!(
-        sent.load(Ordering::SeqCst),
-        blocked_at,
-        "collecting an answer releases nothing"
-    );
+    assert_eq!(inserts.get(), 30);
     // Each further batch of 4 lets exactly 4 more in.
-    let mut expected = blocked_at;
-    while expected < 30 {
+    for expected in [34, 38, 40] {
+        let waits = insert_waits.get();
         assert!(learner.sample(4, Duration::from_secs(5)).unwrap().is_some());
-        expected = (expected + 4).min(30);
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while sent.load(Ordering::SeqCst) < expected {
-            assert!(
-                Instant::now() < deadline,
-                "a sampled batch did not release the actor"
-            );
-            std::thread::sleep(Duration::from_millis(5));
+        if expected < 40 {
+            blocked(expected, waits);
+        } else {
+            wait_until("the last inserts", || inserts.get() == 40);
         }
-        std::thread::sleep(Duration::from_millis(50));
-        assert_eq!(
-            sent.load(Ordering::SeqCst),
-            expected,
-            "one batch released more than 4 inserts"
-        );
     }
     actor.join().unwrap();
+    assert_eq!(sent.load(Ordering::SeqCst), 30);
     shutdown.request();
     let replay = service.join().unwrap();
     assert_eq!(replay.len(), 40);
