@@ -4,7 +4,7 @@
 
 use unload_actors::builder::{RunOptions, train_single_process};
 use unload_actors::evaluation::evaluate;
-use unload_actors::learning_loop::evaluation_seeds;
+use unload_actors::evaluator::evaluation_seeds;
 use unload_actors::training_config::TrainConfig;
 use unload_sim::policy::RandomPolicy;
 use unload_sim::{EnvConfig, UnloadEnv};

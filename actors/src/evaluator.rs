@@ -11,9 +11,15 @@ use unload_sim::policy::SafeRandomPolicy;
 use unload_sim::{EnvConfig, UnloadEnv};
 
 use crate::evaluation::{Evaluation, GreedyPolicy, evaluate};
-use crate::learning_loop::evaluation_seeds;
 use crate::report::training_log::{LogRow, TrainingLog};
 use crate::training_config::TrainConfig;
+
+/// Seeds of the evaluation episodes: fixed per run seed, disjoint from the actors'.
+pub fn evaluation_seeds(seed: u64, episodes: usize) -> Vec<u64> {
+    (0..episodes as u64)
+        .map(|i| seed.wrapping_mul(1_000_003).wrapping_add(0xE7A1_0000 + i))
+        .collect()
+}
 
 /// An evaluation to run: the weights, and the row to complete with its result.
 struct Request {
@@ -76,13 +82,15 @@ impl Evaluator {
         })
     }
 
-    /// Starts an evaluation of `weights` unless one is running (then false).
-    pub fn try_start(&mut self, weights: PolicyWeights, row: LogRow) -> anyhow::Result<bool> {
-        if self.busy {
-            return Ok(false);
-        }
-        self.send(Request { weights, row })?;
-        Ok(true)
+    /// Whether an evaluation is running.
+    pub fn busy(&self) -> bool {
+        self.busy
+    }
+
+    /// Starts an evaluation of `weights` (call when not [`Evaluator::busy`]).
+    pub fn start(&mut self, weights: PolicyWeights, row: LogRow) -> anyhow::Result<()> {
+        anyhow::ensure!(!self.busy, "an evaluation is already running");
+        self.send(Request { weights, row })
     }
 
     fn send(&mut self, request: Request) -> anyhow::Result<()> {

@@ -82,13 +82,6 @@ impl RunState {
     }
 }
 
-/// Seeds of the evaluation episodes: fixed per run seed, disjoint from the actors'.
-pub fn evaluation_seeds(seed: u64, episodes: usize) -> Vec<u64> {
-    (0..episodes as u64)
-        .map(|i| seed.wrapping_mul(1_000_003).wrapping_add(0xE7A1_0000 + i))
-        .collect()
-}
-
 /// The learner loop of one run.
 pub struct LearnerLoop<'a, C: LearnerReplayClient, P: WeightsPublisher> {
     /// The run's config.
@@ -114,8 +107,8 @@ struct UpdateWindow {
 impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
     /// Trains `learner` from `state` until the system has taken
     /// `schedule.env_steps` environment steps (or shutdown), evaluating every
-    /// `eval_every_episodes` episodes and checkpointing after each evaluation and
-    /// every `checkpoint_every_updates` updates.
+    /// `eval_every_episodes` episodes (on the evaluator thread) and checkpointing
+    /// when an evaluation starts and every `checkpoint_every_updates` updates.
     pub fn run(self, learner: &mut Learner, state: RunState) -> anyhow::Result<TrainSummary> {
         let started = Instant::now();
         let schedule = &self.config.schedule;
@@ -179,9 +172,8 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
             if let Some(done) = evaluator.poll()? {
                 report(done);
             }
-            if progress.episodes >= next_eval
-                && evaluator.try_start(learner.policy_weights()?, row(learner, progress, &mut window))?
-            {
+            if progress.episodes >= next_eval && !evaluator.busy() {
+                evaluator.start(learner.policy_weights()?, row(learner, progress, &mut window))?;
                 checkpoint(learner, progress)?;
                 next_eval = progress.episodes + schedule.eval_every_episodes;
             }
@@ -226,10 +218,12 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
             }
         }
         let complete = progress.inserts >= schedule.env_steps;
+        // Checkpoint first: a stopped learner must not wait on an evaluation to keep
+        // its updates.
+        checkpoint(learner, progress)?;
         if let Some(done) = evaluator.wait()? {
             report(done);
         }
-        checkpoint(learner, progress)?;
         if complete {
             let last = row(learner, progress, &mut window);
             report(evaluator.run_now(learner.policy_weights()?, last)?);

@@ -140,6 +140,8 @@ pub struct Counters {
     pub stale_updates: u64,
     /// Transitions evicted.
     pub evictions: u64,
+    /// Episode ends inserted (transitions with discount 0): episodes of all actors.
+    pub episodes: u64,
     /// Transitions refused by [`PrioritizedReplay::insert_all`] (failed
     /// [`Transition::check`]). Counted since this process started: snapshots do not
     /// keep it.
@@ -271,6 +273,7 @@ impl PrioritizedReplay {
         self.set_priority(index, priority);
         self.cursor = (index + 1) % self.params.capacity;
         self.counters.inserts += 1;
+        self.counters.episodes += u64::from(t.discount == 0.0);
         Ok(SampleKey {
             slot: index as u32,
             generation: slot.generation,

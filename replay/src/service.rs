@@ -22,8 +22,6 @@ pub struct ReplayService {
     limiter: RateLimiter,
     metrics: ReplayMetrics,
     config: ServiceConfig,
-    /// Episode ends inserted.
-    episodes: u64,
     /// Counters as last reported to the metrics.
     reported: Counters,
     reported_lost: u64,
@@ -45,7 +43,6 @@ impl ReplayService {
             replay,
             metrics: ReplayMetrics::unregistered().expect("metric names are valid"),
             config: config.service.clone(),
-            episodes: 0,
             reported: Counters::default(),
             reported_lost: 0,
         }
@@ -197,14 +194,8 @@ impl ReplayService {
         transport: &mut dyn ServerTransport,
     ) -> anyhow::Result<Option<usize>> {
         let before = self.replay.counters().inserts;
-        let (replay, episodes) = (&mut self.replay, &mut self.episodes);
-        let received = transport.receive_transitions(&mut |chunk| {
-            *episodes += chunk
-                .iter()
-                .filter(|t| t.discount == 0.0 && t.check().is_ok())
-                .count() as u64;
-            replay.insert_all(chunk);
-        })?;
+        let replay = &mut self.replay;
+        let received = transport.receive_transitions(&mut |chunk| replay.insert_all(chunk))?;
         let stored = (self.replay.counters().inserts - before) as usize;
         Ok((received > 0).then_some(stored))
     }
@@ -231,9 +222,10 @@ impl ReplayService {
 
     /// The system's progress as this replay counts it.
     pub fn progress(&self) -> ReplayProgress {
+        let c = self.replay.counters();
         ReplayProgress {
-            inserts: self.replay.counters().inserts,
-            episodes: self.episodes,
+            inserts: c.inserts,
+            episodes: c.episodes,
         }
     }
 

@@ -22,7 +22,7 @@ use crate::{MASK_WORDS, OBS_BYTES, WorkspaceMask};
 
 const MAGIC: &[u8; 8] = b"UNLOADRP";
 /// Format version written and the only one read.
-pub const SNAPSHOT_VERSION: u32 = 1;
+pub const SNAPSHOT_VERSION: u32 = 2;
 const HEADER_BYTES: u64 = 8 + 4 + 8;
 const SLOT_BYTES: u64 = 4 + 4 + 8 + MASK_WORDS as u64 * 8 + 4 + 4 + 2 + 2 + 4 + 8 + 8 + 8;
 
@@ -243,7 +243,7 @@ impl PrioritizedReplay {
     fn body_len(&self) -> u64 {
         let (frames, _, free) = self.frames.parts();
         let params = 8 * 7;
-        let counters = 8 * 6 + 8;
+        let counters = 8 * 7 + 8;
         let rng = 32 + 8 + 16;
         let map = 8 + self.last_next_obs.len() as u64 * 8;
         let slots = 8 + self.slots.len() as u64 * SLOT_BYTES;
@@ -268,6 +268,7 @@ impl PrioritizedReplay {
             c.updates,
             c.stale_updates,
             c.evictions,
+            c.episodes,
             self.cursor as u64,
         ] {
             put_u64(w, v)?;
@@ -349,7 +350,7 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
         });
     }
     let _ = (beta_start, beta_end);
-    let mut c = [0u64; 7];
+    let mut c = [0u64; 8];
     for v in &mut c {
         *v = get_u64(r)?;
     }
@@ -360,9 +361,10 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
         updates: c[3],
         stale_updates: c[4],
         evictions: c[5],
+        episodes: c[6],
         rejected: 0,
     };
-    let cursor = c[6] as usize;
+    let cursor = c[7] as usize;
     let mut seed = [0u8; 32];
     r.read_exact(&mut seed)?;
     let stream = get_u64(r)?;

@@ -146,11 +146,11 @@ fn bad_files_give_errors() {
 }
 
 /// Byte offset of slot `slot`'s fields in a snapshot of a replay with `actors`
-/// entries in its per-actor frame map: header 20, params 56, counters 56, RNG 56,
+/// entries in its per-actor frame map: header 20, params 56, counters 64, RNG 56,
 /// map 8 + 8 per actor, slot count 8, then 568 bytes per slot (frames 4 + 4,
 /// generation 8, mask 512, then reward, discount, action, ...).
 fn slot_offset(actors: usize, slot: usize) -> usize {
-    20 + 3 * 56 + 8 + 8 * actors + 8 + 568 * slot
+    20 + 56 + 64 + 56 + 8 + 8 * actors + 8 + 568 * slot
 }
 const REWARD: usize = 528;
 const DISCOUNT: usize = 532;
