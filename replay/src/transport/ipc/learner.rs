@@ -28,6 +28,8 @@ pub struct IpcLearner {
     requests: Publisher<Svc, RequestMsg, ()>,
     updates: Publisher<Svc, [PriorityUpdate], ()>,
     batches: Subscriber<Svc, [BatchItem], BatchHeader>,
+    /// Our requests' ids are `first_id..next_id`.
+    first_id: u64,
     next_id: u64,
     pending: Option<SampleRequest>,
     scratch: Vec<PriorityUpdate>,
@@ -84,12 +86,14 @@ impl IpcLearner {
             .map_err(|e| {
                 anyhow::anyhow!("cannot subscribe to batches (another learner?): {e:?}")
             })?;
+        let first_id = token();
         let mut learner = Self {
             services,
             requests,
             updates,
             batches,
-            next_id: token(),
+            first_id,
+            next_id: first_id,
             pending: None,
             scratch: Vec::new(),
             fingerprint: super::config_fingerprint(config),
@@ -157,6 +161,11 @@ impl IpcLearner {
             .map_err(|e| anyhow::anyhow!("batch receive failed: {e:?}"))?
         {
             let header = *sample.user_header();
+            if !(self.first_id..self.next_id).contains(&header.request_id) {
+                // Every learner-side subscriber gets every answer; another client's
+                // (e.g. a refused learner's) is none of ours.
+                continue;
+            }
             match header.status {
                 STATUS_CONFIG_MISMATCH => anyhow::bail!(
                     "the replay service {} refused this learner: its config (fingerprint {:016x}) differs from ours ({:016x}) in the replay, rate limiter, transport sizes or observation layout; start every role from the same config (the launcher writes DIR/config.toml)",

@@ -36,7 +36,8 @@ impl ChunkHeader {
 pub struct Ack {
     /// The sender it answers.
     pub sender: u64,
-    /// Transitions received from that sender.
+    /// Transitions received from that sender (counted from its sequence number when
+    /// this replay first heard from it).
     pub received: u64,
     /// [`STATUS_OK`] or [`STATUS_CONFIG_MISMATCH`].
     pub status: u64,

@@ -30,6 +30,9 @@ const MAX_QUEUED_REQUESTS: usize = 16;
 struct SenderState {
     /// Sequence number of the next expected transition.
     next: u64,
+    /// The sender's sequence number when first seen plus the transitions received
+    /// since: what an ack confirms (a restarted replay, or one that forgot a paused
+    /// sender, starts counting at the sender's number).
     received: u64,
     last_seen: Instant,
 }
@@ -143,7 +146,7 @@ impl IpcServer {
             .entry(header.sender)
             .or_insert_with(|| SenderState {
                 next: header.seq,
-                received: 0,
+                received: header.seq,
                 last_seen: Instant::now(),
             });
         state.last_seen = Instant::now();
