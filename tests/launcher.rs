@@ -436,9 +436,10 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
             .parse()
             .ok()
     });
+    // A snapshot may be newer than the last scrape: only that it was used is certain.
     assert!(
-        restored > 0.0 && restored <= inserted,
-        "restored {restored} of {inserted} transitions from the snapshot"
+        restored > 0.0,
+        "restored {restored} transitions (about {inserted} were inserted)"
     );
 
     let summary = run.finish(Duration::from_secs(900));
@@ -480,10 +481,15 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
     );
     let resumed = second.finish(Duration::from_secs(600));
     assert_eq!(resumed["complete"], true, "{resumed}");
-    assert!(
-        resumed["updates"].as_u64().unwrap() >= first["updates"].as_u64().unwrap(),
-        "{first} -> {resumed}"
-    );
+    // The learner went on from the checkpoint SIGTERM made, not from scratch.
+    let log = std::fs::read_to_string(second.out.join("logs/learner.log")).unwrap();
+    let at: u64 = log
+        .lines()
+        .find_map(|l| l.strip_prefix("learner: resumed at "))
+        .and_then(|rest| rest.split_whitespace().next()?.parse().ok())
+        .unwrap_or_else(|| panic!("the second learner did not resume:\n{log}"));
+    assert_eq!(at, first["updates"].as_u64().unwrap(), "{first}");
+    assert!(resumed["episodes"].as_u64().unwrap() > first["episodes"].as_u64().unwrap());
     // Without --resume-if-present a used directory is refused with a clear error.
     let refused = Command::new(UNLOAD)
         .args([

@@ -21,6 +21,8 @@ use crate::{Batch, LearnerReplayClient, SampleKey, SampleRequest, Shutdown};
 
 /// How often a waiting learner checks that the service it waits for still exists.
 const PING_EVERY: Duration = Duration::from_millis(500);
+/// A request unanswered for this long is sent again.
+const ASK_AGAIN_AFTER: Duration = Duration::from_secs(10);
 
 /// Learner end: asks the service for batches and sends priority updates.
 pub struct IpcLearner {
@@ -32,6 +34,8 @@ pub struct IpcLearner {
     first_id: u64,
     next_id: u64,
     pending: Option<SampleRequest>,
+    /// When `pending` was sent.
+    asked: Instant,
     scratch: Vec<PriorityUpdate>,
     fingerprint: u64,
     /// The replay process that answered last.
@@ -95,6 +99,7 @@ impl IpcLearner {
             first_id,
             next_id: first_id,
             pending: None,
+            asked: Instant::now(),
             scratch: Vec::new(),
             fingerprint: super::config_fingerprint(config),
             incarnation: 0,
@@ -229,10 +234,16 @@ impl LearnerReplayClient for IpcLearner {
         }
         let deadline = Instant::now() + timeout;
         let got = poll_until(deadline, || {
+            // An answer the service could not deliver is never sent again: ask anew
+            // now and then (a late answer to the old id is ignored).
+            if self.asked.elapsed() > ASK_AGAIN_AFTER {
+                self.pending = None;
+            }
             if self.pending.is_none()
                 && let Some(id) = self.send_request(batch_size)?
             {
                 self.pending = Some(SampleRequest { id, batch_size });
+                self.asked = Instant::now();
             }
             if let Answer::Batch = self.receive(out)? {
                 return Ok(Some(()));
@@ -256,6 +267,7 @@ impl LearnerReplayClient for IpcLearner {
         {
             // The service gathers the next batch while this one is used.
             self.pending = Some(SampleRequest { id, batch_size });
+            self.asked = Instant::now();
         }
         Ok(true)
     }

@@ -195,11 +195,19 @@ impl ServerTransport for IpcServer {
                 continue;
             }
             let payload = sample.payload();
+            let len = payload.len() as u64;
             let state = self.sender(&header);
-            let gap = header.seq.saturating_sub(state.next);
-            state.next = header.seq + payload.len() as u64;
-            state.received += payload.len() as u64;
-            self.lost += gap;
+            // A chunk from before what we already have (a replayed or forged sequence
+            // number) is refused, as is one whose numbers would overflow.
+            let Some(next) = header.seq.checked_add(len).filter(|_| header.seq >= state.next)
+            else {
+                self.refused += 1;
+                continue;
+            };
+            let gap = header.seq - state.next;
+            state.next = next;
+            state.received = state.received.saturating_add(len);
+            self.lost = self.lost.saturating_add(gap);
             insert(payload);
             return Ok(payload.len());
         }
@@ -238,7 +246,11 @@ impl ServerTransport for IpcServer {
                 self.answer_empty(msg.id, STATUS_OK)?;
             } else if msg.batch_size > self.services.config.max_batch as u64 {
                 self.answer_empty(msg.id, STATUS_TOO_LARGE)?;
-            } else if self.queued.len() < MAX_QUEUED_REQUESTS {
+            } else {
+                // Full: the oldest requests are those of learners that went away.
+                if self.queued.len() == MAX_QUEUED_REQUESTS {
+                    self.queued.pop_front();
+                }
                 self.queued.push_back(SampleRequest {
                     id: msg.id,
                     batch_size: msg.batch_size as usize,

@@ -95,7 +95,8 @@ fn open_topic<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
         .enable_safe_overflow(limits.safe_overflow)
         .max_publishers(limits.publishers)
         .max_subscribers(limits.subscribers)
-        .max_nodes(config.max_actors + SPARE)
+        // Each actor and the learner open two nodes (transitions, weights).
+        .max_nodes(2 * (config.max_actors + SPARE))
         .history_size(limits.history)
         .subscriber_max_buffer_size(limits.buffer)
         .subscriber_max_borrowed_samples(2);
