@@ -114,8 +114,12 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
         let schedule = &self.config.schedule;
         let checkpoint_dir = self.out.join("checkpoint");
         let metrics = LearnerMetrics::get();
-        let mut evaluator =
-            Evaluator::spawn(self.config, &learner.policy_weights()?, state.seed, self.out)?;
+        let mut evaluator = Evaluator::spawn(
+            self.config,
+            &learner.policy_weights()?,
+            state.seed,
+            self.out,
+        )?;
         let mut progress = ReplayProgress {
             inserts: state.env_steps,
             episodes: state.episodes,
@@ -173,7 +177,10 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
                 report(done);
             }
             if progress.episodes >= next_eval && !evaluator.busy() {
-                evaluator.start(learner.policy_weights()?, row(learner, progress, &mut window))?;
+                evaluator.start(
+                    learner.policy_weights()?,
+                    row(learner, progress, &mut window),
+                )?;
                 checkpoint(learner, progress)?;
                 next_eval = progress.episodes + schedule.eval_every_episodes;
             }

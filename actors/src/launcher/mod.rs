@@ -80,28 +80,19 @@ pub struct ActorReport {
     pub weights_version: u64,
 }
 
-/// What a launched run achieved (the last stdout line with `--json`).
+/// What a launched run achieved (the last stdout line with `--json`): the learner's
+/// summary, and what the launcher saw.
 #[derive(Clone, Debug, Serialize)]
 pub struct LaunchSummary {
-    /// Environment steps of the system.
-    pub env_steps: u64,
-    /// Learner updates.
-    pub updates: u64,
-    /// Episodes of the system.
-    pub episodes: u64,
-    /// Seconds of this invocation.
-    pub wall_s: f64,
-    /// Whether the schedule's env steps were reached.
-    pub complete: bool,
-    /// The learner's last greedy evaluation.
-    pub final_eval: Evaluation,
-    /// Uniform random in W_I on the same seeds.
-    pub baseline_random_safe: Evaluation,
+    /// The learner's summary (env steps, updates, episodes, final evaluation, ...);
+    /// `wall_s` is the launcher's.
+    #[serde(flatten)]
+    pub run: TrainSummary,
     /// Roles restarted.
     pub restarts: Restarts,
     /// Every actor.
     pub actors: Vec<ActorReport>,
-    /// Transitions the last replay incarnation counted as lost in transport.
+    /// Gaps in the actors' sequence numbers seen by the last replay incarnation.
     pub lost: u64,
 }
 
@@ -445,14 +436,20 @@ impl Supervisor {
                 }
             })
             .collect();
+        let mut run = learner.unwrap_or_else(|| TrainSummary {
+            env_steps: 0,
+            updates: 0,
+            episodes: 0,
+            wall_s: 0.0,
+            complete: false,
+            final_eval: Evaluation::default(),
+            baseline_random_safe: Evaluation::default(),
+            params: 0,
+            mode: "unknown: the learner left no summary".into(),
+        });
+        run.wall_s = started.elapsed().as_secs_f64();
         LaunchSummary {
-            env_steps: learner.as_ref().map_or(0, |s| s.env_steps),
-            updates: learner.as_ref().map_or(0, |s| s.updates),
-            episodes: learner.as_ref().map_or(0, |s| s.episodes),
-            wall_s: started.elapsed().as_secs_f64(),
-            complete: learner.as_ref().is_some_and(|s| s.complete),
-            final_eval: learner.as_ref().map(|s| s.final_eval).unwrap_or_default(),
-            baseline_random_safe: learner.map(|s| s.baseline_random_safe).unwrap_or_default(),
+            run,
             restarts: self.restarts,
             actors,
             lost: self
