@@ -49,6 +49,8 @@ enum BenchTarget {
     Replay(commands::bench_replay::Args),
     /// Learner update and action latency against PyTorch.
     Learner(commands::bench_learner::Args),
+    /// Actor scaling, send share, weights broadcast and training throughput, with real processes.
+    System(commands::bench_system::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -66,6 +68,7 @@ fn main() -> std::process::ExitCode {
             BenchTarget::Sim(args) => commands::bench_sim::run(args),
             BenchTarget::Replay(args) => commands::bench_replay::run(args),
             BenchTarget::Learner(args) => commands::bench_learner::run(args),
+            BenchTarget::System(args) => commands::bench_system::run(args),
         },
     };
     match result {

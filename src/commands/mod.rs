@@ -5,6 +5,7 @@ pub mod actor;
 pub mod bench_learner;
 pub mod bench_replay;
 pub mod bench_sim;
+pub mod bench_system;
 pub mod eval;
 pub mod learner;
 pub mod replay;
