@@ -32,6 +32,7 @@ fn short_run_learns_something_writes_metrics_and_resumes() {
         out: out.clone(),
         resume: None,
         seed: 3,
+        shutdown: unload_replay::Shutdown::new(),
     };
 
     let first = train_single_process(test_config(100), options.clone()).expect("training runs");

@@ -32,6 +32,8 @@ pub struct RunOptions {
     pub resume: Option<PathBuf>,
     /// Seed of network init, exploration and episodes.
     pub seed: u64,
+    /// Stops the run early (checkpoint and summary written), e.g. on SIGTERM.
+    pub shutdown: Shutdown,
 }
 
 /// The learner and run state to start from: a fresh learner, or the checkpoint of
@@ -89,7 +91,7 @@ pub fn train_single_process(
 
     let mut weights = WeightsBroadcast::default();
     weights.publish(learner.policy_weights()?);
-    let shutdown = Shutdown::new();
+    let shutdown = options.shutdown.clone();
     let actor_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
 
     let result = std::thread::scope(|scope| {

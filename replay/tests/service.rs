@@ -114,7 +114,11 @@ fn rate_limiter_blocks_and_releases_both_sides() {
         wait_until(&format!("{expected} inserts reported"), || {
             inserts.get() >= expected
         });
-        assert_eq!(inserts.get(), expected, "the limiter let the wrong number in");
+        assert_eq!(
+            inserts.get(),
+            expected,
+            "the limiter let the wrong number in"
+        );
     };
     blocked(30, 0);
     // The request that timed out above was answered meanwhile; collecting it

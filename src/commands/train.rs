@@ -91,6 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 out: args.out.clone(),
                 resume,
                 seed: args.seed,
+                shutdown: unload_replay::Shutdown::on_signals()?,
             },
         )?;
         serde_json::to_string(&summary)?

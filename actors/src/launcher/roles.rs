@@ -76,11 +76,6 @@ impl RoleSpec {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .kill_on_drop(true)
-            // OpenMP threads that spin while idle steal the cores of the other roles.
-            .env(
-                "OMP_WAIT_POLICY",
-                std::env::var("OMP_WAIT_POLICY").unwrap_or_else(|_| "PASSIVE".into()),
-            )
             // Its own process group: a terminal's Ctrl-C reaches only the launcher,
             // which stops the roles in order.
             .process_group(0);

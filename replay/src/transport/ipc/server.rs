@@ -199,7 +199,10 @@ impl ServerTransport for IpcServer {
             let state = self.sender(&header);
             // A chunk from before what we already have (a replayed or forged sequence
             // number) is refused, as is one whose numbers would overflow.
-            let Some(next) = header.seq.checked_add(len).filter(|_| header.seq >= state.next)
+            let Some(next) = header
+                .seq
+                .checked_add(len)
+                .filter(|_| header.seq >= state.next)
             else {
                 self.refused += 1;
                 continue;

@@ -228,6 +228,9 @@ impl Services {
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .set_backpressure_handler(move |info: &BackpressureInfo| {
                 if info.elapsed_time < limit {
+                    // A sender held back (the rate limiter) must wait, not spin: on a
+                    // small machine a spinning actor takes the learner's core.
+                    std::thread::sleep(Duration::from_micros(200));
                     BackpressureAction::Retry
                 } else {
                     then
