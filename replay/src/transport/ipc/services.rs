@@ -44,6 +44,7 @@ pub(super) struct Services {
     /// Learner -> actors: the newest acting weights (lossy, history of one).
     pub weights: PubSub<Svc, [u8], WeightsHeader>,
     pub config: ServiceConfig,
+    last_cleanup: std::cell::Cell<Instant>,
 }
 
 fn name(config: &ServiceConfig, topic: &str) -> anyhow::Result<ServiceName> {
@@ -211,6 +212,7 @@ impl Services {
             )?,
             node,
             config: config.clone(),
+            last_cleanup: std::cell::Cell::new(Instant::now()),
         })
     }
 
@@ -240,6 +242,15 @@ impl Services {
 
     pub fn cleanup_dead_nodes(&self) {
         self.node.try_cleanup_dead_nodes();
+        self.last_cleanup.set(Instant::now());
+    }
+
+    /// [`Services::cleanup_dead_nodes`] unless that was done within 100 ms (a sender
+    /// held back retries every `send_retry_ms`; the scan of /dev/shm costs more).
+    pub fn cleanup_dead_nodes_now_and_then(&self) {
+        if self.last_cleanup.get().elapsed() >= Duration::from_millis(100) {
+            self.cleanup_dead_nodes();
+        }
     }
 }
 
@@ -268,7 +279,7 @@ pub(super) fn deliver(
         match send() {
             Ok(n) if n > 0 => return Ok(true),
             Ok(_) | Err(SendError::UnableToDeliver) => {
-                services.cleanup_dead_nodes();
+                services.cleanup_dead_nodes_now_and_then();
                 if !alive() {
                     return Ok(false);
                 }
