@@ -355,8 +355,17 @@ fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
     assert!(summary["env_steps"].as_u64().unwrap() >= 200, "{summary}");
     assert!(summary["updates"].as_u64().unwrap() > 0, "{summary}");
     assert_eq!(summary["lost"], 0, "{summary}");
+    // The replay takes from the actors in turn: none is starved while the rate
+    // limiter holds inserts back.
+    let steps: Vec<u64> = summary["actors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["env_steps"].as_u64().unwrap())
+        .collect();
+    let (least, most) = (steps.iter().min().unwrap(), steps.iter().max().unwrap());
+    assert!(3 * least >= *most, "an actor was starved: {steps:?}");
     for actor in summary["actors"].as_array().unwrap() {
-        assert!(actor["env_steps"].as_u64().unwrap() > 0, "{summary}");
         assert!(
             actor["weights_version"].as_u64().unwrap() > 0,
             "actor {} never got weights the learner published after its start: {summary}",

@@ -8,6 +8,8 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, SendError};
+use iceoryx2::service::port_factory::PortFactory as _;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSub;
 
 use super::Svc;
 use super::messages::{
@@ -35,18 +37,23 @@ struct SenderState {
     /// sender, starts counting at the sender's number).
     received: u64,
     last_seen: Instant,
+    /// The sender's own transitions service and our subscription to it.
+    intake: Subscriber<Svc, [Transition], ChunkHeader>,
+    service: PubSub<Svc, [Transition], ChunkHeader>,
 }
 
 /// Service end of the iceoryx2 transport.
 pub struct IpcServer {
     services: Services,
-    transitions: Subscriber<Svc, [Transition], ChunkHeader>,
     control: Subscriber<Svc, ChunkHeader, ()>,
     acks: Publisher<Svc, Ack, ()>,
     requests: Subscriber<Svc, RequestMsg, ()>,
     updates: Subscriber<Svc, [PriorityUpdate], ()>,
     batches: Publisher<Svc, [BatchItem], BatchHeader>,
     senders: HashMap<u64, SenderState>,
+    /// Senders in the order their transitions are taken, one chunk each in turn.
+    order: Vec<u64>,
+    turn: usize,
     queued: VecDeque<SampleRequest>,
     lost: u64,
     refused: u64,
@@ -66,7 +73,7 @@ impl IpcServer {
         let services = Services::open(service)?;
         services.cleanup_dead_nodes();
         anyhow::ensure!(
-            !has_subscribers(&services.transitions),
+            !has_subscribers(&services.control),
             "another replay service is already serving {}: stop it, or give this one another service.name (--name)",
             service.name
         );
@@ -76,12 +83,6 @@ impl IpcServer {
                 service.name
             )
         };
-        let transitions = services
-            .transitions
-            .subscriber_builder()
-            .buffer_size(service.actor_queue)
-            .create()
-            .map_err(|e| busy("receive transitions", &e))?;
         let control = services
             .control
             .subscriber_builder()
@@ -115,13 +116,14 @@ impl IpcServer {
             .create()
             .map_err(|e| busy("send batches", &e))?;
         Ok(Self {
-            transitions,
             control,
             acks,
             requests,
             updates,
             batches,
             senders: HashMap::new(),
+            order: Vec::new(),
+            turn: 0,
             queued: VecDeque::new(),
             lost: 0,
             refused: 0,
@@ -140,17 +142,34 @@ impl IpcServer {
         self.refused
     }
 
-    fn sender(&mut self, header: &ChunkHeader) -> &mut SenderState {
+    /// The state of the sender of `header`, subscribing to its transitions service
+    /// when it is new (before its hello is acked, so nothing it sends is missed).
+    fn sender(&mut self, header: &ChunkHeader) -> anyhow::Result<&mut SenderState> {
+        if !self.senders.contains_key(&header.sender) {
+            let service = self.services.transitions(header.sender)?;
+            let intake = service
+                .subscriber_builder()
+                .buffer_size(self.services.config.actor_queue)
+                .create()
+                .map_err(|e| anyhow::anyhow!("cannot receive an actor's transitions: {e:?}"))?;
+            self.order.push(header.sender);
+            self.senders.insert(
+                header.sender,
+                SenderState {
+                    next: header.seq,
+                    received: header.seq,
+                    last_seen: Instant::now(),
+                    intake,
+                    service,
+                },
+            );
+        }
         let state = self
             .senders
-            .entry(header.sender)
-            .or_insert_with(|| SenderState {
-                next: header.seq,
-                received: header.seq,
-                last_seen: Instant::now(),
-            });
+            .get_mut(&header.sender)
+            .expect("inserted above");
         state.last_seen = Instant::now();
-        state
+        Ok(state)
     }
 
     fn header(&self, request_id: u64, status: u64, progress: ReplayProgress) -> BatchHeader {
@@ -181,29 +200,32 @@ impl ServerTransport for IpcServer {
         &mut self,
         insert: &mut dyn FnMut(&[Transition]),
     ) -> anyhow::Result<usize> {
-        loop {
-            let sample = match self.transitions.receive() {
-                Ok(Some(sample)) => sample,
-                Ok(None) => return Ok(0),
-                // A peer's connection went bad (e.g. killed mid-send): skip it this round.
-                Err(_) => return Ok(0),
-            };
-            self.idle_turns = 0;
-            let header = *sample.user_header();
-            if header.config != self.fingerprint || header.kind != ChunkHeader::DATA {
-                self.refused += 1;
+        // One chunk from the next sender (in turn) that has one.
+        for step in 0..self.order.len() {
+            let at = (self.turn + step) % self.order.len();
+            let Some(state) = self.senders.get_mut(&self.order[at]) else {
                 continue;
-            }
+            };
+            let sample = match state.intake.receive() {
+                Ok(Some(sample)) => sample,
+                // Nothing, or a peer's connection went bad (e.g. killed mid-send).
+                Ok(None) | Err(_) => continue,
+            };
+            self.turn = at + 1;
+            self.idle_turns = 0;
+            state.last_seen = Instant::now();
+            let header = *sample.user_header();
             let payload = sample.payload();
             let len = payload.len() as u64;
-            let state = self.sender(&header);
-            // A chunk from before what we already have (a replayed or forged sequence
-            // number) is refused, as is one whose numbers would overflow.
-            let Some(next) = header
-                .seq
-                .checked_add(len)
-                .filter(|_| header.seq >= state.next)
-            else {
+            // A chunk with another config, from before what we already have (a
+            // replayed or forged sequence number), or whose numbers would overflow is
+            // refused.
+            let next = header.seq.checked_add(len).filter(|_| {
+                header.seq >= state.next
+                    && header.config == self.fingerprint
+                    && header.kind == ChunkHeader::DATA
+            });
+            let Some(next) = next else {
                 self.refused += 1;
                 continue;
             };
@@ -214,6 +236,7 @@ impl ServerTransport for IpcServer {
             insert(payload);
             return Ok(payload.len());
         }
+        Ok(0)
     }
 
     fn answer_control(&mut self) -> anyhow::Result<bool> {
@@ -222,7 +245,7 @@ impl ServerTransport for IpcServer {
             any = true;
             let header = *sample.payload();
             let (received, status) = if header.config == self.fingerprint {
-                (self.sender(&header).received, STATUS_OK)
+                (self.sender(&header)?.received, STATUS_OK)
             } else {
                 self.refused += 1;
                 eprintln!(
@@ -333,8 +356,13 @@ impl ServerTransport for IpcServer {
 
     fn housekeeping(&mut self) -> anyhow::Result<()> {
         self.services.cleanup_dead_nodes();
-        self.senders
-            .retain(|_, state| state.last_seen.elapsed() < FORGET_AFTER);
+        // Forget senders that went quiet or whose actor is gone.
+        self.senders.retain(|_, state| {
+            state.last_seen.elapsed() < FORGET_AFTER
+                && state.service.dynamic_config().number_of_publishers() > 0
+        });
+        let senders = &self.senders;
+        self.order.retain(|sender| senders.contains_key(sender));
         Ok(())
     }
 

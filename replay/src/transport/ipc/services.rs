@@ -29,8 +29,6 @@ pub(super) const SPARE: usize = 6;
 /// The iceoryx2 services of one replay.
 pub(super) struct Services {
     pub node: Node<Svc>,
-    /// Actors -> service: transitions (lossless: a slow service makes actors wait).
-    pub transitions: PubSub<Svc, [Transition], ChunkHeader>,
     /// Actors -> service: hellos and flushes, read whatever the rate limiter says.
     pub control: PubSub<Svc, ChunkHeader, ()>,
     /// Service -> actors: answers to hellos and flushes (lossy; actors repeat).
@@ -162,13 +160,6 @@ impl Services {
             ..Limits::lossless(publishers, subscribers, buffer)
         };
         Ok(Self {
-            transitions: open_topic::<[Transition], ChunkHeader>(
-                &node,
-                config,
-                "transitions",
-                Limits::lossless(actors, SPARE, config.actor_queue),
-                |b| b.open_or_create(),
-            )?,
             control: open_topic::<ChunkHeader, ()>(
                 &node,
                 config,
@@ -238,6 +229,24 @@ impl Services {
                     then
                 }
             })
+    }
+
+    /// The transitions service of one actor connection (`sender`): one per actor, so
+    /// the replay can take from each in turn (iceoryx2 hands out the samples of one
+    /// service in connection order, which would let the first actor starve the others
+    /// while the rate limiter holds inserts back). Lossless: a slow replay makes the
+    /// actor wait.
+    pub fn transitions(
+        &self,
+        sender: u64,
+    ) -> anyhow::Result<PubSub<Svc, [Transition], ChunkHeader>> {
+        open_topic::<[Transition], ChunkHeader>(
+            &self.node,
+            &self.config,
+            &format!("transitions/{sender:016x}"),
+            Limits::lossless(SPARE, SPARE, self.config.actor_queue),
+            |b| b.open_or_create(),
+        )
     }
 
     pub fn cleanup_dead_nodes(&self) {

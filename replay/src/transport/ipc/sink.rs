@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, SendError};
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSub;
 
 use super::Svc;
 use super::messages::{Ack, ChunkHeader, STATUS_CONFIG_MISMATCH};
@@ -16,6 +17,8 @@ use crate::{Shutdown, Transition, TransitionSink};
 /// Actor end: publishes transitions to the replay service.
 pub struct IpcSink {
     services: Services,
+    /// This sink's own transitions service (the replay subscribes on our hello).
+    transitions: PubSub<Svc, [Transition], ChunkHeader>,
     publisher: Publisher<Svc, [Transition], ChunkHeader>,
     control: Publisher<Svc, ChunkHeader, ()>,
     acks: Subscriber<Svc, Ack, ()>,
@@ -39,16 +42,17 @@ impl IpcSink {
     ) -> anyhow::Result<Self> {
         let services = Services::open(&config.service)?;
         let name = &config.service.name;
+        let sender = token();
+        let transitions = services.transitions(sender)?;
         let publisher = services
             .give_up_after(
-                services
-                    .transitions
+                transitions
                     .publisher_builder()
                     .initial_max_slice_len(config.service.actor_chunk),
                 BackpressureAction::DiscardDataAndFail,
             )
             .create()
-            .map_err(|e| anyhow::anyhow!("cannot publish to {name}/transitions: {e:?} (more than service.max_actors actors?)"))?;
+            .map_err(|e| anyhow::anyhow!("cannot publish to {name}/transitions: {e:?}"))?;
         let control = services
             .control
             .publisher_builder()
@@ -61,10 +65,11 @@ impl IpcSink {
             .map_err(|e| anyhow::anyhow!("cannot subscribe to {name}/acks: {e:?}"))?;
         let mut sink = Self {
             services,
+            transitions,
             publisher,
             control,
             acks,
-            sender: token(),
+            sender,
             seq: 0,
             fingerprint: super::config_fingerprint(config),
             timeout,
@@ -75,8 +80,14 @@ impl IpcSink {
         Ok(sink)
     }
 
+    /// Whether the replay takes our transitions (it subscribes when it answers our hello).
     fn service_alive(&self) -> bool {
-        has_subscribers(&self.services.transitions)
+        has_subscribers(&self.transitions)
+    }
+
+    /// Whether a replay serves this name (it reads hellos on `control`).
+    fn replay_running(&self) -> bool {
+        has_subscribers(&self.services.control)
     }
 
     /// Sends `kind` on `control` until the service acks with at least `received`.
@@ -143,7 +154,7 @@ impl IpcSink {
             "actor sink: the replay service {} is gone; waiting up to {:?} for it to come back",
             self.services.config.name, self.timeout
         );
-        while !self.service_alive() {
+        while !self.replay_running() {
             anyhow::ensure!(
                 !self.shutdown.requested(),
                 "stopped while waiting for the replay service"
