@@ -91,7 +91,8 @@ pub fn train_single_process(
 
     let mut weights = WeightsBroadcast::default();
     weights.publish(learner.policy_weights()?);
-    let shutdown = options.shutdown.clone();
+    // The run stops its own threads at the end without stopping its caller.
+    let shutdown = options.shutdown.child();
     let actor_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
 
     let result = std::thread::scope(|scope| {

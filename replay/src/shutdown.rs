@@ -19,6 +19,8 @@ extern "C" fn on_signal(_signal: libc::c_int) {
 pub struct Shutdown {
     requested: Arc<AtomicBool>,
     signals: bool,
+    /// Set by whoever made this one with [`Shutdown::child`].
+    parent: Option<Arc<AtomicBool>>,
 }
 
 impl Shutdown {
@@ -56,7 +58,18 @@ impl Shutdown {
         Ok(Self {
             requested: Arc::default(),
             signals: true,
+            parent: None,
         })
+    }
+
+    /// A stop request that follows this one but can also be requested on its own
+    /// (a run stops its threads without stopping its caller).
+    pub fn child(&self) -> Self {
+        Self {
+            requested: Arc::default(),
+            signals: self.signals,
+            parent: Some(self.requested.clone()),
+        }
     }
 
     /// Asks every holder to stop.
@@ -67,6 +80,27 @@ impl Shutdown {
     /// Whether a stop was requested (or a signal arrived).
     pub fn requested(&self) -> bool {
         self.requested.load(Ordering::Relaxed)
+            || self
+                .parent
+                .as_ref()
+                .is_some_and(|p| p.load(Ordering::Relaxed))
             || (self.signals && SIGNALLED.load(Ordering::Relaxed))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_child_follows_its_parent_but_not_the_other_way() {
+        let parent = Shutdown::new();
+        let child = parent.child();
+        child.request();
+        assert!(child.requested() && !parent.requested());
+        let other = parent.child();
+        assert!(!other.requested());
+        parent.request();
+        assert!(other.requested());
     }
 }
