@@ -498,7 +498,9 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
         .and_then(|rest| rest.split_whitespace().next()?.parse().ok())
         .unwrap_or_else(|| panic!("the second learner did not resume:\n{log}"));
     assert_eq!(at, first["updates"].as_u64().unwrap(), "{first}");
-    assert!(resumed["episodes"].as_u64().unwrap() > first["episodes"].as_u64().unwrap());
+    // Episodes never go back (60 more steps need not finish one).
+    assert!(resumed["episodes"].as_u64().unwrap() >= first["episodes"].as_u64().unwrap());
+    assert!(resumed["env_steps"].as_u64().unwrap() >= first["env_steps"].as_u64().unwrap() + 60);
     // Without --resume-if-present a used directory is refused with a clear error.
     let refused = Command::new(UNLOAD)
         .args([
