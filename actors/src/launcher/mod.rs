@@ -180,7 +180,7 @@ impl Supervisor {
     fn spec(&self, kind: RoleKind) -> RoleSpec {
         let o = &self.options;
         let config = self.config_path.display().to_string();
-        let metrics = format!("{}:0", o.metrics_host);
+        let metrics = std::net::SocketAddr::new(o.metrics_host, 0).to_string();
         let mut args: Vec<String> = match kind {
             RoleKind::Replay => vec!["replay".into(), "--train-config".into(), config],
             RoleKind::Learner => vec![
