@@ -11,6 +11,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use unload_actors::launcher::metric_sum;
+
 const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -235,19 +237,6 @@ fn get(addr: &str, path: &str) -> std::io::Result<String> {
     Ok(response
         .split_once("\r\n\r\n")
         .map_or(String::new(), |(_, body)| body.to_string()))
-}
-
-fn metric_sum(body: &str, name: &str) -> Option<f64> {
-    let mut found = None;
-    for line in body.lines().filter(|l| !l.starts_with('#')) {
-        if let Some(rest) = line.strip_prefix(name)
-            && (rest.starts_with(' ') || rest.starts_with('{'))
-            && let Some(v) = rest.rsplit(' ').next().and_then(|v| v.parse::<f64>().ok())
-        {
-            *found.get_or_insert(0.0) += v;
-        }
-    }
-    found
 }
 
 /// Polls `ready` until it returns `Some` or `limit` passes (then panics with `what`).
