@@ -78,6 +78,46 @@ fn an_episode_ends_after_at_most_42_decisions_and_then_refuses_steps() {
 }
 
 #[test]
+fn every_failed_pick_in_w_i_is_counted_under_its_reason() {
+    const CLASSES: [&str; 4] = [
+        "unreachable",
+        "timed out",
+        "touched nothing",
+        "lost from the cup",
+    ];
+    let mut env = common::env();
+    let mut policy = SafeRandomPolicy::new(5);
+    let mut failed = [0usize; 4];
+    let summary = run_episode(&mut env, &mut policy, 5, |_, result| {
+        if let Some(info) = result.map(|r| &r.info) {
+            if info.in_workspace && !info.success {
+                let why = info.failure.as_deref().expect("a failed pick says why");
+                let class = CLASSES.iter().position(|c| why.contains(c));
+                failed[class.unwrap_or_else(|| panic!("unknown failure {why}"))] += 1;
+            }
+        }
+        Ok(())
+    })
+    .unwrap();
+    let counted: usize = summary.failures.values().sum();
+    assert_eq!(
+        counted,
+        summary.steps - summary.picks - summary.out_of_workspace
+    );
+    assert!(
+        counted > 0,
+        "a random-in-W_I episode fails some picks: {summary:?}"
+    );
+    for (class, n) in CLASSES.iter().zip(failed) {
+        let tallied: usize = (summary.failures.iter())
+            .filter(|(kind, _)| kind.contains(class))
+            .map(|(_, n)| n)
+            .sum();
+        assert_eq!(tallied, n, "{class}: {:?}", summary.failures);
+    }
+}
+
+#[test]
 fn bad_steps_are_errors_not_panics() {
     let mut env = common::env();
     assert!(

@@ -1,5 +1,5 @@
 //! `unload eval --checkpoint DIR`: the greedy masked policy of a checkpoint on fresh
-//! episodes, one summary per episode and their mean.
+//! episodes, one summary per episode and their mean, with the failed picks by reason.
 
 use std::path::PathBuf;
 
@@ -52,10 +52,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summaries.push(summary);
     }
     let mean = Evaluation::mean(&summaries);
+    let mut failures = std::collections::BTreeMap::<&str, usize>::new();
+    for (kind, n) in summaries.iter().flat_map(|s| &s.failures) {
+        *failures.entry(kind).or_default() += n;
+    }
     if args.json {
         println!(
             "{}",
-            serde_json::json!({ "mean": mean, "updates": updates, "env_steps": env_steps })
+            serde_json::json!({ "mean": mean, "failures": failures, "updates": updates, "env_steps": env_steps })
         );
     } else {
         println!(
@@ -65,6 +69,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             mean.out_of_workspace,
             mean.episode_return,
         );
+        for (kind, n) in &failures {
+            println!("  failed picks in W_I, {kind}: {n}");
+        }
     }
     Ok(())
 }

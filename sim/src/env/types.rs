@@ -2,6 +2,7 @@
 
 use crate::camera::Frame;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 /// Side of the square observation (pixels).
@@ -137,6 +138,8 @@ pub struct EpisodeSummary {
     pub arm_contacts: usize,
     /// The deepest the arm's links reached below the floor in the episode (m).
     pub arm_below_floor: f32,
+    /// Failed picks inside W_I by reason ([`crate::planner::PickFailure::kind`]).
+    pub failures: BTreeMap<String, usize>,
     /// Decisions taken.
     pub steps: usize,
     /// Sum of the rewards.

@@ -6,7 +6,7 @@ use super::{
 use crate::camera::{Camera, Frame, SceneBox};
 use crate::config::EnvConfig;
 use crate::physics::{Grip, PhysicsScene, WallLayout};
-use crate::planner::Robot;
+use crate::planner::{PickFailure, Robot};
 use anyhow::{Result, bail, ensure};
 use nalgebra::Point3;
 use rand::SeedableRng;
@@ -104,6 +104,7 @@ impl UnloadEnv {
             .collect();
 
         let mut failure = None;
+        let mut failure_kind = None;
         let mut placed = None;
         let (mut grasped_other, mut arm_contacts, mut arm_below_floor) = (false, 0, 0.0);
         let mut exempt = Vec::new();
@@ -112,6 +113,7 @@ impl UnloadEnv {
             let [x, y, z] = pick_point.map(f64::from);
             let outcome = self.robot.side_pick(scene, Point3::new(x, y, z));
             placed = outcome.placed;
+            failure_kind = outcome.failure.as_ref().map(PickFailure::kind);
             failure = outcome.failure.map(|f| f.to_string());
             grasped_other = outcome.grasped.is_some() && outcome.grasped != outcome.under;
             arm_contacts = outcome.log.touched.len();
@@ -177,6 +179,9 @@ impl UnloadEnv {
         s.grasped_other += usize::from(grasped_other);
         s.arm_contacts += arm_contacts;
         s.arm_below_floor = s.arm_below_floor.max(arm_below_floor);
+        if let Some(kind) = failure_kind {
+            *s.failures.entry(kind).or_default() += 1;
+        }
         s.episode_return += reward;
         let parcels = self.config.scene.parcel_count() as f32;
         s.pick_rate = s.picks as f32 / parcels;

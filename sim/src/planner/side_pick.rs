@@ -33,6 +33,24 @@ pub enum PickFailure {
     },
 }
 
+impl PickFailure {
+    /// The failure without its numbers (stage and kind), for counting failures by reason.
+    pub fn kind(&self) -> String {
+        match self {
+            Self::Motion {
+                stage,
+                error: MotionError::Unreachable(_),
+            } => format!("{stage}: unreachable"),
+            Self::Motion {
+                stage,
+                error: MotionError::Timeout(_),
+            } => format!("{stage}: timed out"),
+            Self::NoContact => "approach: touched nothing".to_string(),
+            Self::Dropped { stage } => format!("{stage}: lost from the cup"),
+        }
+    }
+}
+
 /// What one side pick did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PickOutcome {
