@@ -35,8 +35,12 @@ fn episodes(reject: bool) -> (Vec<EpisodeSummary>, Vec<EpisodeSummary>, f32) {
 }
 
 #[test]
-fn with_the_floor_rule_no_link_goes_below_the_floor() {
-    let (_, _, deepest) = episodes(true);
+fn with_the_floor_rule_on_by_default_no_link_goes_below_the_floor() {
+    assert!(EnvConfig::default().robot.ik.reject_below_floor);
+    let (scripted, _, deepest) = episodes(true);
+    for s in &scripted {
+        assert_eq!(s.picks, 42, "{s:?}");
+    }
     assert_eq!(
         deepest, 0.0,
         "a link reached {deepest:.3} m below the floor"

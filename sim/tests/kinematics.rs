@@ -1,5 +1,6 @@
-//! Inverse kinematics reproduces wall poses within 2 mm and reports unreachable ones; the
-//! PD controller tracks a trajectory.
+//! Inverse kinematics reproduces wall poses within 2 mm (with the floor rule, the cup tilted
+//! where the planner would tilt it) and reports unreachable ones; the PD controller tracks
+//! a trajectory.
 
 use nalgebra::Point3;
 use unload_sim::config::{RobotConfig, SceneConfig};
@@ -23,14 +24,24 @@ fn ik_solutions_reach_wall_poses_within_2_mm_and_respect_limits() {
                 f64::from(z + w.row_pitch * k as f32) + 0.06,
             );
             for p in [face, face - nalgebra::Vector3::new(0.5, 0.0, 0.0)] {
-                let target = ToolOrientation::Side.pose(p);
-                q = ik
-                    .solve(&chain, &target, &q)
-                    .unwrap_or_else(|e| panic!("{p}: {e}"));
+                // The cup as tilted as the planner would take it: the first pitch that works.
+                let (target, solved) = robot
+                    .planner
+                    .side_pitches
+                    .iter()
+                    .map(|&pitch| {
+                        let target = ToolOrientation::Side { pitch }.pose(p);
+                        (target, ik.solve(&chain, &target, &q))
+                    })
+                    .find(|(_, solved)| solved.is_ok())
+                    .unwrap_or_else(|| panic!("{p}: unreachable at every configured pitch"));
+                q = solved.unwrap();
                 let reached = chain.tool(&q);
                 let error = (reached.translation.vector - target.translation.vector).norm();
                 assert!(error < 0.002, "{p}: missed by {error} m");
                 assert_eq!(chain.clamp(&q), q, "{p}: solution outside the joint limits");
+                let (link, z) = chain.lowest_link(&q);
+                assert!(z >= 0.0, "{p}: link {link} {z:.3} m, below the floor");
                 let angle = reached.rotation.angle_to(&target.rotation);
                 assert!(angle < 0.01, "{p}: orientation off by {angle} rad");
             }
@@ -43,7 +54,7 @@ fn unreachable_poses_are_errors() {
     let robot = RobotConfig::default();
     let chain = Chain::new(&robot);
     let ik = unload_sim::kinematics::IkSolver::new(robot.ik.clone());
-    let far = ToolOrientation::Side.pose(Point3::new(3.5, 0.0, 1.0));
+    let far = ToolOrientation::SIDE.pose(Point3::new(3.5, 0.0, 1.0));
     match ik.solve(&chain, &far, &chain.home()) {
         Err(IkError::Unreachable { position_error, .. }) => assert!(position_error > 0.5),
         other => panic!("3.5 m away is beyond the 2.1 m reach, got {other:?}"),
@@ -53,9 +64,10 @@ fn unreachable_poses_are_errors() {
 #[test]
 fn the_floor_rule_rejects_postures_with_a_link_below_the_floor() {
     let mut robot = RobotConfig::default();
+    robot.ik.reject_below_floor = false;
     let chain = Chain::new(&robot);
     // The bottom-right parcel's face, low: only the "over" postures reach it.
-    let low_corner = ToolOrientation::Side.pose(Point3::new(1.77, -0.675, 0.19));
+    let low_corner = ToolOrientation::SIDE.pose(Point3::new(1.77, -0.675, 0.19));
     let q = unload_sim::kinematics::IkSolver::new(robot.ik.clone())
         .solve(&chain, &low_corner, &chain.home())
         .expect("reachable when the floor is ignored");
@@ -80,7 +92,7 @@ fn the_tool_axis_is_flange_x_and_the_tip_lies_beyond_the_flange() {
     assert!((offset - axis * robot.tool.offset).norm() < 1e-12);
     // This seed is a side pose: the tool axis points along world +x.
     assert!(
-        (axis - ToolOrientation::Side.axis()).norm() < 0.01,
+        (axis - ToolOrientation::SIDE.axis()).norm() < 0.01,
         "{axis}"
     );
     assert!((ToolOrientation::Down.axis() - nalgebra::Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);

@@ -8,15 +8,13 @@ use unload_sim::env::Reach;
 /// The known reach holes of a side pick on the initial wall, by the pick point.
 fn named_hole(p: &[f32]) -> Option<&'static str> {
     let (y, z) = (p[1], p[2]);
-    if z < 0.19 {
-        // The bottom row's lower part: a horizontal cup there needs A2 beyond its
-        // 1.047 rad limit in the front postures.
-        Some("bottom row below z = 0.19")
+    if z < 0.17 && !(-0.72..0.65).contains(&y) {
+        // The outermost pixels of the bottom corners: the contact is reached with the cup
+        // tilted down 30..40 degrees, but no posture continues from there along the line
+        // to post-pick without a link under the floor.
+        Some("bottom corners, outer edge: the post-pick line meets the floor")
     } else if y < -0.7 && z > 1.7 {
         Some("top row, right corner: beyond the reach")
-    } else if (0.07..0.12).contains(&y) && z > 1.45 {
-        // Open: the damped least squares stall near the wrist singularity here.
-        Some("top rows, y ~ 0.1: wrist singularity")
     } else {
         None
     }

@@ -147,6 +147,10 @@ pub enum PostPickPath {
 pub struct PlannerConfig {
     /// Pre-pick stands this far in front of the pick point (along -x).
     pub pre_pick_distance: f64,
+    /// Downward tilts of the cup (rad, the tool axis pitched from the horizontal) tried in
+    /// order for each pick; the first for which the whole pick path plans is used. The
+    /// approach and the pull-out still run along the wall's normal (x).
+    pub side_pitches: Vec<f64>,
     /// The approach gives up after this distance without contact.
     pub approach_limit: f64,
     /// Lift of the grasped parcel before it is pulled (m).
@@ -259,6 +263,14 @@ impl RobotConfig {
         let p = &self.planner;
         positive("planner.pre_pick_distance", p.pre_pick_distance)?;
         positive("planner.approach_limit", p.approach_limit)?;
+        ensure!(
+            !p.side_pitches.is_empty()
+                && p.side_pitches
+                    .iter()
+                    .all(|a| a.is_finite() && a.abs() < std::f64::consts::FRAC_PI_2),
+            "planner.side_pitches must list at least one tilt, each within (-pi/2, pi/2), got {:?}",
+            p.side_pitches
+        );
         non_negative("planner.lift", p.lift)?;
         finite("planner.post_pick_offset", &p.post_pick_offset)?;
         non_negative("planner.pull_clearance", p.pull_clearance)?;

@@ -16,19 +16,27 @@ pub use ik::{IkError, IkSolver};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// The two tool orientations the planner uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ToolOrientation {
-    /// Tool axis along world +x: picking a parcel from its front face.
-    Side,
+    /// Tool axis along world +x, pitched down by `pitch` (rad, a rotation about world y):
+    /// picking a parcel from its front face.
+    Side {
+        /// Downward tilt of the tool axis from the horizontal (rad); 0 is the spec's side
+        /// orientation, euler (0, 0, 0).
+        pitch: f64,
+    },
     /// Tool axis along world -z: placing a parcel on the floor.
     Down,
 }
 
 impl ToolOrientation {
+    /// The spec's side orientation: the tool axis horizontal, along world +x.
+    pub const SIDE: Self = Self::Side { pitch: 0.0 };
+
     /// The tool frame rotation in the world.
     pub fn rotation(self) -> UnitQuaternion<f64> {
         match self {
-            Self::Side => UnitQuaternion::identity(),
+            Self::Side { pitch } => UnitQuaternion::from_euler_angles(0.0, pitch, 0.0),
             Self::Down => UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0),
         }
     }

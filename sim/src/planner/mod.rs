@@ -6,14 +6,14 @@ mod side_pick;
 mod transit_log;
 
 pub use motion::{MotionEnd, MotionError};
-pub use side_pick::{PickFailure, PickOutcome};
+pub use side_pick::{PickFailure, PickOutcome, PickPlan};
 pub use transit_log::TransitLog;
 
 use crate::config::{ControllerConfig, IkConfig, PlannerConfig, RobotConfig, SceneConfig};
 use crate::control::{JointState, PdController};
 use crate::kinematics::{Chain, IkError, IkSolver, JointVector, ToolOrientation};
 use crate::physics::{ArmGeometry, ArmPoses};
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use std::time::Duration;
 
 /// The arm and its planner; owns the arm's joint state across decisions.
@@ -31,6 +31,9 @@ pub struct Robot {
     reach: JointVector,
     /// Joint configuration at the out-of-camera waypoint.
     rest: JointVector,
+    /// Joint configuration at the place waypoint, from which the descent is reachable
+    /// (solved once: the place is the same for every pick, whatever posture picked).
+    place: JointVector,
     state: JointState,
     ik_time: Duration,
     /// What the arm did during the running pick.
@@ -40,7 +43,8 @@ pub struct Robot {
 }
 
 impl Robot {
-    /// Builds the arm; fails if the out-of-camera waypoint cannot be reached.
+    /// Builds the arm; fails if the out-of-camera or the place waypoint (with the descent)
+    /// cannot be reached.
     pub fn new(config: &RobotConfig, scene: &SceneConfig) -> anyhow::Result<Self> {
         let chain = Chain::new(config);
         let ik = IkSolver::new(config.ik.clone());
@@ -54,20 +58,12 @@ impl Robot {
                 .sum::<f64>()
                 + beyond_flange
         });
-        let [x, y, z] = config.planner.out_of_camera;
-        let target = ToolOrientation::Down.pose(Point3::new(x, y, z));
         let seed = config
             .ik
             .seeds
             .first()
             .map_or(chain.home(), |s| JointVector::from(*s));
-        let rest = ik.solve(&chain, &target, &seed).map_err(|e| {
-            anyhow::anyhow!(
-                "the out-of-camera waypoint {:?}: {e}",
-                config.planner.out_of_camera
-            )
-        })?;
-        Ok(Self {
+        let mut robot = Self {
             chain,
             ik,
             pd: PdController::new(&config.controller),
@@ -76,12 +72,34 @@ impl Robot {
             ik_config: config.ik.clone(),
             planner: config.planner.clone(),
             reach,
-            rest,
-            state: JointState::at_rest(rest),
+            rest: seed,
+            place: seed,
+            state: JointState::at_rest(seed),
             ik_time: Duration::ZERO,
             log: TransitLog::default(),
             grasped: None,
-        })
+        };
+        let plan = &config.planner;
+        let down = |p: [f64; 3]| ToolOrientation::Down.pose(Point3::from(p));
+        robot.rest = robot
+            .ik
+            .solve(&robot.chain, &down(plan.out_of_camera), &seed)
+            .map_err(|e| {
+                anyhow::anyhow!("the out-of-camera waypoint {:?}: {e}", plan.out_of_camera)
+            })?;
+        robot.place = robot
+            .ik
+            .solve(&robot.chain, &down(plan.place), &seed)
+            .and_then(|q| {
+                let descent = Vector3::new(0.0, 0.0, plan.release_height - plan.place[2]);
+                robot.solve_line(&q, descent, ToolOrientation::Down, false)?;
+                Ok(q)
+            })
+            .map_err(|e| {
+                anyhow::anyhow!("the place waypoint {:?} and the descent: {e}", plan.place)
+            })?;
+        robot.reset();
+        Ok(robot)
     }
 
     /// The kinematic chain.

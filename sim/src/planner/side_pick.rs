@@ -33,6 +33,16 @@ pub enum PickFailure {
     },
 }
 
+/// A planned side pick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PickPlan {
+    /// Joint angles at the pre-pick waypoint.
+    pub pre_pick: JointVector,
+    /// The tool orientation of the pick, from the approach to post-pick: the side
+    /// orientation, pitched down where a horizontal cup cannot reach (low points).
+    pub side: ToolOrientation,
+}
+
 /// What one side pick did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PickOutcome {
@@ -89,42 +99,43 @@ impl Robot {
         }
     }
 
-    /// Joint angles at the pre-pick waypoint, in an arm configuration from which the
-    /// whole pick path is reachable: pre-pick, contact, lift, pull-out and the line to
-    /// post-pick (tried from the current state, then from each seed). `pull` is the
-    /// planned pull-out distance.
-    fn plan_pick(&mut self, p: Point3<f64>, pull: f64) -> Result<JointVector, IkError> {
+    /// The plan of a side pick at `p`: the first pitch of `planner.side_pitches` for which
+    /// an arm configuration reaches the whole pick path: pre-pick, contact, lift, pull-out
+    /// and the line to post-pick (tried from the current state, then from each seed).
+    /// `pull` is the planned pull-out distance.
+    fn plan_pick(&mut self, p: Point3<f64>, pull: f64) -> Result<PickPlan, IkError> {
         let timer = std::time::Instant::now();
         let plan = &self.planner;
-        let side = |position: Point3<f64>| ToolOrientation::Side.pose(position);
-        let pre = side(p - Vector3::new(plan.pre_pick_distance, 0.0, 0.0));
+        let pre_pick = p - Vector3::new(plan.pre_pick_distance, 0.0, 0.0);
         let post = p + Vector3::from(plan.post_pick_offset);
-        let contact = side(p);
         let legs = [Vector3::new(0.0, 0.0, plan.lift), -Vector3::x() * pull];
-        let mut last = None;
         let seeds: Vec<JointVector> = std::iter::once(self.state.q)
             .chain(self.ik.seeds())
             .collect();
+        let mut last = None;
         let mut result = None;
-        for seed in seeds {
-            let attempt = self
-                .ik
-                .solve_from(&self.chain, &contact, &seed)
-                .and_then(|q| {
-                    let mut end = q;
-                    for leg in legs {
-                        end = self.line_end(&end, leg)?;
+        'pitches: for &pitch in &plan.side_pitches {
+            let side = ToolOrientation::Side { pitch };
+            for seed in &seeds {
+                let attempt = self
+                    .ik
+                    .solve_from(&self.chain, &side.pose(p), seed)
+                    .and_then(|q| {
+                        let mut end = q;
+                        for leg in legs {
+                            end = self.line_end(&end, leg, side)?;
+                        }
+                        let here = Point3::from(self.chain.tool(&end).translation.vector);
+                        self.line_end(&end, post - here, side)?;
+                        self.ik.solve_from(&self.chain, &side.pose(pre_pick), &q)
+                    });
+                match attempt {
+                    Ok(pre_pick) => {
+                        result = Some(PickPlan { pre_pick, side });
+                        break 'pitches;
                     }
-                    let here = Point3::from(self.chain.tool(&end).translation.vector);
-                    self.line_end(&end, post - here)?;
-                    self.ik.solve_from(&self.chain, &pre, &q)
-                });
-            match attempt {
-                Ok(q) => {
-                    result = Some(q);
-                    break;
+                    Err(e) => last = Some(e),
                 }
-                Err(e) => last = Some(e),
             }
         }
         self.ik_time += timer.elapsed();
@@ -133,12 +144,12 @@ impl Robot {
 
     /// Plans the side pick at `p` in the scene as it is: the pull-out distance from the
     /// parcel under `p` and its neighbours, then the whole path (see [`Self::plan_pick`]).
-    /// Returns the pre-pick joint angles; moves nothing.
+    /// Moves nothing.
     pub fn plan_side_pick(
         &mut self,
         scene: &PhysicsScene,
         p: Point3<f64>,
-    ) -> Result<JointVector, IkError> {
+    ) -> Result<PickPlan, IkError> {
         let plan = &self.planner;
         let pull = match plan.post_pick_path {
             PostPickPath::Straight => {
@@ -154,9 +165,14 @@ impl Robot {
         self.plan_pick(p, pull)
     }
 
-    /// The joint angles at the end of the side-orientation line from `from` by `delta`.
-    fn line_end(&self, from: &JointVector, delta: Vector3<f64>) -> Result<JointVector, IkError> {
-        let (points, _) = self.solve_line(from, delta, ToolOrientation::Side, false)?;
+    /// The joint angles at the end of the line from `from` by `delta` in `orientation`.
+    fn line_end(
+        &self,
+        from: &JointVector,
+        delta: Vector3<f64>,
+        orientation: ToolOrientation,
+    ) -> Result<JointVector, IkError> {
+        let (points, _) = self.solve_line(from, delta, orientation, false)?;
         Ok(*points.last().expect("a path starts with its first point"))
     }
 
@@ -169,14 +185,14 @@ impl Robot {
         let speeds = self.controller.clone();
         let stage =
             |stage: &'static str| move |error: MotionError| PickFailure::Motion { stage, error };
-        use ToolOrientation::{Down, Side};
+        use ToolOrientation::Down;
 
-        let pre_pick = self
-            .plan_side_pick(scene, p)
-            .map_err(|e| PickFailure::Motion {
-                stage: "pre-pick",
-                error: e.into(),
-            })?;
+        let PickPlan { pre_pick, side } =
+            self.plan_side_pick(scene, p)
+                .map_err(|e| PickFailure::Motion {
+                    stage: "pre-pick",
+                    error: e.into(),
+                })?;
         self.transit(scene, pre_pick).map_err(stage("pre-pick"))?;
 
         // Approach: planned to just past where the sensor would touch a parcel.
@@ -196,8 +212,8 @@ impl Robot {
         let end = self
             .line(
                 scene,
-                Side.axis() * free,
-                Side,
+                Vector3::x() * free,
+                side,
                 speeds.approach_speed,
                 Guard::Sensor,
                 true,
@@ -210,7 +226,7 @@ impl Robot {
         self.grasped = Some(id);
 
         let lift = Vector3::new(0.0, 0.0, plan.lift);
-        self.line(scene, lift, Side, speeds.pull_speed, Guard::None, false)
+        self.line(scene, lift, side, speeds.pull_speed, Guard::None, false)
             .map_err(stage("lift"))?;
         if plan.post_pick_path == PostPickPath::Straight {
             let out = scene.held_aabb(&self.poses().tool).map_or(0.0, |held| {
@@ -218,8 +234,8 @@ impl Robot {
             });
             self.line(
                 scene,
-                -Side.axis() * out,
-                Side,
+                -Vector3::x() * out,
+                side,
                 speeds.pull_speed,
                 Guard::None,
                 false,
@@ -231,7 +247,7 @@ impl Robot {
         self.line(
             scene,
             post_pick - here,
-            Side,
+            side,
             speeds.pull_speed,
             Guard::None,
             false,
@@ -245,14 +261,13 @@ impl Robot {
         held(scene, "post-pick")?;
 
         let pre_place = Point3::new(post_pick.x, post_pick.y, plan.pre_place_height);
-        self.transit_to(scene, pre_place, Side)
+        self.transit_to(scene, pre_place, ToolOrientation::SIDE)
             .map_err(stage("pre-place"))?;
         self.transit_to(scene, pre_place, Down)
             .map_err(stage("rotate down"))?;
-        let place = Point3::from(plan.place);
-        self.transit_to(scene, place, Down)
-            .map_err(stage("place"))?;
-        let descent = Vector3::new(0.0, 0.0, plan.release_height - place.z);
+        let place = self.place;
+        self.transit(scene, place).map_err(stage("place"))?;
+        let descent = Vector3::new(0.0, 0.0, plan.release_height - plan.place[2]);
         self.line(scene, descent, Down, speeds.tool_speed, Guard::Held, false)
             .map_err(stage("descend"))?;
         held(scene, "place")?;
