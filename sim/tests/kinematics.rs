@@ -105,16 +105,15 @@ fn pd_controller_tracks_a_trajectory_to_its_goal() {
     let pd = PdController::new(&robot.controller);
     let start = JointVector::from(robot.ik.seeds[1]);
     let goal = start + JointVector::new(0.5, -0.3, 0.2, 0.4, -0.2, 1.0);
-    let trajectory = JointTrajectory::new(vec![start, goal], 2.0, 0.0, 1.0);
+    let trajectory = JointTrajectory::new(vec![start, goal], 2.0, 40.0, 0.0, 1.0);
     let mut state = JointState::at_rest(start);
     let dt = 1.0 / 240.0;
     let mut t = 0.0;
     let mut worst: f64 = 0.0;
     while t < trajectory.duration() + 0.5 {
-        let (q_ref, qd_ref) = trajectory.sample(t);
-        pd.step(&chain, &mut state, &q_ref, &qd_ref, dt);
+        pd.step(&chain, &mut state, &trajectory.sample(t), dt);
         t += dt;
-        worst = worst.max((trajectory.sample(t).0 - state.q).amax());
+        worst = worst.max((trajectory.sample(t).q - state.q).amax());
     }
     assert!(worst < 0.02, "tracking error reached {worst} rad");
     assert!(

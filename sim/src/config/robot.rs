@@ -278,7 +278,13 @@ impl RobotConfig {
         finite("planner.place", &p.place)?;
         finite("planner.release_height", &[p.release_height])?;
         finite("planner.out_of_camera", &p.out_of_camera)?;
-        positive("planner.clearance", p.clearance)?;
+        ensure!(
+            p.clearance > f64::from(self.tool.sensor_depth),
+            "planner.clearance ({}) must exceed tool.sensor_depth ({}): the sensor is checked \
+             only within the clearance",
+            p.clearance,
+            self.tool.sensor_depth
+        );
         non_negative("planner.approach_overshoot", p.approach_overshoot)?;
         Ok(())
     }

@@ -4,4 +4,4 @@ mod pd;
 mod trajectory;
 
 pub use pd::{JointState, PdController};
-pub use trajectory::JointTrajectory;
+pub use trajectory::{JointTrajectory, Reference};

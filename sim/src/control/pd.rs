@@ -1,5 +1,6 @@
 //! PD joint controller over unit-inertia joint dynamics.
 
+use super::Reference;
 use crate::config::ControllerConfig;
 use crate::kinematics::{Chain, JointVector};
 
@@ -41,16 +42,12 @@ impl PdController {
         }
     }
 
-    /// Advances `state` by `dt` towards the reference.
-    pub fn step(
-        &self,
-        chain: &Chain,
-        state: &mut JointState,
-        q_ref: &JointVector,
-        qd_ref: &JointVector,
-        dt: f64,
-    ) {
-        let acceleration = (self.kp * (q_ref - state.q) + self.kd * (qd_ref - state.qd))
+    /// Advances `state` by `dt` towards the reference: its acceleration as feedforward plus
+    /// the PD correction of the position and rate errors.
+    pub fn step(&self, chain: &Chain, state: &mut JointState, reference: &Reference, dt: f64) {
+        let acceleration = (reference.qdd
+            + self.kp * (reference.q - state.q)
+            + self.kd * (reference.qd - state.qd))
             .map(|a| a.clamp(-self.max_acceleration, self.max_acceleration));
         state.qd += acceleration * dt;
         let moved = state.q + state.qd * dt;

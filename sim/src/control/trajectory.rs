@@ -5,7 +5,21 @@ use crate::kinematics::JointVector;
 /// Peak of the quintic profile's speed relative to its mean speed.
 const QUINTIC_PEAK: f64 = 1.875;
 
-/// Joint references q_ref(t), qd_ref(t) along a path through joint waypoints.
+/// Peak of the quintic profile's acceleration: 10 / sqrt(3) times length / duration^2.
+const QUINTIC_PEAK_ACCELERATION: f64 = 5.773_502_691_896_258;
+
+/// The reference of the joint controller at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reference {
+    /// Joint angles (rad).
+    pub q: JointVector,
+    /// Joint rates (rad/s).
+    pub qd: JointVector,
+    /// Joint accelerations (rad/s^2): the controller's feedforward.
+    pub qdd: JointVector,
+}
+
+/// Joint references q_ref(t), qd_ref(t), qdd_ref(t) along a path through joint waypoints.
 #[derive(Debug, Clone)]
 pub struct JointTrajectory {
     points: Vec<JointVector>,
@@ -15,11 +29,13 @@ pub struct JointTrajectory {
 }
 
 impl JointTrajectory {
-    /// Times the path so that no joint exceeds `max_joint_speed` and the tool, whose path
-    /// is `tool_length` long, does not exceed `tool_speed`. `points` must not be empty.
+    /// Times the path so that no joint exceeds `max_joint_speed` or `max_joint_acceleration`
+    /// and the tool, whose path is `tool_length` long, does not exceed `tool_speed`.
+    /// `points` must not be empty.
     pub fn new(
         points: Vec<JointVector>,
         max_joint_speed: f64,
+        max_joint_acceleration: f64,
         tool_length: f64,
         tool_speed: f64,
     ) -> Self {
@@ -31,7 +47,8 @@ impl JointTrajectory {
             length += (pair[1] - pair[0]).amax();
             cumulative.push(length);
         }
-        let duration = QUINTIC_PEAK * (length / max_joint_speed).max(tool_length / tool_speed);
+        let duration = (QUINTIC_PEAK * (length / max_joint_speed).max(tool_length / tool_speed))
+            .max((QUINTIC_PEAK_ACCELERATION * length / max_joint_acceleration).sqrt());
         Self {
             points,
             cumulative,
@@ -49,15 +66,22 @@ impl JointTrajectory {
         self.points.last().expect("trajectories are never empty")
     }
 
-    /// Reference position and velocity at time `t` (held at the goal after the end).
-    pub fn sample(&self, t: f64) -> (JointVector, JointVector) {
+    /// The reference at time `t` (held at the goal after the end).
+    pub fn sample(&self, t: f64) -> Reference {
         let length = *self.cumulative.last().expect("never empty");
+        let rest = |q: JointVector| Reference {
+            q,
+            qd: JointVector::zeros(),
+            qdd: JointVector::zeros(),
+        };
         if t >= self.duration || length <= 0.0 {
-            return (*self.goal(), JointVector::zeros());
+            return rest(*self.goal());
         }
-        let tau = (t / self.duration).max(0.0);
+        let d = self.duration;
+        let tau = (t / d).max(0.0);
         let s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau));
-        let s_dot = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / self.duration;
+        let s_dot = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / d;
+        let s_ddot = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (d * d);
         let arc = s * length;
         let i = self
             .cumulative
@@ -66,10 +90,13 @@ impl JointTrajectory {
         let (a, b) = (&self.points[i - 1], &self.points[i]);
         let segment = self.cumulative[i] - self.cumulative[i - 1];
         if segment <= 0.0 {
-            return (*b, JointVector::zeros());
+            return rest(*b);
         }
         let direction = (b - a) / segment;
-        let q = a + direction * (arc - self.cumulative[i - 1]);
-        (q, direction * (s_dot * length))
+        Reference {
+            q: a + direction * (arc - self.cumulative[i - 1]),
+            qd: direction * (s_dot * length),
+            qdd: direction * (s_ddot * length),
+        }
     }
 }

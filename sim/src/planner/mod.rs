@@ -9,7 +9,7 @@ pub use motion::{MotionEnd, MotionError};
 pub use side_pick::{PickFailure, PickOutcome, PickPlan};
 pub use transit_log::TransitLog;
 
-use crate::config::{ControllerConfig, IkConfig, PlannerConfig, RobotConfig, SceneConfig};
+use crate::config::{ControllerConfig, IkConfig, JOINTS, PlannerConfig, RobotConfig, SceneConfig};
 use crate::control::{JointState, PdController};
 use crate::kinematics::{Chain, IkError, IkSolver, JointVector, ToolOrientation};
 use crate::physics::{ArmGeometry, ArmPoses};
@@ -26,9 +26,9 @@ pub struct Robot {
     controller: ControllerConfig,
     ik_config: IkConfig,
     planner: PlannerConfig,
-    /// Per joint, an upper bound on the distance from its axis to any point it moves (links
-    /// downstream, the cup and a held parcel) (m).
-    reach: JointVector,
+    /// Per link, an upper bound on the distance from its frame's origin to any point of
+    /// it (the flange link: the cup and a held parcel) (m).
+    extent: [f64; JOINTS],
     /// Joint configuration at the out-of-camera waypoint.
     rest: JointVector,
     /// Joint configuration at the place waypoint, from which the descent is reachable
@@ -49,14 +49,16 @@ impl Robot {
         let chain = Chain::new(config);
         let ik = IkSolver::new(config.ik.clone());
         let geometry = ArmGeometry::new(&chain, config);
-        let radius = config.joints.iter().map(|j| j.radius).fold(0.0, f32::max);
-        let beyond_flange =
-            config.tool.offset + f64::from(scene.parcel.edge) * 3f64.sqrt() + f64::from(radius);
-        let reach = JointVector::from_fn(|i, _| {
-            (i..config.joints.len())
-                .map(|k| chain.child_offset(k).norm())
-                .sum::<f64>()
-                + beyond_flange
+        let extent = std::array::from_fn(|i| {
+            if i == JOINTS - 1 {
+                // The cup and a held parcel, whose farthest corner lies within its diagonal
+                // of the cup tip.
+                config.tool.offset
+                    + f64::from(scene.parcel.edge) * 3f64.sqrt()
+                    + f64::from(config.tool.cup_radius)
+            } else {
+                chain.child_offset(i).norm() + f64::from(config.joints[i].radius)
+            }
         });
         let seed = config
             .ik
@@ -71,7 +73,7 @@ impl Robot {
             controller: config.controller.clone(),
             ik_config: config.ik.clone(),
             planner: config.planner.clone(),
-            reach,
+            extent,
             rest: seed,
             place: seed,
             state: JointState::at_rest(seed),

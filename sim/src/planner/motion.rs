@@ -3,15 +3,17 @@
 //!
 //! Far from every parcel in a resting scene nothing can happen, so the controller runs on
 //! its own and the arm's bodies are moved in one jump when physics is needed again. A
-//! conservative bound on how far any arm point travelled (joint rates times each joint's
-//! reach) decides when the distance to the parcels must be measured again; a tick is
+//! conservative bound on how far any arm point travelled (per controller substep, each
+//! link's displacement plus its rotation times its extent) decides when the distance to
+//! the parcels must be measured again; a tick is
 //! simulated when the arm may have come within the planner's clearance during it.
 
 use super::Robot;
+use crate::config::JOINTS;
 use crate::control::JointTrajectory;
 use crate::kinematics::{IkError, JointVector, ToolOrientation};
 use crate::physics::{Aabb, ArmGeometry, ArmPoses, PhysicsScene};
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use rapier3d::math::Pose;
 use rapier3d::parry::query::distance;
 use rapier3d::parry::shape::{Cuboid, Shape};
@@ -59,6 +61,7 @@ impl Robot {
         let trajectory = JointTrajectory::new(
             vec![self.state.q, goal],
             self.controller.max_joint_speed,
+            self.controller.max_acceleration,
             (to - from).norm(),
             self.controller.tool_speed,
         );
@@ -92,8 +95,13 @@ impl Robot {
         let path = self.solve_line(&self.state.q, delta, orientation, truncate);
         self.ik_time += timer.elapsed();
         let (points, reached) = path?;
-        let trajectory =
-            JointTrajectory::new(points, self.controller.max_joint_speed, reached, speed);
+        let trajectory = JointTrajectory::new(
+            points,
+            self.controller.max_joint_speed,
+            self.controller.max_acceleration,
+            reached,
+            speed,
+        );
         self.run(scene, &trajectory, guard)
     }
 
@@ -176,13 +184,14 @@ impl Robot {
             let start_bound = measured - travelled;
             let mut tick_travel = 0.0f32;
             let mut contact = None;
+            let mut frames = self.chain.link_frames(&self.state.q);
             for _ in 0..substeps {
-                let (q_ref, qd_ref) = trajectory.sample(t);
-                self.pd
-                    .step(&self.chain, &mut self.state, &q_ref, &qd_ref, h);
+                let reference = trajectory.sample(t);
+                self.pd.step(&self.chain, &mut self.state, &reference, h);
                 t += h;
-                let step = self.travel_bound(h);
-                tick_travel += step;
+                let next = self.chain.link_frames(&self.state.q);
+                tick_travel += self.travel_bound(&frames, &next);
+                frames = next;
                 if guard != Guard::None && start_bound - tick_travel < clearance {
                     contact = self.guard_triggered(scene, guard);
                     if contact.is_some() {
@@ -223,10 +232,18 @@ impl Robot {
         }
     }
 
-    /// Upper bound on how far any arm point (or the held parcel) moves in `dt` at the
-    /// current joint rates.
-    fn travel_bound(&self, dt: f64) -> f32 {
-        (self.state.qd.abs().dot(&self.reach) * dt) as f32
+    /// Upper bound on how far any arm point (or the held parcel) moves between the link
+    /// frames `from` and `to`: a rigid link's point at distance r from its origin moves at
+    /// most the origin's displacement plus r times the rotation angle.
+    fn travel_bound(&self, from: &[Isometry3<f64>; JOINTS], to: &[Isometry3<f64>; JOINTS]) -> f32 {
+        from.iter()
+            .zip(to)
+            .zip(&self.extent)
+            .map(|((a, b), extent)| {
+                let shift = (b.translation.vector - a.translation.vector).norm();
+                shift + b.rotation.angle_to(&a.rotation) * extent
+            })
+            .fold(0.0, f64::max) as f32
     }
 
     /// Distance between the arm (with the held parcel) and the nearest free parcel, exact
