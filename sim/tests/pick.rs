@@ -1,12 +1,13 @@
-//! The physical pick: a bottom pull takes its own column only, the way out of the
-//! camera's view cannot undo a placed pick.
+//! The physical pick: a bottom pull takes its own column only, an overloaded grip fails
+//! the pick, the way out of the camera's view cannot undo a placed pick.
 
 mod common;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unload_sim::config::PostPickPath;
-use unload_sim::physics::WallLayout;
+use unload_sim::physics::{Grip, PhysicsScene, WallLayout};
+use unload_sim::planner::Robot;
 use unload_sim::{EnvConfig, StepInfo, UnloadEnv};
 
 /// Pulls the bottom parcel of the middle column j = 2 on seed 3 with `path` and a cup of
@@ -91,4 +92,38 @@ fn a_grip_weaker_than_the_parcels_weight_drops_it_and_fails_the_pick() {
             assert!(failure.contains("lost from the cup"), "{failure}");
         }
     }
+}
+
+#[test]
+fn a_failed_move_out_of_the_cameras_view_keeps_the_placed_pick_scored() {
+    let mut config = EnvConfig::default();
+    // Out of view behind the base on its far side: the IK reaches it from the rest seed,
+    // but the straight line to it from the place passes over the base, where no posture
+    // holds the cup down.
+    config.robot.planner.out_of_camera = [-0.35, 1.0, 0.5];
+    let mut robot = Robot::new(&config.robot, &config.scene).unwrap();
+    let layout = WallLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(3));
+    let base = &config.robot.base;
+    let mut scene = PhysicsScene::new(
+        &config.scene,
+        &layout,
+        robot.geometry(),
+        Grip::new(&config.robot.tool),
+        (base.radius, base.height),
+        &robot.poses(),
+    );
+    scene.settle();
+    let top = 41;
+    let c = scene.center(top).unwrap();
+    let p = nalgebra::Point3::new(c.x - 0.125, c.y, c.z).cast::<f64>();
+    let outcome = robot.side_pick(&mut scene, p);
+    assert!(!outcome.returned, "the way back should fail: {outcome:?}");
+    assert_eq!((outcome.placed, &outcome.failure), (Some(top), &None));
+
+    let mut env = UnloadEnv::new(config).unwrap();
+    env.reset(3);
+    let action = common::pixel_of(&env, [c.x - 0.125, c.y, c.z]).unwrap();
+    let info = env.step(action).unwrap().info;
+    assert!(info.success, "{info:?}");
+    assert_eq!((info.removed, info.remaining), (1, 41), "{info:?}");
 }

@@ -55,6 +55,9 @@ pub struct PickOutcome {
     pub under: Option<u32>,
     /// The parcel the cup took hold of (None: it touched none).
     pub grasped: Option<u32>,
+    /// Whether the arm went back out of the camera's view along the line from the place
+    /// (false: that move or the pick failed, and a joint move took it to its rest).
+    pub returned: bool,
     /// What the arm's links did on the way.
     pub log: TransitLog,
 }
@@ -75,11 +78,11 @@ impl Robot {
         }
         let out = Point3::from(self.planner.out_of_camera) - self.tool_position();
         let speed = self.controller.tool_speed;
-        let back = result.is_ok()
+        let returned = result.is_ok()
             && self
                 .line(scene, out, ToolOrientation::Down, speed, Guard::None, false)
                 .is_ok();
-        if !back {
+        if !returned {
             let rest = self.rest;
             // The rest configuration is reachable from anywhere in joint space; a timeout
             // here only leaves the arm slightly off its rest pose.
@@ -95,6 +98,7 @@ impl Robot {
             failure,
             under,
             grasped: self.grasped,
+            returned,
             log: std::mem::take(&mut self.log),
         }
     }
