@@ -6,8 +6,7 @@ mod common;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unload_sim::config::PostPickPath;
-use unload_sim::physics::{Grip, PhysicsScene, WallLayout};
-use unload_sim::planner::Robot;
+use unload_sim::physics::WallLayout;
 use unload_sim::{EnvConfig, StepInfo, UnloadEnv};
 
 /// Pulls the bottom parcel of the middle column j = 2 on seed 3 with `path` and a cup of
@@ -101,17 +100,7 @@ fn a_failed_move_out_of_the_cameras_view_keeps_the_placed_pick_scored() {
     // but the straight line to it from the place passes over the base, where no posture
     // holds the cup down.
     config.robot.planner.out_of_camera = [-0.35, 1.0, 0.5];
-    let mut robot = Robot::new(&config.robot, &config.scene).unwrap();
-    let layout = WallLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(3));
-    let base = &config.robot.base;
-    let mut scene = PhysicsScene::new(
-        &config.scene,
-        &layout,
-        robot.geometry(),
-        Grip::new(&config.robot.tool),
-        (base.radius, base.height),
-        &robot.poses(),
-    );
+    let (mut robot, mut scene) = common::robot_and_scene(&config, 3);
     scene.settle();
     let top = 41;
     let c = scene.center(top).unwrap();

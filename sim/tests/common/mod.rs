@@ -2,7 +2,11 @@
 
 #![allow(dead_code)]
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use unload_sim::camera::Frame;
+use unload_sim::physics::{Grip, PhysicsScene, WallLayout};
+use unload_sim::planner::Robot;
 use unload_sim::{Action, EnvConfig, Observation, UnloadEnv};
 
 /// A fresh environment with the embedded configs.
@@ -30,4 +34,20 @@ pub fn floor_pixel(observation: &Observation) -> Action {
         .position(|&s| s == Frame::FLOOR)
         .expect("the floor is visible");
     Action::from_index(index)
+}
+
+/// The arm at rest and the wall of `seed` (not settled), outside an environment.
+pub fn robot_and_scene(config: &EnvConfig, seed: u64) -> (Robot, PhysicsScene) {
+    let robot = Robot::new(&config.robot, &config.scene).unwrap();
+    let layout = WallLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(seed));
+    let base = &config.robot.base;
+    let scene = PhysicsScene::new(
+        &config.scene,
+        &layout,
+        robot.geometry(),
+        Grip::new(&config.robot.tool),
+        (base.radius, base.height),
+        &robot.poses(),
+    );
+    (robot, scene)
 }
