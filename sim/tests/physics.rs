@@ -3,27 +3,13 @@
 
 mod common;
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use unload_sim::EnvConfig;
-use unload_sim::physics::{Grip, PhysicsScene, WallLayout};
-use unload_sim::planner::Robot;
 
 #[test]
 fn wall_left_alone_for_ten_seconds_stays_put() {
     let config = EnvConfig::default();
-    let robot = Robot::new(&config.robot, &config.scene).unwrap();
     for seed in [0, 7] {
-        let layout = WallLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(seed));
-        let base = &config.robot.base;
-        let mut scene = PhysicsScene::new(
-            &config.scene,
-            &layout,
-            robot.geometry(),
-            Grip::new(&config.robot.tool),
-            (base.radius, base.height),
-            &robot.poses(),
-        );
+        let (_, mut scene, layout) = common::robot_and_scene(&config, seed);
         let steps = (10.0 / scene.dt()).ceil() as usize;
         for _ in 0..steps {
             scene.step();
@@ -99,7 +85,7 @@ fn a_parcel_behind_the_wall_is_removed_with_a_time_penalty() {
 fn floor_penetration_of_a_drop(soft_ccd_prediction: f32) -> f32 {
     let mut config = EnvConfig::default();
     config.scene.physics.soft_ccd_prediction = soft_ccd_prediction;
-    let (_, mut scene) = common::robot_and_scene(&config, 0);
+    let (_, mut scene, _) = common::robot_and_scene(&config, 0);
     let id = 41;
     assert!(scene.place(id, rapier3d::math::Vector::new(1.2, 0.0, 1.5)));
     let mut deepest = 0.0f32;

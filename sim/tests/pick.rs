@@ -100,7 +100,7 @@ fn a_failed_move_out_of_the_cameras_view_keeps_the_placed_pick_scored() {
     // but the straight line to it from the place passes over the base, where no posture
     // holds the cup down.
     config.robot.planner.out_of_camera = [-0.35, 1.0, 0.5];
-    let (mut robot, mut scene) = common::robot_and_scene(&config, 3);
+    let (mut robot, mut scene, _) = common::robot_and_scene(&config, 3);
     scene.settle();
     let top = 41;
     let c = scene.center(top).unwrap();

@@ -36,8 +36,9 @@ pub fn floor_pixel(observation: &Observation) -> Action {
     Action::from_index(index)
 }
 
-/// The arm at rest and the wall of `seed` (not settled), outside an environment.
-pub fn robot_and_scene(config: &EnvConfig, seed: u64) -> (Robot, PhysicsScene) {
+/// The arm at rest and the scene with the wall of `seed` (not settled), outside an
+/// environment, and the wall's layout.
+pub fn robot_and_scene(config: &EnvConfig, seed: u64) -> (Robot, PhysicsScene, WallLayout) {
     let robot = Robot::new(&config.robot, &config.scene).unwrap();
     let layout = WallLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(seed));
     let base = &config.robot.base;
@@ -49,5 +50,5 @@ pub fn robot_and_scene(config: &EnvConfig, seed: u64) -> (Robot, PhysicsScene) {
         (base.radius, base.height),
         &robot.poses(),
     );
-    (robot, scene)
+    (robot, scene, layout)
 }
