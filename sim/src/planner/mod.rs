@@ -6,14 +6,14 @@ mod side_pick;
 mod transit_log;
 
 pub use motion::{MotionEnd, MotionError};
-pub use side_pick::{PickFailure, PickOutcome};
+pub use side_pick::{PickFailure, PickOutcome, PickPlan};
 pub use transit_log::TransitLog;
 
-use crate::config::{ControllerConfig, IkConfig, PlannerConfig, RobotConfig, SceneConfig};
+use crate::config::{ControllerConfig, IkConfig, JOINTS, PlannerConfig, RobotConfig, SceneConfig};
 use crate::control::{JointState, PdController};
 use crate::kinematics::{Chain, IkError, IkSolver, JointVector, ToolOrientation};
 use crate::physics::{ArmGeometry, ArmPoses};
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use std::time::Duration;
 
 /// The arm and its planner; owns the arm's joint state across decisions.
@@ -26,11 +26,14 @@ pub struct Robot {
     controller: ControllerConfig,
     ik_config: IkConfig,
     planner: PlannerConfig,
-    /// Per joint, an upper bound on the distance from its axis to any point it moves (links
-    /// downstream, the cup and a held parcel) (m).
-    reach: JointVector,
+    /// Per link, an upper bound on the distance from its frame's origin to any point of
+    /// it (the flange link: the cup and a held parcel) (m).
+    extent: [f64; JOINTS],
     /// Joint configuration at the out-of-camera waypoint.
     rest: JointVector,
+    /// Joint configuration at the place waypoint, from which the descent is reachable
+    /// (solved once: the place is the same for every pick, whatever posture picked).
+    place: JointVector,
     state: JointState,
     ik_time: Duration,
     /// What the arm did during the running pick.
@@ -40,34 +43,29 @@ pub struct Robot {
 }
 
 impl Robot {
-    /// Builds the arm; fails if the out-of-camera waypoint cannot be reached.
+    /// Builds the arm; fails if the out-of-camera or the place waypoint (with the descent)
+    /// cannot be reached.
     pub fn new(config: &RobotConfig, scene: &SceneConfig) -> anyhow::Result<Self> {
         let chain = Chain::new(config);
         let ik = IkSolver::new(config.ik.clone());
         let geometry = ArmGeometry::new(&chain, config);
-        let radius = config.joints.iter().map(|j| j.radius).fold(0.0, f32::max);
-        let beyond_flange =
-            config.tool.offset + f64::from(scene.parcel.edge) * 3f64.sqrt() + f64::from(radius);
-        let reach = JointVector::from_fn(|i, _| {
-            (i..config.joints.len())
-                .map(|k| chain.child_offset(k).norm())
-                .sum::<f64>()
-                + beyond_flange
+        let extent = std::array::from_fn(|i| {
+            if i == JOINTS - 1 {
+                // The cup and a held parcel, whose farthest corner lies within its diagonal
+                // of the cup tip.
+                config.tool.offset
+                    + f64::from(scene.parcel.edge) * 3f64.sqrt()
+                    + f64::from(config.tool.cup_radius)
+            } else {
+                chain.child_offset(i).norm() + f64::from(config.joints[i].radius)
+            }
         });
-        let [x, y, z] = config.planner.out_of_camera;
-        let target = ToolOrientation::Down.pose(Point3::new(x, y, z));
         let seed = config
             .ik
             .seeds
             .first()
             .map_or(chain.home(), |s| JointVector::from(*s));
-        let rest = ik.solve(&chain, &target, &seed).map_err(|e| {
-            anyhow::anyhow!(
-                "the out-of-camera waypoint {:?}: {e}",
-                config.planner.out_of_camera
-            )
-        })?;
-        Ok(Self {
+        let mut robot = Self {
             chain,
             ik,
             pd: PdController::new(&config.controller),
@@ -75,13 +73,35 @@ impl Robot {
             controller: config.controller.clone(),
             ik_config: config.ik.clone(),
             planner: config.planner.clone(),
-            reach,
-            rest,
-            state: JointState::at_rest(rest),
+            extent,
+            rest: seed,
+            place: seed,
+            state: JointState::at_rest(seed),
             ik_time: Duration::ZERO,
             log: TransitLog::default(),
             grasped: None,
-        })
+        };
+        let plan = &config.planner;
+        let down = |p: [f64; 3]| ToolOrientation::Down.pose(Point3::from(p));
+        robot.rest = robot
+            .ik
+            .solve(&robot.chain, &down(plan.out_of_camera), &seed)
+            .map_err(|e| {
+                anyhow::anyhow!("the out-of-camera waypoint {:?}: {e}", plan.out_of_camera)
+            })?;
+        robot.place = robot
+            .ik
+            .solve(&robot.chain, &down(plan.place), &seed)
+            .and_then(|q| {
+                let descent = Vector3::new(0.0, 0.0, plan.release_height - plan.place[2]);
+                robot.solve_line(&q, descent, ToolOrientation::Down, false)?;
+                Ok(q)
+            })
+            .map_err(|e| {
+                anyhow::anyhow!("the place waypoint {:?} and the descent: {e}", plan.place)
+            })?;
+        robot.reset();
+        Ok(robot)
     }
 
     /// The kinematic chain.
