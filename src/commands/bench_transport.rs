@@ -2,9 +2,11 @@
 //! per codec and chunk size, on real simulator transitions (random-safe episodes):
 //! bytes, encode and decode time, and the transitions per second a 1 and a 10 Gbit/s
 //! link carry (the smaller of what the link and one head core decoding allow). The
-//! baseline is the raw `Transition` (25,128 bytes) in the same run.
+//! baseline is the raw `Transition` (25,128 bytes) in the same run. Then the live
+//! links ([`super::bench_links`]): remote senders over Zenoh through a real bridge
+//! into a real replay, against iceoryx2 senders, side by side.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::Serialize;
@@ -24,6 +26,9 @@ pub struct Args {
     /// Encode + decode passes over them (the fastest pass counts).
     #[arg(long, default_value_t = 5)]
     pub passes: usize,
+    /// Seconds each transport's senders send for.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=600))]
+    pub seconds: u64,
 }
 
 /// One codec at one chunk size.
@@ -119,12 +124,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let raw = size_of::<Transition>();
+    let links = super::bench_links::measure(ts.clone(), Duration::from_secs(args.seconds))?;
     if args.json {
-        let report = serde_json::json!({
+        let mut report = serde_json::json!({
             "transitions": ts.len(),
             "raw_transition_bytes": raw,
             "rows": rows,
         });
+        if let (Some(report), Some(links)) = (report.as_object_mut(), links.as_object()) {
+            report.extend(links.clone());
+        }
         println!("{report}");
     } else {
         println!("{} transitions; raw Transition {raw} bytes", ts.len());
@@ -141,6 +150,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 r.transitions_per_s_10gbit
             );
         }
+        println!("{}", serde_json::to_string_pretty(&links)?);
     }
     Ok(())
 }
