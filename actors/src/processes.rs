@@ -9,7 +9,7 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use unload_learner::{ActorPolicy, checkpoint_exists};
 use unload_replay::transport::ipc::{IpcLearner, IpcSink};
-use unload_replay::{Shutdown, TransitionSink};
+use unload_replay::{LearnerReplayClient, Shutdown, TransitionSink};
 use unload_sim::{EnvConfig, UnloadEnv};
 
 use crate::actor::{Actor, ActorProgress, ActorSettings};
@@ -17,7 +17,7 @@ use crate::builder::start_learner;
 use crate::learning_loop::{LearnerLoop, TrainSummary};
 use crate::training_config::TrainConfig;
 use crate::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
-use crate::weights_source::WeightsSource;
+use crate::weights_source::{WeightsPublisher, WeightsSource};
 
 /// What an actor process did (all its incarnations, when it keeps a state file).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -172,6 +172,22 @@ pub fn run_learner_process(
     shutdown: &Shutdown,
     wait: Duration,
 ) -> anyhow::Result<TrainSummary> {
+    run_learner_with(config, out, seed, resume_if_present, || {
+        let client = IpcLearner::connect(&config.replay, shutdown.clone(), wait)?;
+        Ok((client, IpcWeightsOut::open(&config.replay.service)?))
+    }, shutdown)
+}
+
+/// [`run_learner_process`] over any transport: `connect` gives the replay client and
+/// the weights publisher once the learner is built.
+pub fn run_learner_with<C: LearnerReplayClient, P: WeightsPublisher>(
+    config: &TrainConfig,
+    out: &Path,
+    seed: u64,
+    resume_if_present: bool,
+    connect: impl FnOnce() -> anyhow::Result<(C, P)>,
+    shutdown: &Shutdown,
+) -> anyhow::Result<TrainSummary> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let checkpoint = out.join("checkpoint");
     let resume = (resume_if_present && checkpoint_exists(&checkpoint)).then_some(checkpoint);
@@ -189,8 +205,7 @@ pub fn run_learner_process(
         learner.updates(),
         state.env_steps
     );
-    let mut client = IpcLearner::connect(&config.replay, shutdown.clone(), wait)?;
-    let mut weights = IpcWeightsOut::open(&config.replay.service)?;
+    let (mut client, mut weights) = connect()?;
     LearnerLoop {
         config,
         client: &mut client,

@@ -183,7 +183,7 @@ fn zenoh(ts: &Arc<Vec<Transition>>, window: Duration, weights: &PolicyWeights) -
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let bridge = {
         let (text, endpoint, shutdown) = (config.to_toml()?, endpoint.clone(), shutdown.clone());
-        thread::spawn(move || run_bridge(text, &endpoint, &shutdown, WAIT))
+        thread::spawn(move || run_bridge(text, &endpoint, false, &shutdown, WAIT))
     };
     let result = (|| -> anyhow::Result<Value> {
         let fetcher = Arc::new(HeadLink::connect(&endpoint, WAIT)?);

@@ -1,6 +1,7 @@
 //! `unload bridge`: the head's Zenoh bridge for remote actors (started by `unload
-//! train --zenoh-listen`): serves the run's config and weights, and feeds remote
-//! actors' transitions into the replay over iceoryx2, until SIGTERM/SIGINT.
+//! train --zenoh-listen`): serves the run's config and weights, feeds remote actors'
+//! transitions into the replay over iceoryx2 and, with `--remote-learner`, serves a
+//! remote learner, until SIGTERM/SIGINT.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -20,6 +21,10 @@ pub struct Args {
     /// The Zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447`.
     #[arg(long)]
     zenoh_listen: String,
+    /// Also serve a remote learner (`unload learner --zenoh-connect`): the head runs
+    /// no learner of its own.
+    #[arg(long)]
+    remote_learner: bool,
     /// Serve Prometheus metrics here (port 0 picks one).
     #[arg(long)]
     metrics_addr: Option<SocketAddr>,
@@ -37,6 +42,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let summary = run_bridge(
         text,
         &args.zenoh_listen,
+        args.remote_learner,
         &shutdown,
         Duration::from_secs(wait),
     )?;

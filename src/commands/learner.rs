@@ -1,10 +1,14 @@
 //! `unload learner`: the learner process of a multi-process run. It samples batches
 //! from the `unload replay` service over iceoryx2, sends priorities back, publishes
-//! the acting weights to the actors, evaluates and checkpoints.
+//! the acting weights to the actors, evaluates and checkpoints. With
+//! `--zenoh-connect` it is a remote learner (e.g. on a GPU node): config, batches,
+//! priorities and weights go through the head's bridge over Zenoh (the head runs
+//! `unload train --zenoh-listen ... --remote-learner`).
 
 use std::path::PathBuf;
 
 use unload_actors::processes::run_learner_process;
+use unload_actors::remote::learner::run_remote_learner;
 
 use super::role::Started;
 
@@ -22,6 +26,11 @@ pub struct Args {
     /// Continue from OUT/checkpoint when it exists (a restarted learner).
     #[arg(long)]
     resume_if_present: bool,
+    /// Learn from the replay of a head over Zenoh at this endpoint (e.g.
+    /// `tcp/head:7447`); the config comes from the head (`--config`/`--preset` are
+    /// ignored).
+    #[arg(long)]
+    zenoh_connect: Option<String>,
 }
 
 /// Trains until the system has taken the schedule's env steps or SIGTERM/SIGINT;
@@ -33,14 +42,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         shutdown,
         ..
     } = args.role.start()?;
-    let summary = run_learner_process(
-        &config,
-        &args.out,
-        args.seed,
-        args.resume_if_present,
-        &shutdown,
-        wait,
-    )?;
+    let summary = match &args.zenoh_connect {
+        Some(endpoint) => run_remote_learner(
+            endpoint,
+            &args.out,
+            args.seed,
+            args.resume_if_present,
+            &shutdown,
+            wait,
+        )?,
+        None => run_learner_process(
+            &config,
+            &args.out,
+            args.seed,
+            args.resume_if_present,
+            &shutdown,
+            wait,
+        )?,
+    };
     println!("{}", serde_json::to_string(&summary)?);
     Ok(())
 }

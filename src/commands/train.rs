@@ -48,6 +48,11 @@ pub struct Args {
     /// endpoint, e.g. `tcp/0.0.0.0:7447` (multi-process mode only).
     #[arg(long, conflicts_with = "single_process")]
     zenoh_listen: Option<String>,
+    /// Run no learner here: the bridge serves a remote one (`unload learner
+    /// --zenoh-connect`), which keeps its own checkpoints and evaluations; this head
+    /// then runs until SIGINT/SIGTERM.
+    #[arg(long, requires = "zenoh_listen")]
+    remote_learner: bool,
 }
 
 /// Which training config a role runs with (shared by train, actor and learner).
@@ -120,6 +125,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 resume_if_present: args.resume_if_present,
                 binary: std::env::current_exe().context("cannot find the unload binary")?,
                 zenoh_listen: args.zenoh_listen.clone(),
+                remote_learner: args.remote_learner,
             },
         )?;
         serde_json::to_string(&summary)?

@@ -59,6 +59,9 @@ pub struct LaunchOptions {
     pub binary: PathBuf,
     /// Also run a Zenoh bridge for remote actors listening here (e.g. `tcp/0.0.0.0:7447`).
     pub zenoh_listen: Option<String>,
+    /// Start no learner: the bridge serves a remote one; the run goes on until a
+    /// signal stops it.
+    pub remote_learner: bool,
 }
 
 /// Restarts per role kind.
@@ -208,7 +211,10 @@ impl Supervisor {
                 config,
                 "--zenoh-listen".into(),
                 o.zenoh_listen.clone().unwrap_or_default(),
-            ],
+            ]
+            .into_iter()
+            .chain(o.remote_learner.then(|| "--remote-learner".into()))
+            .collect(),
             RoleKind::Actor(id) => vec![
                 "actor".into(),
                 "--config".into(),
@@ -260,7 +266,13 @@ impl Supervisor {
         let (stop_learner, learner_stop) = watch::channel(false);
         let (stop_actors, actors_stop) = watch::channel(false);
         let mut tasks = vec![self.start(RoleKind::Replay, &replay_stop)];
-        tasks.push(self.start(RoleKind::Learner, &learner_stop));
+        let learner: Vec<RoleKind> = (!self.options.remote_learner)
+            .then_some(RoleKind::Learner)
+            .into_iter()
+            .collect();
+        for kind in &learner {
+            tasks.push(self.start(*kind, &learner_stop));
+        }
         for id in 0..self.options.actors {
             tasks.push(self.start(RoleKind::Actor(id), &actors_stop));
         }
@@ -274,7 +286,12 @@ impl Supervisor {
             tasks.push(self.start(*kind, &actors_stop));
         }
         eprintln!(
-            "launcher: replay, learner and {} actors started; logs in {}",
+            "launcher: replay, {} and {} actors started; logs in {}",
+            if self.options.remote_learner {
+                "no learner (the bridge waits for a remote one)"
+            } else {
+                "learner"
+            },
             self.options.actors,
             self.options.out.join("logs").display()
         );
@@ -308,7 +325,7 @@ impl Supervisor {
                     .chain(bridge.iter().copied())
                     .collect::<Vec<_>>(),
             ),
-            (&stop_learner, vec![RoleKind::Learner]),
+            (&stop_learner, learner),
             (&stop_replay, vec![RoleKind::Replay]),
         ] {
             let _ = stop.send(true);

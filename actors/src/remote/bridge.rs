@@ -8,6 +8,8 @@
 //! - `weights`: the newest weights the learner published over iceoryx2, re-encoded
 //!   once per version (bf16 unless asked for fp32); only sent when newer.
 //!
+//! With `remote_learner` it also serves a remote learner ([`super::learner_host`]).
+//!
 //! Silent remote actors are dropped after `remote.actor_timeout_s`. A bad message is
 //! refused, logged and counted (`bridge_refused_total{reason}`); the bridge goes on.
 
@@ -24,6 +26,7 @@ use zenoh::query::{Query, Queryable};
 
 use super::bridge_metrics::{ACTORS, DROPPED, WEIGHTS_SERVED};
 use super::forwarder::{Forwarder, refuse, reply_ok};
+use super::learner_host::{LEARNER_KEYS, LearnerHost};
 use super::peers::Peers;
 use super::wire::{Reader, Refusal, decode_chunk_header, decode_hello, decode_weights_request};
 use crate::training_config::TrainConfig;
@@ -49,9 +52,11 @@ struct Head {
 
 /// Runs the bridge on `endpoint` for the run whose config file holds `config_text`
 /// until `shutdown`; waits up to `wait` for the replay when a remote actor joins.
+/// With `remote_learner` it serves a remote learner too (the head runs none).
 pub fn run_bridge(
     config_text: String,
     endpoint: &str,
+    remote_learner: bool,
     shutdown: &Shutdown,
     wait: Duration,
 ) -> anyhow::Result<BridgeSummary> {
@@ -84,7 +89,7 @@ pub fn run_bridge(
         "bridge: listening on {endpoint} for remote actors (config fingerprint {:016x})",
         head.fingerprint
     );
-    let threads = [
+    let mut threads = vec![
         spawn_loop("config", config_q, head.clone(), |head, q| {
             reply_ok(&q, head.config_text.clone().into_bytes());
         }),
@@ -92,6 +97,10 @@ pub fn run_bridge(
         spawn_loop("chunk", chunk_q, head.clone(), chunk),
         spawn_weights(weights_q, head.clone()),
     ];
+    if remote_learner {
+        threads.push(spawn_learner_host(declare(LEARNER_KEYS)?, head.clone()));
+        eprintln!("bridge: serving a remote learner (this head runs none)");
+    }
     while !shutdown.requested() {
         for (id, silent) in head.peers.drop_silent() {
             eprintln!(
@@ -211,6 +220,22 @@ fn chunk(head: &Arc<Head>, query: Query) {
             format!("{who} is not connected (the head restarted or dropped it): say hello again");
         refuse(&query, Refusal::UnknownActor, &why);
     }
+}
+
+/// The remote learner's thread: it owns the replay's learner interface.
+fn spawn_learner_host(
+    queryable: Queryable<zenoh::handlers::FifoChannelHandler<Query>>,
+    head: Arc<Head>,
+) -> thread::JoinHandle<()> {
+    thread::Builder::new()
+        .name("bridge-learner".into())
+        .spawn(move || {
+            match LearnerHost::new(head.config.clone(), head.shutdown.clone(), head.wait) {
+                Ok(host) => host.serve(queryable),
+                Err(error) => eprintln!("bridge: cannot serve a remote learner: {error:#}"),
+            }
+        })
+        .expect("thread starts")
 }
 
 /// The weights queryable's thread: it owns the iceoryx2 weights subscriber.

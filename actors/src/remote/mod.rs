@@ -8,6 +8,9 @@
 //!   inserts and loss per actor exactly as for local actors;
 //! - [`sink`] and [`weights`]: a remote actor's ends (transitions out, weights in);
 //! - [`actor`]: the remote actor process (`unload actor --zenoh-connect`);
+//! - [`learner`]: the remote learner process (`unload learner --zenoh-connect`), its
+//!   ends ([`learner_link`]), the bridge's end ([`learner_host`]) and their messages
+//!   ([`learner_wire`]);
 //! - [`wire`]: the messages, all validated by their receiver.
 //!
 //! Every exchange is a Zenoh query to the head (key expressions under [`PREFIX`]), so
@@ -18,6 +21,10 @@ pub mod actor;
 pub mod bridge;
 mod bridge_metrics;
 mod forwarder;
+pub mod learner;
+pub mod learner_host;
+pub mod learner_link;
+pub mod learner_wire;
 pub mod link;
 mod peers;
 pub mod sink;
@@ -32,7 +39,8 @@ use zenoh::{Session, Wait};
 /// The key expressions of a run's bridge start with this.
 pub const PREFIX: &str = "unload";
 
-/// Key expression of a bridge service: `config`, `hello`, `chunk` or `weights`.
+/// Key expression of a bridge service: `config`, `hello`, `chunk`, `weights` or
+/// `learner/...`.
 pub fn key(service: &str) -> String {
     format!("{PREFIX}/{service}")
 }

@@ -86,8 +86,8 @@ impl ZenohSink {
     }
 }
 
-/// A token that tells this actor process from any other (pid and start time).
-fn process_token() -> u64 {
+/// A token that tells this process from any other (pid and start time).
+pub(super) fn process_token() -> u64 {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap_or_default()

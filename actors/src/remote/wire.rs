@@ -35,6 +35,12 @@ pub enum Kind {
     Chunk = 2,
     /// A request for weights newer than a version ([`WeightsRequest`]).
     Weights = 3,
+    /// A remote learner asks for a batch (`learner_wire`).
+    Sample = 4,
+    /// A remote learner's priority updates (`learner_wire`).
+    Priorities = 5,
+    /// A remote learner publishes weights (`learner_wire`).
+    Publish = 6,
 }
 
 /// The start of every message.
@@ -60,6 +66,8 @@ pub enum Refusal {
     UnknownActor = 4,
     /// The bridge could not reach the replay service.
     ReplayUnavailable = 5,
+    /// Another live remote learner is connected (one at a time).
+    LearnerTaken = 6,
 }
 
 impl Refusal {
@@ -71,6 +79,7 @@ impl Refusal {
             Self::Malformed => "malformed",
             Self::UnknownActor => "unknown_actor",
             Self::ReplayUnavailable => "replay_unavailable",
+            Self::LearnerTaken => "learner_taken",
         }
     }
 
@@ -91,6 +100,7 @@ impl Refusal {
             Self::Malformed,
             Self::UnknownActor,
             Self::ReplayUnavailable,
+            Self::LearnerTaken,
         ]
         .into_iter()
         .find(|r| *r as u8 == code);

@@ -1,0 +1,215 @@
+//! The bridge's end of a remote learner (`unload bridge --remote-learner`, started by
+//! `unload train --remote-learner`): one queryable on `unload/learner/*` and one
+//! thread that owns the replay's iceoryx2 learner interface ([`IpcLearner`]: the
+//! replay's rate limiter, priorities and counts stay the replay's) and the weights
+//! publisher to the local actors ([`IpcWeightsOut`]; the bridge's `weights` service
+//! then serves the same versions to remote actors). It answers:
+//! - `learner/sample`: a batch from the replay (empty when none is ready in time);
+//! - `learner/priorities`: priority updates for sampled keys;
+//! - `learner/publish`: the learner's newest weights (checked against the run's
+//!   network: names, shapes, finite values), republished over iceoryx2.
+//!
+//! One learner at a time: the first one's process token holds the slot until it has
+//! been silent for `remote.actor_timeout_s`; another is refused (`learner_taken`).
+
+use std::time::{Duration, Instant};
+
+use unload_learner::PolicyWeights;
+use unload_replay::transport::ipc::{IpcLearner, config_fingerprint};
+use unload_replay::{Batch, LearnerReplayClient, Shutdown};
+use zenoh::query::{Query, Queryable};
+
+use super::forwarder::{refuse, reply_ok};
+use super::learner_wire::{
+    LearnerHeader, decode_learner_header, decode_priorities, decode_sample, encode_batch,
+};
+use super::wire::{Kind, Reader, Refusal};
+use crate::training_config::TrainConfig;
+use crate::weights_ipc::IpcWeightsOut;
+use crate::weights_source::WeightsPublisher;
+
+/// The key expression of the learner's services.
+pub const LEARNER_KEYS: &str = "learner/*";
+
+/// The remote learner now served: its token and when it was last heard from.
+struct Slot {
+    token: u64,
+    last_seen: Instant,
+}
+
+/// The bridge's learner end.
+pub struct LearnerHost {
+    config: TrainConfig,
+    fingerprint: u64,
+    shutdown: Shutdown,
+    wait: Duration,
+    timeout: Duration,
+    slot: Option<Slot>,
+    /// Connected at the first sample request (waits for the replay).
+    client: Option<IpcLearner>,
+    weights: IpcWeightsOut,
+    batch: Batch,
+}
+
+impl LearnerHost {
+    /// The host of the run of `config`; waits up to `wait` for the replay.
+    pub fn new(config: TrainConfig, shutdown: Shutdown, wait: Duration) -> anyhow::Result<Self> {
+        Ok(Self {
+            fingerprint: config_fingerprint(&config.replay),
+            weights: IpcWeightsOut::open(&config.replay.service)?,
+            timeout: Duration::from_secs(config.remote.actor_timeout_s),
+            config,
+            shutdown,
+            wait,
+            slot: None,
+            client: None,
+            batch: Batch::default(),
+        })
+    }
+
+    /// Answers `queryable` until shutdown.
+    pub fn serve(mut self, queryable: Queryable<zenoh::handlers::FifoChannelHandler<Query>>) {
+        while !self.shutdown.requested() {
+            self.weights.serve_late_joiners();
+            match queryable.recv_timeout(Duration::from_millis(200)) {
+                Ok(Some(query)) => self.answer(&query),
+                Ok(None) => {}
+                Err(e) => {
+                    eprintln!("bridge: learner queryable closed: {e}");
+                    return;
+                }
+            }
+        }
+    }
+
+    fn answer(&mut self, query: &Query) {
+        let bytes = query
+            .payload()
+            .map(|p| p.to_bytes().into_owned())
+            .unwrap_or_default();
+        let kind = match query.key_expr().as_str().rsplit('/').next() {
+            Some("sample") => Kind::Sample,
+            Some("priorities") => Kind::Priorities,
+            Some("publish") => Kind::Publish,
+            other => {
+                let why = format!("learner service {other:?} does not exist");
+                return refuse(query, Refusal::Malformed, &why);
+            }
+        };
+        let mut r = Reader::new(&bytes);
+        let head = match decode_learner_header(&mut r, kind) {
+            Ok(head) => head,
+            Err(error) => {
+                let why = format!("remote learner {kind:?}: {error:#}");
+                return refuse(query, Refusal::Malformed, &why);
+            }
+        };
+        if let Err((refusal, why)) = self.admit(head) {
+            return refuse(query, refusal, &why);
+        }
+        let answered = match kind {
+            Kind::Sample => self.sample(&mut r),
+            Kind::Priorities => self.priorities(&mut r),
+            _ => self.publish(r.rest()),
+        };
+        match answered {
+            Ok(bytes) => reply_ok(query, bytes),
+            Err((refusal, why)) => refuse(query, refusal, &format!("remote learner: {why}")),
+        }
+    }
+
+    /// Checks the fingerprint and that `head`'s learner holds (or may take) the slot.
+    fn admit(&mut self, head: LearnerHeader) -> Result<(), (Refusal, String)> {
+        if head.header.fingerprint != self.fingerprint {
+            let why = format!(
+                "remote learner: config fingerprint {:016x} differs from the head's {:016x}; a remote learner takes its config from the head, so this is another build or another run",
+                head.header.fingerprint, self.fingerprint
+            );
+            return Err((Refusal::ConfigMismatch, why));
+        }
+        match &mut self.slot {
+            Some(slot) if slot.token == head.token => {
+                slot.last_seen = Instant::now();
+                return Ok(());
+            }
+            Some(slot) if slot.last_seen.elapsed() < self.timeout => {
+                let why = format!(
+                    "another remote learner is connected (heard from {:.1} s ago); one learner at a time, the slot frees up after remote.actor_timeout_s = {} s of silence",
+                    slot.last_seen.elapsed().as_secs_f64(),
+                    self.timeout.as_secs()
+                );
+                return Err((Refusal::LearnerTaken, why));
+            }
+            Some(_) => eprintln!("bridge: the remote learner went silent; a new one takes over"),
+            None => {}
+        }
+        eprintln!("bridge: remote learner {:016x} connected", head.token);
+        self.slot = Some(Slot {
+            token: head.token,
+            last_seen: Instant::now(),
+        });
+        Ok(())
+    }
+
+    fn client(&mut self) -> Result<&mut IpcLearner, (Refusal, String)> {
+        if self.client.is_none() {
+            let connected = IpcLearner::connect(&self.config.replay, self.shutdown.clone(), self.wait)
+                .map_err(|e| (Refusal::ReplayUnavailable, format!("{e:#}")))?;
+            eprintln!("bridge: connected to the replay as its learner");
+            self.client = Some(connected);
+        }
+        Ok(self.client.as_mut().expect("connected above"))
+    }
+
+    fn sample(&mut self, r: &mut Reader<'_>) -> Result<Vec<u8>, (Refusal, String)> {
+        let max_batch = self.config.replay.service.max_batch;
+        let ask = decode_sample(r, max_batch).map_err(|e| (Refusal::Malformed, format!("{e:#}")))?;
+        let mut batch = std::mem::take(&mut self.batch);
+        let sampled = self.client()?.sample_into(
+            ask.batch_size as usize,
+            Duration::from_millis(u64::from(ask.wait_ms)),
+            &mut batch,
+        );
+        let answer = match sampled {
+            Ok(true) => Ok(encode_batch(&batch, self.config.remote.lz4)),
+            Ok(false) => Ok(Vec::new()),
+            Err(error) => {
+                // The replay is gone: connect again at the next request.
+                self.client = None;
+                Err((Refusal::ReplayUnavailable, format!("{error:#}")))
+            }
+        };
+        self.batch = batch;
+        answer
+    }
+
+    fn priorities(&mut self, r: &mut Reader<'_>) -> Result<Vec<u8>, (Refusal, String)> {
+        let replay = &self.config.replay;
+        let (keys, priorities) =
+            decode_priorities(r, replay.service.max_batch, replay.replay.capacity)
+                .map_err(|e| (Refusal::Malformed, format!("{e:#}")))?;
+        self.client()?
+            .update_priorities(&keys, &priorities)
+            .map_err(|e| (Refusal::ReplayUnavailable, format!("{e:#}")))?;
+        Ok(Vec::new())
+    }
+
+    fn publish(&mut self, bytes: &[u8]) -> Result<Vec<u8>, (Refusal, String)> {
+        let weights = PolicyWeights::from_bytes(bytes)
+            .and_then(|w| {
+                let network = self.config.learner.network;
+                anyhow::ensure!(
+                    w.network == network,
+                    "weights of network {:?}, the run's is {network:?}",
+                    w.network
+                );
+                w.validate()?;
+                Ok(w)
+            })
+            .map_err(|e| (Refusal::Malformed, format!("weights: {e:#}")))?;
+        self.weights
+            .publish(weights)
+            .map_err(|e| (Refusal::ReplayUnavailable, format!("{e:#}")))?;
+        Ok(Vec::new())
+    }
+}

@@ -1,0 +1,131 @@
+//! A remote learner's ends: [`ZenohLearner`] (batches from the head's replay and
+//! priorities back, through the bridge) and [`ZenohWeightsOut`] (its weights to the
+//! bridge, which republishes them to every actor). A head that stays silent longer
+//! than the wait is an error, as for a replay that stays silent over iceoryx2.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use unload_learner::PolicyWeights;
+use unload_replay::transport::ipc::config_fingerprint;
+use unload_replay::{Batch, LearnerReplayClient, SampleKey};
+use zenoh::bytes::ZBytes;
+
+use super::learner_wire::{
+    MAX_WAIT_MS, SampleAsk, decode_batch, encode_priorities, encode_publish, encode_sample,
+};
+use super::link::{Answer, HeadLink};
+use super::sink::process_token;
+use super::wire::Refusal;
+use crate::training_config::TrainConfig;
+use crate::weights_source::WeightsPublisher;
+
+/// What both ends share: the link, who we are, and how long the head may be silent.
+#[derive(Clone)]
+pub struct LearnerLink {
+    link: Arc<HeadLink>,
+    fingerprint: u64,
+    token: u64,
+    timeout: Duration,
+    wait: Duration,
+}
+
+impl LearnerLink {
+    /// The ends of a learner of the run of `config` over `link`; a head silent for
+    /// longer than `wait` is an error.
+    pub fn new(link: Arc<HeadLink>, config: &TrainConfig, wait: Duration) -> Self {
+        Self {
+            link,
+            fingerprint: config_fingerprint(&config.replay),
+            token: process_token(),
+            timeout: Duration::from_secs(config.remote.request_timeout_s),
+            wait,
+        }
+    }
+
+    /// Sends `payload` to `learner/{service}` until answered: `Ok(bytes)`; a refusal
+    /// other than a busy slot or a replay restart is an error, and so is silence or a
+    /// busy slot for longer than the wait.
+    fn request(&self, service: &str, payload: Vec<u8>, timeout: Duration) -> anyhow::Result<Vec<u8>> {
+        let payload = ZBytes::from(payload);
+        let started = Instant::now();
+        loop {
+            let why = match self.link.request(&format!("learner/{service}"), payload.clone(), timeout) {
+                Answer::Ok(bytes) => return Ok(bytes),
+                Answer::Refused(Some(r @ (Refusal::LearnerTaken | Refusal::ReplayUnavailable)), why) => {
+                    format!("the head refused ({}): {why}", r.label())
+                }
+                Answer::Refused(refusal, why) => anyhow::bail!(
+                    "the head refused the learner's {service} ({}): {why}",
+                    refusal.map_or("unknown", Refusal::label)
+                ),
+                Answer::Silent => format!(
+                    "no answer to learner/{service} from {} (is the head started with --remote-learner?)",
+                    self.link.endpoint
+                ),
+            };
+            anyhow::ensure!(
+                started.elapsed() < self.wait,
+                "gave up after {:?}: {why}",
+                self.wait
+            );
+            eprintln!("learner: {why}; retrying");
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    }
+}
+
+/// A remote learner's [`LearnerReplayClient`].
+pub struct ZenohLearner(pub LearnerLink);
+
+impl LearnerReplayClient for ZenohLearner {
+    fn sample_into(
+        &mut self,
+        batch_size: usize,
+        timeout: Duration,
+        out: &mut Batch,
+    ) -> anyhow::Result<bool> {
+        let ask = SampleAsk {
+            batch_size: u32::try_from(batch_size)?,
+            wait_ms: (timeout.as_millis() as u32).min(MAX_WAIT_MS),
+        };
+        let link = &self.0;
+        let message = encode_sample(link.fingerprint, link.token, ask);
+        let bytes = link.request("sample", message, link.timeout + timeout)?;
+        if bytes.is_empty() {
+            return Ok(false);
+        }
+        decode_batch(&bytes, batch_size, out)
+            .map_err(|e| e.context("a batch from the head"))?;
+        Ok(true)
+    }
+
+    fn update_priorities(&mut self, keys: &[SampleKey], priorities: &[f32]) -> anyhow::Result<()> {
+        let link = &self.0;
+        let message = encode_priorities(link.fingerprint, link.token, keys, priorities);
+        link.request("priorities", message, link.timeout)?;
+        Ok(())
+    }
+}
+
+/// A remote learner's [`WeightsPublisher`]: bf16 on the wire unless
+/// `remote.weights_fp32`.
+pub struct ZenohWeightsOut {
+    /// The link to the head.
+    pub link: LearnerLink,
+    /// Send fp32 values.
+    pub fp32: bool,
+}
+
+impl WeightsPublisher for ZenohWeightsOut {
+    fn publish(&mut self, weights: PolicyWeights) -> anyhow::Result<()> {
+        let blob = if self.fp32 {
+            weights.to_bytes()
+        } else {
+            weights.to_bytes_bf16()
+        };
+        let link = &self.link;
+        link.request("publish", encode_publish(link.fingerprint, link.token, &blob), link.timeout)?;
+        Ok(())
+    }
+}
