@@ -5,14 +5,8 @@
 //! the head by a veth pair. Hostile peers are real Zenoh sessions sending bad
 //! messages. Counters are polled with deadlines. The tests run one at a time.
 
-use std::io::{Read, Write};
-use std::net::TcpStream;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
-
-use unload_actors::launcher::metric_sum;
+use std::time::Duration;
 use unload_actors::remote::wire::{self, Hello, Refusal, WeightsRequest};
 use unload_actors::training_config::TrainConfig;
 use unload_replay::transport::ipc::config_fingerprint;
@@ -20,262 +14,13 @@ use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};
 use zenoh::Wait;
 
 mod common;
+#[path = "common/remote.rs"]
+mod remote;
 
-const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
+use remote::*;
+
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
-/// The launcher tests' small config, with short remote timeouts.
-fn write_config(dir: &Path) {
-    let config = common::small_quick_config()
-        + "\n[remote]\nweights_every_steps = 10\nactor_timeout_s = 3\nrequest_timeout_s = 20\n";
-    std::fs::write(dir.join("train.toml"), config).unwrap();
-}
-
-fn fresh_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("unload-remote-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::canonicalize(dir).unwrap()
-}
-
-fn free_port(host: &str) -> u16 {
-    std::net::TcpListener::bind((host, 0))
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// A network namespace joined to this one by a veth pair (removed on drop), or
-/// `None` where `ip netns` cannot be used (then the remote actor runs on loopback).
-struct Netns {
-    name: String,
-}
-
-const HEAD_IP: &str = "10.213.0.1";
-const REMOTE_IP: &str = "10.213.0.2";
-
-impl Netns {
-    fn create() -> Option<Self> {
-        let name = format!("unload-t{}", std::process::id());
-        let host_veth = format!("uh{}", std::process::id() % 100_000);
-        let ns_veth = format!("ur{}", std::process::id() % 100_000);
-        let ns = Self { name: name.clone() };
-        let steps: Vec<Vec<String>> = vec![
-            vec!["netns".into(), "add".into(), name.clone()],
-            vec![
-                "link", "add", &host_veth, "type", "veth", "peer", "name", &ns_veth,
-            ]
-            .into_iter()
-            .map(String::from)
-            .collect(),
-            vec!["link", "set", &ns_veth, "netns", &name]
-                .into_iter()
-                .map(String::from)
-                .collect(),
-            vec!["addr", "add", &format!("{HEAD_IP}/30"), "dev", &host_veth]
-                .into_iter()
-                .map(String::from)
-                .collect(),
-            vec!["link", "set", &host_veth, "up"]
-                .into_iter()
-                .map(String::from)
-                .collect(),
-            vec![
-                "-n",
-                &name,
-                "addr",
-                "add",
-                &format!("{REMOTE_IP}/30"),
-                "dev",
-                &ns_veth,
-            ]
-            .into_iter()
-            .map(String::from)
-            .collect(),
-            vec!["-n", &name, "link", "set", &ns_veth, "up"]
-                .into_iter()
-                .map(String::from)
-                .collect(),
-            vec!["-n", &name, "link", "set", "lo", "up"]
-                .into_iter()
-                .map(String::from)
-                .collect(),
-        ];
-        for step in steps {
-            let ok = Command::new("ip")
-                .args(&step)
-                .stderr(Stdio::null())
-                .status()
-                .is_ok_and(|s| s.success());
-            if !ok {
-                eprintln!(
-                    "ip {} failed: running the remote actor on loopback",
-                    step.join(" ")
-                );
-                return None;
-            }
-        }
-        Some(ns)
-    }
-}
-
-impl Drop for Netns {
-    fn drop(&mut self) {
-        // Deleting the namespace deletes its veth end, and with it the pair.
-        let _ = Command::new("ip")
-            .args(["netns", "del", &self.name])
-            .status();
-    }
-}
-
-/// A process killed (with its children) when the test ends.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// `unload train --zenoh-listen` on `host`, one local actor.
-fn start_head(dir: &Path, host: &str, port: u16, steps: &str, resume: bool) -> Proc {
-    let stderr = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(dir.join("head.stderr"))
-        .unwrap();
-    let stdout = std::fs::File::create(dir.join("head.stdout")).unwrap();
-    let mut command = Command::new(UNLOAD);
-    command
-        .args([
-            "train",
-            "--config",
-            "train.toml",
-            "--out",
-            "run",
-            "--json",
-            "--actors",
-            "1",
-        ])
-        .args([
-            "--steps",
-            steps,
-            "--zenoh-listen",
-            &format!("tcp/{host}:{port}"),
-        ])
-        .current_dir(dir)
-        .stdout(stdout)
-        .stderr(stderr);
-    if resume {
-        command.arg("--resume-if-present");
-    }
-    Proc(command.spawn().unwrap())
-}
-
-/// `unload actor --zenoh-connect` as actor `id`, with an empty /dev/shm of its own
-/// (and in `netns` when given); its metrics on `host`.
-fn start_remote(dir: &Path, netns: Option<&Netns>, head: &str, port: u16, id: u32) -> Proc {
-    let host = if netns.is_some() {
-        REMOTE_IP
-    } else {
-        "127.0.0.1"
-    };
-    let log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(dir.join(format!("remote-{id}.stderr")))
-        .unwrap();
-    let actor = format!(
-        "mount -t tmpfs none /dev/shm && exec {UNLOAD} actor --zenoh-connect tcp/{head}:{port} --id {id} --seed 7 --state {} --metrics-addr {host}:0 --wait-s 90",
-        dir.join(format!("remote-{id}.json")).display()
-    );
-    let mut command = match netns {
-        Some(ns) => {
-            let mut c = Command::new("ip");
-            c.args([
-                "netns",
-                "exec",
-                &ns.name,
-                "unshare",
-                "--mount",
-                "--propagation",
-                "private",
-            ]);
-            c
-        }
-        None => {
-            let mut c = Command::new("unshare");
-            c.args(["--mount", "--propagation", "private"]);
-            c
-        }
-    };
-    command
-        .args(["sh", "-c", &actor])
-        .stdout(Stdio::null())
-        .stderr(log);
-    Proc(command.spawn().unwrap())
-}
-
-fn get(addr: &str) -> Option<String> {
-    let mut stream = TcpStream::connect(addr).ok()?;
-    stream.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
-    write!(stream, "GET /metrics HTTP/1.0\r\nHost: {addr}\r\n\r\n").ok()?;
-    let mut response = String::new();
-    stream.read_to_string(&mut response).ok()?;
-    response
-        .split_once("\r\n\r\n")
-        .map(|(_, body)| body.to_string())
-}
-
-/// The address of `role` (e.g. `replay`, `remote-actor-100`) in the run's targets.
-fn target(dir: &Path, role: &str) -> Option<String> {
-    let bytes = std::fs::read(dir.join("run/prometheus-targets.json")).ok()?;
-    let groups: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
-    groups.as_array()?.iter().find_map(|g| {
-        let name = match g["labels"]["actor"].as_str() {
-            Some(id) => format!("{}-{id}", g["labels"]["role"].as_str()?),
-            None => g["labels"]["role"].as_str()?.to_string(),
-        };
-        (name == role).then(|| g["targets"][0].as_str().map(str::to_string))?
-    })
-}
-
-/// Metric `name` with exactly `labels` (e.g. `{actor="100"}`) of `role`.
-fn metric(dir: &Path, role: &str, name: &str) -> Option<f64> {
-    let body = get(&target(dir, role)?)?;
-    metric_sum(&body, name)
-}
-
-fn labelled(dir: &Path, role: &str, series: &str) -> Option<f64> {
-    let body = get(&target(dir, role)?)?;
-    body.lines()
-        .find_map(|l| l.strip_prefix(series)?.trim().parse().ok())
-}
-
-fn wait_for<T>(limit: Duration, what: &str, dir: &Path, mut ready: impl FnMut() -> Option<T>) -> T {
-    let deadline = Instant::now() + limit;
-    loop {
-        if let Some(value) = ready() {
-            return value;
-        }
-        if Instant::now() > deadline {
-            let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap_or_default();
-            panic!(
-                "timed out waiting for {what}\n--- head\n{}\n--- bridge\n{}\n--- remote\n{}",
-                read("head.stderr"),
-                read("run/logs/bridge.log"),
-                read("remote-100.stderr")
-            );
-        }
-        std::thread::sleep(Duration::from_millis(200));
-    }
-}
-
-fn still_running(head: &mut Proc) -> bool {
-    head.0.try_wait().unwrap().is_none()
-}
 
 #[test]
 fn a_remote_actor_trains_beside_a_local_one_and_rejoins_after_kill_9() {
@@ -289,7 +34,7 @@ fn a_remote_actor_trains_beside_a_local_one_and_rejoins_after_kill_9() {
         "127.0.0.1"
     };
     let port = free_port(head_host);
-    let mut head = start_head(&dir, head_host, port, "100000", false);
+    let mut head = start_head(&dir, head_host, port, "100000", &[]);
     let mut remote = start_remote(&dir, netns.as_ref(), head_host, port, 100);
     let inserts = |actor: u32| {
         labelled(
@@ -404,7 +149,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     let dir = fresh_dir("hostile");
     write_config(&dir);
     let port = free_port("127.0.0.1");
-    let mut head = start_head(&dir, "127.0.0.1", port, "100000", false);
+    let mut head = start_head(&dir, "127.0.0.1", port, "100000", &[]);
     let peer = Hostile::connect(port);
     let config = wait_for(Duration::from_secs(120), "the head's config", &dir, || {
         String::from_utf8(peer.ask("config", Vec::new()).ok()?).ok()
@@ -542,27 +287,13 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     assert!(log.contains("truncated"), "{log}");
 }
 
-/// Whether any process of the run in `dir` (its command line names `dir/run`) lives.
-fn run_processes_alive(dir: &Path) -> bool {
-    let needle = dir.join("run").to_string_lossy().to_string();
-    std::fs::read_dir("/proc").unwrap().flatten().any(|entry| {
-        let zombie = std::fs::read_to_string(entry.path().join("stat"))
-            .is_ok_and(|stat| stat.split(' ').nth(2) == Some("Z"));
-        let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
-        !zombie
-            && String::from_utf8_lossy(&cmdline)
-                .replace('\0', " ")
-                .contains(&needle)
-    })
-}
-
 #[test]
 fn a_remote_actor_waits_for_a_head_killed_with_9_and_rejoins_it() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = fresh_dir("head-killed");
     write_config(&dir);
     let port = free_port("127.0.0.1");
-    let mut head = start_head(&dir, "127.0.0.1", port, "100000", false);
+    let mut head = start_head(&dir, "127.0.0.1", port, "100000", &[]);
     let mut remote = start_remote(&dir, None, "127.0.0.1", port, 100);
     let inserts = || labelled(&dir, "replay", "replay_actor_inserts_total{actor=\"100\"}");
     wait_for(
@@ -580,7 +311,7 @@ fn a_remote_actor_waits_for_a_head_killed_with_9_and_rejoins_it() {
         || (!run_processes_alive(&dir)).then_some(()),
     );
     std::fs::remove_file(dir.join("run/prometheus-targets.json")).unwrap();
-    let _head = start_head(&dir, "127.0.0.1", port, "100000", true);
+    let _head = start_head(&dir, "127.0.0.1", port, "100000", &["--resume-if-present"]);
     // The new replay counts from 0: inserts from actor 100 mean it rejoined.
     wait_for(
         Duration::from_secs(180),
@@ -592,6 +323,40 @@ fn a_remote_actor_waits_for_a_head_killed_with_9_and_rejoins_it() {
         remote.0.try_wait().unwrap().is_none(),
         "the remote actor exited"
     );
+    let log = std::fs::read_to_string(dir.join("remote-100.stderr")).unwrap();
+    assert!(log.matches("joined the head").count() >= 2, "{log}");
+}
+
+#[test]
+fn a_bridge_killed_with_9_is_restarted_and_the_remote_actor_rejoins() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = fresh_dir("bridge-killed");
+    write_config(&dir);
+    let port = free_port("127.0.0.1");
+    let mut head = start_head(&dir, "127.0.0.1", port, "100000", &[]);
+    let _remote = start_remote(&dir, None, "127.0.0.1", port, 100);
+    let inserts = || labelled(&dir, "replay", "replay_actor_inserts_total{actor=\"100\"}");
+    let wait = Duration::from_secs(240);
+    wait_for(wait, "inserts from remote actor 100", &dir, || {
+        (inserts()? >= 20.0).then_some(())
+    });
+    let bridge = run_pids(&dir, " bridge ");
+    assert_eq!(bridge.len(), 1, "bridge processes: {bridge:?}");
+    let killed = std::process::Command::new("kill")
+        .args(["-9", &bridge[0].to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    wait_for(wait, "the launcher to restart the bridge", &dir, || {
+        let restarts = labelled(&dir, "launcher", "launcher_restarts_total{role=\"bridge\"}")?;
+        (restarts >= 1.0 && run_pids(&dir, " bridge ").len() == 1).then_some(())
+    });
+    let before = inserts().unwrap();
+    wait_for(wait, "inserts through the restarted bridge", &dir, || {
+        (inserts()? > before + 20.0).then_some(())
+    });
+    assert!(still_running(&mut head), "the head stopped");
+    assert_eq!(metric(&dir, "replay", "replay_lost_total"), Some(0.0));
     let log = std::fs::read_to_string(dir.join("remote-100.stderr")).unwrap();
     assert!(log.matches("joined the head").count() >= 2, "{log}");
 }

@@ -1,0 +1,303 @@
+//! What the remote-role process tests share: run directories, the head (`unload
+//! train --zenoh-listen`), remote roles with an empty /dev/shm of their own (and a
+//! network namespace of their own where `ip netns` works), metrics scraped from the
+//! run's `prometheus-targets.json`, and polling with deadlines. Each test crate uses
+//! a part of it.
+#![allow(dead_code)]
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use unload_actors::launcher::metric_sum;
+
+pub const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
+
+/// The launcher tests' small config, with short remote timeouts.
+pub fn write_config(dir: &Path) {
+    let config = crate::common::small_quick_config()
+        + "\n[remote]\nweights_every_steps = 10\nactor_timeout_s = 3\nrequest_timeout_s = 20\n";
+    std::fs::write(dir.join("train.toml"), config).unwrap();
+}
+
+pub fn fresh_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("unload-remote-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::canonicalize(dir).unwrap()
+}
+
+pub fn free_port(host: &str) -> u16 {
+    std::net::TcpListener::bind((host, 0))
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A network namespace joined to this one by a veth pair (removed on drop), or
+/// `None` where `ip netns` cannot be used (then the remote actor runs on loopback).
+pub struct Netns {
+    /// Its name.
+    pub name: String,
+}
+
+pub const HEAD_IP: &str = "10.213.0.1";
+pub const REMOTE_IP: &str = "10.213.0.2";
+
+impl Netns {
+    /// Creates one, or says why not and gives `None`.
+    pub fn create() -> Option<Self> {
+        let name = format!("unload-t{}", std::process::id());
+        let host_veth = format!("uh{}", std::process::id() % 100_000);
+        let ns_veth = format!("ur{}", std::process::id() % 100_000);
+        let ns = Self { name: name.clone() };
+        let steps: Vec<Vec<String>> = vec![
+            vec!["netns".into(), "add".into(), name.clone()],
+            vec![
+                "link", "add", &host_veth, "type", "veth", "peer", "name", &ns_veth,
+            ]
+            .into_iter()
+            .map(String::from)
+            .collect(),
+            vec!["link", "set", &ns_veth, "netns", &name]
+                .into_iter()
+                .map(String::from)
+                .collect(),
+            vec!["addr", "add", &format!("{HEAD_IP}/30"), "dev", &host_veth]
+                .into_iter()
+                .map(String::from)
+                .collect(),
+            vec!["link", "set", &host_veth, "up"]
+                .into_iter()
+                .map(String::from)
+                .collect(),
+            vec![
+                "-n",
+                &name,
+                "addr",
+                "add",
+                &format!("{REMOTE_IP}/30"),
+                "dev",
+                &ns_veth,
+            ]
+            .into_iter()
+            .map(String::from)
+            .collect(),
+            vec!["-n", &name, "link", "set", &ns_veth, "up"]
+                .into_iter()
+                .map(String::from)
+                .collect(),
+            vec!["-n", &name, "link", "set", "lo", "up"]
+                .into_iter()
+                .map(String::from)
+                .collect(),
+        ];
+        for step in steps {
+            let ok = Command::new("ip")
+                .args(&step)
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success());
+            if !ok {
+                eprintln!(
+                    "ip {} failed: running the remote actor on loopback",
+                    step.join(" ")
+                );
+                return None;
+            }
+        }
+        Some(ns)
+    }
+}
+
+impl Drop for Netns {
+    fn drop(&mut self) {
+        // Deleting the namespace deletes its veth end, and with it the pair.
+        let _ = Command::new("ip")
+            .args(["netns", "del", &self.name])
+            .status();
+    }
+}
+
+/// A process killed (with its children) when the test ends.
+pub struct Proc(pub Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// `unload train --zenoh-listen` on `host`, one local actor, with `extra` arguments.
+pub fn start_head(dir: &Path, host: &str, port: u16, steps: &str, extra: &[&str]) -> Proc {
+    let stderr = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join("head.stderr"))
+        .unwrap();
+    let stdout = std::fs::File::create(dir.join("head.stdout")).unwrap();
+    let mut command = Command::new(UNLOAD);
+    command
+        .args([
+            "train",
+            "--config",
+            "train.toml",
+            "--out",
+            "run",
+            "--json",
+            "--actors",
+            "1",
+        ])
+        .args([
+            "--steps",
+            steps,
+            "--zenoh-listen",
+            &format!("tcp/{host}:{port}"),
+        ])
+        .args(extra)
+        .current_dir(dir)
+        .stdout(stdout)
+        .stderr(stderr);
+    Proc(command.spawn().unwrap())
+}
+
+/// `unload actor --zenoh-connect` as actor `id`, with an empty /dev/shm of its own
+/// (and in `netns` when given); its metrics on the namespace's address.
+pub fn start_remote(dir: &Path, netns: Option<&Netns>, head: &str, port: u16, id: u32) -> Proc {
+    let actor = format!(
+        "actor --zenoh-connect tcp/{head}:{port} --id {id} --seed 7 --state {} --metrics-addr {}:0 --wait-s 90",
+        dir.join(format!("remote-{id}.json")).display(),
+        remote_host(netns)
+    );
+    isolated(dir, netns, &format!("remote-{id}"), &actor)
+}
+
+/// The address a role in `netns` (loopback without one) serves on.
+pub fn remote_host(netns: Option<&Netns>) -> &'static str {
+    if netns.is_some() {
+        REMOTE_IP
+    } else {
+        "127.0.0.1"
+    }
+}
+
+/// `unload ARGS` with an empty /dev/shm of its own (it cannot use iceoryx2), in
+/// `netns` when given; its stderr appended to `dir/NAME.stderr`.
+pub fn isolated(dir: &Path, netns: Option<&Netns>, name: &str, args: &str) -> Proc {
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join(format!("{name}.stderr")))
+        .unwrap();
+    let shell = format!("mount -t tmpfs none /dev/shm && exec {UNLOAD} {args}");
+    let mut command = match netns {
+        Some(ns) => {
+            let mut c = Command::new("ip");
+            c.args([
+                "netns",
+                "exec",
+                &ns.name,
+                "unshare",
+                "--mount",
+                "--propagation",
+                "private",
+            ]);
+            c
+        }
+        None => {
+            let mut c = Command::new("unshare");
+            c.args(["--mount", "--propagation", "private"]);
+            c
+        }
+    };
+    command
+        .args(["sh", "-c", &shell])
+        .stdout(Stdio::null())
+        .stderr(log);
+    Proc(command.spawn().unwrap())
+}
+
+pub fn get(addr: &str) -> Option<String> {
+    let mut stream = TcpStream::connect(addr).ok()?;
+    stream.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    write!(stream, "GET /metrics HTTP/1.0\r\nHost: {addr}\r\n\r\n").ok()?;
+    let mut response = String::new();
+    stream.read_to_string(&mut response).ok()?;
+    response
+        .split_once("\r\n\r\n")
+        .map(|(_, body)| body.to_string())
+}
+
+/// The address of `role` (e.g. `replay`, `remote-actor-100`) in the run's targets.
+pub fn target(dir: &Path, role: &str) -> Option<String> {
+    let bytes = std::fs::read(dir.join("run/prometheus-targets.json")).ok()?;
+    let groups: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
+    groups.as_array()?.iter().find_map(|g| {
+        let name = match g["labels"]["actor"].as_str() {
+            Some(id) => format!("{}-{id}", g["labels"]["role"].as_str()?),
+            None => g["labels"]["role"].as_str()?.to_string(),
+        };
+        (name == role).then(|| g["targets"][0].as_str().map(str::to_string))?
+    })
+}
+
+/// Metric `name` with exactly `labels` (e.g. `{actor="100"}`) of `role`.
+pub fn metric(dir: &Path, role: &str, name: &str) -> Option<f64> {
+    let body = get(&target(dir, role)?)?;
+    metric_sum(&body, name)
+}
+
+pub fn labelled(dir: &Path, role: &str, series: &str) -> Option<f64> {
+    let body = get(&target(dir, role)?)?;
+    body.lines()
+        .find_map(|l| l.strip_prefix(series)?.trim().parse().ok())
+}
+
+pub fn wait_for<T>(limit: Duration, what: &str, dir: &Path, mut ready: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + limit;
+    loop {
+        if let Some(value) = ready() {
+            return value;
+        }
+        if Instant::now() > deadline {
+            let mut logs = String::new();
+            let files = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path());
+            for path in files.chain([dir.join("run/logs/bridge.log")]) {
+                if path.extension().is_some_and(|e| e == "stderr" || e == "log") {
+                    let text = std::fs::read_to_string(&path).unwrap_or_default();
+                    logs += &format!("--- {}\n{text}\n", path.display());
+                }
+            }
+            panic!("timed out waiting for {what}\n{logs}");
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+pub fn still_running(head: &mut Proc) -> bool {
+    head.0.try_wait().unwrap().is_none()
+}
+/// Whether any process of the run in `dir` (its command line names `dir/run`) lives.
+pub fn run_processes_alive(dir: &Path) -> bool {
+    !run_pids(dir, "").is_empty()
+}
+
+/// The live processes of the run in `dir` whose command line also holds `word`.
+pub fn run_pids(dir: &Path, word: &str) -> Vec<u32> {
+    let needle = dir.join("run").to_string_lossy().to_string();
+    let entries = std::fs::read_dir("/proc").unwrap().flatten();
+    entries.filter(|entry| {
+        let zombie = std::fs::read_to_string(entry.path().join("stat"))
+            .is_ok_and(|stat| stat.split(' ').nth(2) == Some("Z"));
+        let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        !zombie && cmdline.contains(&needle) && cmdline.contains(word)
+    })
+    .filter_map(|entry| entry.file_name().to_str()?.parse().ok())
+    .collect()
+}
+
