@@ -11,7 +11,6 @@ use unload_actors::remote::wire::{self, Hello, Refusal, WeightsRequest};
 use unload_actors::training_config::TrainConfig;
 use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};
-use zenoh::Wait;
 
 mod common;
 #[path = "common/remote.rs"]
@@ -21,20 +20,11 @@ use remote::*;
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
-
 #[test]
 fn a_remote_actor_trains_beside_a_local_one_and_rejoins_after_kill_9() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = fresh_dir("trains");
-    write_config(&dir);
     let netns = Netns::create();
-    let head_host = if netns.is_some() {
-        HEAD_IP
-    } else {
-        "127.0.0.1"
-    };
-    let port = free_port(head_host);
-    let mut head = start_head(&dir, head_host, port, "100000", &[]);
+    let (dir, head_host, port, mut head) = run_head("trains", netns.as_ref(), &[]);
     let mut remote = start_remote(&dir, netns.as_ref(), head_host, port, 100);
     let inserts = |actor: u32| {
         labelled(
@@ -95,38 +85,6 @@ fn a_remote_actor_trains_beside_a_local_one_and_rejoins_after_kill_9() {
     );
 }
 
-/// A hostile client: a Zenoh session of its own, speaking the wire format by hand.
-struct Hostile {
-    session: zenoh::Session,
-}
-
-impl Hostile {
-    fn connect(port: u16) -> Self {
-        let session = unload_actors::remote::connect(
-            &format!("tcp/127.0.0.1:{port}"),
-            Duration::from_secs(60),
-        )
-        .unwrap();
-        Self { session }
-    }
-
-    /// The answer (Ok bytes) or refusal code of one request.
-    fn ask(&self, service: &str, payload: Vec<u8>) -> Result<Vec<u8>, Option<Refusal>> {
-        let replies = self
-            .session
-            .get(unload_actors::remote::key(service))
-            .payload(payload)
-            .timeout(Duration::from_secs(20))
-            .wait()
-            .unwrap();
-        let reply = replies.recv().map_err(|_| None)?;
-        match reply.into_result() {
-            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
-            Err(e) => Err(Refusal::parse(&e.payload().to_bytes()).0),
-        }
-    }
-}
-
 fn transition(actor_id: u32) -> Transition {
     Transition {
         obs: [7; OBS_BYTES],
@@ -146,10 +104,7 @@ fn transition(actor_id: u32) -> Transition {
 #[test]
 fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = fresh_dir("hostile");
-    write_config(&dir);
-    let port = free_port("127.0.0.1");
-    let mut head = start_head(&dir, "127.0.0.1", port, "100000", &[]);
+    let (dir, _, port, mut head) = run_head("hostile", None, &[]);
     let peer = Hostile::connect(port);
     let config = wait_for(Duration::from_secs(120), "the head's config", &dir, || {
         String::from_utf8(peer.ask("config", Vec::new()).ok()?).ok()
@@ -290,10 +245,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
 #[test]
 fn a_remote_actor_waits_for_a_head_killed_with_9_and_rejoins_it() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = fresh_dir("head-killed");
-    write_config(&dir);
-    let port = free_port("127.0.0.1");
-    let mut head = start_head(&dir, "127.0.0.1", port, "100000", &[]);
+    let (dir, _, port, mut head) = run_head("head-killed", None, &[]);
     let mut remote = start_remote(&dir, None, "127.0.0.1", port, 100);
     let inserts = || labelled(&dir, "replay", "replay_actor_inserts_total{actor=\"100\"}");
     wait_for(
@@ -330,10 +282,7 @@ fn a_remote_actor_waits_for_a_head_killed_with_9_and_rejoins_it() {
 #[test]
 fn a_bridge_killed_with_9_is_restarted_and_the_remote_actor_rejoins() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = fresh_dir("bridge-killed");
-    write_config(&dir);
-    let port = free_port("127.0.0.1");
-    let mut head = start_head(&dir, "127.0.0.1", port, "100000", &[]);
+    let (dir, _, port, mut head) = run_head("bridge-killed", None, &[]);
     let _remote = start_remote(&dir, None, "127.0.0.1", port, 100);
     let inserts = || labelled(&dir, "replay", "replay_actor_inserts_total{actor=\"100\"}");
     let wait = Duration::from_secs(240);

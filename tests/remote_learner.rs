@@ -2,9 +2,12 @@
 //! --zenoh-listen --remote-learner`: replay, one local actor, the bridge, no learner)
 //! and `unload learner --zenoh-connect` that cannot use shared memory (its own mount
 //! namespace with an empty /dev/shm) and, where `ip netns` works, its own network
-//! namespace joined to the head by a veth pair. Counters are polled with deadlines.
+//! namespace joined to the head by a veth pair; a hostile Zenoh client speaking the
+//! learner's messages by hand. Counters are polled with deadlines. The tests run one
+//! at a time.
 
 use std::path::Path;
+use std::sync::Mutex;
 use std::time::Duration;
 
 mod common;
@@ -12,10 +15,20 @@ mod common;
 mod remote;
 
 use remote::{
-    HEAD_IP, Netns, Proc, fresh_dir, free_port, get, isolated, labelled, metric, remote_host,
-    start_head, still_running, wait_for, write_config,
+    Hostile, Netns, Proc, get, isolated, labelled, metric, remote_host, run_head, still_running,
+    wait_for,
 };
 use unload_actors::launcher::metric_sum;
+use unload_actors::remote::learner_wire::{
+    SampleAsk, encode_priorities, encode_publish, encode_sample,
+};
+use unload_actors::remote::wire::Refusal;
+use unload_actors::training_config::TrainConfig;
+use unload_learner::Learner;
+use unload_replay::SampleKey;
+use unload_replay::transport::ipc::config_fingerprint;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// `unload learner --zenoh-connect` with its own `--out` (resumed when present).
 fn start_learner(dir: &Path, netns: Option<&Netns>, head: &str, port: u16) -> Proc {
@@ -30,25 +43,19 @@ fn start_learner(dir: &Path, netns: Option<&Netns>, head: &str, port: u16) -> Pr
 /// `learner_updates_total` of the newest learner process (its last metrics line).
 fn updates(dir: &Path) -> Option<f64> {
     let log = std::fs::read_to_string(dir.join("learner.stderr")).ok()?;
-    let addr = log
-        .lines()
-        .filter_map(|l| l.strip_prefix("metrics on http://")?.strip_suffix("/metrics"))
-        .last()?;
+    let addr = log.lines().rev().find_map(|l| {
+        l.strip_prefix("metrics on http://")?
+            .strip_suffix("/metrics")
+    })?;
     metric_sum(&get(addr)?, "learner_updates_total")
 }
 
 #[test]
 fn a_remote_learner_trains_the_head_and_resumes_after_kill_9() {
-    let dir = fresh_dir("learner");
-    write_config(&dir);
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let netns = Netns::create();
-    let head_host = if netns.is_some() {
-        HEAD_IP
-    } else {
-        "127.0.0.1"
-    };
-    let port = free_port(head_host);
-    let mut head = start_head(&dir, head_host, port, "100000", &["--remote-learner"]);
+    let (dir, head_host, port, mut head) =
+        run_head("learner", netns.as_ref(), &["--remote-learner"]);
     let mut learner = start_learner(&dir, netns.as_ref(), head_host, port);
     let wait = Duration::from_secs(300);
     wait_for(wait, "remote learner updates", &dir, || {
@@ -59,9 +66,12 @@ fn a_remote_learner_trains_the_head_and_resumes_after_kill_9() {
     let first = wait_for(wait, "the local actor's weights version", &dir, || {
         version().filter(|v| *v > 0.0)
     });
-    wait_for(wait, "a newer weights version at the local actor", &dir, || {
-        version().filter(|v| *v > first)
-    });
+    wait_for(
+        wait,
+        "a newer weights version at the local actor",
+        &dir,
+        || version().filter(|v| *v > first),
+    );
     wait_for(wait, "a checkpoint of the remote learner", &dir, || {
         dir.join("learner/checkpoint").exists().then_some(())
     });
@@ -73,7 +83,9 @@ fn a_remote_learner_trains_the_head_and_resumes_after_kill_9() {
     let _learner = start_learner(&dir, netns.as_ref(), head_host, port);
     let resumed: f64 = wait_for(wait, "the learner resumed", &dir, || {
         let log = std::fs::read_to_string(dir.join("learner.stderr")).ok()?;
-        let line = log.lines().find(|l| l.starts_with("learner: resumed at "))?;
+        let line = log
+            .lines()
+            .find(|l| l.starts_with("learner: resumed at "))?;
         line.split(' ').nth(3)?.parse().ok()
     });
     assert!(resumed > 0.0, "resumed at {resumed} updates");
@@ -94,4 +106,105 @@ fn a_remote_learner_trains_the_head_and_resumes_after_kill_9() {
     assert!(bridge.contains("remote learner"), "{bridge}");
     let head_log = std::fs::read_to_string(dir.join("head.stderr")).unwrap();
     assert!(!head_log.contains("learner crashed"), "{head_log}");
+}
+
+#[test]
+fn hostile_learner_messages_are_refused_counted_and_the_head_runs_on() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (dir, _, port, mut head) = run_head("learner-hostile", None, &["--remote-learner"]);
+    let peer = Hostile::connect(port);
+    let config = wait_for(Duration::from_secs(120), "the head's config", &dir, || {
+        String::from_utf8(peer.ask("config", Vec::new()).ok()?).ok()
+    });
+    let config = TrainConfig::from_toml(&config).unwrap();
+    let fp = config_fingerprint(&config.replay);
+    let ask = SampleAsk {
+        batch_size: 8,
+        wait_ms: 10,
+    };
+    let refused = |reason: &str| {
+        let series = format!("bridge_refused_total{{reason=\"{reason}\"}}");
+        metric(&dir, "bridge", &series).unwrap_or(0.0)
+    };
+    let sample = |bytes: Vec<u8>| peer.ask("learner/sample", bytes);
+    let malformed = Err(Some(Refusal::Malformed));
+
+    assert_eq!(
+        sample(encode_sample(fp ^ 1, 1, ask)),
+        Err(Some(Refusal::ConfigMismatch))
+    );
+    // Learner 1 takes the slot (no batch yet: the replay is below its minimum).
+    wait_for(
+        Duration::from_secs(60),
+        "learner 1's first sample",
+        &dir,
+        || sample(encode_sample(fp, 1, ask)).ok(),
+    );
+    assert_eq!(
+        sample(encode_sample(fp, 2, ask)),
+        Err(Some(Refusal::LearnerTaken))
+    );
+    let good = encode_sample(fp, 1, ask);
+    assert_eq!(sample(good[..good.len() - 2].to_vec()), malformed);
+    assert_eq!(sample(vec![0xAB; 300]), malformed);
+    for (batch_size, wait_ms) in [(0, 10), (100_000, 10), (8, 1_000_000)] {
+        let bad = SampleAsk {
+            batch_size,
+            wait_ms,
+        };
+        assert_eq!(sample(encode_sample(fp, 1, bad)), malformed);
+    }
+    let key = |slot| SampleKey {
+        slot,
+        generation: 0,
+    };
+    let priorities = |keys: &[SampleKey], values: &[f32]| {
+        peer.ask("learner/priorities", encode_priorities(fp, 1, keys, values))
+    };
+    assert_eq!(priorities(&[key(0)], &[f32::NAN]), malformed);
+    assert_eq!(priorities(&[key(u32::MAX)], &[1.0]), malformed);
+    assert_eq!(priorities(&[key(0)], &[1.0]), Ok(Vec::new()));
+    // Weights: garbage, another network, a NaN; then good ones.
+    let publish = |blob: &[u8]| peer.ask("learner/publish", encode_publish(fp, 1, blob));
+    assert_eq!(publish(&[1, 2, 3]), malformed);
+    let mut other = config.learner.clone();
+    other.network.width_divisor *= 2;
+    let other = Learner::new(other).unwrap().policy_weights().unwrap();
+    assert_eq!(publish(&other.to_bytes_bf16()), malformed);
+    let mut weights = Learner::new(config.learner.clone())
+        .unwrap()
+        .policy_weights()
+        .unwrap();
+    weights.version = 7;
+    let mut nan = weights.clone();
+    nan.tensors[0].data[0] = f32::NAN;
+    assert_eq!(publish(&nan.to_bytes()), malformed);
+    assert_eq!(publish(&weights.to_bytes_bf16()), Ok(Vec::new()));
+    assert_eq!(peer.ask("learner/nothing", good.clone()), malformed);
+    // The local actor acts with the weights learner 1 published.
+    wait_for(
+        Duration::from_secs(120),
+        "version 7 at the local actor",
+        &dir,
+        || (metric(&dir, "actor-0", "actor_weights_version")? == 7.0).then_some(()),
+    );
+    wait_for(
+        Duration::from_secs(30),
+        "the refusal counters",
+        &dir,
+        || {
+            (refused("config_mismatch") >= 1.0
+                && refused("learner_taken") >= 1.0
+                && refused("malformed") >= 11.0)
+                .then_some(())
+        },
+    );
+    assert!(still_running(&mut head), "the head stopped");
+    assert_eq!(
+        metric(&dir, "launcher", "launcher_restarts_total").unwrap_or(0.0),
+        0.0
+    );
+    let log = std::fs::read_to_string(dir.join("run/logs/bridge.log")).unwrap();
+    assert!(log.contains("another remote learner is connected"), "{log}");
+    assert!(log.contains("non-finite"), "{log}");
 }

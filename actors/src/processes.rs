@@ -160,41 +160,49 @@ fn play(
     })
 }
 
+/// A learner process: where it keeps its run and how it starts.
+#[derive(Clone, Debug)]
+pub struct LearnerRole {
+    /// Run directory: `checkpoint/`, `metrics.csv`, `curves.png`.
+    pub out: PathBuf,
+    /// Seed of the run: network init and evaluation seeds.
+    pub seed: u64,
+    /// Continue from `out/checkpoint` when it exists (a restarted learner).
+    pub resume_if_present: bool,
+}
+
 /// The learner process: trains from the replay service until the system has taken
 /// the schedule's env steps (or shutdown), writing `out/checkpoint`,
-/// `out/metrics.csv` and `out/curves.png`. With `resume_if_present` it continues
-/// from `out/checkpoint` when there is one (a restarted learner).
+/// `out/metrics.csv` and `out/curves.png` of `role`.
 pub fn run_learner_process(
     config: &TrainConfig,
-    out: &Path,
-    seed: u64,
-    resume_if_present: bool,
+    role: &LearnerRole,
     shutdown: &Shutdown,
     wait: Duration,
 ) -> anyhow::Result<TrainSummary> {
-    run_learner_with(config, out, seed, resume_if_present, || {
+    let connect = || {
         let client = IpcLearner::connect(&config.replay, shutdown.clone(), wait)?;
         Ok((client, IpcWeightsOut::open(&config.replay.service)?))
-    }, shutdown)
+    };
+    run_learner_with(config, role, connect, shutdown)
 }
 
 /// [`run_learner_process`] over any transport: `connect` gives the replay client and
 /// the weights publisher once the learner is built.
 pub fn run_learner_with<C: LearnerReplayClient, P: WeightsPublisher>(
     config: &TrainConfig,
-    out: &Path,
-    seed: u64,
-    resume_if_present: bool,
+    role: &LearnerRole,
     connect: impl FnOnce() -> anyhow::Result<(C, P)>,
     shutdown: &Shutdown,
 ) -> anyhow::Result<TrainSummary> {
+    let out = role.out.as_path();
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let checkpoint = out.join("checkpoint");
-    let resume = (resume_if_present && checkpoint_exists(&checkpoint)).then_some(checkpoint);
+    let resume = (role.resume_if_present && checkpoint_exists(&checkpoint)).then_some(checkpoint);
     // The replay's snapshot belongs to the replay process: only the checkpoint counts.
     let mut own = config.clone();
     own.replay.service.snapshot_path = PathBuf::new();
-    let (mut learner, state) = start_learner(&own, out, resume.as_deref(), seed)?;
+    let (mut learner, state) = start_learner(&own, out, resume.as_deref(), role.seed)?;
     eprintln!(
         "learner: {} at {} updates, {} env steps",
         if resume.is_some() {

@@ -173,13 +173,19 @@ fn paper_weights() -> anyhow::Result<PolicyWeights> {
 }
 
 /// Zenoh through a bridge: throughput, loss, wire bytes and a weights fetch.
-fn zenoh(ts: &Arc<Vec<Transition>>, window: Duration, weights: &PolicyWeights) -> anyhow::Result<Value> {
+fn zenoh(
+    ts: &Arc<Vec<Transition>>,
+    window: Duration,
+    weights: &PolicyWeights,
+) -> anyhow::Result<Value> {
     let config = config("zenoh")?;
     let shutdown = Shutdown::new();
     let replay = spawn_replay(&config, &shutdown)?;
     let mut publisher = IpcWeightsOut::open(&config.replay.service)?;
     publisher.publish(weights.clone())?;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let bridge = {
         let (text, endpoint, shutdown) = (config.to_toml()?, endpoint.clone(), shutdown.clone());
@@ -213,7 +219,11 @@ fn zenoh(ts: &Arc<Vec<Transition>>, window: Duration, weights: &PolicyWeights) -
 }
 
 /// iceoryx2 straight into the replay, the same senders and weights.
-fn iceoryx2(ts: &Arc<Vec<Transition>>, window: Duration, weights: &PolicyWeights) -> anyhow::Result<Value> {
+fn iceoryx2(
+    ts: &Arc<Vec<Transition>>,
+    window: Duration,
+    weights: &PolicyWeights,
+) -> anyhow::Result<Value> {
     let config = config("iceoryx2")?;
     let shutdown = Shutdown::new();
     let replay = spawn_replay(&config, &shutdown)?;

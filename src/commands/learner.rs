@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use unload_actors::processes::run_learner_process;
+use unload_actors::processes::{LearnerRole, run_learner_process};
 use unload_actors::remote::learner::run_remote_learner;
 
 use super::role::Started;
@@ -42,23 +42,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         shutdown,
         ..
     } = args.role.start()?;
+    let role = LearnerRole {
+        out: args.out,
+        seed: args.seed,
+        resume_if_present: args.resume_if_present,
+    };
     let summary = match &args.zenoh_connect {
-        Some(endpoint) => run_remote_learner(
-            endpoint,
-            &args.out,
-            args.seed,
-            args.resume_if_present,
-            &shutdown,
-            wait,
-        )?,
-        None => run_learner_process(
-            &config,
-            &args.out,
-            args.seed,
-            args.resume_if_present,
-            &shutdown,
-            wait,
-        )?,
+        Some(endpoint) => run_remote_learner(endpoint, &role, &shutdown, wait)?,
+        None => run_learner_process(&config, &role, &shutdown, wait)?,
     };
     println!("{}", serde_json::to_string(&summary)?);
     Ok(())

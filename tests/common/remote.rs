@@ -12,6 +12,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use unload_actors::launcher::metric_sum;
+use unload_actors::remote::wire::Refusal;
+use zenoh::Wait;
 
 pub const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
 
@@ -130,6 +132,26 @@ impl Drop for Proc {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
+}
+
+/// A fresh run directory `name` with the test config, and a head started with
+/// `extra` arguments on the address a peer in `netns` reaches (loopback without one):
+/// the directory, that address, the Zenoh port and the head.
+pub fn run_head(
+    name: &str,
+    netns: Option<&Netns>,
+    extra: &[&str],
+) -> (PathBuf, &'static str, u16, Proc) {
+    let dir = fresh_dir(name);
+    write_config(&dir);
+    let host = if netns.is_some() {
+        HEAD_IP
+    } else {
+        "127.0.0.1"
+    };
+    let port = free_port(host);
+    let head = start_head(&dir, host, port, "100000", extra);
+    (dir, host, port, head)
 }
 
 /// `unload train --zenoh-listen` on `host`, one local actor, with `extra` arguments.
@@ -257,7 +279,12 @@ pub fn labelled(dir: &Path, role: &str, series: &str) -> Option<f64> {
         .find_map(|l| l.strip_prefix(series)?.trim().parse().ok())
 }
 
-pub fn wait_for<T>(limit: Duration, what: &str, dir: &Path, mut ready: impl FnMut() -> Option<T>) -> T {
+pub fn wait_for<T>(
+    limit: Duration,
+    what: &str,
+    dir: &Path,
+    mut ready: impl FnMut() -> Option<T>,
+) -> T {
     let deadline = Instant::now() + limit;
     loop {
         if let Some(value) = ready() {
@@ -267,7 +294,10 @@ pub fn wait_for<T>(limit: Duration, what: &str, dir: &Path, mut ready: impl FnMu
             let mut logs = String::new();
             let files = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path());
             for path in files.chain([dir.join("run/logs/bridge.log")]) {
-                if path.extension().is_some_and(|e| e == "stderr" || e == "log") {
+                if path
+                    .extension()
+                    .is_some_and(|e| e == "stderr" || e == "log")
+                {
                     let text = std::fs::read_to_string(&path).unwrap_or_default();
                     logs += &format!("--- {}\n{text}\n", path.display());
                 }
@@ -290,14 +320,47 @@ pub fn run_processes_alive(dir: &Path) -> bool {
 pub fn run_pids(dir: &Path, word: &str) -> Vec<u32> {
     let needle = dir.join("run").to_string_lossy().to_string();
     let entries = std::fs::read_dir("/proc").unwrap().flatten();
-    entries.filter(|entry| {
-        let zombie = std::fs::read_to_string(entry.path().join("stat"))
-            .is_ok_and(|stat| stat.split(' ').nth(2) == Some("Z"));
-        let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
-        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
-        !zombie && cmdline.contains(&needle) && cmdline.contains(word)
-    })
-    .filter_map(|entry| entry.file_name().to_str()?.parse().ok())
-    .collect()
+    entries
+        .filter(|entry| {
+            let zombie = std::fs::read_to_string(entry.path().join("stat"))
+                .is_ok_and(|stat| stat.split(' ').nth(2) == Some("Z"));
+            let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
+            let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+            !zombie && cmdline.contains(&needle) && cmdline.contains(word)
+        })
+        .filter_map(|entry| entry.file_name().to_str()?.parse().ok())
+        .collect()
 }
 
+/// A hostile client: a Zenoh session of its own, speaking the wire format by hand.
+pub struct Hostile {
+    session: zenoh::Session,
+}
+
+impl Hostile {
+    /// Connects to the head on loopback `port`.
+    pub fn connect(port: u16) -> Self {
+        let session = unload_actors::remote::connect(
+            &format!("tcp/127.0.0.1:{port}"),
+            Duration::from_secs(60),
+        )
+        .unwrap();
+        Self { session }
+    }
+
+    /// The answer (Ok bytes) or refusal code of one request.
+    pub fn ask(&self, service: &str, payload: Vec<u8>) -> Result<Vec<u8>, Option<Refusal>> {
+        let replies = self
+            .session
+            .get(unload_actors::remote::key(service))
+            .payload(payload)
+            .timeout(Duration::from_secs(20))
+            .wait()
+            .unwrap();
+        let reply = replies.recv().map_err(|_| None)?;
+        match reply.into_result() {
+            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+            Err(e) => Err(Refusal::parse(&e.payload().to_bytes()).0),
+        }
+    }
+}

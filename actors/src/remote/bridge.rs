@@ -98,7 +98,10 @@ pub fn run_bridge(
         spawn_weights(weights_q, head.clone()),
     ];
     if remote_learner {
-        threads.push(spawn_learner_host(declare(LEARNER_KEYS)?, head.clone()));
+        let (queryable, head) = (declare(LEARNER_KEYS)?, head.clone());
+        threads.push(named("bridge-learner".into(), move || {
+            serve_learner(queryable, &head)
+        }));
         eprintln!("bridge: serving a remote learner (this head runs none)");
     }
     while !shutdown.requested() {
@@ -127,25 +130,39 @@ pub fn run_bridge(
 /// A thread answering `queryable`'s queries with `handle` until shutdown.
 fn spawn_loop(
     name: &'static str,
-    queryable: Queryable<zenoh::handlers::FifoChannelHandler<Query>>,
+    queryable: Queries,
     head: Arc<Head>,
     handle: fn(&Arc<Head>, Query),
 ) -> thread::JoinHandle<()> {
-    thread::Builder::new()
-        .name(format!("bridge-{name}"))
-        .spawn(move || {
-            while !head.shutdown.requested() {
-                match queryable.recv_timeout(Duration::from_millis(200)) {
-                    Ok(Some(query)) => handle(&head, query),
-                    Ok(None) => {}
-                    Err(e) => {
-                        eprintln!("bridge: {name} queryable closed: {e}");
-                        return;
-                    }
-                }
+    named(format!("bridge-{name}"), move || {
+        serve_queries(name, &queryable, &head.shutdown, |query| {
+            if let Some(query) = query {
+                handle(&head, query);
             }
-        })
-        .expect("thread starts")
+        });
+    })
+}
+
+/// A bridge service's queries, in arrival order.
+pub type Queries = Queryable<zenoh::handlers::FifoChannelHandler<Query>>;
+
+/// Calls `turn` with each query of `queryable` (the `name` service) and with `None`
+/// after 200 ms without one, until `shutdown` or the queryable closes.
+pub fn serve_queries(
+    name: &str,
+    queryable: &Queries,
+    shutdown: &Shutdown,
+    mut turn: impl FnMut(Option<Query>),
+) {
+    while !shutdown.requested() {
+        match queryable.recv_timeout(Duration::from_millis(200)) {
+            Ok(query) => turn(query),
+            Err(e) => {
+                eprintln!("bridge: {name} queryable closed: {e}");
+                return;
+            }
+        }
+    }
 }
 
 fn payload(query: &Query) -> Vec<u8> {
@@ -199,10 +216,10 @@ fn hello(head: &Arc<Head>, query: Query) {
         shutdown: head.shutdown.clone(),
         wait: head.wait,
     };
-    thread::Builder::new()
-        .name(format!("bridge-actor-{}", forwarder.hello.actor_id))
-        .spawn(move || forwarder.run(admitted))
-        .expect("thread starts");
+    named(
+        format!("bridge-actor-{}", forwarder.hello.actor_id),
+        move || forwarder.run(admitted),
+    );
 }
 
 fn chunk(head: &Arc<Head>, query: Query) {
@@ -222,50 +239,40 @@ fn chunk(head: &Arc<Head>, query: Query) {
     }
 }
 
-/// The remote learner's thread: it owns the replay's learner interface.
-fn spawn_learner_host(
-    queryable: Queryable<zenoh::handlers::FifoChannelHandler<Query>>,
-    head: Arc<Head>,
-) -> thread::JoinHandle<()> {
+/// Serves a remote learner on `queryable` (this thread owns the replay's learner
+/// interface).
+fn serve_learner(queryable: Queries, head: &Head) {
+    match LearnerHost::new(head.config.clone(), head.shutdown.clone(), head.wait) {
+        Ok(host) => host.serve(queryable),
+        Err(error) => eprintln!("bridge: cannot serve a remote learner: {error:#}"),
+    }
+}
+
+/// Starts a thread called `name`.
+fn named(name: String, run: impl FnOnce() + Send + 'static) -> thread::JoinHandle<()> {
     thread::Builder::new()
-        .name("bridge-learner".into())
-        .spawn(move || {
-            match LearnerHost::new(head.config.clone(), head.shutdown.clone(), head.wait) {
-                Ok(host) => host.serve(queryable),
-                Err(error) => eprintln!("bridge: cannot serve a remote learner: {error:#}"),
-            }
-        })
+        .name(name)
+        .spawn(run)
         .expect("thread starts")
 }
 
 /// The weights queryable's thread: it owns the iceoryx2 weights subscriber.
-fn spawn_weights(
-    queryable: Queryable<zenoh::handlers::FifoChannelHandler<Query>>,
-    head: Arc<Head>,
-) -> thread::JoinHandle<()> {
-    thread::Builder::new()
-        .name("bridge-weights".into())
-        .spawn(move || {
-            let source = match IpcWeightsIn::open(&head.config.replay.service) {
-                Ok(source) => source,
-                Err(error) => {
-                    eprintln!("bridge: cannot subscribe to the learner's weights: {error:#}");
-                    return;
-                }
-            };
-            let mut cache = WeightsCache::default();
-            while !head.shutdown.requested() {
-                match queryable.recv_timeout(Duration::from_millis(200)) {
-                    Ok(Some(query)) => cache.answer(&head, &source, &query),
-                    Ok(None) => {}
-                    Err(e) => {
-                        eprintln!("bridge: weights queryable closed: {e}");
-                        return;
-                    }
-                }
+fn spawn_weights(queryable: Queries, head: Arc<Head>) -> thread::JoinHandle<()> {
+    named("bridge-weights".into(), move || {
+        let source = match IpcWeightsIn::open(&head.config.replay.service) {
+            Ok(source) => source,
+            Err(error) => {
+                eprintln!("bridge: cannot subscribe to the learner's weights: {error:#}");
+                return;
             }
-        })
-        .expect("thread starts")
+        };
+        let mut cache = WeightsCache::default();
+        serve_queries("weights", &queryable, &head.shutdown, |query| {
+            if let Some(query) = query {
+                cache.answer(&head, &source, &query);
+            }
+        });
+    })
 }
 
 /// The newest weights and their encodings, made once per version.

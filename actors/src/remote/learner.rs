@@ -4,7 +4,6 @@
 //! (through the bridge), publishes its weights to the head, and keeps its own
 //! checkpoints, metrics and evaluations in its `--out`.
 
-use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -13,17 +12,15 @@ use unload_replay::Shutdown;
 use super::learner_link::{LearnerLink, ZenohLearner, ZenohWeightsOut};
 use super::link::HeadLink;
 use crate::learning_loop::TrainSummary;
-use crate::processes::run_learner_with;
+use crate::processes::{LearnerRole, run_learner_with};
 use crate::training_config::TrainConfig;
 
-/// Trains from the replay of the head at `endpoint` until the system has taken the
-/// schedule's env steps or `shutdown`; see [`run_learner_with`]. Waits up to `wait`
-/// for the head (also when it goes silent later).
+/// Trains as `role` from the replay of the head at `endpoint` until the system has
+/// taken the schedule's env steps or `shutdown`; see [`run_learner_with`]. Waits up
+/// to `wait` for the head (also when it goes silent later).
 pub fn run_remote_learner(
     endpoint: &str,
-    out: &Path,
-    seed: u64,
-    resume_if_present: bool,
+    role: &LearnerRole,
     shutdown: &Shutdown,
     wait: Duration,
 ) -> anyhow::Result<TrainSummary> {
@@ -33,17 +30,9 @@ pub fn run_remote_learner(
     eprintln!("learner: got the run's config from the head at {endpoint}");
     let ends = LearnerLink::new(link, &config, wait);
     let fp32 = config.remote.weights_fp32;
-    run_learner_with(
-        &config,
-        out,
-        seed,
-        resume_if_present,
-        || {
-            Ok((
-                ZenohLearner(ends.clone()),
-                ZenohWeightsOut { link: ends, fp32 },
-            ))
-        },
-        shutdown,
-    )
+    let connect = || {
+        let client = ZenohLearner(ends.clone());
+        Ok((client, ZenohWeightsOut { link: ends, fp32 }))
+    };
+    run_learner_with(&config, role, connect, shutdown)
 }

@@ -17,7 +17,9 @@ use std::time::{Duration, Instant};
 use unload_learner::PolicyWeights;
 use unload_replay::transport::ipc::{IpcLearner, config_fingerprint};
 use unload_replay::{Batch, LearnerReplayClient, Shutdown};
-use zenoh::query::{Query, Queryable};
+use zenoh::query::Query;
+
+use super::bridge::{Queries, serve_queries};
 
 use super::forwarder::{refuse, reply_ok};
 use super::learner_wire::{
@@ -68,18 +70,14 @@ impl LearnerHost {
     }
 
     /// Answers `queryable` until shutdown.
-    pub fn serve(mut self, queryable: Queryable<zenoh::handlers::FifoChannelHandler<Query>>) {
-        while !self.shutdown.requested() {
+    pub fn serve(mut self, queryable: Queries) {
+        let shutdown = self.shutdown.clone();
+        serve_queries("learner", &queryable, &shutdown, |query| {
             self.weights.serve_late_joiners();
-            match queryable.recv_timeout(Duration::from_millis(200)) {
-                Ok(Some(query)) => self.answer(&query),
-                Ok(None) => {}
-                Err(e) => {
-                    eprintln!("bridge: learner queryable closed: {e}");
-                    return;
-                }
+            if let Some(query) = query {
+                self.answer(&query);
             }
-        }
+        });
     }
 
     fn answer(&mut self, query: &Query) {
@@ -153,8 +151,9 @@ impl LearnerHost {
 
     fn client(&mut self) -> Result<&mut IpcLearner, (Refusal, String)> {
         if self.client.is_none() {
-            let connected = IpcLearner::connect(&self.config.replay, self.shutdown.clone(), self.wait)
-                .map_err(|e| (Refusal::ReplayUnavailable, format!("{e:#}")))?;
+            let connected =
+                IpcLearner::connect(&self.config.replay, self.shutdown.clone(), self.wait)
+                    .map_err(|e| (Refusal::ReplayUnavailable, format!("{e:#}")))?;
             eprintln!("bridge: connected to the replay as its learner");
             self.client = Some(connected);
         }
@@ -163,7 +162,8 @@ impl LearnerHost {
 
     fn sample(&mut self, r: &mut Reader<'_>) -> Result<Vec<u8>, (Refusal, String)> {
         let max_batch = self.config.replay.service.max_batch;
-        let ask = decode_sample(r, max_batch).map_err(|e| (Refusal::Malformed, format!("{e:#}")))?;
+        let ask =
+            decode_sample(r, max_batch).map_err(|e| (Refusal::Malformed, format!("{e:#}")))?;
         let mut batch = std::mem::take(&mut self.batch);
         let sampled = self.client()?.sample_into(
             ask.batch_size as usize,

@@ -46,13 +46,25 @@ impl LearnerLink {
     /// Sends `payload` to `learner/{service}` until answered: `Ok(bytes)`; a refusal
     /// other than a busy slot or a replay restart is an error, and so is silence or a
     /// busy slot for longer than the wait.
-    fn request(&self, service: &str, payload: Vec<u8>, timeout: Duration) -> anyhow::Result<Vec<u8>> {
+    fn request(
+        &self,
+        service: &str,
+        payload: Vec<u8>,
+        timeout: Duration,
+    ) -> anyhow::Result<Vec<u8>> {
         let payload = ZBytes::from(payload);
         let started = Instant::now();
         loop {
-            let why = match self.link.request(&format!("learner/{service}"), payload.clone(), timeout) {
+            let why = match self.link.request(
+                &format!("learner/{service}"),
+                payload.clone(),
+                timeout,
+            ) {
                 Answer::Ok(bytes) => return Ok(bytes),
-                Answer::Refused(Some(r @ (Refusal::LearnerTaken | Refusal::ReplayUnavailable)), why) => {
+                Answer::Refused(
+                    Some(r @ (Refusal::LearnerTaken | Refusal::ReplayUnavailable)),
+                    why,
+                ) => {
                     format!("the head refused ({}): {why}", r.label())
                 }
                 Answer::Refused(refusal, why) => anyhow::bail!(
@@ -95,8 +107,7 @@ impl LearnerReplayClient for ZenohLearner {
         if bytes.is_empty() {
             return Ok(false);
         }
-        decode_batch(&bytes, batch_size, out)
-            .map_err(|e| e.context("a batch from the head"))?;
+        decode_batch(&bytes, batch_size, out).map_err(|e| e.context("a batch from the head"))?;
         Ok(true)
     }
 
@@ -125,7 +136,11 @@ impl WeightsPublisher for ZenohWeightsOut {
             weights.to_bytes_bf16()
         };
         let link = &self.link;
-        link.request("publish", encode_publish(link.fingerprint, link.token, &blob), link.timeout)?;
+        link.request(
+            "publish",
+            encode_publish(link.fingerprint, link.token, &blob),
+            link.timeout,
+        )?;
         Ok(())
     }
 }
