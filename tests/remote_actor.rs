@@ -231,15 +231,12 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     );
     let again = peer.ask("hello", wire::encode_hello(fingerprint, &hello(2)));
     assert_eq!(again, Ok(0u64.to_le_bytes().to_vec()));
-    assert!(still_running(&mut head), "the head stopped");
-    assert_eq!(
-        metric(&dir, "launcher", "launcher_restarts_total").unwrap_or(0.0),
-        0.0
-    );
-    let log = std::fs::read_to_string(dir.join("run/logs/bridge.log")).unwrap();
-    assert!(log.contains("differs from the head's"), "{log}");
-    assert!(log.contains("is taken by a live remote actor"), "{log}");
-    assert!(log.contains("truncated"), "{log}");
+    let said = [
+        "differs from the head's",
+        "is taken by a live remote actor",
+        "truncated",
+    ];
+    assert_ran_on(&mut head, &dir, &said);
 }
 
 #[test]

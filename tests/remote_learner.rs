@@ -15,8 +15,8 @@ mod common;
 mod remote;
 
 use remote::{
-    Hostile, Netns, Proc, get, isolated, labelled, metric, remote_host, run_head, still_running,
-    wait_for,
+    Hostile, Netns, Proc, assert_ran_on, get, isolated, labelled, metric, remote_host, run_head,
+    still_running, wait_for,
 };
 use unload_actors::launcher::metric_sum;
 use unload_actors::remote::learner_wire::{
@@ -199,12 +199,6 @@ fn hostile_learner_messages_are_refused_counted_and_the_head_runs_on() {
                 .then_some(())
         },
     );
-    assert!(still_running(&mut head), "the head stopped");
-    assert_eq!(
-        metric(&dir, "launcher", "launcher_restarts_total").unwrap_or(0.0),
-        0.0
-    );
-    let log = std::fs::read_to_string(dir.join("run/logs/bridge.log")).unwrap();
-    assert!(log.contains("another remote learner is connected"), "{log}");
-    assert!(log.contains("non-finite"), "{log}");
+    let said = ["another remote learner is connected", "non-finite"];
+    assert_ran_on(&mut head, &dir, &said);
 }

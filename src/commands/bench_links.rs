@@ -71,17 +71,20 @@ fn config(name: &str) -> anyhow::Result<TrainConfig> {
     Ok(config)
 }
 
-/// A replay service thread; it returns (inserts, lost) when `shutdown` is set.
-fn spawn_replay(
-    config: &TrainConfig,
-    shutdown: &Shutdown,
-) -> anyhow::Result<JoinHandle<anyhow::Result<(u64, u64)>>> {
-    let (replay, shutdown) = (config.replay.clone(), shutdown.clone());
+/// A replay service thread that returns (inserts, lost) when stopped.
+type ReplayThread = JoinHandle<anyhow::Result<(u64, u64)>>;
+
+/// The config of phase `name`, its stop signal, and its replay service thread.
+fn start(name: &str) -> anyhow::Result<(TrainConfig, Shutdown, ReplayThread)> {
+    let config = config(name)?;
+    let (replay, shutdown) = (config.replay.clone(), Shutdown::new());
     let mut transport = IpcServer::bind(&replay)?;
-    Ok(thread::spawn(move || {
-        let served = ReplayService::new(&replay).run(&mut transport, &shutdown)?;
+    let stop = shutdown.clone();
+    let thread = thread::spawn(move || {
+        let served = ReplayService::new(&replay).run(&mut transport, &stop)?;
         Ok((served.counters().inserts, transport.lost()))
-    }))
+    });
+    Ok((config, shutdown, thread))
 }
 
 /// Runs `senders` (each sends `ts` relabelled with its id, `send_batch` at a time,
@@ -178,9 +181,7 @@ fn zenoh(
     window: Duration,
     weights: &PolicyWeights,
 ) -> anyhow::Result<Value> {
-    let config = config("zenoh")?;
-    let shutdown = Shutdown::new();
-    let replay = spawn_replay(&config, &shutdown)?;
+    let (config, shutdown, replay) = start("zenoh")?;
     let mut publisher = IpcWeightsOut::open(&config.replay.service)?;
     publisher.publish(weights.clone())?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
@@ -224,9 +225,7 @@ fn iceoryx2(
     window: Duration,
     weights: &PolicyWeights,
 ) -> anyhow::Result<Value> {
-    let config = config("iceoryx2")?;
-    let shutdown = Shutdown::new();
-    let replay = spawn_replay(&config, &shutdown)?;
+    let (config, shutdown, replay) = start("iceoryx2")?;
     let result = (|| -> anyhow::Result<Value> {
         let mut publisher = IpcWeightsOut::open(&config.replay.service)?;
         let input = IpcWeightsIn::open(&config.replay.service)?;
@@ -256,7 +255,7 @@ fn iceoryx2(
     result
 }
 
-fn join(replay: JoinHandle<anyhow::Result<(u64, u64)>>) -> anyhow::Result<(u64, u64)> {
+fn join(replay: ReplayThread) -> anyhow::Result<(u64, u64)> {
     replay
         .join()
         .map_err(|_| anyhow::anyhow!("the replay thread panicked"))?

@@ -308,6 +308,23 @@ pub fn wait_for<T>(
     }
 }
 
+/// Asserts that the head in `dir` runs on with no role restarted, and that the
+/// bridge's log says each of `said`.
+pub fn assert_ran_on(head: &mut Proc, dir: &Path, said: &[&str]) {
+    assert!(still_running(head), "the head stopped");
+    assert_eq!(
+        metric(dir, "launcher", "launcher_restarts_total").unwrap_or(0.0),
+        0.0
+    );
+    let log = std::fs::read_to_string(dir.join("run/logs/bridge.log")).unwrap();
+    for text in said {
+        assert!(
+            log.contains(text),
+            "{text:?} not in the bridge's log:\n{log}"
+        );
+    }
+}
+
 pub fn still_running(head: &mut Proc) -> bool {
     head.0.try_wait().unwrap().is_none()
 }
