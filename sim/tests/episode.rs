@@ -89,12 +89,13 @@ fn every_failed_pick_in_w_i_is_counted_under_its_reason() {
     let mut policy = SafeRandomPolicy::new(5);
     let mut failed = [0usize; 4];
     let summary = run_episode(&mut env, &mut policy, 5, |_, result| {
-        if let Some(info) = result.map(|r| &r.info) {
-            if info.in_workspace && !info.success {
-                let why = info.failure.as_deref().expect("a failed pick says why");
-                let class = CLASSES.iter().position(|c| why.contains(c));
-                failed[class.unwrap_or_else(|| panic!("unknown failure {why}"))] += 1;
-            }
+        if let Some(info) = result.map(|r| &r.info)
+            && info.in_workspace
+            && !info.success
+        {
+            let why = info.failure.as_deref().expect("a failed pick says why");
+            let class = CLASSES.iter().position(|c| why.contains(c));
+            failed[class.unwrap_or_else(|| panic!("unknown failure {why}"))] += 1;
         }
         Ok(())
     })
