@@ -110,7 +110,11 @@ impl Chain {
     /// link (1 = A2 .. 5 = the flange with the cup) reaches it. The A1 link is the turret
     /// standing on the base and is left out.
     pub fn lowest_link(&self, q: &JointVector) -> (usize, f64) {
-        let frames = self.link_frames(q);
+        self.lowest_link_of(&self.link_frames(q))
+    }
+
+    /// [`Self::lowest_link`] of link frames from [`Self::link_frames`].
+    pub fn lowest_link_of(&self, frames: &[Isometry3<f64>; JOINTS]) -> (usize, f64) {
         (1..JOINTS)
             .map(|i| {
                 let start = frames[i].translation.vector;

@@ -4,6 +4,7 @@
 use super::{Aabb, to_pose};
 use crate::config::{JOINTS, RobotConfig};
 use crate::kinematics::{Chain, JointVector};
+use nalgebra::Isometry3;
 use rapier3d::math::{Pose, Vector};
 use rapier3d::parry::shape::{Capsule, Cylinder};
 
@@ -65,7 +66,11 @@ impl ArmGeometry {
 
     /// Link and tool poses at joint angles `q`.
     pub fn poses(chain: &Chain, q: &JointVector) -> ArmPoses {
-        let frames = chain.link_frames(q);
+        Self::poses_of(chain, &chain.link_frames(q))
+    }
+
+    /// Link and tool poses of link frames from [`Chain::link_frames`].
+    pub fn poses_of(chain: &Chain, frames: &[Isometry3<f64>; JOINTS]) -> ArmPoses {
         ArmPoses {
             links: frames.map(|f| to_pose(&f)),
             tool: to_pose(&chain.tool_from_flange(&frames[JOINTS - 1])),

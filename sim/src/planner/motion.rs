@@ -168,7 +168,9 @@ impl Robot {
         let clearance = self.planner.clearance as f32;
         let horizon = 2.0 * clearance;
         let mut t = 0.0;
-        let mut poses = self.poses();
+        // Link frames at the current joint state, carried from tick to tick.
+        let mut frames = self.chain.link_frames(&self.state.q);
+        let mut poses = ArmGeometry::poses_of(&self.chain, &frames);
         // The arm-to-parcel distance at the last measurement, and how far any arm point
         // may have travelled since.
         let mut measured = self.gap(scene, &poses, horizon);
@@ -184,7 +186,6 @@ impl Robot {
             let start_bound = measured - travelled;
             let mut tick_travel = 0.0f32;
             let mut contact = None;
-            let mut frames = self.chain.link_frames(&self.state.q);
             for _ in 0..substeps {
                 let reference = trajectory.sample(t);
                 self.pd.step(&self.chain, &mut self.state, &reference, h);
@@ -193,13 +194,13 @@ impl Robot {
                 tick_travel += self.travel_bound(&frames, &next);
                 frames = next;
                 if guard != Guard::None && start_bound - tick_travel < clearance {
-                    contact = self.guard_triggered(scene, guard);
+                    contact = self.guard_triggered(scene, guard, &frames);
                     if contact.is_some() {
                         break;
                     }
                 }
             }
-            poses = self.poses();
+            poses = ArmGeometry::poses_of(&self.chain, &frames);
             travelled += tick_travel;
             // A point that travels L from distance d0 to d1 never comes closer than (d0 + d1 - L) / 2.
             let mut near = measured - travelled < clearance;
@@ -209,7 +210,7 @@ impl Robot {
                 measured = end_gap;
                 travelled = 0.0;
             }
-            self.log.lowest(self.chain.lowest_link(&self.state.q).1);
+            self.log.lowest(self.chain.lowest_link_of(&frames).1);
             if near || awake {
                 scene.step_with_arm(&start, &poses);
                 self.log.touch(scene.link_contacts());
@@ -279,9 +280,15 @@ impl Robot {
         nearest
     }
 
-    /// Whether the guard of a guarded motion fires at the current state.
-    fn guard_triggered(&self, scene: &PhysicsScene, guard: Guard) -> Option<MotionEnd> {
-        let tool = ArmGeometry::poses(&self.chain, &self.state.q).tool;
+    /// Whether the guard of a guarded motion fires at the current state, whose link
+    /// frames are `frames`.
+    fn guard_triggered(
+        &self,
+        scene: &PhysicsScene,
+        guard: Guard,
+        frames: &[Isometry3<f64>; JOINTS],
+    ) -> Option<MotionEnd> {
+        let tool = ArmGeometry::poses_of(&self.chain, frames).tool;
         match guard {
             Guard::None => None,
             Guard::Sensor => scene
