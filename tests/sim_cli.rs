@@ -159,6 +159,7 @@ fn bench_sim_prints_one_json_object() {
         "decisions_per_s",
         "picks_per_episode",
         "physics_ms",
+        "physics_steps",
         "render_ms",
         "ik_ms",
     ] {
@@ -174,6 +175,10 @@ fn bench_sim_prints_one_json_object() {
         "{random}"
     );
     assert!(random["picks_per_episode"].as_f64().is_some(), "{random}");
+    // Every pick steps the physics (the grasp, the pull, the settling).
+    for steps in [&lines[0]["physics_steps"], &random["physics_steps"]] {
+        assert!(steps.as_f64().is_some_and(|s| s >= 10.0), "{}", lines[0]);
+    }
 }
 
 #[test]

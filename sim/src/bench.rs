@@ -24,6 +24,8 @@ pub struct SimBench {
     pub min_picks: usize,
     /// Median milliseconds per decision in arm motion and physics.
     pub physics_ms: f64,
+    /// Median physics steps per decision (deterministic: the same on every machine).
+    pub physics_steps: f64,
     /// Median milliseconds per decision rendering the observation.
     pub render_ms: f64,
     /// Median milliseconds per decision in inverse kinematics.
@@ -41,6 +43,7 @@ pub fn bench_scripted(config: EnvConfig, episodes: usize, seed: u64) -> Result<S
     let mut rates = Vec::new();
     let mut picks = Vec::new();
     let (mut physics, mut render, mut ik) = (Vec::new(), Vec::new(), Vec::new());
+    let mut steps = Vec::new();
     for e in 0..episodes {
         // A fresh environment per episode keeps each timing on its own.
         let mut env = UnloadEnv::new(config.clone())?;
@@ -52,6 +55,7 @@ pub fn bench_scripted(config: EnvConfig, episodes: usize, seed: u64) -> Result<S
         let per = |d: std::time::Duration| d.as_secs_f64() * 1e3 / summary.steps as f64;
         rates.push(summary.steps as f64 / wall);
         picks.push(summary.picks as f64);
+        steps.push(physics_steps_per_decision(&env, summary.steps));
         physics.push(per(timings.physics));
         render.push(per(timings.render));
         ik.push(per(timings.ik));
@@ -63,6 +67,7 @@ pub fn bench_scripted(config: EnvConfig, episodes: usize, seed: u64) -> Result<S
         min_picks: picks.iter().copied().fold(f64::INFINITY, f64::min) as usize,
         picks_per_episode: median(&mut picks),
         physics_ms: median(&mut physics),
+        physics_steps: median(&mut steps),
         render_ms: median(&mut render),
         ik_ms: median(&mut ik),
         reference_s_per_decision: REFERENCE_S_PER_DECISION,
@@ -78,13 +83,15 @@ pub struct RandomBench {
     pub decisions_per_s: f64,
     /// Median successful picks per episode.
     pub picks_per_episode: f64,
+    /// Median physics steps per decision.
+    pub physics_steps: f64,
 }
 
 /// Runs `episodes` random-in-W_I episodes with seeds `seed`, `seed + 1`, ... (the policy
 /// draws from the episode's seed).
 pub fn bench_random_safe(config: EnvConfig, episodes: usize, seed: u64) -> Result<RandomBench> {
     anyhow::ensure!(episodes >= 1, "the benchmark needs at least one episode");
-    let (mut rates, mut picks) = (Vec::new(), Vec::new());
+    let (mut rates, mut picks, mut steps) = (Vec::new(), Vec::new(), Vec::new());
     for e in 0..episodes as u64 {
         let mut env = UnloadEnv::new(config.clone())?;
         let mut policy = SafeRandomPolicy::new(seed + e);
@@ -92,11 +99,19 @@ pub fn bench_random_safe(config: EnvConfig, episodes: usize, seed: u64) -> Resul
         let summary = run_episode(&mut env, &mut policy, seed + e, |_, _| Ok(()))?;
         rates.push(summary.steps as f64 / start.elapsed().as_secs_f64());
         picks.push(summary.picks as f64);
+        steps.push(physics_steps_per_decision(&env, summary.steps));
     }
     Ok(RandomBench {
         decisions_per_s: median(&mut rates),
         picks_per_episode: median(&mut picks),
+        physics_steps: median(&mut steps),
     })
+}
+
+/// Physics steps of the episode `env` just ran (its reset's settling included), per decision.
+fn physics_steps_per_decision(env: &UnloadEnv, decisions: usize) -> f64 {
+    let steps = env.scene().map_or(0, |scene| scene.steps());
+    steps as f64 / decisions.max(1) as f64
 }
 
 /// Median of `values` (the mean of the middle two for an even count).

@@ -25,7 +25,7 @@ fn bad_values_are_errors_that_name_the_field() {
     let error = format!("{:#}", SceneConfig::from_toml_str(&bad).unwrap_err());
     assert!(error.contains("parcel.mass"), "{error}");
 
-    let bad = SCENE.replace("column_pitch = 0.251", "column_pitch = 0.2");
+    let bad = SCENE.replace("column_pitch = 0.252", "column_pitch = 0.2");
     let error = format!("{:#}", SceneConfig::from_toml_str(&bad).unwrap_err());
     assert!(error.contains("column_pitch"), "{error}");
 

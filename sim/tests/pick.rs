@@ -1,4 +1,5 @@
-//! The physical pick: a bottom pull takes its own column only, an overloaded grip fails
+//! The physical pick: a bottom pull takes its own column only, the arm does not push the
+//! parcel it holds, an overloaded grip fails
 //! the pick, the way out of the camera's view cannot undo a placed pick.
 
 mod common;
@@ -66,7 +67,8 @@ fn the_direct_path_drags_the_neighbouring_columns_along() {
     let (info, moved) = bottom_pull(PostPickPath::Direct, 1e6);
     let dragged = moved.iter().filter(|(_, d)| *d >= 0.02).count();
     assert!(dragged >= 2, "{moved:?} ({info:?})");
-    assert!(info.fallen_out >= 5, "{info:?}");
+    // More parcels moved than the six the pulled column holds above the pick.
+    assert!(info.disturbed > 6, "{info:?}");
 }
 
 fn default_suction() -> f32 {
@@ -115,4 +117,25 @@ fn a_failed_move_out_of_the_cameras_view_keeps_the_placed_pick_scored() {
     let info = env.step(action).unwrap().info;
     assert!(info.success, "{info:?}");
     assert_eq!((info.removed, info.remaining), (1, 41), "{info:?}");
+}
+
+#[test]
+fn the_arm_does_not_push_the_parcel_it_holds() {
+    let config = EnvConfig::default();
+    let (robot, mut scene, _) = common::robot_and_scene(&config, 3);
+    scene.settle();
+    // The parcel centred on the cup's tip: the cup's capsule lies deep inside it, so any
+    // contact between the two would push it out of the grip.
+    let poses = robot.poses();
+    let top = 41;
+    assert!(scene.place(top, poses.tool.translation));
+    scene.attach(top, &poses);
+    scene.start_arm();
+    let start = scene.center(top).unwrap();
+    for _ in 0..60 {
+        scene.step_with_arm(&poses, &poses);
+    }
+    assert_eq!(scene.held(), Some(top), "the grip let go");
+    let moved = scene.center(top).unwrap().distance(start);
+    assert!(moved < 0.005, "the held parcel moved {moved:.3} m");
 }

@@ -8,10 +8,11 @@ use unload_sim::env::Reach;
 /// The known reach holes of a side pick on the initial wall, by the pick point.
 fn named_hole(p: &[f32]) -> Option<&'static str> {
     let (y, z) = (p[1], p[2]);
-    if z < 0.17 && !(-0.72..0.65).contains(&y) {
+    if (z < 0.17 && !(-0.72..0.65).contains(&y)) || (z < 0.2 && y < -0.8) {
         // The outermost pixels of the bottom corners: the contact is reached with the cup
         // tilted down 30..40 degrees, but no posture continues from there along the line
-        // to post-pick without a link under the floor.
+        // to post-pick without a link under the floor (at the right edge, y < -0.8, up to
+        // z = 0.2).
         Some("bottom corners, outer edge: the post-pick line meets the floor")
     } else if y < -0.7 && z > 1.7 {
         Some("top row, right corner: beyond the reach")

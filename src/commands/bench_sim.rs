@@ -42,19 +42,22 @@ pub fn run(args: Args) -> Result<()> {
     } else {
         println!(
             "{:.0} decisions/s (median of {} scripted episodes, {:.1} picks each), per decision: \
-             physics {:.2} ms, render {:.2} ms, IK {:.2} ms; {:.0}x the reference ({} s/decision)",
+             physics {:.2} ms ({:.1} steps), render {:.2} ms, IK {:.2} ms; {:.0}x the reference \
+             ({} s/decision)",
             report.decisions_per_s,
             report.episodes,
             report.picks_per_episode,
             report.physics_ms,
+            report.physics_steps,
             report.render_ms,
             report.ik_ms,
             report.speedup,
             report.reference_s_per_decision
         );
         println!(
-            "random in W_I: {:.0} decisions/s, {:.1} picks per episode (medians)",
-            random.decisions_per_s, random.picks_per_episode
+            "random in W_I: {:.0} decisions/s, {:.1} picks and {:.1} physics steps per decision \
+             (medians)",
+            random.decisions_per_s, random.picks_per_episode, random.physics_steps
         );
     }
     Ok(())

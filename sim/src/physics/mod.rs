@@ -3,6 +3,7 @@
 mod aabb;
 mod arm;
 mod grip;
+mod held_filter;
 mod scene;
 mod wall;
 

@@ -1,5 +1,6 @@
 //! The rapier world of one episode and the operations the planner and the episode need.
 
+use super::held_filter::HeldFilter;
 use super::{Aabb, ArmGeometry, ArmPoses, Grip, WallLayout};
 use crate::camera::SceneBox;
 use crate::config::{JOINTS, SceneConfig};
@@ -11,9 +12,6 @@ use rapier3d::prelude::*;
 /// Floor slab half extents (m): the floor is the top face, z = 0.
 const FLOOR_HALF: [f32; 3] = [50.0, 50.0, 0.5];
 
-/// The arm's collision group: the held parcel does not collide with its own arm (the
-/// planner does not plan around it; the grip would be knocked off by a self-collision).
-const ARM: Group = Group::GROUP_2;
 /// A parcel still in the scene.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Parcel {
@@ -42,6 +40,8 @@ pub struct PhysicsScene {
     /// Whether rapier's arm bodies stand where the arm last was commanded.
     arm_synced: bool,
     held: Option<Held>,
+    /// Drops the contacts between the arm and the held parcel.
+    held_filter: HeldFilter,
     grip: Grip,
     /// Soft-CCD prediction distance of the free parcels.
     soft_ccd: f32,
@@ -119,7 +119,7 @@ impl PhysicsScene {
             world.insert(
                 RigidBodyBuilder::fixed().pose(arm.links[i]),
                 ColliderBuilder::capsule_from_endpoints(c.segment.a, c.segment.b, c.radius)
-                    .collision_groups(InteractionGroups::all().with_memberships(ARM)),
+                    .active_hooks(HeldFilter::ARM_HOOKS),
             )
         });
         Self {
@@ -130,6 +130,7 @@ impl PhysicsScene {
             arm_colliders: arm_handles.map(|h| h.1),
             arm_synced: true,
             held: None,
+            held_filter: HeldFilter::default(),
             grip,
             soft_ccd: ph.soft_ccd_prediction,
             settle_timeout: ph.settle_timeout,
@@ -184,6 +185,7 @@ impl PhysicsScene {
             self.world.remove_body(parcel.handle);
             if self.held.is_some_and(|h| h.id == id) {
                 self.held = None;
+                self.held_filter.held = None;
             }
         }
     }
@@ -202,7 +204,7 @@ impl PhysicsScene {
 
     /// Advances the world by one physics step.
     pub fn step(&mut self) {
-        self.world.step();
+        self.world.step_with_events(&self.held_filter, &());
         self.steps += 1;
     }
 
@@ -314,15 +316,7 @@ impl PhysicsScene {
     /// soft CCD) or held (neither: it moves with the cup at a controlled speed, and soft
     /// CCD's predicted contacts with the neighbours it slides past would wake them).
     fn set_free(&mut self, parcel: RigidBodyHandle, free: bool) {
-        let collide = free;
-        let groups = if collide {
-            InteractionGroups::all()
-        } else {
-            InteractionGroups::all().with_filter(Group::ALL.difference(ARM))
-        };
-        for &c in self.world.bodies[parcel].colliders() {
-            self.world.colliders[c].set_collision_groups(groups);
-        }
+        self.held_filter.held = (!free).then_some(parcel);
         let ccd = if free { self.soft_ccd } else { 0.0 };
         self.world.bodies[parcel].set_soft_ccd_prediction(ccd);
     }
