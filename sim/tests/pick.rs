@@ -1,6 +1,6 @@
 //! The physical pick: a bottom pull takes its own column only, the arm does not push the
-//! parcel it holds, an overloaded grip fails
-//! the pick, the way out of the camera's view cannot undo a placed pick.
+//! parcel it holds, an overloaded grip fails the pick, the way out of the camera's view
+//! cannot undo a placed pick.
 
 mod common;
 
