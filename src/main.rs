@@ -53,6 +53,8 @@ enum BenchTarget {
     Replay(commands::bench_replay::Args),
     /// Learner update and action latency against PyTorch.
     Learner(commands::bench_learner::Args),
+    /// What bf16 changes in a trained run's TD targets and priorities, against fp32.
+    Precision(commands::bench_precision::Args),
     /// Actor scaling, send share, weights broadcast and training throughput, with real processes.
     System(commands::bench_system::Args),
     /// Remote-actor wire format: encode + decode cost and size per codec.
@@ -76,6 +78,7 @@ fn main() -> std::process::ExitCode {
             BenchTarget::Sim(args) => commands::bench_sim::run(args),
             BenchTarget::Replay(args) => commands::bench_replay::run(args),
             BenchTarget::Learner(args) => commands::bench_learner::run(args),
+            BenchTarget::Precision(args) => commands::bench_precision::run(args),
             BenchTarget::System(args) => commands::bench_system::run(args),
             BenchTarget::Transport(args) => commands::bench_transport::run(args),
         },

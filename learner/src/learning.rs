@@ -147,9 +147,7 @@ impl Learner {
     /// A non-finite loss or gradient is an error and leaves every weight, the Adam
     /// state and the update counter as they were.
     pub fn update(&mut self, batch: &Batch) -> anyhow::Result<UpdateStats> {
-        let t = self.batch_tensors(batch)?;
-        let y = self.targets(&t)?;
-        let q = self.taken_q(&self.online, &t)?;
+        let (t, y, q) = self.td_pass(batch)?;
         let loss = losses::critic_loss(&q, &y, &t.weights)?;
         let loss_value = loss.f_double_value(&[])?;
         if !loss_value.is_finite() {
@@ -190,10 +188,25 @@ impl Learner {
     /// The loss the next update would see on `batch`, without changing anything.
     pub fn loss(&self, batch: &Batch) -> anyhow::Result<f32> {
         let _guard = tch::no_grad_guard();
+        let (t, y, q) = self.td_pass(batch)?;
+        Ok(losses::critic_loss(&q, &y, &t.weights)?.f_double_value(&[])? as f32)
+    }
+
+    /// The TD targets y and the priorities |y - min_k Q_k(s, a)| the next update would
+    /// compute on `batch`, in batch order, without changing anything.
+    pub fn targets_and_priorities(&self, batch: &Batch) -> anyhow::Result<(Vec<f32>, Vec<f32>)> {
+        let _guard = tch::no_grad_guard();
+        let (_, y, q) = self.td_pass(batch)?;
+        Ok((to_vec(&y)?, to_vec(&losses::priorities(&q, &y)?)?))
+    }
+
+    /// The batch on the device, its TD targets y (no gradient) and the online critics'
+    /// Q(s, a) (with gradients unless the caller holds a no-grad guard).
+    fn td_pass(&self, batch: &Batch) -> anyhow::Result<(BatchTensors, Tensor, Vec<Tensor>)> {
         let t = self.batch_tensors(batch)?;
         let y = self.targets(&t)?;
         let q = self.taken_q(&self.online, &t)?;
-        Ok(losses::critic_loss(&q, &y, &t.weights)?.f_double_value(&[])? as f32)
+        Ok((t, y, q))
     }
 
     /// The K online Q maps of `n` HWC images, fp32 on the CPU, `[n, 4096]` each.

@@ -5,6 +5,7 @@ pub mod ablation;
 pub mod actor;
 pub mod bench_learner;
 pub mod bench_links;
+pub mod bench_precision;
 pub mod bench_replay;
 pub mod bench_sim;
 pub mod bench_system;
