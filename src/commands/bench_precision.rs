@@ -11,9 +11,12 @@ use unload_replay::PrioritizedReplay;
 /// Arguments.
 #[derive(clap::Args)]
 pub struct Args {
-    /// A `train --out` directory: its config.toml, checkpoint/ and replay.snapshot.
+    /// A `train --out` directory: its checkpoint/ and replay.snapshot.
     #[arg(long)]
     run: PathBuf,
+    /// The run's training config [default: RUN/config.toml, written by the launcher].
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// Batches of the run's batch size to compare.
     #[arg(long, default_value_t = 20)]
     batches: usize,
@@ -24,8 +27,9 @@ pub struct Args {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = TrainConfig::from_path(&args.run.join("config.toml"))
-        .with_context(|| format!("{} is not a training run's directory", args.run.display()))?;
+    let path = args.config.unwrap_or_else(|| args.run.join("config.toml"));
+    let config = TrainConfig::from_path(&path)
+        .with_context(|| format!("cannot read the run's training config {}", path.display()))?;
     let snapshot = args.run.join("replay.snapshot");
     let mut replay = PrioritizedReplay::read_snapshot(&snapshot, &config.replay.replay)
         .with_context(|| format!("cannot read the replay snapshot {}", snapshot.display()))?;
