@@ -176,8 +176,9 @@ fn bench_sim_prints_one_json_object() {
     );
     assert!(random["picks_per_episode"].as_f64().is_some(), "{random}");
     // Every pick steps the physics (the grasp, the pull, the settling).
-    for steps in [&lines[0]["physics_steps"], &random["physics_steps"]] {
-        assert!(steps.as_f64().is_some_and(|s| s >= 10.0), "{}", lines[0]);
+    for report in [&lines[0], random] {
+        let steps = report["physics_steps"].as_f64();
+        assert!(steps.is_some_and(|s| s >= 10.0), "{report}");
     }
 }
 

@@ -176,7 +176,8 @@ fn short_run_learns_something_writes_metrics_and_resumes() {
     assert!(
         frames.join("episode000.gif").is_file() && frames.join("episode000_full.png").is_file()
     );
-    // `unload bench precision` compares bf16 with fp32 on the run's weights and replay.
+    // `unload bench precision` compares bf16 with fp32 on the run's weights and replay
+    // (its config only for the replay's capacity and alpha).
     let config_path = out.join("resumed.toml");
     let resumed_config = test_config(first.env_steps + 40);
     std::fs::write(&config_path, resumed_config.to_toml().unwrap()).unwrap();

@@ -7,7 +7,8 @@ use std::path::Path;
 use serde::Serialize;
 use unload_replay::PrioritizedReplay;
 
-use crate::config::{LearnerConfig, Precision};
+use crate::checkpoint::read_meta;
+use crate::config::Precision;
 use crate::learning::Learner;
 
 /// Differences between the bf16 and the fp32 passes over the same batches.
@@ -32,15 +33,23 @@ pub struct PrecisionEffect {
     pub priority_order_agreement: f64,
 }
 
-/// Compares bf16 with fp32 on `batches` batches of `config.batch_size` sampled from
-/// `replay`, both passes with the weights of the checkpoint at `checkpoint`.
+/// Compares bf16 with fp32 on `batches` batches sampled from `replay`, both passes with
+/// the weights and the learner settings (gamma, mask, batch size) of the checkpoint at
+/// `checkpoint`.
 pub fn measure(
     checkpoint: &Path,
-    config: &LearnerConfig,
     replay: &mut PrioritizedReplay,
     batches: usize,
 ) -> anyhow::Result<PrecisionEffect> {
     anyhow::ensure!(batches >= 1, "compare at least one batch");
+    let config = read_meta(checkpoint)?.config;
+    anyhow::ensure!(
+        replay.len() >= config.batch_size,
+        "the replay holds {} transitions, fewer than one batch of {}: nothing to compare \
+         (use a run that trained past its first updates)",
+        replay.len(),
+        config.batch_size
+    );
     let with = |precision| {
         let mut config = config.clone();
         config.precision = precision;
@@ -50,10 +59,7 @@ pub fn measure(
     let (mut targets, mut priorities, mut order) = (Errors::default(), Errors::default(), 0.0);
     for _ in 0..batches {
         let batch = replay.sample(config.batch_size).ok_or_else(|| {
-            anyhow::anyhow!(
-                "the replay holds fewer than {} transitions: nothing to compare",
-                config.batch_size
-            )
+            anyhow::anyhow!("the checkpoint's batch size is {}", config.batch_size)
         })?;
         let (y32, p32) = fp32.targets_and_priorities(&batch)?;
         let (y16, p16) = bf16.targets_and_priorities(&batch)?;

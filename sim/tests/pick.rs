@@ -10,17 +10,11 @@ use unload_sim::config::PostPickPath;
 use unload_sim::physics::WallLayout;
 use unload_sim::{EnvConfig, StepInfo, UnloadEnv};
 
-/// Pulls the bottom parcel of the middle column j = 2 on seed 3 with `path` and a cup of
-/// `suction_force` (above the default: a grip that never slips); returns the
+/// Pulls the bottom parcel of the middle column j = 2 on seed 3 with `path`; returns the
 /// step's info and, per other column, the largest distance one of its parcels moved.
-fn bottom_pull(path: PostPickPath, suction_force: f32) -> (StepInfo, Vec<(usize, f32)>) {
+fn bottom_pull(path: PostPickPath) -> (StepInfo, Vec<(usize, f32)>) {
     let mut config = EnvConfig::default();
     config.robot.planner.post_pick_path = path;
-    config.robot.tool.suction_force = suction_force;
-    if suction_force > default_suction() {
-        // An unbreakable grip: no slip loses it.
-        config.robot.tool.grip_slip = 1.0;
-    }
     let layout = WallLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(3));
     let mut env = UnloadEnv::new(config).unwrap();
     let observation = env.reset(3);
@@ -52,7 +46,7 @@ fn bottom_pull(path: PostPickPath, suction_force: f32) -> (StepInfo, Vec<(usize,
 
 #[test]
 fn a_straight_bottom_pull_leaves_the_neighbouring_columns_in_place() {
-    let (info, moved) = bottom_pull(PostPickPath::Straight, default_suction());
+    let (info, moved) = bottom_pull(PostPickPath::Straight);
     assert!(info.success, "{info:?}");
     for (column, distance) in moved {
         assert!(
@@ -64,11 +58,16 @@ fn a_straight_bottom_pull_leaves_the_neighbouring_columns_in_place() {
 
 #[test]
 fn the_direct_path_drags_the_neighbouring_columns_along() {
-    let (info, moved) = bottom_pull(PostPickPath::Direct, 1e6);
+    let (info, moved) = bottom_pull(PostPickPath::Direct);
     let dragged = moved.iter().filter(|(_, d)| *d >= 0.02).count();
     assert!(dragged >= 2, "{moved:?} ({info:?})");
-    // More parcels moved than the six the pulled column holds above the pick.
-    assert!(info.disturbed > 6, "{info:?}");
+    // The straight pull disturbs the column above the pick; the direct one parcels of
+    // other columns too.
+    let (straight, _) = bottom_pull(PostPickPath::Straight);
+    assert!(
+        info.disturbed > straight.disturbed,
+        "direct {info:?}, straight {straight:?}"
+    );
 }
 
 fn default_suction() -> f32 {
@@ -124,8 +123,9 @@ fn the_arm_does_not_push_the_parcel_it_holds() {
     let config = EnvConfig::default();
     let (robot, mut scene, _) = common::robot_and_scene(&config, 3);
     scene.settle();
-    // The parcel centred on the cup's tip: the cup's capsule lies deep inside it, so any
-    // contact between the two would push it out of the grip.
+    // The parcel centred on the cup's tip: the wrist link's capsule (A5) reaches into it
+    // (the cup's own contact is off through the grip joint), so any contact between the
+    // arm and the parcel would push it out of the grip.
     let poses = robot.poses();
     let top = 41;
     assert!(scene.place(top, poses.tool.translation));

@@ -14,7 +14,9 @@ pub struct Args {
     /// A `train --out` directory: its checkpoint/ and replay.snapshot.
     #[arg(long)]
     run: PathBuf,
-    /// The run's training config [default: RUN/config.toml, written by the launcher].
+    /// The run's training config, for its replay's capacity and alpha [default:
+    /// RUN/config.toml, written by the launcher]. The learner's settings come from the
+    /// checkpoint.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Batches of the run's batch size to compare.
@@ -33,12 +35,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let snapshot = args.run.join("replay.snapshot");
     let mut replay = PrioritizedReplay::read_snapshot(&snapshot, &config.replay.replay)
         .with_context(|| format!("cannot read the replay snapshot {}", snapshot.display()))?;
-    let effect = measure(
-        &args.run.join("checkpoint"),
-        &config.learner,
-        &mut replay,
-        args.batches,
-    )?;
+    let effect = measure(&args.run.join("checkpoint"), &mut replay, args.batches)?;
     if !args.json {
         eprintln!(
             "bf16 vs fp32 over {} transitions: targets off by {:.4} on average (|y| {:.3}), \

@@ -2,14 +2,15 @@
 
 use rapier3d::prelude::*;
 
-/// A contact filter on the arm's colliders: no contact between the arm and the held
-/// parcel (the planner does not plan around it; the grip would be knocked off by a
-/// self-collision). Every other arm contact is solved as usual.
+/// A contact filter on the arm's colliders: no contact between the arm's links and the
+/// held parcel (the planner does not plan around it; the grip would be knocked off by a
+/// self-collision; the cup itself is already kept off by the grip joint). Every other arm
+/// contact is solved as usual.
 ///
 /// Trap: the same effect through the held parcel's collision groups costs a lot of speed.
 /// Changing a collider's groups makes rapier rebuild its pairs, which wakes the
-/// neighbouring columns at each grasp (1 mm away) and merges them into the held parcel's
-/// island: 2-4 columns stay awake per pick instead of one.
+/// neighbouring columns at each grasp (a column gap away) and merges them into the held
+/// parcel's island: 2-4 columns stay awake per pick instead of one.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct HeldFilter {
     /// The held parcel's body.
