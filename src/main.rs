@@ -16,7 +16,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run simulator episodes with a scripted, random or recorded policy.
+    /// Run simulator episodes of any scene family with a built-in or recorded policy.
     Sim(commands::sim::Args),
     /// Run the central prioritized replay service (iceoryx2).
     Replay(commands::replay::Args),
@@ -26,7 +26,8 @@ enum Command {
     /// Synthetic learner process sampling from a replay service (tests, bench).
     #[command(hide = true)]
     ReplayLearner(commands::replay_learner::Args),
-    /// Train the Q-network (single-process mode: actors, replay and learner as threads).
+    /// Train the Q-network: replay, learner and N actor processes, supervised (or threads
+    /// of one process with --single-process).
     Train(commands::train::Args),
     /// One actor process: episodes -> transitions to the replay service (iceoryx2).
     Actor(commands::actor::Args),
@@ -34,8 +35,10 @@ enum Command {
     Learner(commands::learner::Args),
     /// The head's Zenoh bridge: remote actors in, config and weights out.
     Bridge(commands::bridge::Args),
-    /// Evaluate a checkpoint with the greedy masked policy.
+    /// Evaluate a checkpoint with the greedy masked policy on held-out seeds.
     Eval(commands::eval::Args),
+    /// Checkpoints against the baselines on held-out seeds of each scene family.
+    Generalize(commands::generalize::Args),
     /// The paper's ablation: mask off/on x R_b/R_v, K seeds each, with CSV and plots.
     Ablation(commands::ablation::Args),
     /// Benchmarks that print one JSON object.
@@ -70,6 +73,7 @@ fn main() -> std::process::ExitCode {
         Command::ReplayLearner(args) => commands::replay_learner::run(args),
         Command::Train(args) => commands::train::run(args),
         Command::Eval(args) => commands::eval::run(args),
+        Command::Generalize(args) => commands::generalize::run(args),
         Command::Ablation(args) => commands::ablation::run(args),
         Command::Actor(args) => commands::actor::run(args),
         Command::Learner(args) => commands::learner::run(args),

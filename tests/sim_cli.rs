@@ -150,36 +150,78 @@ fn save_frames_writes_pngs_and_a_gif() {
 }
 
 #[test]
-fn bench_sim_prints_one_json_object() {
-    let output = unload(&["bench", "sim", "--json", "--episodes", "1"]);
+fn bench_sim_prints_one_json_object_per_family_against_paper() {
+    let output = unload(&[
+        "bench",
+        "sim",
+        "--json",
+        "--episodes",
+        "1",
+        "--scene",
+        "mixed",
+    ]);
     assert_success(&output);
     let lines = json_lines(&output);
     assert_eq!(lines.len(), 1);
-    for key in [
-        "decisions_per_s",
-        "picks_per_episode",
-        "physics_ms",
-        "physics_steps",
-        "render_ms",
-        "ik_ms",
-    ] {
+    for family in ["paper", "mixed"] {
+        let report = &lines[0][family];
+        for key in [
+            "decisions_per_s",
+            "picks_per_episode",
+            "physics_ms",
+            "physics_steps",
+            "render_ms",
+            "ik_ms",
+            "cases_per_hour",
+            "random_vs_paper",
+        ] {
+            assert!(
+                report[key].as_f64().is_some(),
+                "{family}: missing {key}: {report}"
+            );
+        }
+        let random = &report["random_in_workspace"];
         assert!(
-            lines[0][key].as_f64().is_some(),
-            "missing {key}: {}",
-            lines[0]
+            random["decisions_per_s"].as_f64().is_some_and(|r| r > 0.0),
+            "{random}"
         );
+        // Every pick steps the physics (the grasp, the pull, the settling).
+        for r in [report, random] {
+            let steps = r["physics_steps"].as_f64();
+            assert!(steps.is_some_and(|s| s >= 10.0), "{family}: {r}");
+        }
     }
-    let random = &lines[0]["random_in_workspace"];
+    assert_eq!(lines[0]["paper"]["random_vs_paper"].as_f64(), Some(1.0));
+}
+
+#[test]
+fn scene_families_run_from_the_command_line_and_unknown_ones_are_refused() {
+    let output = unload(&[
+        "sim",
+        "--scene",
+        "messy",
+        "--policy",
+        "heuristic",
+        "--seed",
+        "2",
+        "--json",
+    ]);
+    assert_success(&output);
+    let summary = &json_lines(&output)[0];
+    assert_eq!(summary["family"], "messy", "{summary}");
+    let parcels = summary["parcels"].as_u64().unwrap();
     assert!(
-        random["decisions_per_s"].as_f64().is_some_and(|r| r > 0.0),
-        "{random}"
+        parcels > 0 && summary["steps"].as_u64().unwrap() <= parcels,
+        "{summary}"
     );
-    assert!(random["picks_per_episode"].as_f64().is_some(), "{random}");
-    // Every pick steps the physics (the grasp, the pull, the settling).
-    for report in [&lines[0], random] {
-        let steps = report["physics_steps"].as_f64();
-        assert!(steps.is_some_and(|s| s >= 10.0), "{report}");
-    }
+
+    let output = unload(&["sim", "--scene", "tidy"]);
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("unknown scene family") && stderr.contains("--scene"),
+        "{stderr}"
+    );
 }
 
 #[test]

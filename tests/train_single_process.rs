@@ -110,7 +110,12 @@ fn short_run_learns_something_writes_metrics_and_resumes() {
     assert!(image::open(out.join("curves.png")).is_ok());
 
     let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
-    let random = evaluate(&mut env, &evaluation_seeds(3, 2), &mut RandomPolicy::new(3)).unwrap();
+    let random = evaluate(
+        &mut env,
+        &evaluation_seeds(unload_sim::SceneFamily::Paper, 3, 2),
+        &mut RandomPolicy::new(3),
+    )
+    .unwrap();
     assert!(
         first.final_eval.picks > random.picks,
         "greedy picks {} must beat uniform random over all pixels {}",

@@ -209,13 +209,14 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
     }
 }
 
-/// The reset seed of episode `episode` of actor `actor`.
+/// The reset seed of episode `episode` of actor `actor`: a training seed, never one of
+/// the held-out evaluation seeds ([`unload_sim::seeds`]).
 pub fn episode_seed(seed: u64, actor: u32, episode: u64) -> u64 {
     // SplitMix64 finaliser over the three parts: distinct, well-mixed seeds.
     let mut z = seed ^ (u64::from(actor) << 48) ^ episode.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    unload_sim::seeds::training(z ^ (z >> 31))
 }
 
 fn rgb_array(obs: &Observation) -> anyhow::Result<[u8; OBS_BYTES]> {

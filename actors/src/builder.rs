@@ -9,7 +9,7 @@ use anyhow::{Context, bail};
 use unload_learner::{ActorPolicy, Learner, checkpoint_exists};
 use unload_replay::transport::in_process;
 use unload_replay::{ReplayMetrics, ReplayService, Shutdown};
-use unload_sim::{EnvConfig, UnloadEnv};
+use unload_sim::UnloadEnv;
 
 use crate::actor::{Actor, ActorProgress, ActorSettings};
 use crate::learning_loop::{LearnerLoop, RunState, TrainSummary};
@@ -84,7 +84,7 @@ pub fn train_single_process(
 
     let (mut learner, state) =
         start_learner(&config, out, options.resume.as_deref(), options.seed)?;
-    let env_config = EnvConfig::default().with_reward(config.env.reward);
+    let env_config = config.env.env_config();
     let service = ReplayService::restore_or_new(&config.replay)
         .context("cannot restore the replay snapshot of this run")?
         .with_metrics(REPLAY_METRICS.clone());

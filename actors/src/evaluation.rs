@@ -5,16 +5,16 @@ use std::path::Path;
 use unload_learner::{ActorPolicy, load_policy_weights, read_meta};
 use unload_replay::WorkspaceMask;
 use unload_sim::rollout::run_episode;
-use unload_sim::{Action, EnvConfig, EpisodeSummary, Observation, Policy, StepResult, UnloadEnv};
+use unload_sim::{Action, EpisodeSummary, Observation, Policy, SceneFamily, StepResult, UnloadEnv};
 
 use crate::learning_loop::RunState;
 
 /// Means over the evaluation episodes, in the paper's terms.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Evaluation {
-    /// Mean successful picks / 42.
+    /// Mean successful picks / parcels in the initial scene.
     pub picks: f32,
-    /// Mean attempted picks outside W_I / 42.
+    /// Mean attempted picks outside W_I / parcels in the initial scene.
     pub out_of_workspace: f32,
     /// Mean episode return.
     pub episode_return: f32,
@@ -68,14 +68,19 @@ pub struct CheckpointPlayer {
 }
 
 impl CheckpointPlayer {
-    /// Loads the checkpoint in `dir` (its target network, as the actors act).
-    pub fn open(dir: &Path) -> anyhow::Result<Self> {
+    /// Loads the checkpoint in `dir` (its target network, as the actors act), to play
+    /// on `scene` (`None`: the family it was trained on).
+    pub fn open(dir: &Path, scene: Option<SceneFamily>) -> anyhow::Result<Self> {
         let meta = read_meta(dir)?;
         let state = RunState::from_checkpoint(meta.extra.clone(), dir)?;
         let (weights, config) = load_policy_weights(dir)?;
+        let env = state
+            .env
+            .env_config()
+            .with_scene(scene.unwrap_or(state.env.scene));
         Ok(Self {
             policy: ActorPolicy::new(&config, &weights)?,
-            env: UnloadEnv::new(EnvConfig::default().with_reward(state.env.reward))?,
+            env: UnloadEnv::new(env)?,
             state,
             updates: meta.updates,
         })

@@ -8,16 +8,23 @@ use std::thread::JoinHandle;
 use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
 use unload_learner::{ActorPolicy, PolicyWeights};
 use unload_sim::policy::SafeRandomPolicy;
-use unload_sim::{EnvConfig, UnloadEnv};
+use unload_sim::seeds::held_out;
+use unload_sim::{SceneFamily, UnloadEnv};
 
 use crate::evaluation::{Evaluation, GreedyPolicy, evaluate};
 use crate::report::training_log::{LogRow, TrainingLog};
 use crate::training_config::TrainConfig;
 
-/// Seeds of the evaluation episodes: fixed per run seed, disjoint from the actors'.
-pub fn evaluation_seeds(seed: u64, episodes: usize) -> Vec<u64> {
+/// Seeds of the evaluation episodes: fixed per run seed, held out of `family`'s range
+/// and so never a training seed.
+pub fn evaluation_seeds(family: SceneFamily, seed: u64, episodes: usize) -> Vec<u64> {
     (0..episodes as u64)
-        .map(|i| seed.wrapping_mul(1_000_003).wrapping_add(0xE7A1_0000 + i))
+        .map(|i| {
+            held_out(
+                family,
+                seed.wrapping_mul(1_000_003).wrapping_add(0xE7A1_0000 + i),
+            )
+        })
         .collect()
 }
 
@@ -47,8 +54,8 @@ impl Evaluator {
         seed: u64,
         out: &Path,
     ) -> anyhow::Result<Self> {
-        let mut env = UnloadEnv::new(EnvConfig::default().with_reward(config.env.reward))?;
-        let seeds = evaluation_seeds(seed, config.schedule.eval_episodes);
+        let mut env = UnloadEnv::new(config.env.env_config())?;
+        let seeds = evaluation_seeds(config.env.scene, seed, config.schedule.eval_episodes);
         let baseline = evaluate(&mut env, &seeds, &mut SafeRandomPolicy::new(seed))?;
         let policy = ActorPolicy::new(&config.learner, first)?;
         let log = TrainingLog::open(out)?;

@@ -3,6 +3,7 @@
 //! - [`actor::Actor`]: simulator + exploration policy -> transitions with initial
 //!   priorities, to any [`unload_replay::TransitionSink`].
 //! - [`evaluation`]: greedy (or baseline) episodes on fixed seeds.
+//! - [`generalization`]: checkpoints against the baselines, train x eval scene family.
 //! - [`builder::train_single_process`]: the whole system as threads of one process.
 //! - [`learning_loop::LearnerLoop`]: the one learner loop of every deployment.
 //! - [`processes`]: the actor and learner roles of a multi-process run.
@@ -14,6 +15,7 @@ pub mod actor;
 pub mod builder;
 pub mod evaluation;
 pub mod evaluator;
+pub mod generalization;
 pub mod launcher;
 pub mod learning_loop;
 pub mod metrics;

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use unload_learner::{ActorPolicy, checkpoint_exists};
 use unload_replay::transport::ipc::{IpcLearner, IpcSink};
 use unload_replay::{LearnerReplayClient, Shutdown, TransitionSink};
-use unload_sim::{EnvConfig, UnloadEnv};
+use unload_sim::UnloadEnv;
 
 use crate::actor::{Actor, ActorProgress, ActorSettings};
 use crate::builder::start_learner;
@@ -123,7 +123,7 @@ fn play(
     shutdown: &Shutdown,
 ) -> anyhow::Result<ActorProcessSummary> {
     let policy = ActorPolicy::new(&config.actor_learner_config(settings.id), first)?;
-    let env = UnloadEnv::new(EnvConfig::default().with_reward(config.env.reward))?;
+    let env = UnloadEnv::new(config.env.env_config())?;
     let id = settings.id;
     let mut actor = Actor::new(settings, env, policy, sink, weights);
     let mut picks = 0;
@@ -144,9 +144,10 @@ fn play(
             eprintln!("actor {id}: acting with weights version {version}");
         }
         eprintln!(
-            "actor {id}: episode {} picks {}/42 return {:.2}",
+            "actor {id}: episode {} picks {}/{} return {:.2}",
             actor.progress().episodes,
             episode.picks,
+            episode.parcels,
             episode.episode_return
         );
     }

@@ -7,12 +7,16 @@ use anyhow::{Context, ensure};
 use serde::{Deserialize, Serialize};
 use unload_learner::LearnerConfig;
 use unload_replay::ReplayConfig;
-use unload_sim::RewardKind;
+use unload_sim::{EnvConfig, RewardKind, SceneFamily};
 
 /// The paper's hyperparameters.
 pub const PAPER_PRESET: &str = include_str!("../../assets/train/paper.toml");
 /// A preset that shows learning on a 2-core CPU in about 10 minutes.
 pub const QUICK_PRESET: &str = include_str!("../../assets/train/quick.toml");
+/// The quick preset on the `mixed` scenes.
+pub const MIXED_PRESET: &str = include_str!("../../assets/train/mixed.toml");
+/// The quick preset on a blend of the scene families.
+pub const BLEND_PRESET: &str = include_str!("../../assets/train/blend.toml");
 
 /// A training run: learner, replay, environment, schedule and supervision.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -102,6 +106,18 @@ impl Default for LauncherConfig {
 pub struct EnvSettings {
     /// R_b (binary) or R_v (vertical, lambda * z bonus).
     pub reward: RewardKind,
+    /// The scene family the actors train on and the evaluator evaluates on.
+    #[serde(default)]
+    pub scene: SceneFamily,
+}
+
+impl EnvSettings {
+    /// The simulator config of these settings (the embedded assets otherwise).
+    pub fn env_config(&self) -> EnvConfig {
+        EnvConfig::default()
+            .with_reward(self.reward)
+            .with_scene(self.scene)
+    }
 }
 
 /// The training schedule, in environment steps (decisions) and updates.
@@ -167,6 +183,48 @@ impl Schedule {
     }
 }
 
+/// The text of a built-in preset.
+fn preset_text(name: &str) -> anyhow::Result<&'static str> {
+    Ok(match name {
+        "paper" => PAPER_PRESET,
+        "quick" => QUICK_PRESET,
+        "mixed" => MIXED_PRESET,
+        "blend" => BLEND_PRESET,
+        other => anyhow::bail!(
+            "unknown preset {other:?}: use paper, quick, mixed or blend, or pass --config FILE"
+        ),
+    })
+}
+
+/// `table` over the preset its `extends` names (recursively), or `table` itself.
+fn resolve_extends(mut table: toml::Table, depth: usize) -> anyhow::Result<toml::Table> {
+    let Some(base) = table.remove("extends") else {
+        return Ok(table);
+    };
+    anyhow::ensure!(
+        depth < 4,
+        "presets extend each other more than 4 deep: a cycle?"
+    );
+    let name = base
+        .as_str()
+        .context("extends must be the name of a built-in preset, e.g. extends = \"quick\"")?;
+    let mut merged = resolve_extends(toml::from_str(preset_text(name)?)?, depth + 1)?;
+    merge(&mut merged, table);
+    Ok(merged)
+}
+
+/// Puts every key of `over` into `base`, merging tables present in both.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(inner)), toml::Value::Table(value)) => merge(inner, value),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
 fn replay_overrides<'de, D: serde::Deserializer<'de>>(
     deserializer: D,
 ) -> Result<ReplayConfig, D::Error> {
@@ -176,16 +234,9 @@ fn replay_overrides<'de, D: serde::Deserializer<'de>>(
 }
 
 impl TrainConfig {
-    /// A built-in preset by name: `paper` or `quick`.
+    /// A built-in preset by name: `paper`, `quick`, `mixed` or `blend`.
     pub fn preset(name: &str) -> anyhow::Result<Self> {
-        let text = match name {
-            "paper" => PAPER_PRESET,
-            "quick" => QUICK_PRESET,
-            other => anyhow::bail!(
-                "unknown preset {other:?}: use `paper` or `quick`, or pass --config FILE"
-            ),
-        };
-        Self::from_toml(text).with_context(|| format!("built-in preset {name}"))
+        Self::from_toml(preset_text(name)?).with_context(|| format!("built-in preset {name}"))
     }
 
     /// Reads and validates a config file.
@@ -200,9 +251,11 @@ impl TrainConfig {
         Ok(toml::to_string(self)?)
     }
 
-    /// Parses and validates TOML.
+    /// Parses and validates TOML. A file with `extends = "NAME"` takes the built-in
+    /// preset NAME and replaces the keys it gives (tables merge key by key).
     pub fn from_toml(text: &str) -> anyhow::Result<Self> {
-        let config: Self = toml::from_str(text)?;
+        let table = resolve_extends(toml::from_str(text)?, 0)?;
+        let config: Self = toml::Value::Table(table).try_into()?;
         config.validate()?;
         Ok(config)
     }

@@ -1,4 +1,5 @@
-//! `unload bench sim`: decisions per second of the scripted policy over whole episodes.
+//! `unload bench sim`: decisions per second of the scripted policy and of random picks in
+//! W_I over whole episodes.
 
 use crate::config::EnvConfig;
 use crate::env::UnloadEnv;
@@ -34,6 +35,10 @@ pub struct SimBench {
     pub reference_s_per_decision: f64,
     /// decisions_per_s * reference_s_per_decision.
     pub speedup: f64,
+    /// Median simulated seconds (arm motion and settling) per successful pick.
+    pub sim_s_per_pick: f64,
+    /// 3600 / sim_s_per_pick: cases an hour at the simulated arm's pace.
+    pub cases_per_hour: f64,
 }
 
 /// Runs `episodes` scripted episodes with seeds `seed`, `seed + 1`, ...
@@ -44,6 +49,7 @@ pub fn bench_scripted(config: EnvConfig, episodes: usize, seed: u64) -> Result<S
     let mut picks = Vec::new();
     let (mut physics, mut render, mut ik) = (Vec::new(), Vec::new(), Vec::new());
     let mut steps = Vec::new();
+    let mut per_pick = Vec::new();
     for e in 0..episodes {
         // A fresh environment per episode keeps each timing on its own.
         let mut env = UnloadEnv::new(config.clone())?;
@@ -55,13 +61,17 @@ pub fn bench_scripted(config: EnvConfig, episodes: usize, seed: u64) -> Result<S
         let per = |d: std::time::Duration| d.as_secs_f64() * 1e3 / summary.steps as f64;
         rates.push(summary.steps as f64 / wall);
         picks.push(summary.picks as f64);
+        per_pick.push(f64::from(summary.sim_seconds) / summary.picks.max(1) as f64);
         steps.push(physics_steps_per_decision(&env, summary.steps));
         physics.push(per(timings.physics));
         render.push(per(timings.render));
         ik.push(per(timings.ik));
     }
     let decisions_per_s = median(&mut rates);
+    let sim_s_per_pick = median(&mut per_pick);
     Ok(SimBench {
+        sim_s_per_pick,
+        cases_per_hour: 3600.0 / sim_s_per_pick,
         episodes,
         decisions_per_s,
         min_picks: picks.iter().copied().fold(f64::INFINITY, f64::min) as usize,

@@ -1,7 +1,8 @@
 //! unload-sim: the robotic unloading task as a fast, deterministic simulator.
 //!
-//! A wall of 7 x 6 parcels stands in front of a KUKA KR70 arm with a suction cup; an RGB-D
-//! camera looks at it. Each decision is one pixel of the 64 x 64 observation: the arm runs
+//! Parcels stand in front of a KUKA KR70 arm with a suction cup: the paper's wall of
+//! 7 x 6 cubes, a wall of mixed cartons or a messy heap (the scene family); an RGB-D
+//! camera looks at them. Each decision is one pixel of the 64 x 64 observation: the arm runs
 //! a side pick at the pixel's world point (inverse kinematics, a PD joint controller,
 //! links and parcel colliding in rapier3d), and the episode applies the rules of
 //! `docs/spec` (workspace W_I, removals with time penalty, rewards R_b / R_v).
@@ -20,8 +21,9 @@ pub mod planner;
 pub mod policy;
 pub mod recording;
 pub mod rollout;
+pub mod seeds;
 
-pub use config::{EnvConfig, RewardKind};
+pub use config::{EnvConfig, RewardKind, SceneFamily};
 pub use env::{
     Action, EpisodeSummary, NUM_ACTIONS, OBS_SIZE, Observation, StepInfo, StepResult, StepTimings,
     UnloadEnv, Workspace,

@@ -12,7 +12,7 @@ fn embedded_configs_hold_the_spec_numbers() {
     let config = EnvConfig::default();
     config.validate().unwrap();
     assert_eq!(config.scene.parcel_count(), 42);
-    assert_eq!(config.episode.horizon, 42);
+    assert_eq!(config.scene.family, unload_sim::SceneFamily::Paper);
     assert_eq!(config.scene.parcel.mass, 0.5);
     assert_eq!(config.robot.joints.len(), 6);
     assert_eq!(config.robot.tool.offset, 0.13);
@@ -40,14 +40,9 @@ fn bad_values_are_errors_that_name_the_field() {
         "{error}"
     );
 
-    let bad = EPISODE.replace("horizon = 42", "horizon = 42\nhorizont = 1");
+    let bad = EPISODE.replace("lambda = 2.0", "lambda = 2.0\nlambada = 1");
     let error = format!("{:#}", EpisodeConfig::from_toml_str(&bad).unwrap_err());
-    assert!(error.contains("horizont"), "{error}");
-
-    let mut mismatch = EnvConfig::default();
-    mismatch.episode.horizon = 40;
-    let error = mismatch.validate().unwrap_err().to_string();
-    assert!(error.contains("horizon"), "{error}");
+    assert!(error.contains("lambada"), "{error}");
 
     let error = format!(
         "{:#}",

@@ -21,10 +21,8 @@ fn wall_left_alone_for_ten_seconds_stays_put() {
             let moved = now.distance(start);
             assert!(
                 moved < 0.01,
-                "seed {seed}: parcel {} (row {}, column {}) moved {moved:.4} m",
-                spawn.id,
-                spawn.row,
-                spawn.column
+                "seed {seed}: parcel {} moved {moved:.4} m",
+                spawn.id
             );
         }
     }

@@ -7,7 +7,7 @@ mod common;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unload_sim::config::PostPickPath;
-use unload_sim::physics::WallLayout;
+use unload_sim::physics::SceneLayout;
 use unload_sim::{EnvConfig, StepInfo, UnloadEnv};
 
 /// Pulls the bottom parcel of the middle column j = 2 on seed 3 with `path`; returns the
@@ -15,7 +15,7 @@ use unload_sim::{EnvConfig, StepInfo, UnloadEnv};
 fn bottom_pull(path: PostPickPath) -> (StepInfo, Vec<(usize, f32)>) {
     let mut config = EnvConfig::default();
     config.robot.planner.post_pick_path = path;
-    let layout = WallLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(3));
+    let layout = SceneLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(3));
     let mut env = UnloadEnv::new(config).unwrap();
     let observation = env.reset(3);
     let scene = env.scene().unwrap();
@@ -26,7 +26,7 @@ fn bottom_pull(path: PostPickPath) -> (StepInfo, Vec<(usize, f32)>) {
     let before: Vec<_> = layout
         .parcels
         .iter()
-        .map(|p| (p.column, p.id, scene.center(p.id).unwrap()))
+        .map(|p| (p.id as usize % 6, p.id, scene.center(p.id).unwrap()))
         .collect();
     let info = env.step(action).unwrap().info;
     let scene = env.scene().unwrap();

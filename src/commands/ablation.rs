@@ -28,7 +28,7 @@ pub struct Args {
     /// Fresh evaluation episodes per run, seeds EVAL_SEED.. (never played in training).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=1000))]
     eval_episodes: u64,
-    /// First fresh evaluation seed.
+    /// Index of the first held-out evaluation seed (of the scene family trained on).
     #[arg(long, default_value_t = 100)]
     eval_seed: u64,
     /// Print every run's result as one JSON line (the last line of stdout).
@@ -47,11 +47,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .eval_seed
         .checked_add(args.eval_episodes)
         .context("--eval-seed + --eval-episodes overflows u64: choose a smaller --eval-seed")?;
+    let eval_seeds = (args.eval_seed..last_seed)
+        .map(|i| unload_sim::seeds::held_out(base.env.scene, i))
+        .collect();
     let plan = AblationPlan {
         out: args.out.clone(),
         base,
         seeds: args.seeds,
-        eval_seeds: (args.eval_seed..last_seed).collect(),
+        eval_seeds,
         shutdown: unload_replay::Shutdown::on_signals()?,
     };
     let results = run_ablation(&plan)?;

@@ -1,11 +1,14 @@
-//! `unload eval --checkpoint DIR`: the greedy masked policy of a checkpoint on fresh
-//! episodes, one summary per episode and their mean, with the failed picks by reason.
+//! `unload eval --checkpoint DIR`: the greedy masked policy of a checkpoint on held-out
+//! episodes of a scene family, one summary per episode and their mean, with the failed
+//! picks by reason.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use unload_actors::evaluation::{CheckpointPlayer, Evaluation};
+use unload_sim::SceneFamily;
 use unload_sim::episode_recorder::EpisodeRecorder;
+use unload_sim::seeds::held_out;
 
 /// Arguments of `unload eval`.
 #[derive(clap::Args)]
@@ -13,10 +16,14 @@ pub struct Args {
     /// A checkpoint directory written by `unload train` (e.g. runs/quick/checkpoint).
     #[arg(long)]
     checkpoint: PathBuf,
+    /// Scene family to play: paper, mixed, messy or blend (default: the one trained on).
+    #[arg(long)]
+    scene: Option<SceneFamily>,
     /// Episodes to play.
     #[arg(long, default_value_t = 3)]
     episodes: u64,
-    /// Seed of the first episode; episode i uses seed + i.
+    /// Index of the first episode in the family's held-out seed range (never a training
+    /// seed); episode i plays held-out seed index + i.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// One JSON object per episode, then the mean.
@@ -29,9 +36,12 @@ pub struct Args {
 
 /// Plays the episodes and prints their summaries.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut player = CheckpointPlayer::open(&args.checkpoint)?;
+    let mut player = CheckpointPlayer::open(&args.checkpoint, args.scene)?;
     let (updates, env_steps) = (player.updates, player.state.env_steps);
-    let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();
+    let family = args.scene.unwrap_or(player.state.env.scene);
+    let seeds: Vec<u64> = (0..args.episodes)
+        .map(|i| held_out(family, args.seed.wrapping_add(i)))
+        .collect();
     if let Some(dir) = &args.save_frames {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create the frames directory {}", dir.display()))?;
@@ -45,26 +55,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(&summary)?);
         } else {
             println!(
-                "episode seed {seed}: picks {}/42  outside W_I {}  fallen {}  return {:.2}",
-                summary.picks, summary.out_of_workspace, summary.fallen, summary.episode_return
+                "episode seed {seed} ({}): picks {}/{}  outside W_I {}  fallen {}  return {:.2}",
+                summary.family.name(),
+                summary.picks,
+                summary.parcels,
+                summary.out_of_workspace,
+                summary.fallen,
+                summary.episode_return
             );
         }
         summaries.push(summary);
     }
     let mean = Evaluation::mean(&summaries);
-    let mut failures = std::collections::BTreeMap::<&str, usize>::new();
-    for (kind, n) in summaries.iter().flat_map(|s| &s.failures) {
-        *failures.entry(kind).or_default() += n;
-    }
+    let failures = unload_sim::EpisodeSummary::failures_of(&summaries);
     if args.json {
         println!(
             "{}",
-            serde_json::json!({ "mean": mean, "failures": failures, "updates": updates, "env_steps": env_steps })
+            serde_json::json!({ "scene": family, "mean": mean, "failures": failures, "updates": updates, "env_steps": env_steps })
         );
     } else {
         println!(
-            "mean over {} episodes: picks {:.3}  outside W_I {:.3}  return {:.2}  (checkpoint after {updates} updates, {env_steps} env steps)",
+            "mean over {} {} episodes: picks {:.3}  outside W_I {:.3}  return {:.2}  (checkpoint after {updates} updates, {env_steps} env steps)",
             seeds.len(),
+            family.name(),
             mean.picks,
             mean.out_of_workspace,
             mean.episode_return,

@@ -12,6 +12,7 @@ pub mod bench_system;
 pub mod bench_transport;
 pub mod bridge;
 pub mod eval;
+pub mod generalize;
 pub mod learner;
 pub mod replay;
 pub mod replay_actor;

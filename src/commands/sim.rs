@@ -6,13 +6,18 @@ use std::path::PathBuf;
 use std::time::Instant;
 use unload_sim::episode_recorder::EpisodeRecorder;
 use unload_sim::rollout::run_episode;
-use unload_sim::{Action, EnvConfig, EpisodeSummary, OBS_SIZE, PolicyKind, StepResult, UnloadEnv};
+use unload_sim::{
+    Action, EnvConfig, EpisodeSummary, OBS_SIZE, PolicyKind, SceneFamily, StepResult, UnloadEnv,
+};
 
 /// Which built-in policy drives the arm.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum PolicyArg {
-    /// The top parcel, middle of its front face (the spec's heuristic).
+    /// The top parcel, middle of its front face (the spec's heuristic; privileged: it
+    /// reads the ground-truth segmentation).
     Scripted,
+    /// The centre of the highest front face seen in the observation (what the agent sees).
+    Heuristic,
     /// A uniformly random pixel.
     Random,
     /// A uniformly random pixel inside the workspace W_I.
@@ -58,11 +63,17 @@ pub struct Args {
     /// Reward kind (default: the one in assets/episode.toml).
     #[arg(long, value_enum)]
     pub reward: Option<RewardArg>,
+    /// Scene family: paper, mixed, messy or blend (default: the one in assets/scene.toml).
+    #[arg(long)]
+    pub scene: Option<SceneFamily>,
 }
 
 /// Runs `unload sim`.
 pub fn run(args: Args) -> Result<()> {
     let mut config = EnvConfig::default();
+    if let Some(family) = args.scene {
+        config = config.with_scene(family);
+    }
     if let Some(reward) = args.reward {
         config = config.with_reward(match reward {
             RewardArg::Binary => unload_sim::RewardKind::Binary,
@@ -87,6 +98,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let kind = match args.policy {
         PolicyArg::Scripted => PolicyKind::Scripted,
+        PolicyArg::Heuristic => PolicyKind::Heuristic,
         PolicyArg::Random => PolicyKind::Random,
         PolicyArg::RandomSafe => PolicyKind::RandomSafe,
     };
@@ -293,30 +305,25 @@ fn print_step(result: &StepResult, as_json: bool) {
 fn print_summary(episode: usize, s: &EpisodeSummary, wall_s: f64, args: &Args, policy: &str) {
     let rate = s.steps as f64 / wall_s.max(f64::MIN_POSITIVE);
     if args.json {
-        let line = json!({
-            "episode": episode,
-            "seed": s.seed,
-            "policy": policy,
-            "picks": s.picks,
-            "out_of_workspace": s.out_of_workspace,
-            "fallen": s.fallen,
-            "disturbed": s.disturbed,
-            "grasped_other": s.grasped_other,
-            "arm_contacts": s.arm_contacts,
-            "arm_below_floor": s.arm_below_floor,
-            "steps": s.steps,
-            "return": s.episode_return,
-            "pick_rate": s.pick_rate,
-            "out_of_workspace_rate": s.out_of_workspace_rate,
-            "wall_s": wall_s,
-            "decisions_per_s": rate,
-        });
+        let mut line = serde_json::to_value(s).expect("a summary serializes");
+        line["episode"] = json!(episode);
+        line["policy"] = json!(policy);
+        line["wall_s"] = json!(wall_s);
+        line["decisions_per_s"] = json!(rate);
         println!("{line}");
     } else {
         println!(
-            "episode {episode} (seed {}, {policy}): {} picks, {} outside W_I, {} fallen, {} disturbed, \
-             {} decisions, return {:.3}, {wall_s:.2} s ({rate:.0} decisions/s)",
-            s.seed, s.picks, s.out_of_workspace, s.fallen, s.disturbed, s.steps, s.episode_return
+            "episode {episode} (seed {}, {}, {policy}): {} of {} picked, {} outside W_I, {} fallen, \
+             {} disturbed, {} decisions, return {:.3}, {wall_s:.2} s ({rate:.0} decisions/s)",
+            s.seed,
+            s.family.name(),
+            s.picks,
+            s.parcels,
+            s.out_of_workspace,
+            s.fallen,
+            s.disturbed,
+            s.steps,
+            s.episode_return
         );
     }
 }

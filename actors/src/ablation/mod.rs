@@ -97,9 +97,9 @@ pub struct RunResult {
     pub seed: u64,
     /// Environment steps trained.
     pub env_steps: u64,
-    /// Mean successful picks / 42 on the fresh evaluation seeds.
+    /// Mean successful picks / parcels on the held-out evaluation seeds.
     pub picks: f32,
-    /// Mean picks attempted outside W_I / 42 on the fresh evaluation seeds.
+    /// Mean picks attempted outside W_I / parcels on the held-out evaluation seeds.
     pub outside_wi: f32,
     /// Wall seconds of the training run, over all its invocations (without the
     /// fresh-seed evaluation).
@@ -198,7 +198,7 @@ fn train_and_evaluate(
             summary.env_steps
         );
     }
-    let mut player = CheckpointPlayer::open(&checkpoint)?;
+    let mut player = CheckpointPlayer::open(&checkpoint, None)?;
     let eval = player.evaluate(&plan.eval_seeds)?;
     let result = RunResult {
         mask: variant.mask,

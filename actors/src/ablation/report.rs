@@ -46,8 +46,8 @@ pub fn write_report(out: &Path, results: &[RunResult]) -> anyhow::Result<()> {
         .collect();
     save_box_plot(
         &out.join("ablation-box.png"),
-        "final picks / 42 on fresh seeds",
-        "picks / 42",
+        "final picks / parcels on held-out seeds",
+        "picks / parcels",
         (0.0, 1.0),
         &boxes,
         (640, 400),
@@ -78,8 +78,8 @@ pub fn write_report(out: &Path, results: &[RunResult]) -> anyhow::Result<()> {
     save_line_charts(
         &out.join("ablation-curves.png"),
         &[
-            panel("picks / 42 (training evaluations)", |r| r.eval_picks),
-            panel("picks outside W_I / 42", |r| r.eval_out_of_workspace),
+            panel("picks / parcels (training evaluations)", |r| r.eval_picks),
+            panel("picks outside W_I / parcels", |r| r.eval_out_of_workspace),
         ],
         (560, 380),
     )

@@ -308,7 +308,7 @@ mod tests {
         save_box_plot(
             &path,
             "final picks",
-            "picks / 42",
+            "picks / parcels",
             (0.0, 1.0),
             &groups,
             (500, 300),

@@ -21,9 +21,9 @@ pub struct LogRow {
     pub episodes: u64,
     /// Seconds since the run (or its first start, when resumed) began.
     pub wall_s: f64,
-    /// Greedy evaluation: mean successful picks / 42.
+    /// Greedy evaluation: mean successful picks / parcels in the scene.
     pub eval_picks: f32,
-    /// Greedy evaluation: mean attempted picks outside W_I / 42.
+    /// Greedy evaluation: mean attempted picks outside W_I / parcels in the scene.
     pub eval_out_of_workspace: f32,
     /// Greedy evaluation: mean return.
     pub eval_return: f32,
@@ -113,7 +113,7 @@ impl TrainingLog {
         };
         let charts = [
             Chart {
-                title: "successful picks / 42".into(),
+                title: "successful picks / parcels".into(),
                 x_label: "env steps".into(),
                 y_range: Some((0.0, 1.0)),
                 series: vec![
@@ -122,7 +122,7 @@ impl TrainingLog {
                 ],
             },
             Chart {
-                title: "picks outside W_I / 42".into(),
+                title: "picks outside W_I / parcels".into(),
                 x_label: "env steps".into(),
                 y_range: Some((0.0, 1.0)),
                 series: vec![curve("greedy (mask)", [40, 40, 200], |r| {

@@ -9,6 +9,7 @@
 mod camera_config;
 mod footprint;
 mod frame;
+mod look;
 mod pinhole;
 mod ray_box;
 mod render_timing;
@@ -19,6 +20,7 @@ mod tests;
 
 pub use camera_config::CameraConfig;
 pub use frame::Frame;
+pub use look::{Look, Patch};
 pub use render_timing::RenderTiming;
 pub use renderer::Camera;
 pub use scene_box::SceneBox;

@@ -1,7 +1,7 @@
 //! The CPU ray caster: floor plane and oriented boxes, Lambert shading, supersampled
 //! colour, pixel-centre depth, point map and segmentation.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::camera_config::CameraConfig;
 use super::footprint::Footprint;
@@ -172,22 +172,63 @@ impl Camera {
         self.resolve(grid, boxes, &depth, &code)
     }
 
-    /// Colour of every sample code for this scene.
+    /// Brightness of a surface with world normal `normal`.
+    fn shade(&self, normal: Vector3<f32>) -> f32 {
+        self.ambient + self.diffuse * normal.dot(&self.light).max(0.0)
+    }
+
+    /// Colour of every sample code for this scene: exact for the floor and plain boxes;
+    /// boxes with markings are coloured per sample by [`Self::marked_color`].
     fn palette(&self, boxes: &[SceneBox]) -> Vec<[f32; 3]> {
-        let lit = |color: [f32; 3], normal: Vector3<f32>| {
-            let k = self.ambient + self.diffuse * normal.dot(&self.light).max(0.0);
-            color.map(|c| c * k)
-        };
-        let mut palette = vec![self.background_color, lit(self.floor_color, Vector3::z())];
+        let floor = self.floor_color.map(|c| c * self.shade(Vector3::z()));
+        let mut palette = vec![self.background_color, floor];
         for b in boxes {
-            palette.extend((0..6).map(|face| lit(b.color, b.rotation * face_normal(face))));
+            palette.extend((0..6).map(|face| {
+                let k = self.shade(b.rotation * face_normal(face));
+                b.look.color.map(|c| c * k)
+            }));
         }
         palette
+    }
+
+    /// Colour of a sample that hit face `face` of box `b` at depth `t` along `dir`.
+    fn marked_color(
+        &self,
+        b: &SceneBox,
+        to_box: &Matrix3<f32>,
+        face: u8,
+        dir: &Vector3<f32>,
+        t: f32,
+    ) -> [f32; 3] {
+        let hit = self.pose.position + dir * t;
+        let local = Point3::from(to_box * (hit - b.center));
+        let normal = face_normal(face);
+        let k = self.shade(b.rotation * normal);
+        b.look
+            .color_at(&local, &normal, &b.half_extents)
+            .map(|c| c * k)
     }
 
     /// Averages each pixel's sample colours; its centre sample gives depth, xyz, id.
     fn resolve(&self, grid: &RayGrid, boxes: &[SceneBox], depth: &[f32], code: &[u32]) -> Frame {
         let palette = self.palette(boxes);
+        let to_box: Vec<Option<Matrix3<f32>>> = boxes
+            .iter()
+            .map(|b| {
+                (!b.look.is_plain()).then(|| b.rotation.inverse().to_rotation_matrix().into_inner())
+            })
+            .collect();
+        let color_of = |sample: usize| {
+            let c = code[sample];
+            if c >= FIRST_BOX {
+                let (i, face) = (((c - FIRST_BOX) / 6) as usize, ((c - FIRST_BOX) % 6) as u8);
+                if let Some(to_box) = &to_box[i] {
+                    let (dir, t) = (&grid.dirs[sample], depth[sample]);
+                    return self.marked_color(&boxes[i], to_box, face, dir, t);
+                }
+            }
+            palette[c as usize]
+        };
         let s = grid.supersample;
         let stride = grid.samples.width;
         let (width, height) = (stride / s, grid.samples.height / s);
@@ -207,8 +248,8 @@ impl Camera {
                 let mut sum = [0.0f32; 3];
                 for sub_row in 0..s {
                     let start = first + sub_row * stride;
-                    for &c in &code[start..start + s] {
-                        let color = palette[c as usize];
+                    for sample in start..start + s {
+                        let color = color_of(sample);
                         sum = [sum[0] + color[0], sum[1] + color[1], sum[2] + color[2]];
                     }
                 }

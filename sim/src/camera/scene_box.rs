@@ -1,5 +1,6 @@
 //! What the camera sees: oriented boxes on the floor.
 
+use super::look::Look;
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 /// One oriented box of the scene (a parcel, or any other box the caller wants drawn).
@@ -11,8 +12,8 @@ pub struct SceneBox {
     pub rotation: UnitQuaternion<f32>,
     /// Half edge lengths along the box's own axes, metres (positive).
     pub half_extents: Vector3<f32>,
-    /// Surface colour, each channel 0..1; shading scales it and writes it to 8 bits.
-    pub color: [f32; 3],
+    /// Surface colour and markings, each channel 0..1; shading scales them.
+    pub look: Look,
     /// Written to [`Frame::segmentation`](super::Frame::segmentation) where the box is seen
     /// (ids above `i32::MAX` appear as `i32::MAX`).
     pub id: u32,

@@ -3,7 +3,7 @@ use std::f32::consts::FRAC_PI_4;
 use nalgebra::{Point3, Rotation3, UnitQuaternion, Vector3};
 
 use super::pinhole::CameraPose;
-use super::{Camera, CameraConfig, Frame, SceneBox};
+use super::{Camera, CameraConfig, Frame, Look, Patch, SceneBox};
 
 const HALF: f32 = 0.125;
 
@@ -22,7 +22,7 @@ fn wall() -> Vec<SceneBox> {
                 ),
                 rotation: UnitQuaternion::identity(),
                 half_extents: Vector3::repeat(HALF),
-                color: [156.0, 117.0, 95.0].map(|c| (shade * c / 255.0).min(1.0)),
+                look: Look::plain([156.0, 117.0, 95.0].map(|c| (shade * c / 255.0).min(1.0))),
                 id: (k * 6 + j) as u32,
             }
         })
@@ -219,7 +219,7 @@ fn faces_of_one_box_are_shaded_differently() {
         center: Point3::new(1.5, 0.0, 0.3),
         rotation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), FRAC_PI_4),
         half_extents: Vector3::repeat(0.3),
-        color: [0.6, 0.45, 0.37],
+        look: Look::plain([0.6, 0.45, 0.37]),
         id: 7,
     };
     let frame = camera().render_full(&[turned]);
@@ -259,7 +259,7 @@ fn boxes_at_or_around_the_camera_do_not_break_the_render() {
         center: Point3::new(-0.205, 0.859, 1.764),
         rotation: UnitQuaternion::identity(),
         half_extents: Vector3::repeat(half),
-        color: [1.0; 3],
+        look: Look::plain([1.0; 3]),
         id,
     };
     let frame = cam.render_observation(&[around(0.1, 1), around(10.0, 2)]);
@@ -313,4 +313,140 @@ fn render_timing_reports_times() {
     let timing = cam.time_renders(&wall(), 3);
     eprintln!("camera render times, 42 parcels: {timing:?}");
     assert!(timing.observation_ms > 0.0 && timing.full_ms > 0.0);
+}
+
+/// Convex hull (counter-clockwise in image coordinates) of `points`.
+fn hull(mut points: Vec<(f32, f32)>) -> Vec<(f32, f32)> {
+    points.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let cross = |o: (f32, f32), a: (f32, f32), b: (f32, f32)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    let mut chain: Vec<(f32, f32)> = Vec::new();
+    for pass in [points.clone(), points.into_iter().rev().collect()] {
+        let start = chain.len();
+        for p in pass {
+            while chain.len() >= start + 2
+                && cross(chain[chain.len() - 2], chain[chain.len() - 1], p) <= 0.0
+            {
+                chain.pop();
+            }
+            chain.push(p);
+        }
+        chain.pop();
+    }
+    chain
+}
+
+/// Signed distance (pixels, positive inside) of `p` to the convex polygon `hull`, exact
+/// inside and a lower bound on the distance outside.
+fn inside_by(hull: &[(f32, f32)], p: (f32, f32)) -> f32 {
+    (0..hull.len())
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
+            let (ex, ey) = (b.0 - a.0, b.1 - a.1);
+            (ex * (p.1 - a.1) - ey * (p.0 - a.0)) / (ex * ex + ey * ey).sqrt()
+        })
+        .fold(f32::INFINITY, f32::min)
+}
+
+#[test]
+fn a_turned_and_tilted_carton_covers_the_projection_of_its_corners() {
+    let cam = camera();
+    for (axis, angle) in [
+        ([0.0, 0.0, 1.0], 0.3),
+        ([1.0, 2.0, 3.0], 0.7),
+        ([-2.0, 1.0, 0.5], 1.2),
+    ] {
+        let rotation = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::from(axis)),
+            angle,
+        );
+        let carton = SceneBox {
+            center: Point3::new(1.9, 0.1, 0.8),
+            rotation,
+            half_extents: Vector3::new(0.2, 0.3, 0.15),
+            look: Look::plain([0.8, 0.6, 0.4]),
+            id: 3,
+        };
+        let frame = cam.render_full(&[carton]);
+        let corners: Vec<(f32, f32)> = (0..8)
+            .map(|i| {
+                let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
+                let h = carton.half_extents;
+                let local = Vector3::new(sign(1) * h.x, sign(2) * h.y, sign(4) * h.z);
+                cam.project_full(carton.center + rotation * local).unwrap()
+            })
+            .collect();
+        let outline = hull(corners);
+        let (mut inside, mut wrong) = (0, Vec::new());
+        for (i, &seen) in frame.segmentation.iter().enumerate() {
+            let centre = (
+                (i % frame.width) as f32 + 0.5,
+                (i / frame.width) as f32 + 0.5,
+            );
+            let d = inside_by(&outline, centre);
+            if d > 1.0 {
+                inside += 1;
+            }
+            if (d > 1.0 && seen != 3) || (d < -1.0 && seen == 3) {
+                wrong.push((centre, d, seen));
+            }
+        }
+        assert!(
+            inside > 1000,
+            "axis {axis:?}: the carton covers only {inside} pixels"
+        );
+        assert!(
+            wrong.is_empty(),
+            "axis {axis:?}: {} pixels disagree, first {:?}",
+            wrong.len(),
+            wrong.first()
+        );
+    }
+}
+
+#[test]
+fn tape_and_labels_are_drawn_where_they_are_on_the_carton() {
+    let cam = camera();
+    let tan = [0.55, 0.4, 0.25];
+    let label = Patch {
+        color: [1.0, 1.0, 1.0],
+        center: [0.1, -0.05],
+        half: [0.06, 0.04],
+    };
+    let carton = SceneBox {
+        center: Point3::new(1.9, 0.0, 0.5),
+        rotation: UnitQuaternion::identity(),
+        half_extents: Vector3::new(0.2, 0.25, 0.2),
+        look: Look {
+            color: [0.2, 0.2, 0.2],
+            tape: Some(tan),
+            patches: [Some(label), None],
+        },
+        id: 1,
+    };
+    let frame = cam.render_full(&[carton]);
+    let colour_at = |world: [f32; 3]| {
+        let (u, v) = cam.project_full(Point3::from(world)).unwrap();
+        pixel(&frame, u as usize, v as usize)
+    };
+    let front = 1.9 - 0.2;
+    let plain = colour_at([front, -0.15, 0.4]);
+    let on_label = colour_at([front, 0.1, 0.45]);
+    let on_tape = colour_at([front, 0.0, 0.72]);
+    assert!(
+        on_label.iter().zip(&plain).all(|(l, p)| *l > p + 40),
+        "label {on_label:?} vs {plain:?}"
+    );
+    assert!(
+        on_tape[0] > plain[0] + 20 && on_tape != on_label,
+        "tape {on_tape:?} vs {plain:?}"
+    );
+    // Outside the markings the face is its plain colour: the same as a plain carton's.
+    let bare = cam.render_full(&[SceneBox {
+        look: Look::plain([0.2, 0.2, 0.2]),
+        ..carton
+    }]);
+    let (u, v) = cam.project_full(Point3::new(front, -0.15, 0.4)).unwrap();
+    assert_eq!(plain, pixel(&bare, u as usize, v as usize));
 }

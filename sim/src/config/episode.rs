@@ -1,4 +1,4 @@
-//! Episode config: horizon, the workspace W_I and the reward (`assets/episode.toml`).
+//! Episode config: the workspace W_I, the reward and the scripted policy (`assets/episode.toml`).
 
 use super::toml_file::toml_config;
 use super::{finite, non_negative, positive};
@@ -53,8 +53,6 @@ pub struct ScriptedConfig {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EpisodeConfig {
-    /// T: the episode ends at the latest after this many time steps.
-    pub horizon: usize,
     /// Reward of a successful pick.
     pub reward: RewardKind,
     /// The lambda of R_v (per metre of pick height).
@@ -74,7 +72,6 @@ toml_config!(EpisodeConfig, "episode config", "assets/episode.toml");
 impl EpisodeConfig {
     /// Checks the values are meaningful.
     pub fn validate(&self) -> Result<()> {
-        ensure!(self.horizon >= 1, "horizon must be at least 1");
         finite("lambda", &[self.lambda.into()])?;
         positive("disturbed_distance", self.disturbed_distance.into())?;
         non_negative("top_tolerance", self.top_tolerance.into())?;

@@ -4,20 +4,22 @@
 //! `from_toml_str` and a `load(path)` (from `toml_file::toml_config!`); all three validate the
 //! values and say what is wrong.
 
+mod cartons;
 mod episode;
 mod robot;
 mod scene;
 mod toml_file;
 
+pub use cartons::{CartonConfig, SceneFamily, orientations};
 pub use episode::{ColumnOrder, EpisodeConfig, RewardKind, ScriptedConfig, WorkspaceConfig};
 pub use robot::{
     Axis, BaseConfig, ControllerConfig, IkConfig, JOINTS, JointConfig, PlannerConfig, PostPickPath,
     RobotConfig, ToolConfig,
 };
-pub use scene::{FloorConfig, ParcelConfig, PhysicsConfig, SceneConfig, WallConfig};
+pub use scene::{FloorConfig, ParcelConfig, PhysicsConfig, SceneConfig, WallConfig, WallRegion};
 
 use crate::camera::CameraConfig;
-use anyhow::{Result, bail, ensure};
+use anyhow::{Result, bail};
 use std::path::Path;
 
 /// Everything an [`crate::UnloadEnv`] is built from; the default is the embedded assets.
@@ -53,19 +55,17 @@ impl EnvConfig {
         Ok(config)
     }
 
-    /// Checks each part and that they agree (one decision per parcel).
+    /// Returns the config with the given scene family.
+    pub fn with_scene(mut self, family: SceneFamily) -> Self {
+        self.scene.family = family;
+        self
+    }
+
+    /// Checks each part.
     pub fn validate(&self) -> Result<()> {
         self.scene.validate()?;
         self.robot.validate()?;
-        self.episode.validate()?;
-        let parcels = self.scene.wall.rows * self.scene.wall.columns;
-        ensure!(
-            self.episode.horizon == parcels,
-            "episode horizon is {} but the wall has {parcels} parcels: the horizon must equal \
-             the number of parcels (one decision per parcel)",
-            self.episode.horizon
-        );
-        Ok(())
+        self.episode.validate()
     }
 }
 

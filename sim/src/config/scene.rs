@@ -1,5 +1,6 @@
 //! Scene config: the parcel wall, the floor and the physics settings (`assets/scene.toml`).
 
+use super::cartons::{CartonConfig, SceneFamily};
 use super::toml_file::toml_config;
 use super::{finite, non_negative, positive};
 use anyhow::{Result, ensure};
@@ -9,10 +10,14 @@ use serde::Deserialize;
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneConfig {
-    /// Where the parcels stand.
+    /// Which scene an episode starts from.
+    pub family: SceneFamily,
+    /// Where the parcels stand (`paper`), and the region the other families fill.
     pub wall: WallConfig,
-    /// What each parcel is.
+    /// What each parcel of the `paper` wall is (friction and restitution: every carton's).
     pub parcel: ParcelConfig,
+    /// The carton catalogue of the `mixed` and `messy` scenes.
+    pub cartons: CartonConfig,
     /// The floor plane z = 0.
     pub floor: FloorConfig,
     /// Integration settings of the rigid-body world.
@@ -131,6 +136,17 @@ impl SceneConfig {
             p.shade
         );
         non_negative("floor.friction", self.floor.friction.into())?;
+        self.cartons.validate()?;
+        let region = self.region();
+        let (width, height) = (region.y[1] - region.y[0], region.top);
+        for (i, size) in self.cartons.sizes.iter().enumerate() {
+            ensure!(
+                CartonConfig::fits(*size, width, height, self.cartons.heap_depth),
+                "cartons.sizes[{i}] = {size:?} fits the wall region ({width:.3} m wide, \
+                 {height:.3} m high, cartons.heap_depth = {} m deep) in no orientation",
+                self.cartons.heap_depth
+            );
+        }
         let ph = &self.physics;
         positive("physics.dt", ph.dt.into())?;
         ensure!(
@@ -159,8 +175,41 @@ impl SceneConfig {
         Ok(())
     }
 
-    /// Number of parcels in the wall.
+    /// Number of parcels in the `paper` wall.
     pub fn parcel_count(&self) -> usize {
         self.wall.rows * self.wall.columns
     }
+
+    /// The longest space diagonal of a parcel this family's scenes can hold (m).
+    pub fn largest_diagonal(&self) -> f64 {
+        let cube = f64::from(self.parcel.edge) * 3f64.sqrt();
+        if self.family == SceneFamily::Paper {
+            return cube;
+        }
+        let diagonal = |s: &[f32; 3]| s.iter().map(|e| f64::from(*e).powi(2)).sum::<f64>().sqrt();
+        self.cartons.sizes.iter().map(diagonal).fold(cube, f64::max)
+    }
+
+    /// The region the `paper` wall fills (before its noise offset), which the other
+    /// families fill too.
+    pub fn region(&self) -> WallRegion {
+        let (w, h) = (&self.wall, self.parcel.edge / 2.0);
+        let [x, y, z] = w.first_center;
+        WallRegion {
+            front: x - h,
+            y: [y - w.column_pitch * (w.columns - 1) as f32 - h, y + h],
+            top: z + w.row_pitch * (w.rows - 1) as f32 + h,
+        }
+    }
+}
+
+/// The box of the `paper` wall: from the floor to `top`, from `front` backwards.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WallRegion {
+    /// x of the wall's front face (m).
+    pub front: f32,
+    /// y range, right (low) to left (high) (m).
+    pub y: [f32; 2],
+    /// Height of the wall's top (m).
+    pub top: f32,
 }

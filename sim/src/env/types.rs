@@ -1,6 +1,7 @@
 //! The data the environment hands out: observations, actions, step results, summaries.
 
 use crate::camera::Frame;
+use crate::config::SceneFamily;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -104,6 +105,8 @@ pub struct StepInfo {
     pub arm_contacts: usize,
     /// How far the arm's links reached below the floor during the pick (m; 0 = never).
     pub arm_below_floor: f32,
+    /// Simulated seconds the decision took: the arm's motion, then the scene settling.
+    pub sim_seconds: f32,
 }
 
 /// The result of [`crate::UnloadEnv::step`].
@@ -124,6 +127,10 @@ pub struct StepResult {
 pub struct EpisodeSummary {
     /// The seed the episode was reset with.
     pub seed: u64,
+    /// The scene family the episode's scene was generated as.
+    pub family: SceneFamily,
+    /// Parcels in the initial scene: the horizon T and the denominator of the rates.
+    pub parcels: usize,
     /// Successful picks.
     pub picks: usize,
     /// Decisions whose pick point lay outside W_I.
@@ -142,13 +149,26 @@ pub struct EpisodeSummary {
     pub failures: BTreeMap<String, usize>,
     /// Decisions taken.
     pub steps: usize,
+    /// Simulated seconds of the decisions (arm motion and settling).
+    pub sim_seconds: f32,
     /// Sum of the rewards.
     #[serde(rename = "return")]
     pub episode_return: f32,
-    /// Successful picks / parcels in the wall (the paper's metric).
+    /// Successful picks / parcels in the initial scene (the paper's metric).
     pub pick_rate: f32,
-    /// Decisions outside W_I / parcels in the wall (the paper's metric).
+    /// Decisions outside W_I / parcels in the initial scene (the paper's metric).
     pub out_of_workspace_rate: f32,
+}
+
+impl EpisodeSummary {
+    /// The failed picks of `summaries` by reason, summed.
+    pub fn failures_of(summaries: &[Self]) -> BTreeMap<String, usize> {
+        let mut failures = BTreeMap::new();
+        for (kind, n) in summaries.iter().flat_map(|s| &s.failures) {
+            *failures.entry(kind.clone()).or_default() += n;
+        }
+        failures
+    }
 }
 
 /// Wall-clock time spent per part of the simulator (profiling only; never affects results).

@@ -5,7 +5,7 @@ use super::{
 };
 use crate::camera::{Camera, Frame, SceneBox};
 use crate::config::EnvConfig;
-use crate::physics::{Grip, PhysicsScene, WallLayout};
+use crate::physics::{Grip, PhysicsScene, SceneLayout};
 use crate::planner::{PickFailure, Robot};
 use anyhow::{Result, bail, ensure};
 use nalgebra::Point3;
@@ -50,11 +50,12 @@ impl UnloadEnv {
         })
     }
 
-    /// Starts an episode: a fresh wall with this seed's noise and colours, settled, the
-    /// arm at the out-of-camera waypoint.
+    /// Starts an episode: a fresh scene of the configured family from this seed, settled
+    /// (parcels that came to rest outside W_I removed), the arm at the out-of-camera
+    /// waypoint. The episode's horizon T is the number of parcels left.
     pub fn reset(&mut self, seed: u64) -> Observation {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let layout = WallLayout::generate(&self.config.scene, &mut rng);
+        let layout = SceneLayout::generate(&self.config.scene, &mut rng);
         self.robot.reset();
         let base = &self.config.robot.base;
         let mut scene = PhysicsScene::new(
@@ -67,12 +68,16 @@ impl UnloadEnv {
         );
         let start = Instant::now();
         scene.settle();
+        remove_outside(&mut scene, &self.workspace);
         self.timings.physics += start.elapsed();
+        let parcels = scene.parcels().len();
         self.scene = Some(scene);
         self.t = 0;
-        self.done = false;
+        self.done = parcels == 0;
         self.summary = EpisodeSummary {
             seed,
+            family: layout.family,
+            parcels,
             ..EpisodeSummary::default()
         };
         self.render()
@@ -125,7 +130,9 @@ impl UnloadEnv {
         if placed.is_none() {
             exempt.extend(remove_top(scene, self.config.episode.top_tolerance));
         }
-        scene.settle();
+        let settle_steps = scene.settle();
+        let sim_seconds =
+            (self.robot.take_clock() + settle_steps as f64 * f64::from(scene.dt())) as f32;
         let threshold = self.config.episode.disturbed_distance;
         let disturbed = before
             .iter()
@@ -136,16 +143,7 @@ impl UnloadEnv {
                     .is_some_and(|now| now.distance(*c) > threshold)
             })
             .count();
-        let gone: Vec<u32> = scene
-            .parcels()
-            .iter()
-            .filter(|p| self.workspace.excludes(&scene.aabb(p)))
-            .map(|p| p.id)
-            .collect();
-        let fallen_out = gone.len();
-        for id in gone {
-            scene.remove(id);
-        }
+        let fallen_out = remove_outside(scene, &self.workspace);
         let ik = self.robot.take_ik_time();
         self.timings.ik += ik;
         self.timings.physics += start.elapsed().saturating_sub(ik);
@@ -168,11 +166,13 @@ impl UnloadEnv {
             grasped_other,
             arm_contacts,
             arm_below_floor,
+            sim_seconds,
         };
         self.t += removed;
-        self.done = remaining == 0 || self.t >= self.config.episode.horizon;
         let s = &mut self.summary;
+        self.done = remaining == 0 || self.t >= s.parcels;
         s.steps += 1;
+        s.sim_seconds += sim_seconds;
         s.picks += usize::from(success);
         s.fallen += fallen_out;
         s.disturbed += disturbed;
@@ -183,7 +183,7 @@ impl UnloadEnv {
             *s.failures.entry(kind).or_default() += 1;
         }
         s.episode_return += reward;
-        let parcels = self.config.scene.parcel_count() as f32;
+        let parcels = s.parcels.max(1) as f32;
         s.pick_rate = s.picks as f32 / parcels;
         s.out_of_workspace_rate = s.out_of_workspace as f32 / parcels;
         self.timings.decisions += 1;
@@ -273,6 +273,20 @@ impl UnloadEnv {
         self.observation = Some(observation.clone());
         observation
     }
+}
+
+/// Removes the parcels whose boxes lie entirely outside W_I; returns how many.
+fn remove_outside(scene: &mut PhysicsScene, workspace: &Workspace) -> usize {
+    let gone: Vec<u32> = scene
+        .parcels()
+        .iter()
+        .filter(|p| workspace.excludes(&scene.aabb(p)))
+        .map(|p| p.id)
+        .collect();
+    for &id in &gone {
+        scene.remove(id);
+    }
+    gone.len()
 }
 
 /// Removes the top parcel (the last created among those within `tolerance` of the

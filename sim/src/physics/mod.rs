@@ -1,17 +1,18 @@
-//! The rigid-body world (rapier3d): floor, robot base, the parcel wall and the arm's links.
+//! The rigid-body world (rapier3d): floor, robot base, the parcels of the episode's scene
+//! and the arm's links.
 
 mod aabb;
 mod arm;
 mod grip;
 mod held_filter;
+mod layout;
 mod scene;
-mod wall;
 
 pub use aabb::Aabb;
 pub use arm::{ArmGeometry, ArmPoses};
 pub use grip::Grip;
+pub use layout::{ParcelSpawn, SceneLayout};
 pub use scene::{Parcel, PhysicsScene};
-pub use wall::{ParcelSpawn, WallLayout};
 
 use nalgebra::Isometry3;
 use rapier3d::math::{Pose, Rot3, Vector};

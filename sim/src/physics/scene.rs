@@ -1,10 +1,10 @@
 //! The rapier world of one episode and the operations the planner and the episode need.
 
 use super::held_filter::HeldFilter;
-use super::{Aabb, ArmGeometry, ArmPoses, Grip, WallLayout};
-use crate::camera::SceneBox;
+use super::{Aabb, ArmGeometry, ArmPoses, Grip, SceneLayout};
+use crate::camera::{Look, SceneBox};
 use crate::config::{JOINTS, SceneConfig};
-use rapier3d::math::{Pose, Vector};
+use rapier3d::math::{Pose, Rot3, Vector};
 use rapier3d::parry::query::{ShapeCastOptions, cast_shapes, intersection_test};
 use rapier3d::parry::shape::{Cuboid, Shape};
 use rapier3d::prelude::*;
@@ -17,8 +17,10 @@ const FLOOR_HALF: [f32; 3] = [50.0, 50.0, 0.5];
 pub struct Parcel {
     /// Creation index (see [`super::ParcelSpawn::id`]); also its segmentation id.
     pub id: u32,
-    /// Linear RGB colour.
-    pub color: [f32; 3],
+    /// Colour and markings.
+    pub look: Look,
+    /// Half edge lengths along its body axes (m).
+    pub half: Vector,
     handle: RigidBodyHandle,
 }
 
@@ -34,7 +36,6 @@ struct Held {
 pub struct PhysicsScene {
     world: PhysicsWorld,
     parcels: Vec<Parcel>,
-    half: Vector,
     arm: [RigidBodyHandle; JOINTS],
     arm_colliders: [ColliderHandle; JOINTS],
     /// Whether rapier's arm bodies stand where the arm last was commanded.
@@ -50,10 +51,11 @@ pub struct PhysicsScene {
 }
 
 impl PhysicsScene {
-    /// Builds the world: floor, robot base, the wall of `layout`, the arm at `arm` (at rest).
+    /// Builds the world: floor, robot base, the parcels of `layout`, the arm at `arm` (at
+    /// rest).
     pub fn new(
         config: &SceneConfig,
-        layout: &WallLayout,
+        layout: &SceneLayout,
         geometry: &ArmGeometry,
         grip: Grip,
         base: (f32, f32),
@@ -90,25 +92,30 @@ impl PhysicsScene {
         );
 
         let p = &config.parcel;
-        let h = p.edge / 2.0;
         let parcels = layout
             .parcels
             .iter()
             .map(|spawn| {
-                let [x, y, z] = spawn.center;
+                let [qx, qy, qz, qw] = spawn.rotation;
+                let pose = Pose::from_parts(
+                    Vector::from(spawn.center),
+                    Rot3::from_xyzw(qx, qy, qz, qw).normalize(),
+                );
+                let half = Vector::from(spawn.half_extents);
                 let (handle, _) = world.insert(
                     RigidBodyBuilder::dynamic()
-                        .translation(Vector::new(x, y, z))
+                        .pose(pose)
                         .soft_ccd_prediction(ph.soft_ccd_prediction),
-                    ColliderBuilder::cuboid(h, h, h)
-                        .mass(p.mass)
+                    ColliderBuilder::cuboid(half.x, half.y, half.z)
+                        .mass(spawn.mass)
                         .friction(p.friction)
                         .restitution(p.restitution),
                 );
                 world.bodies[handle].activation_mut().time_until_sleep = ph.time_until_sleep;
                 Parcel {
                     id: spawn.id,
-                    color: spawn.color,
+                    look: spawn.look,
+                    half,
                     handle,
                 }
             })
@@ -125,7 +132,6 @@ impl PhysicsScene {
         Self {
             world,
             parcels,
-            half: Vector::splat(h),
             arm: arm_handles.map(|h| h.0),
             arm_colliders: arm_handles.map(|h| h.1),
             arm_synced: true,
@@ -153,11 +159,6 @@ impl PhysicsScene {
         self.world.integration_parameters.dt
     }
 
-    /// Half extents of a parcel.
-    pub fn parcel_half(&self) -> Vector {
-        self.half
-    }
-
     /// Pose of a parcel in the scene.
     pub fn pose(&self, parcel: &Parcel) -> Pose {
         *self.world.bodies[parcel.handle].position()
@@ -175,7 +176,7 @@ impl PhysicsScene {
 
     /// Box around a parcel.
     pub fn aabb(&self, parcel: &Parcel) -> Aabb {
-        Aabb::of_cuboid(&self.pose(parcel), self.half)
+        Aabb::of_cuboid(&self.pose(parcel), parcel.half)
     }
 
     /// Takes a parcel out of the world (picked, conveyed, or fallen out of the workspace).
@@ -236,10 +237,10 @@ impl PhysicsScene {
         self.free_parcels().map(|p| self.aabb(p)).collect()
     }
 
-    /// Poses and boxes of the free parcels.
-    pub fn free_parcel_poses(&self) -> Vec<(Pose, Aabb)> {
+    /// Poses, shapes and boxes of the free parcels.
+    pub fn free_parcel_poses(&self) -> Vec<(Pose, Cuboid, Aabb)> {
         self.free_parcels()
-            .map(|p| (self.pose(p), self.aabb(p)))
+            .map(|p| (self.pose(p), Cuboid::new(p.half), self.aabb(p)))
             .collect()
     }
 
@@ -273,8 +274,15 @@ impl PhysicsScene {
 
     /// Box around the held parcel when the tool is at `tool`.
     pub fn held_aabb(&self, tool: &Pose) -> Option<Aabb> {
-        self.held_pose(tool)
-            .map(|pose| Aabb::of_cuboid(&pose, self.half))
+        let (pose, shape) = self.held_shape(tool)?;
+        Some(Aabb::of_cuboid(&pose, shape.half_extents))
+    }
+
+    /// Pose and shape of the held parcel when the tool is at `tool`.
+    pub fn held_shape(&self, tool: &Pose) -> Option<(Pose, Cuboid)> {
+        let held = self.held?;
+        let parcel = &self.parcels[self.find(held.id)?];
+        Some((*tool * held.offset, Cuboid::new(parcel.half)))
     }
 
     /// Pose of the held parcel when the tool is at `tool`.
@@ -426,10 +434,9 @@ impl PhysicsScene {
 
     /// The free parcel the cup's contact sensor at `sensor` touches, if any (the nearest).
     pub fn sensed_parcel(&self, sensor: &Pose, shape: &dyn Shape) -> Option<u32> {
-        let cube = Cuboid::new(self.half);
         self.free_parcels()
             .filter(|p| {
-                intersection_test(sensor, shape, &self.pose(p), &cube)
+                intersection_test(sensor, shape, &self.pose(p), &Cuboid::new(p.half))
                     .is_ok_and(|hit| hit.intersecting)
             })
             .min_by(|a, b| {
@@ -449,7 +456,6 @@ impl PhysicsScene {
         direction: Vector,
         max_distance: f32,
     ) -> Option<f32> {
-        let cube = Cuboid::new(self.half);
         let options = ShapeCastOptions::with_max_time_of_impact(max_distance);
         self.free_parcels()
             .filter_map(|p| {
@@ -459,7 +465,7 @@ impl PhysicsScene {
                     shape,
                     &self.pose(p),
                     Vector::ZERO,
-                    &cube,
+                    &Cuboid::new(p.half),
                     options,
                 )
                 .ok()
@@ -481,8 +487,8 @@ impl PhysicsScene {
                     rotation: nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
                         r.w, r.x, r.y, r.z,
                     )),
-                    half_extents: nalgebra::Vector3::new(self.half.x, self.half.y, self.half.z),
-                    color: p.color,
+                    half_extents: nalgebra::Vector3::new(p.half.x, p.half.y, p.half.z),
+                    look: p.look,
                     id: p.id,
                 }
             })

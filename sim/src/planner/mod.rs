@@ -36,6 +36,8 @@ pub struct Robot {
     place: JointVector,
     state: JointState,
     ik_time: Duration,
+    /// Simulated seconds of arm motion since the last [`Self::take_clock`].
+    clock: f64,
     /// What the arm did during the running pick.
     log: TransitLog,
     /// The parcel the running pick's cup took hold of.
@@ -53,9 +55,7 @@ impl Robot {
             if i == JOINTS - 1 {
                 // The cup and a held parcel, whose farthest corner lies within its diagonal
                 // of the cup tip.
-                config.tool.offset
-                    + f64::from(scene.parcel.edge) * 3f64.sqrt()
-                    + f64::from(config.tool.cup_radius)
+                config.tool.offset + scene.largest_diagonal() + f64::from(config.tool.cup_radius)
             } else {
                 chain.child_offset(i).norm() + f64::from(config.joints[i].radius)
             }
@@ -78,6 +78,7 @@ impl Robot {
             place: seed,
             state: JointState::at_rest(seed),
             ik_time: Duration::ZERO,
+            clock: 0.0,
             log: TransitLog::default(),
             grasped: None,
         };
@@ -142,6 +143,11 @@ impl Robot {
     /// Wall-clock time spent in inverse kinematics since the last call (profiling only).
     pub fn take_ik_time(&mut self) -> Duration {
         std::mem::take(&mut self.ik_time)
+    }
+
+    /// Simulated seconds the arm moved since the last call.
+    pub fn take_clock(&mut self) -> f64 {
+        std::mem::take(&mut self.clock)
     }
 
     /// Joint angles for the tool at `position` with `orientation`, from the current state.

@@ -16,7 +16,7 @@ use crate::physics::{Aabb, ArmGeometry, ArmPoses, PhysicsScene};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rapier3d::math::Pose;
 use rapier3d::parry::query::distance;
-use rapier3d::parry::shape::{Cuboid, Shape};
+use rapier3d::parry::shape::Shape;
 
 /// How a motion ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -218,6 +218,7 @@ impl Robot {
                 scene.arm_moved_unseen();
             }
             if let Some(end) = contact {
+                self.clock += t;
                 return Ok(end);
             }
             let goal_error = (trajectory.goal() - self.state.q).amax();
@@ -225,9 +226,11 @@ impl Robot {
                 && goal_error <= c.settle_tolerance
                 && self.state.qd.amax() <= c.settle_speed
             {
+                self.clock += t;
                 return Ok(MotionEnd::Done);
             }
             if t > timeout {
+                self.clock += t;
                 return Err(MotionError::Timeout(t));
             }
         }
@@ -251,8 +254,7 @@ impl Robot {
     /// for pairs whose boxes are closer than `horizon` and a lower bound otherwise.
     fn gap(&self, scene: &PhysicsScene, poses: &ArmPoses, horizon: f32) -> f32 {
         let parcels = scene.free_parcel_poses();
-        let cube = Cuboid::new(scene.parcel_half());
-        let held = scene.held_pose(&poses.tool);
+        let held = scene.held_shape(&poses.tool);
         let mut arm: Vec<(Pose, &dyn Shape, Aabb)> = self
             .geometry
             .capsules
@@ -261,19 +263,18 @@ impl Robot {
             .zip(&poses.links)
             .map(|((shape, aabb), pose)| (*pose, shape as &dyn Shape, aabb))
             .collect();
-        if let Some(pose) = held {
-            arm.push((pose, &cube, Aabb::of_cuboid(&pose, scene.parcel_half())));
+        if let Some((pose, shape)) = &held {
+            arm.push((*pose, shape, Aabb::of_cuboid(pose, shape.half_extents)));
         }
         let mut nearest = f32::INFINITY;
-        for (parcel_pose, parcel_box) in &parcels {
+        for (parcel_pose, cube, parcel_box) in &parcels {
             for (pose, shape, aabb) in &arm {
                 let bound = aabb.gap(parcel_box);
                 if bound >= horizon.min(nearest) {
                     nearest = nearest.min(bound);
                     continue;
                 }
-                let exact =
-                    distance(pose, *shape, parcel_pose, &cube).map_or(bound, |d| d.distance);
+                let exact = distance(pose, *shape, parcel_pose, cube).map_or(bound, |d| d.distance);
                 nearest = nearest.min(exact);
             }
         }

@@ -1,8 +1,12 @@
-//! Policies for tests and baselines: the scripted heuristic and two random ones.
+//! Policies for tests and baselines: the scripted policy (privileged: it reads the
+//! ground-truth segmentation), the heuristic that sees only the observation, and two
+//! random ones.
 
+mod heuristic;
 mod random;
 mod scripted;
 
+pub use heuristic::HeuristicPolicy;
 pub use random::{RandomPolicy, SafeRandomPolicy};
 pub use scripted::ScriptedPolicy;
 
@@ -19,8 +23,10 @@ pub trait Policy {
 /// The built-in policies by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PolicyKind {
-    /// `scripted`: [`ScriptedPolicy`].
+    /// `scripted`: [`ScriptedPolicy`] (privileged).
     Scripted,
+    /// `heuristic`: [`HeuristicPolicy`] (the observation only).
+    Heuristic,
     /// `random`: [`RandomPolicy`].
     Random,
     /// `random-safe`: [`SafeRandomPolicy`].
@@ -32,6 +38,7 @@ impl PolicyKind {
     pub fn build(self, seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy> {
         match self {
             Self::Scripted => Box::new(ScriptedPolicy::new(scripted.clone())),
+            Self::Heuristic => Box::new(HeuristicPolicy),
             Self::Random => Box::new(RandomPolicy::new(seed)),
             Self::RandomSafe => Box::new(SafeRandomPolicy::new(seed)),
         }
@@ -41,6 +48,7 @@ impl PolicyKind {
     pub fn name(self) -> &'static str {
         match self {
             Self::Scripted => "scripted",
+            Self::Heuristic => "heuristic",
             Self::Random => "random",
             Self::RandomSafe => "random-safe",
         }
@@ -53,9 +61,12 @@ impl FromStr for PolicyKind {
     fn from_str(s: &str) -> anyhow::Result<Self> {
         match s {
             "scripted" => Ok(Self::Scripted),
+            "heuristic" => Ok(Self::Heuristic),
             "random" => Ok(Self::Random),
             "random-safe" => Ok(Self::RandomSafe),
-            other => anyhow::bail!("unknown policy {other:?}: use scripted, random or random-safe"),
+            other => anyhow::bail!(
+                "unknown policy {other:?}: use scripted, heuristic, random or random-safe"
+            ),
         }
     }
 }

@@ -5,7 +5,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unload_sim::camera::Frame;
-use unload_sim::physics::{Grip, PhysicsScene, WallLayout};
+use unload_sim::physics::{Grip, PhysicsScene, SceneLayout};
 use unload_sim::planner::Robot;
 use unload_sim::{Action, EnvConfig, Observation, UnloadEnv};
 
@@ -36,11 +36,11 @@ pub fn floor_pixel(observation: &Observation) -> Action {
     Action::from_index(index)
 }
 
-/// The arm at rest and the scene with the wall of `seed` (not settled), outside an
-/// environment, and the wall's layout.
-pub fn robot_and_scene(config: &EnvConfig, seed: u64) -> (Robot, PhysicsScene, WallLayout) {
+/// The arm at rest and the scene of `seed` (not settled), outside an
+/// environment, and its layout.
+pub fn robot_and_scene(config: &EnvConfig, seed: u64) -> (Robot, PhysicsScene, SceneLayout) {
     let robot = Robot::new(&config.robot, &config.scene).unwrap();
-    let layout = WallLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(seed));
+    let layout = SceneLayout::generate(&config.scene, &mut ChaCha8Rng::seed_from_u64(seed));
     let base = &config.robot.base;
     let scene = PhysicsScene::new(
         &config.scene,

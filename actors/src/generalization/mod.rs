@@ -1,0 +1,126 @@
+//! Generalization: learned checkpoints against the baselines on held-out seeds of each
+//! scene family (`unload generalize`). Every contender plays the same episodes: for each
+//! evaluation family F, held-out seeds `held_out(F, first..first + episodes)`, which no
+//! actor ever trains on ([`unload_sim::seeds`]).
+
+mod report;
+
+pub use report::write_report;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use serde::Serialize;
+use unload_sim::policy::{HeuristicPolicy, SafeRandomPolicy, ScriptedPolicy};
+use unload_sim::rollout::run_episode;
+use unload_sim::seeds::held_out;
+use unload_sim::{EnvConfig, EpisodeSummary, Policy, SceneFamily, UnloadEnv};
+
+use crate::evaluation::CheckpointPlayer;
+
+/// What `unload generalize` compares.
+pub struct GeneralizationPlan {
+    /// Checkpoint directories of training runs (any families).
+    pub checkpoints: Vec<PathBuf>,
+    /// The families to evaluate on.
+    pub scenes: Vec<SceneFamily>,
+    /// Episodes per (contender, family).
+    pub episodes: u64,
+    /// Index of the first held-out seed.
+    pub first_seed: u64,
+}
+
+/// One contender on one evaluation family.
+#[derive(Clone, Debug, Serialize)]
+pub struct Cell {
+    /// `scripted (privileged)`, `heuristic`, `random in W_I` or `learned`.
+    pub policy: String,
+    /// The checkpoint it was loaded from (learned only).
+    pub checkpoint: Option<PathBuf>,
+    /// The family it was trained on (learned only).
+    pub train_scene: Option<SceneFamily>,
+    /// The family it played.
+    pub eval_scene: SceneFamily,
+    /// Fraction of each episode's initial parcels picked, per episode.
+    pub pick_rates: Vec<f32>,
+    /// Mean of `pick_rates`.
+    pub picks: f32,
+    /// Mean picks attempted outside W_I per initial parcel.
+    pub outside_wi: f32,
+    /// Mean parcels removed for leaving W_I per episode.
+    pub fallen: f32,
+    /// Failed picks in W_I by reason, summed over the episodes.
+    pub failures: BTreeMap<String, usize>,
+}
+
+impl Cell {
+    fn of(policy: &str, eval_scene: SceneFamily, summaries: &[EpisodeSummary]) -> Self {
+        let n = summaries.len().max(1) as f32;
+        let pick_rates: Vec<f32> = summaries.iter().map(|s| s.pick_rate).collect();
+        Self {
+            policy: policy.to_string(),
+            checkpoint: None,
+            train_scene: None,
+            eval_scene,
+            picks: pick_rates.iter().sum::<f32>() / n,
+            pick_rates,
+            outside_wi: summaries
+                .iter()
+                .map(|s| s.out_of_workspace_rate)
+                .sum::<f32>()
+                / n,
+            fallen: summaries.iter().map(|s| s.fallen as f32).sum::<f32>() / n,
+            failures: EpisodeSummary::failures_of(summaries),
+        }
+    }
+}
+
+/// Plays every contender on every family of `plan`; `progress` hears of each cell done.
+pub fn run_generalization(
+    plan: &GeneralizationPlan,
+    mut progress: impl FnMut(&Cell),
+) -> anyhow::Result<Vec<Cell>> {
+    anyhow::ensure!(plan.episodes >= 1, "--episodes must be at least 1");
+    let mut cells = Vec::new();
+    for &scene in &plan.scenes {
+        let seeds: Vec<u64> = (0..plan.episodes)
+            .map(|i| held_out(scene, plan.first_seed.wrapping_add(i)))
+            .collect();
+        let config = EnvConfig::default().with_scene(scene);
+        let mut env = UnloadEnv::new(config.clone())?;
+        let scripted = config.episode.scripted.clone();
+        let baselines: [(&str, Box<dyn Fn(u64) -> Box<dyn Policy>>); 3] = [
+            (
+                "scripted (privileged)",
+                Box::new(move |_| Box::new(ScriptedPolicy::new(scripted.clone()))),
+            ),
+            ("heuristic", Box::new(|_| Box::new(HeuristicPolicy))),
+            (
+                "random in W_I",
+                Box::new(|seed| Box::new(SafeRandomPolicy::new(seed))),
+            ),
+        ];
+        for (name, make) in &baselines {
+            let summaries = seeds
+                .iter()
+                .map(|&seed| run_episode(&mut env, make(seed).as_mut(), seed, |_, _| Ok(())))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let cell = Cell::of(name, scene, &summaries);
+            progress(&cell);
+            cells.push(cell);
+        }
+        for checkpoint in &plan.checkpoints {
+            let mut player = CheckpointPlayer::open(checkpoint, Some(scene))?;
+            let summaries = seeds
+                .iter()
+                .map(|&seed| player.play(seed, |_, _| Ok(())))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let mut cell = Cell::of("learned", scene, &summaries);
+            cell.checkpoint = Some(checkpoint.clone());
+            cell.train_scene = Some(player.state.env.scene);
+            progress(&cell);
+            cells.push(cell);
+        }
+    }
+    Ok(cells)
+}

@@ -1,0 +1,79 @@
+//! A height field over a rectangle of the floor, in square cells: how high the cartons
+//! placed so far reach, for stacking the next one on top.
+
+/// Heights over `[x0, x0 + nx * cell) x [y0, y0 + ny * cell)`.
+pub(super) struct Heightmap {
+    origin: [f32; 2],
+    cell: f32,
+    nx: usize,
+    ny: usize,
+    heights: Vec<f32>,
+}
+
+/// A rectangle of cells, `x` and `y` half-open index ranges.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Cells {
+    pub x: [usize; 2],
+    pub y: [usize; 2],
+}
+
+impl Heightmap {
+    /// A flat (height 0) field over `[x0, x1) x [y0, y1)`.
+    pub(super) fn new(x: [f32; 2], y: [f32; 2], cell: f32) -> Self {
+        let count = |[a, b]: [f32; 2]| (((b - a) / cell).floor() as usize).max(1);
+        let (nx, ny) = (count(x), count(y));
+        Self {
+            origin: [x[0], y[0]],
+            cell,
+            nx,
+            ny,
+            heights: vec![0.0; nx * ny],
+        }
+    }
+
+    /// Cells along y.
+    pub(super) fn ny(&self) -> usize {
+        self.ny
+    }
+
+    /// The cells a footprint centred at (x, y) with half extents (ex, ey) covers.
+    pub(super) fn cells(&self, [x, y]: [f32; 2], [ex, ey]: [f32; 2]) -> Cells {
+        let index = |v: f32, o: f32, n: usize| (((v - o) / self.cell).max(0.0) as usize).min(n);
+        let span = |c: f32, e: f32, o: f32, n: usize| {
+            let a = index(c - e, o, n);
+            [a.min(n - 1), index(c + e, o, n).max(a + 1).min(n)]
+        };
+        Cells {
+            x: span(x, ex, self.origin[0], self.nx),
+            y: span(y, ey, self.origin[1], self.ny),
+        }
+    }
+
+    /// The highest cell of `cells`.
+    pub(super) fn rest(&self, cells: Cells) -> f32 {
+        self.iter(cells)
+            .map(|i| self.heights[i])
+            .fold(0.0, f32::max)
+    }
+
+    /// Raises every cell of `cells` to at least `z`.
+    pub(super) fn raise(&mut self, cells: Cells, z: f32) {
+        for i in self.iter(cells).collect::<Vec<_>>() {
+            self.heights[i] = self.heights[i].max(z);
+        }
+    }
+
+    /// The height of cell (ix, iy).
+    pub(super) fn at(&self, ix: usize, iy: usize) -> f32 {
+        self.heights[ix * self.ny + iy]
+    }
+
+    /// The world y of the low edge of cell column `iy`.
+    pub(super) fn y_of(&self, iy: usize) -> f32 {
+        self.origin[1] + iy as f32 * self.cell
+    }
+
+    fn iter(&self, c: Cells) -> impl Iterator<Item = usize> + '_ {
+        (c.x[0]..c.x[1]).flat_map(move |ix| (c.y[0]..c.y[1]).map(move |iy| ix * self.ny + iy))
+    }
+}

@@ -1,0 +1,74 @@
+//! Where the parcels of one episode start, what they weigh and what they look like: one
+//! generator per scene family, each drawing from the episode seed alone.
+
+mod heap;
+mod heightmap;
+mod looks;
+mod paper;
+mod stacked;
+
+use crate::camera::Look;
+use crate::config::{SceneConfig, SceneFamily};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+/// One parcel of the initial scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParcelSpawn {
+    /// Creation index, in the order the generator placed the parcels (bottom first); the
+    /// episode's "last created" tie-break among the top parcels uses it.
+    pub id: u32,
+    /// Centre in the world (m).
+    pub center: [f32; 3],
+    /// Body-to-world rotation, a unit quaternion (x, y, z, w).
+    pub rotation: [f32; 4],
+    /// Half edge lengths along the body's axes (m).
+    pub half_extents: [f32; 3],
+    /// Mass (kg).
+    pub mass: f32,
+    /// Colour and markings.
+    pub look: Look,
+}
+
+impl ParcelSpawn {
+    /// An upright parcel (body axes along the world's).
+    fn upright(id: usize, center: [f32; 3], size: [f32; 3], mass: f32, look: Look) -> Self {
+        Self {
+            id: id as u32,
+            center,
+            rotation: [0.0, 0.0, 0.0, 1.0],
+            half_extents: size.map(|e| e / 2.0),
+            mass,
+            look,
+        }
+    }
+}
+
+/// The initial scene of one episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneLayout {
+    /// The family it was generated as (for `blend`, the one drawn).
+    pub family: SceneFamily,
+    /// The parcels in creation order.
+    pub parcels: Vec<ParcelSpawn>,
+}
+
+impl SceneLayout {
+    /// The scene of `scene.family` drawn from `rng` (for `paper` exactly the draws of the
+    /// task: the offset d, then one shade per parcel).
+    pub fn generate(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Self {
+        let family = match scene.family {
+            SceneFamily::Blend => {
+                [SceneFamily::Paper, SceneFamily::Mixed, SceneFamily::Messy][rng.random_range(0..3)]
+            }
+            family => family,
+        };
+        let parcels = match family {
+            // (`blend` was resolved to one of the others above.)
+            SceneFamily::Paper | SceneFamily::Blend => paper::wall(scene, rng),
+            SceneFamily::Mixed => stacked::wall(scene, rng),
+            SceneFamily::Messy => heap::heap(scene, rng),
+        };
+        Self { family, parcels }
+    }
+}

@@ -1,0 +1,110 @@
+//! The `mixed` family: catalogue cartons stacked into one wall over the paper wall's
+//! region. Each carton goes onto the lowest stretch of the skyline so far and rests on the
+//! highest point under it, so rows come out uneven, with gaps and overhangs; a carton is
+//! placed only where its centre of mass is supported.
+
+use super::heightmap::{Cells, Heightmap};
+use super::{ParcelSpawn, looks};
+use crate::config::{SceneConfig, orientations};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+/// Skyline resolution along the wall (m).
+const CELL: f32 = 0.01;
+/// Cartons tried on one stretch of the skyline before it is closed as a gap.
+const TRIES: usize = 12;
+/// Cartons start this far above what they rest on (m): never inside it.
+const CLEARANCE: f32 = 0.001;
+
+pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
+    let region = scene.region();
+    let c = &scene.cartons;
+    let mut skyline = Heightmap::new([region.front, region.front + CELL], region.y, CELL);
+    let n = skyline.ny();
+    let height = |s: &Heightmap, iy: usize| s.at(0, iy);
+    let lowest_edge = c
+        .sizes
+        .iter()
+        .flatten()
+        .copied()
+        .fold(f32::INFINITY, f32::min);
+    let mut parcels = Vec::new();
+    loop {
+        let start = (0..n)
+            .min_by(|&a, &b| height(&skyline, a).total_cmp(&height(&skyline, b)))
+            .expect("the skyline has cells");
+        let floor = height(&skyline, start);
+        if floor + lowest_edge > region.top {
+            break;
+        }
+        let gap_cells = (rng.random_range(c.gap[0]..=c.gap[1]) / CELL).ceil() as usize;
+        let mut placed = None;
+        for _ in 0..TRIES {
+            let size = c.sizes[rng.random_range(0..c.sizes.len())];
+            let [w, h, d] = orientations(size)[rng.random_range(0..6)];
+            let first = start + gap_cells;
+            let last = first + (w / CELL).ceil() as usize;
+            if d > c.heap_depth - c.setback || last > n {
+                continue;
+            }
+            let cells = Cells {
+                x: [0, 1],
+                y: [first, last],
+            };
+            let rest = skyline.rest(cells);
+            let supported: Vec<usize> = (first..last)
+                .filter(|&iy| height(&skyline, iy) >= rest - 1e-4)
+                .collect();
+            let middle = (first + last) / 2;
+            let balanced = supported.first().is_some_and(|&a| a <= middle)
+                && supported.last().is_some_and(|&b| b >= middle);
+            if rest + h <= region.top && balanced {
+                placed = Some(([w, h, d], first, rest));
+                break;
+            }
+        }
+        let Some(([w, h, d], first, rest)) = placed else {
+            // Nothing fits this stretch: close it up to its lower neighbour.
+            let run_end = (start..n)
+                .find(|&iy| height(&skyline, iy) > floor)
+                .unwrap_or(n);
+            let neighbours = [start.checked_sub(1), (run_end < n).then_some(run_end)];
+            let up_to = neighbours
+                .into_iter()
+                .flatten()
+                .map(|iy| height(&skyline, iy))
+                .fold(f32::INFINITY, f32::min)
+                .min(region.top);
+            skyline.raise(
+                Cells {
+                    x: [0, 1],
+                    y: [start, run_end],
+                },
+                up_to,
+            );
+            continue;
+        };
+        let y = skyline.y_of(first) + w / 2.0;
+        let x = region.front + rng.random_range(0.0..=c.setback) + d / 2.0;
+        let center = [x, y, rest + h / 2.0 + CLEARANCE];
+        let mass = rng.random_range(c.density[0]..=c.density[1]) * w * h * d;
+        let look = looks::carton_look(scene, rng, w, h);
+        // Body axes: x = depth, y = width, z = height.
+        parcels.push(ParcelSpawn::upright(
+            parcels.len(),
+            center,
+            [d, w, h],
+            mass,
+            look,
+        ));
+        let last = first + (w / CELL).ceil() as usize;
+        skyline.raise(
+            Cells {
+                x: [0, 1],
+                y: [start, last],
+            },
+            rest + h,
+        );
+    }
+    parcels
+}

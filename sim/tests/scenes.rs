@@ -1,0 +1,180 @@
+//! The scene families: every initial scene is at rest, generated from the seed alone, with
+//! its own parcel count as the horizon; mixed walls are uneven and messy heaps deep and
+//! turned; a heavy carton is lost from the cup; bad catalogues are clear errors.
+
+mod common;
+
+use unload_sim::config::SceneConfig;
+use unload_sim::physics::SceneLayout;
+use unload_sim::policy::{SafeRandomPolicy, ScriptedPolicy};
+use unload_sim::rollout::run_episode;
+use unload_sim::{EnvConfig, SceneFamily, UnloadEnv};
+
+const SCENE: &str = include_str!("../../assets/scene.toml");
+const FAMILIES: [SceneFamily; 3] = [SceneFamily::Paper, SceneFamily::Mixed, SceneFamily::Messy];
+
+fn layout(family: SceneFamily, seed: u64) -> SceneLayout {
+    use rand::SeedableRng;
+    let config = EnvConfig::default().with_scene(family);
+    SceneLayout::generate(
+        &config.scene,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+    )
+}
+
+#[test]
+fn every_family_starts_at_rest() {
+    for family in FAMILIES {
+        let config = EnvConfig::default().with_scene(family);
+        for seed in 0..3 {
+            let (_, mut scene, _) = common::robot_and_scene(&config, seed);
+            scene.settle();
+            let start: Vec<_> = scene
+                .parcels()
+                .iter()
+                .map(|p| (p.id, scene.center(p.id).unwrap()))
+                .collect();
+            for _ in 0..(2.0 / scene.dt()).ceil() as usize {
+                scene.step();
+            }
+            for (id, c) in start {
+                let moved = scene.center(id).unwrap().distance(c);
+                assert!(
+                    moved <= 0.01,
+                    "{family:?} seed {seed}: parcel {id} moved {moved:.4} m in 2 s"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn scenes_come_from_the_seed_alone_and_vary_between_seeds() {
+    for family in [SceneFamily::Mixed, SceneFamily::Messy] {
+        assert_eq!(layout(family, 5), layout(family, 5), "{family:?}");
+        let counts: Vec<usize> = (0..6)
+            .map(|seed| layout(family, seed).parcels.len())
+            .collect();
+        assert!(
+            counts.iter().any(|&n| n != counts[0]),
+            "{family:?}: always {counts:?} parcels"
+        );
+        assert!(
+            counts.iter().all(|&n| n >= 8),
+            "{family:?}: {counts:?} parcels"
+        );
+        let masses: Vec<f32> = (0..6)
+            .flat_map(|s| layout(family, s).parcels)
+            .map(|p| p.mass)
+            .collect();
+        let heaviest = masses.iter().copied().fold(0.0, f32::max);
+        let lightest = masses.iter().copied().fold(f32::INFINITY, f32::min);
+        assert!(
+            lightest < 1.0 && heaviest > 10.0,
+            "{family:?}: masses {lightest}..{heaviest} kg"
+        );
+    }
+}
+
+#[test]
+fn mixed_walls_are_uneven_and_messy_heaps_deep_and_turned() {
+    let tops = |l: &SceneLayout| {
+        let mut tops: Vec<i32> = l
+            .parcels
+            .iter()
+            .map(|p| ((p.center[2] + p.half_extents[2]) * 100.0).round() as i32)
+            .collect();
+        tops.sort();
+        tops.dedup();
+        tops.len()
+    };
+    assert!(
+        tops(&layout(SceneFamily::Mixed, 1)) >= 6,
+        "mixed rows are as even as a grid"
+    );
+    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Messy)).unwrap();
+    env.reset(2);
+    let scene = env.scene().unwrap();
+    let boxes: Vec<_> = scene.parcels().iter().map(|p| scene.aabb(p)).collect();
+    // Two deep: a parcel stands behind another that hides part of it from the front.
+    let behind = boxes.iter().any(|a| {
+        boxes.iter().any(|b| {
+            let overlap = |i: usize| a.max[i].min(b.max[i]) - a.min[i].max(b.min[i]);
+            b.min.x >= a.max.x - 0.02 && overlap(1) > 0.1 && overlap(2) > 0.1
+        })
+    });
+    assert!(behind, "no parcel of the messy heap stands behind another");
+    let turned = scene.parcels().iter().filter(|p| {
+        let up = scene.pose(p).rotation * rapier3d::math::Vector::Z;
+        let axis_angle = (scene.pose(p).rotation.w.abs().min(1.0).acos() * 2.0).to_degrees();
+        up.z < 0.996 || axis_angle > 5.0
+    });
+    assert!(
+        turned.count() >= 3,
+        "the messy heap has fewer than 3 turned or leaning cartons"
+    );
+}
+
+#[test]
+fn the_horizon_is_the_episode_s_own_parcel_count() {
+    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Mixed)).unwrap();
+    for seed in 0..2 {
+        let mut policy = SafeRandomPolicy::new(seed);
+        let summary = run_episode(&mut env, &mut policy, seed, |_, _| Ok(())).unwrap();
+        assert_eq!(summary.family, SceneFamily::Mixed);
+        assert!(summary.parcels > 0 && summary.parcels != 42, "{summary:?}");
+        assert!(summary.steps <= summary.parcels, "{summary:?}");
+        let rate = summary.picks as f32 / summary.parcels as f32;
+        assert_eq!(summary.pick_rate, rate);
+    }
+}
+
+#[test]
+fn a_carton_heavier_than_the_grip_holds_is_lost_from_the_cup() {
+    let scripted_first_pick = |density: f32| {
+        let mut config = EnvConfig::default().with_scene(SceneFamily::Mixed);
+        config.scene.cartons.density = [density, density];
+        let mut env = UnloadEnv::new(config.clone()).unwrap();
+        let observation = env.reset(4);
+        let mut policy = ScriptedPolicy::new(config.episode.scripted.clone());
+        use unload_sim::policy::Policy;
+        env.step(policy.act(&observation)).unwrap().info
+    };
+    let light = scripted_first_pick(20.0);
+    assert!(light.success, "a light carton: {light:?}");
+    let heavy = scripted_first_pick(3000.0);
+    let failure = heavy.failure.clone().unwrap_or_default();
+    assert!(
+        !heavy.success && failure.contains("lost from the cup"),
+        "a heavy carton: {heavy:?}"
+    );
+}
+
+#[test]
+fn bad_families_and_catalogues_are_errors_that_name_the_key() {
+    for (from, to, expected) in [
+        ("family = \"paper\"", "family = \"tidy\"", "family"),
+        (
+            "[0.20, 0.15, 0.15]",
+            "[0.20, -0.15, 0.15]",
+            "cartons.sizes[0]",
+        ),
+        ("[0.20, 0.15, 0.15]", "[2.0, 1.9, 1.8]", "cartons.sizes[0]"),
+        (
+            "density = [20.0, 240.0]",
+            "density = [-20.0, 240.0]",
+            "cartons.density",
+        ),
+        (
+            "density = [20.0, 240.0]",
+            "density = [240.0, 20.0]",
+            "cartons.density",
+        ),
+        ("white = 0.2", "white = 1.5", "cartons.white"),
+    ] {
+        assert!(SCENE.contains(from), "{from}");
+        let error = SceneConfig::from_toml_str(&SCENE.replacen(from, to, 1)).unwrap_err();
+        let message = format!("{error:#}");
+        assert!(message.contains(expected), "{to}: {message}");
+    }
+}

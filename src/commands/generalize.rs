@@ -1,0 +1,59 @@
+//! `unload generalize`: checkpoints and the baselines (scripted, privileged; the
+//! observation-only heuristic; random in W_I) on held-out seeds of each scene family,
+//! as `generalization.{csv,json,png}`.
+
+use std::path::PathBuf;
+
+use unload_actors::generalization::{GeneralizationPlan, run_generalization, write_report};
+use unload_sim::SceneFamily;
+
+/// Arguments of `unload generalize`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// A checkpoint directory of a training run; repeat for several (any families).
+    #[arg(long)]
+    checkpoint: Vec<PathBuf>,
+    /// Families to evaluate on, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "paper,mixed,messy")]
+    scenes: Vec<SceneFamily>,
+    /// Episodes per policy and family.
+    #[arg(long, default_value_t = 10)]
+    episodes: u64,
+    /// Index of the first held-out seed of each family.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Directory for the table and the plot.
+    #[arg(long, default_value = "runs/generalization")]
+    out: PathBuf,
+}
+
+/// Plays every contender, printing one line per (policy, family), and writes the report.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let plan = GeneralizationPlan {
+        checkpoints: args.checkpoint,
+        scenes: args.scenes,
+        episodes: args.episodes,
+        first_seed: args.seed,
+    };
+    let cells = run_generalization(&plan, |cell| {
+        let trained = cell
+            .train_scene
+            .map(|f| format!(" (trained on {})", f.name()));
+        eprintln!(
+            "{}{} on {}: picks {:.3}, outside W_I {:.3}, fallen {:.1}/episode",
+            cell.policy,
+            trained.unwrap_or_default(),
+            cell.eval_scene.name(),
+            cell.picks,
+            cell.outside_wi,
+            cell.fallen
+        );
+    })?;
+    write_report(&args.out, &cells)?;
+    println!("{}", serde_json::to_string(&cells)?);
+    eprintln!(
+        "wrote {}/generalization.{{csv,json,png}}",
+        args.out.display()
+    );
+    Ok(())
+}
