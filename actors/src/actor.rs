@@ -116,7 +116,9 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         let seed = episode_seed(self.settings.seed, self.settings.id, self.progress.episodes);
         let mut obs = self.env.reset(seed);
         self.window = NStepWindow::new(self.settings.n_step, self.settings.gamma);
-        for step in 0u16.. {
+        // A scene with no parcel left in W_I after settling is over before it starts.
+        let empty = self.env.is_done();
+        for step in (0u16..).take_while(|_| !empty) {
             self.refresh_weights();
             let mask = WorkspaceMask::from_bools(&obs.workspace_mask);
             let action = self.choose(&obs, &mask);

@@ -366,6 +366,36 @@ mod tests {
     }
 
     #[test]
+    fn scene_presets_extend_quick_and_change_only_the_scene() {
+        let quick = TrainConfig::preset("quick").unwrap();
+        for (name, scene) in [("mixed", SceneFamily::Mixed), ("blend", SceneFamily::Blend)] {
+            let preset = TrainConfig::preset(name).unwrap();
+            assert_eq!(preset.env.scene, scene);
+            let mut back = preset.clone();
+            back.env.scene = quick.env.scene;
+            assert_eq!(back.to_toml().unwrap(), quick.to_toml().unwrap(), "{name}");
+        }
+        // A file's own keys win over the preset's, table by table.
+        let own = TrainConfig::from_toml(
+            "extends = \"quick\"\n[schedule]\nenv_steps = 77\n[env]\nscene = \"messy\"\n",
+        )
+        .unwrap();
+        assert_eq!(
+            (own.schedule.env_steps, own.env.scene),
+            (77, SceneFamily::Messy)
+        );
+        assert_eq!(own.schedule.random_steps, quick.schedule.random_steps);
+        for (text, expected) in [
+            ("extends = \"fast\"", "unknown preset"),
+            ("extends = 3", "extends must be"),
+            ("extends = \"quick\"\n[env]\nscene = \"tidy\"", "tidy"),
+        ] {
+            let error = format!("{:#}", TrainConfig::from_toml(text).unwrap_err());
+            assert!(error.contains(expected), "{text}: {error}");
+        }
+    }
+
+    #[test]
     fn the_resolved_config_round_trips_through_toml() {
         let mut quick = TrainConfig::preset("quick").unwrap();
         quick.schedule.actors = 3;

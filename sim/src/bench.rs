@@ -35,7 +35,7 @@ pub struct SimBench {
     pub reference_s_per_decision: f64,
     /// decisions_per_s * reference_s_per_decision.
     pub speedup: f64,
-    /// Median simulated seconds (arm motion and settling) per successful pick.
+    /// Simulated seconds (arm motion and settling) per successful pick, over all episodes.
     pub sim_s_per_pick: f64,
     /// 3600 / sim_s_per_pick: cases an hour at the simulated arm's pace.
     pub cases_per_hour: f64,
@@ -49,7 +49,7 @@ pub fn bench_scripted(config: EnvConfig, episodes: usize, seed: u64) -> Result<S
     let mut picks = Vec::new();
     let (mut physics, mut render, mut ik) = (Vec::new(), Vec::new(), Vec::new());
     let mut steps = Vec::new();
-    let mut per_pick = Vec::new();
+    let (mut sim_seconds, mut picked) = (0.0, 0);
     for e in 0..episodes {
         // A fresh environment per episode keeps each timing on its own.
         let mut env = UnloadEnv::new(config.clone())?;
@@ -61,14 +61,16 @@ pub fn bench_scripted(config: EnvConfig, episodes: usize, seed: u64) -> Result<S
         let per = |d: std::time::Duration| d.as_secs_f64() * 1e3 / summary.steps as f64;
         rates.push(summary.steps as f64 / wall);
         picks.push(summary.picks as f64);
-        per_pick.push(f64::from(summary.sim_seconds) / summary.picks.max(1) as f64);
+        sim_seconds += f64::from(summary.sim_seconds);
+        picked += summary.picks;
         steps.push(physics_steps_per_decision(&env, summary.steps));
         physics.push(per(timings.physics));
         render.push(per(timings.render));
         ik.push(per(timings.ik));
     }
     let decisions_per_s = median(&mut rates);
-    let sim_s_per_pick = median(&mut per_pick);
+    // Over all episodes: an episode without a pick adds its time and no pick.
+    let sim_s_per_pick = sim_seconds / picked.max(1) as f64;
     Ok(SimBench {
         sim_s_per_pick,
         cases_per_hour: 3600.0 / sim_s_per_pick,

@@ -14,6 +14,10 @@ pub fn run_episode(
 ) -> Result<EpisodeSummary> {
     let mut observation = env.reset(seed);
     observe(env, None)?;
+    // A scene can come to rest with no parcel left in W_I: an episode of no decisions.
+    if env.is_done() {
+        return Ok(env.summary().clone());
+    }
     loop {
         let result = env.step(policy.act(&observation))?;
         observe(env, Some(&result))?;

@@ -116,44 +116,100 @@ fn mixed_walls_are_uneven_and_messy_heaps_deep_and_turned() {
 }
 
 #[test]
-fn the_horizon_is_the_episode_s_own_parcel_count() {
+fn the_horizon_and_the_rates_count_the_episode_s_own_parcels() {
     let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Mixed)).unwrap();
     for seed in 0..2 {
+        let mut start = 0;
         let mut policy = SafeRandomPolicy::new(seed);
-        let summary = run_episode(&mut env, &mut policy, seed, |_, _| Ok(())).unwrap();
+        let summary = run_episode(&mut env, &mut policy, seed, |env, step| {
+            if step.is_none() {
+                start = env.scene().unwrap().parcels().len();
+            }
+            Ok(())
+        })
+        .unwrap();
         assert_eq!(summary.family, SceneFamily::Mixed);
-        assert!(summary.parcels > 0 && summary.parcels != 42, "{summary:?}");
-        assert!(summary.steps <= summary.parcels, "{summary:?}");
-        let rate = summary.picks as f32 / summary.parcels as f32;
-        assert_eq!(summary.pick_rate, rate);
+        assert!(start > 0 && start != 42, "{start} parcels");
+        assert_eq!(summary.parcels, start, "{summary:?}");
+        assert_eq!(summary.pick_rate, summary.picks as f32 / start as f32);
+        assert_eq!(
+            summary.out_of_workspace_rate,
+            summary.out_of_workspace as f32 / start as f32
+        );
+    }
+}
+
+#[test]
+fn generated_cartons_never_start_inside_each_other() {
+    use rapier3d::math::{Pose, Rot3, Vector};
+    use rapier3d::parry::query::intersection_test;
+    use rapier3d::parry::shape::Cuboid;
+    for family in [SceneFamily::Mixed, SceneFamily::Messy] {
+        for seed in 0..4 {
+            let parcels = layout(family, seed).parcels;
+            let solid = |p: &unload_sim::physics::ParcelSpawn| {
+                let [x, y, z, w] = p.rotation;
+                let pose = Pose::from_parts(Vector::from(p.center), Rot3::from_xyzw(x, y, z, w));
+                // Shrunk by 1 mm: touching is allowed, overlapping is not.
+                (
+                    pose,
+                    Cuboid::new(Vector::from(p.half_extents) - Vector::splat(0.001)),
+                )
+            };
+            for (i, a) in parcels.iter().enumerate() {
+                let (pa, ca) = solid(a);
+                assert!(
+                    pa.translation.z - a.half_extents[2] >= -1e-4,
+                    "{family:?} {seed}: {a:?} under the floor"
+                );
+                for b in &parcels[i + 1..] {
+                    let (pb, cb) = solid(b);
+                    let hit = intersection_test(&pa, &ca, &pb, &cb).unwrap().intersecting;
+                    assert!(
+                        !hit,
+                        "{family:?} seed {seed}: parcels {} and {} overlap",
+                        a.id, b.id
+                    );
+                }
+            }
+        }
     }
 }
 
 #[test]
 fn a_carton_heavier_than_the_grip_holds_is_lost_from_the_cup() {
-    let scripted_first_pick = |density: f32| {
+    let scripted_episode = |density: f32| {
         let mut config = EnvConfig::default().with_scene(SceneFamily::Mixed);
         config.scene.cartons.density = [density, density];
         let mut env = UnloadEnv::new(config.clone()).unwrap();
-        let observation = env.reset(4);
         let mut policy = ScriptedPolicy::new(config.episode.scripted.clone());
-        use unload_sim::policy::Policy;
-        env.step(policy.act(&observation)).unwrap().info
+        run_episode(&mut env, &mut policy, 4, |_, _| Ok(())).unwrap()
     };
-    let light = scripted_first_pick(20.0);
-    assert!(light.success, "a light carton: {light:?}");
-    let heavy = scripted_first_pick(3000.0);
-    let failure = heavy.failure.clone().unwrap_or_default();
+    let lost = |s: &unload_sim::EpisodeSummary| {
+        s.failures
+            .iter()
+            .filter(|(kind, _)| kind.contains("lost from the cup"))
+            .map(|(_, n)| n)
+            .sum::<usize>()
+    };
+    let light = scripted_episode(20.0);
     assert!(
-        !heavy.success && failure.contains("lost from the cup"),
-        "a heavy carton: {heavy:?}"
+        light.picks > 0 && lost(&light) == 0,
+        "light cartons: {light:?}"
+    );
+    // The smallest carton of the catalogue at this density weighs 90 kg.
+    let heavy = scripted_episode(20_000.0);
+    assert!(
+        heavy.picks == 0 && lost(&heavy) > 0,
+        "heavy cartons: {heavy:?}"
     );
 }
 
 #[test]
 fn bad_families_and_catalogues_are_errors_that_name_the_key() {
+    let mixed = SCENE.replacen("family = \"paper\"", "family = \"mixed\"", 1);
     for (from, to, expected) in [
-        ("family = \"paper\"", "family = \"tidy\"", "family"),
+        ("family = \"mixed\"", "family = \"tidy\"", "family"),
         (
             "[0.20, 0.15, 0.15]",
             "[0.20, -0.15, 0.15]",
@@ -171,9 +227,12 @@ fn bad_families_and_catalogues_are_errors_that_name_the_key() {
             "cartons.density",
         ),
         ("white = 0.2", "white = 1.5", "cartons.white"),
+        ("[0.20, 0.15, 0.15]", "[0.20, 0.15, 0.02]", "at least"),
+        ("setback = 0.04", "setback = 0.9", "cartons.setback"),
+        ("gap = [0.002, 0.03]", "gap = [0.002, 0.9]", "cartons.gap"),
     ] {
-        assert!(SCENE.contains(from), "{from}");
-        let error = SceneConfig::from_toml_str(&SCENE.replacen(from, to, 1)).unwrap_err();
+        assert!(mixed.contains(from), "{from}");
+        let error = SceneConfig::from_toml_str(&mixed.replacen(from, to, 1)).unwrap_err();
         let message = format!("{error:#}");
         assert!(message.contains(expected), "{to}: {message}");
     }

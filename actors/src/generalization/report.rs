@@ -18,23 +18,21 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
     for c in cells {
         let extreme = |f: fn(f32, f32) -> f32, start| c.pick_rates.iter().copied().fold(start, f);
         let failures: Vec<String> = c.failures.iter().map(|(k, n)| format!("{k}={n}")).collect();
+        let checkpoint = c.checkpoint.as_ref().map(|p| p.display().to_string());
         writeln!(
             csv,
-            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.2},\"{}\"",
-            c.policy,
+            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.2},{}",
+            quoted(&c.policy),
             c.train_scene.map_or("", |f| f.name()),
             c.eval_scene.name(),
-            c.checkpoint
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_default(),
+            quoted(&checkpoint.unwrap_or_default()),
             c.pick_rates.len(),
             c.picks,
             extreme(f32::min, f32::INFINITY),
             extreme(f32::max, 0.0),
             c.outside_wi,
             c.fallen,
-            failures.join("; ")
+            quoted(&failures.join("; "))
         )?;
     }
     let write = |name: &str, text: String| {
@@ -68,6 +66,11 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
         &groups,
         ((110 * groups.len()).max(480) as u32, 420),
     )
+}
+
+/// A CSV text field: quoted, inner quotes doubled.
+fn quoted(text: &str) -> String {
+    format!("\"{}\"", text.replace('"', "\"\""))
 }
 
 fn short(policy: &str) -> &str {

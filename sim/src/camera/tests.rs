@@ -433,7 +433,8 @@ fn tape_and_labels_are_drawn_where_they_are_on_the_carton() {
     let front = 1.9 - 0.2;
     let plain = colour_at([front, -0.15, 0.4]);
     let on_label = colour_at([front, 0.1, 0.45]);
-    let on_tape = colour_at([front, 0.0, 0.72]);
+    // The tape's flap down the front face (its top edge is at z = 0.7).
+    let on_tape = colour_at([front, 0.0, 0.67]);
     assert!(
         on_label.iter().zip(&plain).all(|(l, p)| *l > p + 40),
         "label {on_label:?} vs {plain:?}"

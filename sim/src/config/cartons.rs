@@ -79,7 +79,11 @@ pub struct CartonConfig {
 }
 
 impl CartonConfig {
-    /// Checks the catalogue: positive sizes, ordered ranges, probabilities in 0..1.
+    /// The shortest carton edge allowed (m).
+    pub const SMALLEST_EDGE: f32 = 0.08;
+
+    /// Checks the catalogue: sizes of at least [`Self::SMALLEST_EDGE`], ordered ranges,
+    /// probabilities in 0..1.
     pub fn validate(&self) -> Result<()> {
         ensure!(
             !self.sizes.is_empty(),
@@ -87,13 +91,26 @@ impl CartonConfig {
         );
         for (i, size) in self.sizes.iter().enumerate() {
             for edge in size {
-                positive(&format!("cartons.sizes[{i}]"), (*edge).into())?;
+                let name = format!("cartons.sizes[{i}]");
+                positive(&name, (*edge).into())?;
+                ensure!(
+                    *edge >= Self::SMALLEST_EDGE,
+                    "{name} = {size:?}: every edge must be at least {} m (the suction cup's \
+                     face and the generators' resolution)",
+                    Self::SMALLEST_EDGE
+                );
             }
         }
         range("cartons.density", self.density, true)?;
         range("cartons.gap", self.gap, false)?;
         non_negative("cartons.setback", self.setback.into())?;
         positive("cartons.heap_depth", self.heap_depth.into())?;
+        ensure!(
+            self.setback < self.heap_depth,
+            "cartons.setback ({}) must be less than cartons.heap_depth ({})",
+            self.setback,
+            self.heap_depth
+        );
         non_negative("cartons.max_yaw", self.max_yaw.into())?;
         non_negative("cartons.drop_height", self.drop_height.into())?;
         for (name, p) in [
@@ -116,7 +133,7 @@ impl CartonConfig {
     }
 
     /// Whether some orientation of `size` fits a region `width` wide (along y), `height`
-    /// high and `depth` deep (along x).
+    /// high and `depth` deep (along x): where both generators can place it.
     pub fn fits(size: [f32; 3], width: f32, height: f32, depth: f32) -> bool {
         orientations(size)
             .iter()

@@ -16,7 +16,9 @@ pub use robot::{
     Axis, BaseConfig, ControllerConfig, IkConfig, JOINTS, JointConfig, PlannerConfig, PostPickPath,
     RobotConfig, ToolConfig,
 };
-pub use scene::{FloorConfig, ParcelConfig, PhysicsConfig, SceneConfig, WallConfig, WallRegion};
+pub use scene::{
+    FloorConfig, MESSY_LOWEST_TOP, ParcelConfig, PhysicsConfig, SceneConfig, WallConfig, WallRegion,
+};
 
 use crate::camera::CameraConfig;
 use anyhow::{Result, bail};

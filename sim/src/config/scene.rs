@@ -10,13 +10,16 @@ use serde::Deserialize;
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneConfig {
-    /// Which scene an episode starts from.
+    /// Which scene an episode starts from (default `paper`).
+    #[serde(default)]
     pub family: SceneFamily,
     /// Where the parcels stand (`paper`), and the region the other families fill.
     pub wall: WallConfig,
     /// What each parcel of the `paper` wall is (friction and restitution: every carton's).
     pub parcel: ParcelConfig,
-    /// The carton catalogue of the `mixed` and `messy` scenes.
+    /// The carton catalogue of the `mixed` and `messy` scenes (default: the embedded
+    /// `assets/scene.toml`'s).
+    #[serde(default = "embedded_cartons")]
     pub cartons: CartonConfig,
     /// The floor plane z = 0.
     pub floor: FloorConfig,
@@ -100,6 +103,13 @@ pub struct PhysicsConfig {
 
 toml_config!(SceneConfig, "scene config", "assets/scene.toml");
 
+/// The lowest top of a messy heap, as a fraction of the wall region's.
+pub const MESSY_LOWEST_TOP: f32 = 0.6;
+
+fn embedded_cartons() -> CartonConfig {
+    SceneConfig::default().cartons
+}
+
 impl SceneConfig {
     /// Checks the values are physically meaningful.
     pub fn validate(&self) -> Result<()> {
@@ -136,16 +146,8 @@ impl SceneConfig {
             p.shade
         );
         non_negative("floor.friction", self.floor.friction.into())?;
-        self.cartons.validate()?;
-        let region = self.region();
-        let (width, height) = (region.y[1] - region.y[0], region.top);
-        for (i, size) in self.cartons.sizes.iter().enumerate() {
-            ensure!(
-                CartonConfig::fits(*size, width, height, self.cartons.heap_depth),
-                "cartons.sizes[{i}] = {size:?} fits the wall region ({width:.3} m wide, \
-                 {height:.3} m high, cartons.heap_depth = {} m deep) in no orientation",
-                self.cartons.heap_depth
-            );
+        if self.family != SceneFamily::Paper {
+            self.validate_cartons()?;
         }
         let ph = &self.physics;
         positive("physics.dt", ph.dt.into())?;
@@ -178,6 +180,32 @@ impl SceneConfig {
     /// Number of parcels in the `paper` wall.
     pub fn parcel_count(&self) -> usize {
         self.wall.rows * self.wall.columns
+    }
+
+    /// Checks the catalogue against the region its scenes fill: every carton fits, in
+    /// some orientation, the lowest heap, behind the largest setback, with a gap beside it.
+    fn validate_cartons(&self) -> Result<()> {
+        let c = &self.cartons;
+        c.validate()?;
+        let region = self.region();
+        let width = region.y[1] - region.y[0];
+        ensure!(
+            c.gap[1] < width / 4.0,
+            "cartons.gap = {:?}: the largest gap must be under a quarter of the wall's width \
+             ({width:.3} m)",
+            c.gap
+        );
+        let (height, depth) = (region.top * MESSY_LOWEST_TOP, c.heap_depth - c.setback);
+        for (i, size) in c.sizes.iter().enumerate() {
+            ensure!(
+                CartonConfig::fits(*size, width - c.gap[1], height, depth),
+                "cartons.sizes[{i}] = {size:?} fits the wall region ({:.3} m wide after \
+                 cartons.gap, {height:.3} m high: the lowest messy heap, {depth:.3} m deep: \
+                 cartons.heap_depth - cartons.setback) in no orientation",
+                width - c.gap[1]
+            );
+        }
+        Ok(())
     }
 
     /// The longest space diagonal of a parcel this family's scenes can hold (m).

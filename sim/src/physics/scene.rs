@@ -374,9 +374,23 @@ impl PhysicsScene {
         self.arm_synced = true;
     }
 
-    /// Marks that the arm moved on without the world being told (no physics was needed).
-    pub fn arm_moved_unseen(&mut self) {
+    /// Marks that the arm moved on to `poses` without the world being told (no physics
+    /// was needed). The held parcel's weight still counts against the grip: it is let go
+    /// when the static load pulls it off the cup (along the cup axis) or along the cup's
+    /// face harder than the grip holds.
+    pub fn arm_moved_unseen(&mut self, poses: &ArmPoses) {
         self.arm_synced = false;
+        let Some(held) = self.held else { return };
+        let Some(i) = self.find(held.id) else { return };
+        let body = &self.world.bodies[self.parcels[i].handle];
+        let weight = self.world.gravity * body.mass();
+        let axis = poses.tool.rotation * Vector::X;
+        let pull_off = weight.dot(axis).max(0.0);
+        let shear = (weight - axis * weight.dot(axis)).length();
+        if pull_off > self.grip.normal || shear > self.grip.shear {
+            self.teleport_arm(poses);
+            self.release();
+        }
     }
 
     /// Steps the world while the arm moves from `from` (where it was at the step's start)

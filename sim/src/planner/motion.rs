@@ -215,7 +215,7 @@ impl Robot {
                 scene.step_with_arm(&start, &poses);
                 self.log.touch(scene.link_contacts());
             } else {
-                scene.arm_moved_unseen();
+                scene.arm_moved_unseen(&poses);
             }
             if let Some(end) = contact {
                 self.clock += t;

@@ -6,9 +6,11 @@
 //! 1. A pixel is on a front face when its point lies in W_I and its right and lower
 //!    neighbours' points (where seen) lie within `FLAT` of it along x: the surface there
 //!    faces the robot. Top faces and the floor run along x and drop out.
-//! 2. Front pixels are joined into faces with their 4-neighbours when the points agree
-//!    within `FLAT` along x and the colours within `EDGE` (sum of |dRGB|): a step in depth
-//!    or in colour is taken for the border between two cartons.
+//! 2. Front pixels are grown into faces from a seed pixel: a 4-neighbour joins when its
+//!    point lies within `FLAT` of its neighbour's along x and its colour within `EDGE`
+//!    (sum of |dRGB|) of the face's mean colour so far: a step in depth or in colour is
+//!    taken for the border between two cartons (comparing with the mean, not with the
+//!    neighbour, keeps the blended pixels along a border from bridging two faces).
 //! 3. Faces smaller than `MIN_PIXELS` (tape, labels, slivers) are ignored. Of the rest,
 //!    those whose highest point lies within `TIE` of the highest face's compete, and the
 //!    one on the right (lowest mean y) wins, as the scripted policy's default order.
@@ -19,8 +21,8 @@ use crate::env::{Action, NUM_ACTIONS, OBS_SIZE, Observation};
 
 /// Largest step along x between neighbouring points of one front face (m).
 const FLAT: f32 = 0.03;
-/// Largest colour step (sum of |dR| + |dG| + |dB|, 8-bit) inside one face.
-const EDGE: i32 = 30;
+/// Largest colour difference (sum of |dR| + |dG| + |dB|, 8-bit) from a face's mean.
+const EDGE: f32 = 30.0;
 /// Fewest pixels of a face worth picking at.
 const MIN_PIXELS: usize = 4;
 /// Faces whose tops lie within this of the highest count as equally high (m).
@@ -45,12 +47,8 @@ fn point(observation: &Observation, i: usize) -> [f32; 3] {
     ]
 }
 
-fn color_step(observation: &Observation, a: usize, b: usize) -> i32 {
-    (0..3)
-        .map(|c| {
-            (i32::from(observation.rgb[3 * a + c]) - i32::from(observation.rgb[3 * b + c])).abs()
-        })
-        .sum()
+fn color(observation: &Observation, i: usize) -> [f32; 3] {
+    std::array::from_fn(|c| f32::from(observation.rgb[3 * i + c]))
 }
 
 /// The right and lower neighbours of pixel `i`.
@@ -98,18 +96,23 @@ impl HeuristicPolicy {
             }
             seen[start] = true;
             let mut pixels = vec![start];
+            let mut sum = color(observation, start);
             let mut next = 0;
             while next < pixels.len() {
                 let i = pixels[next];
                 next += 1;
                 for j in neighbours(i) {
-                    let joined = front[j]
-                        && !seen[j]
-                        && (point(observation, i)[0] - point(observation, j)[0]).abs() <= FLAT
-                        && color_step(observation, i, j) <= EDGE;
-                    if joined {
+                    if !front[j] || seen[j] {
+                        continue;
+                    }
+                    let n = pixels.len() as f32;
+                    let c = color(observation, j);
+                    let step: f32 = (0..3).map(|k| (c[k] - sum[k] / n).abs()).sum();
+                    let flat = (point(observation, i)[0] - point(observation, j)[0]).abs() <= FLAT;
+                    if flat && step <= EDGE {
                         seen[j] = true;
                         pixels.push(j);
+                        sum = std::array::from_fn(|k| sum[k] + c[k]);
                     }
                 }
             }

@@ -4,8 +4,8 @@
 //! edge lean, tip and lie on each other.
 
 use super::heightmap::Heightmap;
-use super::{ParcelSpawn, looks};
-use crate::config::{SceneConfig, orientations};
+use super::{MAX_PARCELS, ParcelSpawn, looks};
+use crate::config::{MESSY_LOWEST_TOP, SceneConfig, orientations};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -22,10 +22,10 @@ pub(super) fn heap(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
     let back = region.front + c.heap_depth;
     let mut field = Heightmap::new([region.front, back], region.y, CELL);
     // Heaps differ in height from episode to episode.
-    let top = region.top * rng.random_range(0.6..=1.0);
+    let top = region.top * rng.random_range(MESSY_LOWEST_TOP..=1.0);
     let mut parcels = Vec::new();
     let mut misses = 0;
-    while misses < MISSES {
+    while misses < MISSES && parcels.len() < MAX_PARCELS {
         let size = c.sizes[rng.random_range(0..c.sizes.len())];
         let [w, h, d] = orientations(size)[rng.random_range(0..6)];
         let yaw = rng.random_range(-c.max_yaw..=c.max_yaw);
@@ -52,8 +52,8 @@ pub(super) fn heap(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
             continue;
         }
         misses = 0;
-        field.raise(field.cells(at, half), rest + h);
-        let center = [at[0], at[1], rest + h / 2.0 + c.drop_height];
+        field.raise(field.cells(at, half), rest + c.drop_height + h);
+        let center = [at[0], at[1], rest + c.drop_height + h / 2.0];
         let mass = rng.random_range(c.density[0]..=c.density[1]) * w * h * d;
         let look = looks::carton_look(scene, rng, w, h);
         let mut spawn = ParcelSpawn::upright(parcels.len(), center, [d, w, h], mass, look);

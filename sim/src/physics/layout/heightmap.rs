@@ -36,12 +36,14 @@ impl Heightmap {
         self.ny
     }
 
-    /// The cells a footprint centred at (x, y) with half extents (ex, ey) covers.
+    /// The cells a footprint centred at (x, y) with half extents (ex, ey) touches (those
+    /// it covers in part included).
     pub(super) fn cells(&self, [x, y]: [f32; 2], [ex, ey]: [f32; 2]) -> Cells {
-        let index = |v: f32, o: f32, n: usize| (((v - o) / self.cell).max(0.0) as usize).min(n);
+        let cell = self.cell;
         let span = |c: f32, e: f32, o: f32, n: usize| {
-            let a = index(c - e, o, n);
-            [a.min(n - 1), index(c + e, o, n).max(a + 1).min(n)]
+            let a = (((c - e - o) / cell).floor().max(0.0) as usize).min(n - 1);
+            let b = (((c + e - o) / cell).ceil().max(0.0) as usize).clamp(a + 1, n);
+            [a, b]
         };
         Cells {
             x: span(x, ex, self.origin[0], self.nx),

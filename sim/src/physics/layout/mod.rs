@@ -12,6 +12,10 @@ use crate::config::{SceneConfig, SceneFamily};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
+/// The most parcels a generated scene holds (the catalogue's smallest cartons fill the
+/// region with fewer).
+pub const MAX_PARCELS: usize = 200;
+
 /// One parcel of the initial scene.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParcelSpawn {

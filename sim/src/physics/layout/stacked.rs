@@ -4,7 +4,7 @@
 //! placed only where its centre of mass is supported.
 
 use super::heightmap::{Cells, Heightmap};
-use super::{ParcelSpawn, looks};
+use super::{MAX_PARCELS, ParcelSpawn, looks};
 use crate::config::{SceneConfig, orientations};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -19,7 +19,9 @@ const CLEARANCE: f32 = 0.001;
 pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
     let region = scene.region();
     let c = &scene.cartons;
+    // Where the next carton may go (closed gaps included) and where cartons really are.
     let mut skyline = Heightmap::new([region.front, region.front + CELL], region.y, CELL);
+    let mut tops = Heightmap::new([region.front, region.front + CELL], region.y, CELL);
     let n = skyline.ny();
     let height = |s: &Heightmap, iy: usize| s.at(0, iy);
     let lowest_edge = c
@@ -29,7 +31,7 @@ pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
         .copied()
         .fold(f32::INFINITY, f32::min);
     let mut parcels = Vec::new();
-    loop {
+    while parcels.len() < MAX_PARCELS {
         let start = (0..n)
             .min_by(|&a, &b| height(&skyline, a).total_cmp(&height(&skyline, b)))
             .expect("the skyline has cells");
@@ -53,7 +55,7 @@ pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
             };
             let rest = skyline.rest(cells);
             let supported: Vec<usize> = (first..last)
-                .filter(|&iy| height(&skyline, iy) >= rest - 1e-4)
+                .filter(|&iy| height(&tops, iy) >= rest - 1e-4)
                 .collect();
             let middle = (first + last) / 2;
             let balanced = supported.first().is_some_and(|&a| a <= middle)
@@ -86,7 +88,7 @@ pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
         };
         let y = skyline.y_of(first) + w / 2.0;
         let x = region.front + rng.random_range(0.0..=c.setback) + d / 2.0;
-        let center = [x, y, rest + h / 2.0 + CLEARANCE];
+        let center = [x, y, rest + CLEARANCE + h / 2.0];
         let mass = rng.random_range(c.density[0]..=c.density[1]) * w * h * d;
         let look = looks::carton_look(scene, rng, w, h);
         // Body axes: x = depth, y = width, z = height.
@@ -98,12 +100,20 @@ pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
             look,
         ));
         let last = first + (w / CELL).ceil() as usize;
+        let top = rest + CLEARANCE + h;
         skyline.raise(
             Cells {
                 x: [0, 1],
                 y: [start, last],
             },
-            rest + h,
+            top,
+        );
+        tops.raise(
+            Cells {
+                x: [0, 1],
+                y: [first, last],
+            },
+            top,
         );
     }
     parcels
