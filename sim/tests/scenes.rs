@@ -78,40 +78,59 @@ fn scenes_come_from_the_seed_alone_and_vary_between_seeds() {
 
 #[test]
 fn mixed_walls_are_uneven_and_messy_heaps_deep_and_turned() {
-    let tops = |l: &SceneLayout| {
-        let mut tops: Vec<i32> = l
-            .parcels
-            .iter()
-            .map(|p| ((p.center[2] + p.half_extents[2]) * 100.0).round() as i32)
-            .collect();
-        tops.sort();
-        tops.dedup();
-        tops.len()
+    // The wall's skyline: the highest top in each 10 cm slice along y.
+    let spread = |l: &SceneLayout| {
+        let mut slices = [f32::NEG_INFINITY; 16];
+        for p in &l.parcels {
+            let slice = (((p.center[1] + 0.805) / 0.1) as usize).min(15);
+            slices[slice] = slices[slice].max(p.center[2] + p.half_extents[2]);
+        }
+        let seen = slices.iter().copied().filter(|t| t.is_finite());
+        let (low, high) = seen.fold((f32::INFINITY, 0.0f32), |(l, h), t| (l.min(t), h.max(t)));
+        high - low
     };
     assert!(
-        tops(&layout(SceneFamily::Mixed, 1)) >= 6,
-        "mixed rows are as even as a grid"
+        spread(&layout(SceneFamily::Paper, 1)) < 0.02,
+        "the paper wall is flat on top"
     );
+    for seed in 0..3 {
+        let s = spread(&layout(SceneFamily::Mixed, seed));
+        assert!(
+            s > 0.1,
+            "mixed seed {seed}: the skyline varies by only {s:.3} m"
+        );
+    }
+    let (mut deep, mut turned) = (0, 0);
     let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Messy)).unwrap();
-    env.reset(2);
-    let scene = env.scene().unwrap();
-    let boxes: Vec<_> = scene.parcels().iter().map(|p| scene.aabb(p)).collect();
-    // Two deep: a parcel stands behind another that hides part of it from the front.
-    let behind = boxes.iter().any(|a| {
-        boxes.iter().any(|b| {
-            let overlap = |i: usize| a.max[i].min(b.max[i]) - a.min[i].max(b.min[i]);
-            b.min.x >= a.max.x - 0.02 && overlap(1) > 0.1 && overlap(2) > 0.1
-        })
-    });
-    assert!(behind, "no parcel of the messy heap stands behind another");
-    let turned = scene.parcels().iter().filter(|p| {
-        let up = scene.pose(p).rotation * rapier3d::math::Vector::Z;
-        let axis_angle = (scene.pose(p).rotation.w.abs().min(1.0).acos() * 2.0).to_degrees();
-        up.z < 0.996 || axis_angle > 5.0
-    });
+    for seed in 0..6 {
+        env.reset(seed);
+        let scene = env.scene().unwrap();
+        let boxes: Vec<_> = scene.parcels().iter().map(|p| scene.aabb(p)).collect();
+        // Two deep: a parcel stands behind another that hides part of it from the front.
+        let behind = boxes.iter().any(|a| {
+            boxes.iter().any(|b| {
+                let overlap = |i: usize| a.max[i].min(b.max[i]) - a.min[i].max(b.min[i]);
+                b.min.x >= a.max.x - 0.02 && overlap(1) > 0.1 && overlap(2) > 0.1
+            })
+        });
+        deep += usize::from(behind);
+        turned += scene
+            .parcels()
+            .iter()
+            .filter(|p| {
+                let up = scene.pose(p).rotation * rapier3d::math::Vector::Z;
+                let angle = (scene.pose(p).rotation.w.abs().min(1.0).acos() * 2.0).to_degrees();
+                up.z < 0.996 || angle > 5.0
+            })
+            .count();
+    }
     assert!(
-        turned.count() >= 3,
-        "the messy heap has fewer than 3 turned or leaning cartons"
+        deep >= 3,
+        "only {deep} of 6 messy heaps are two deep anywhere"
+    );
+    assert!(
+        turned >= 10,
+        "only {turned} turned or leaning cartons in 6 messy heaps"
     );
 }
 
@@ -235,5 +254,38 @@ fn bad_families_and_catalogues_are_errors_that_name_the_key() {
         let error = SceneConfig::from_toml_str(&mixed.replacen(from, to, 1)).unwrap_err();
         let message = format!("{error:#}");
         assert!(message.contains(expected), "{to}: {message}");
+    }
+}
+
+#[test]
+fn generated_scenes_settle_where_they_were_placed() {
+    // A mixed wall stands: few cartons move far. A messy heap slumps, but nothing is
+    // thrown clear of it.
+    for (family, share, reach) in [
+        (SceneFamily::Mixed, 0.1, 0.3),
+        (SceneFamily::Messy, 1.0, 1.0),
+    ] {
+        let config = EnvConfig::default().with_scene(family);
+        let front = config.scene.region().front;
+        let (mut fell, mut all) = (0, 0);
+        for seed in 0..10 {
+            let (_, mut scene, layout) = common::robot_and_scene(&config, seed);
+            scene.settle();
+            all += layout.parcels.len();
+            for p in &layout.parcels {
+                let start = rapier3d::math::Vector::from(p.center);
+                let now = scene.center(p.id).unwrap();
+                fell += usize::from(now.distance(start) > 0.3);
+                assert!(
+                    now.x > front - reach,
+                    "{family:?} seed {seed}: carton {} thrown to {now:?}",
+                    p.id
+                );
+            }
+        }
+        assert!(
+            (fell as f64) <= share * all as f64,
+            "{family:?}: {fell} of {all} cartons fell more than 0.3 m while settling"
+        );
     }
 }

@@ -11,10 +11,9 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use serde::Serialize;
-use unload_sim::policy::{HeuristicPolicy, SafeRandomPolicy, ScriptedPolicy};
 use unload_sim::rollout::run_episode;
 use unload_sim::seeds::held_out;
-use unload_sim::{EnvConfig, EpisodeSummary, Policy, SceneFamily, UnloadEnv};
+use unload_sim::{EnvConfig, EpisodeSummary, PolicyKind, SceneFamily, UnloadEnv};
 
 use crate::evaluation::CheckpointPlayer;
 
@@ -88,22 +87,18 @@ pub fn run_generalization(
             .collect();
         let config = EnvConfig::default().with_scene(scene);
         let mut env = UnloadEnv::new(config.clone())?;
-        let scripted = config.episode.scripted.clone();
-        let baselines: [(&str, Box<dyn Fn(u64) -> Box<dyn Policy>>); 3] = [
-            (
-                "scripted (privileged)",
-                Box::new(move |_| Box::new(ScriptedPolicy::new(scripted.clone()))),
-            ),
-            ("heuristic", Box::new(|_| Box::new(HeuristicPolicy))),
-            (
-                "random in W_I",
-                Box::new(|seed| Box::new(SafeRandomPolicy::new(seed))),
-            ),
+        let baselines = [
+            ("scripted (privileged)", PolicyKind::Scripted),
+            ("heuristic", PolicyKind::Heuristic),
+            ("random in W_I", PolicyKind::RandomSafe),
         ];
-        for (name, make) in &baselines {
+        for (name, kind) in baselines {
             let summaries = seeds
                 .iter()
-                .map(|&seed| run_episode(&mut env, make(seed).as_mut(), seed, |_, _| Ok(())))
+                .map(|&seed| {
+                    let mut policy = kind.build(seed, &config.episode.scripted);
+                    run_episode(&mut env, policy.as_mut(), seed, |_, _| Ok(()))
+                })
                 .collect::<anyhow::Result<Vec<_>>>()?;
             let cell = Cell::of(name, scene, &summaries);
             progress(&cell);

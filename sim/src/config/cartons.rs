@@ -66,6 +66,8 @@ pub struct CartonConfig {
     pub heap_depth: f32,
     /// Largest yaw of a `messy` carton about the vertical (rad).
     pub max_yaw: f32,
+    /// Largest tilt of a `messy` carton about its depth axis as it is dropped (rad).
+    pub max_tilt: f32,
     /// Height above its support from which a `messy` carton is dropped (m).
     pub drop_height: f32,
     /// Probability of a white carton, then of a printed one; the rest are kraft.
@@ -112,6 +114,7 @@ impl CartonConfig {
             self.heap_depth
         );
         non_negative("cartons.max_yaw", self.max_yaw.into())?;
+        non_negative("cartons.max_tilt", self.max_tilt.into())?;
         non_negative("cartons.drop_height", self.drop_height.into())?;
         for (name, p) in [
             ("cartons.white", self.white),

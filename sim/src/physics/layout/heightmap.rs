@@ -65,6 +65,17 @@ impl Heightmap {
         }
     }
 
+    /// The height of the cell holding the point (x, y) (the nearest cell for points
+    /// outside).
+    pub(super) fn height_at(&self, [x, y]: [f32; 2]) -> f32 {
+        let index = |v: f32, o: f32, n: usize| (((v - o) / self.cell).max(0.0) as usize).min(n - 1);
+        let (ix, iy) = (
+            index(x, self.origin[0], self.nx),
+            index(y, self.origin[1], self.ny),
+        );
+        self.at(ix, iy)
+    }
+
     /// The height of cell (ix, iy).
     pub(super) fn at(&self, ix: usize, iy: usize) -> f32 {
         self.heights[ix * self.ny + iy]

@@ -1,7 +1,8 @@
 //! The `mixed` family: catalogue cartons stacked into one wall over the paper wall's
 //! region. Each carton goes onto the lowest stretch of the skyline so far and rests on the
 //! highest point under it, so rows come out uneven, with gaps and overhangs; a carton is
-//! placed only where its centre of mass is supported.
+//! placed only where a carton top (or the floor) lies right under its centre of mass, in
+//! width and in depth, so the wall stands.
 
 use super::heightmap::{Cells, Heightmap};
 use super::{MAX_PARCELS, ParcelSpawn, looks};
@@ -13,15 +14,19 @@ use rand_chacha::ChaCha8Rng;
 const CELL: f32 = 0.01;
 /// Cartons tried on one stretch of the skyline before it is closed as a gap.
 const TRIES: usize = 12;
+/// The middle part of a carton's footprint (a fraction of each half extent) that must
+/// stand on what it rests on, so that it cannot tip over an edge.
+const SUPPORT: f32 = 0.5;
 /// Cartons start this far above what they rest on (m): never inside it.
 const CLEARANCE: f32 = 0.001;
 
 pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
     let region = scene.region();
     let c = &scene.cartons;
-    // Where the next carton may go (closed gaps included) and where cartons really are.
+    // How far up the wall is filled along y (closed gaps included): where to try next;
+    // and where cartons really are, over the floor: what the next one rests on.
     let mut skyline = Heightmap::new([region.front, region.front + CELL], region.y, CELL);
-    let mut tops = Heightmap::new([region.front, region.front + CELL], region.y, CELL);
+    let mut tops = Heightmap::new([region.front, region.front + c.heap_depth], region.y, CELL);
     let n = skyline.ny();
     let height = |s: &Heightmap, iy: usize| s.at(0, iy);
     let lowest_edge = c
@@ -41,31 +46,36 @@ pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
         }
         let gap_cells = (rng.random_range(c.gap[0]..=c.gap[1]) / CELL).ceil() as usize;
         let mut placed = None;
-        for _ in 0..TRIES {
+        'tries: for _ in 0..TRIES {
             let size = c.sizes[rng.random_range(0..c.sizes.len())];
-            let [w, h, d] = orientations(size)[rng.random_range(0..6)];
-            let first = start + gap_cells;
-            let last = first + (w / CELL).ceil() as usize;
-            if d > c.heap_depth - c.setback || last > n {
-                continue;
-            }
-            let cells = Cells {
-                x: [0, 1],
-                y: [first, last],
-            };
-            let rest = skyline.rest(cells);
-            let supported: Vec<usize> = (first..last)
-                .filter(|&iy| height(&tops, iy) >= rest - 1e-4)
-                .collect();
-            let middle = (first + last) / 2;
-            let balanced = supported.first().is_some_and(|&a| a <= middle)
-                && supported.last().is_some_and(|&b| b >= middle);
-            if rest + h <= region.top && balanced {
-                placed = Some(([w, h, d], first, rest));
-                break;
+            let setback = rng.random_range(0.0..=c.setback);
+            // The carton's six ways of lying, from a random one on: the first that stands.
+            let turn = rng.random_range(0..6);
+            for k in 0..6 {
+                let [w, h, d] = orientations(size)[(turn + k) % 6];
+                let first = start + gap_cells;
+                let last = first + (w / CELL).ceil() as usize;
+                if d > c.heap_depth - c.setback || last > n {
+                    continue;
+                }
+                let x = region.front + setback + d / 2.0;
+                let y = skyline.y_of(first) + w / 2.0;
+                // It rests on the highest carton under it; what lies under its middle
+                // (SUPPORT of its width and depth) must be that high.
+                let rest = tops.rest(tops.cells([x, y], [d / 2.0, w / 2.0]));
+                let balanced = [-1.0, 0.0, 1.0].iter().all(|&i: &f32| {
+                    [-1.0, 0.0, 1.0].iter().all(|&j: &f32| {
+                        let at = [x + i * SUPPORT * d / 2.0, y + j * SUPPORT * w / 2.0];
+                        tops.height_at(at) >= rest - 1e-4
+                    })
+                });
+                if rest + h <= region.top && balanced {
+                    placed = Some(([w, h, d], [x, y], first, rest));
+                    break 'tries;
+                }
             }
         }
-        let Some(([w, h, d], first, rest)) = placed else {
+        let Some(([w, h, d], [x, y], first, rest)) = placed else {
             // Nothing fits this stretch: close it up to its lower neighbour.
             let run_end = (start..n)
                 .find(|&iy| height(&skyline, iy) > floor)
@@ -86,8 +96,6 @@ pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
             );
             continue;
         };
-        let y = skyline.y_of(first) + w / 2.0;
-        let x = region.front + rng.random_range(0.0..=c.setback) + d / 2.0;
         let center = [x, y, rest + CLEARANCE + h / 2.0];
         let mass = rng.random_range(c.density[0]..=c.density[1]) * w * h * d;
         let look = looks::carton_look(scene, rng, w, h);
@@ -108,13 +116,7 @@ pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
             },
             top,
         );
-        tops.raise(
-            Cells {
-                x: [0, 1],
-                y: [first, last],
-            },
-            top,
-        );
+        tops.raise(tops.cells([x, y], [d / 2.0, w / 2.0]), top);
     }
     parcels
 }
