@@ -12,22 +12,20 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use unload_actors::launcher::metric_sum;
+use unload_actors::training_config::TrainConfig;
 
 mod common;
 
 const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
-/// A small network and replay so a run takes seconds; `changes` are (from, to) text
-/// replacements on top.
-fn write_config(dir: &Path, changes: &[(&str, &str)]) -> PathBuf {
-    let config = common::small_quick_config().replace(
-        "send_batch = 4",
-        "send_batch = 4\ncheckpoint_every_updates = 10",
-    );
-    let config = changes
-        .iter()
-        .fold(config, |config, (from, to)| config.replace(from, to));
+/// A small network and replay so a run takes seconds, checkpoints every 10 updates;
+/// `change` edits it on top.
+fn write_config(dir: &Path, change: impl FnOnce(&mut TrainConfig)) -> PathBuf {
+    let config = common::small_quick_config(|c| {
+        c.schedule.checkpoint_every_updates = 10;
+        change(c);
+    });
     let path = dir.join("train.toml");
     std::fs::write(&path, config).unwrap();
     path
@@ -244,7 +242,7 @@ fn wait_for<T>(limit: Duration, what: &str, mut ready: impl FnMut() -> Option<T>
 fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = fresh_dir("scraped");
-    write_config(&dir, &[]);
+    write_config(&dir, |_| {});
     let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "200"]);
     let roles = ["launcher", "replay", "learner", "actor-0", "actor-1"];
     let targets = wait_for(Duration::from_secs(120), "every role's endpoint", || {
@@ -363,7 +361,7 @@ fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
 fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = fresh_dir("killed");
-    write_config(&dir, &[("snapshot_period_s = 60", "snapshot_period_s = 2")]);
+    write_config(&dir, |c| c.replay.service.snapshot_period_s = 2);
     let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "400"]);
     let minute = Duration::from_secs(180);
     let restarts = |run: &Launch, role: &str| {
@@ -442,7 +440,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
 fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = fresh_dir("sigterm");
-    write_config(&dir, &[]);
+    write_config(&dir, |_| {});
     let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "100000"]);
     wait_for(Duration::from_secs(180), "3 learner updates", || {
         (run.metric("learner", "learner_updates_total")? >= 3.0).then_some(())
@@ -520,14 +518,8 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
 fn one_actor_plays_the_same_first_episode_in_both_modes() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = fresh_dir("same-episode");
-    let config = write_config(&dir, &[]);
-    let text = std::fs::read_to_string(&config).unwrap();
     // The whole first episode (at most 42 decisions) in the random phase.
-    std::fs::write(
-        &config,
-        text.replace("random_steps = 40", "random_steps = 60"),
-    )
-    .unwrap();
+    let config = write_config(&dir, |c| c.schedule.random_steps = 60);
     let single = Command::new(UNLOAD)
         .args([
             "train",
@@ -553,10 +545,7 @@ fn one_actor_plays_the_same_first_episode_in_both_modes() {
     )
     .finish(Duration::from_secs(300));
 
-    let params = unload_actors::training_config::TrainConfig::from_path(&config)
-        .unwrap()
-        .replay
-        .replay;
+    let params = TrainConfig::from_path(&config).unwrap().replay.replay;
     let first_episode = |run: &str| {
         let replay = unload_replay::PrioritizedReplay::read_snapshot(
             &dir.join(run).join("replay.snapshot"),

@@ -243,3 +243,66 @@ fn reach_map_writes_a_png_and_counts() {
     assert!(faces > 2000 && pickable * 100 >= faces * 98, "{}", lines[0]);
     assert!(dir.join("reach_seed3.png").is_file());
 }
+
+#[test]
+fn generalize_writes_the_baselines_table_and_plot() {
+    let dir = std::env::temp_dir().join(format!("unload-generalize-{}", std::process::id()));
+    let output = unload(&[
+        "generalize",
+        "--scenes",
+        "paper,mixed",
+        "--episodes",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_success(&output);
+    let cells = &json_lines(&output)[0];
+    let cells = cells.as_array().unwrap();
+    // Three baselines on each of the two families, no checkpoint.
+    assert_eq!(cells.len(), 6, "{cells:?}");
+    let scripted_paper = cells
+        .iter()
+        .find(|c| c["policy"] == "scripted (privileged)" && c["eval_scene"] == "paper")
+        .unwrap();
+    assert_eq!(
+        scripted_paper["picks"].as_f64(),
+        Some(1.0),
+        "{scripted_paper}"
+    );
+    let csv = std::fs::read_to_string(dir.join("generalization.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 7, "{csv}");
+    assert!(
+        csv.lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("\"scripted (privileged)\",,paper,"),
+        "{csv}"
+    );
+    assert!(dir.join("generalization.png").is_file());
+}
+
+#[test]
+fn every_role_refuses_an_unknown_scene_family_at_config_load() {
+    let config = temp_file(
+        "bad-scene.toml",
+        "extends = \"quick\"\n[env]\nscene = \"tidy\"\n",
+    );
+    let config = config.to_str().unwrap();
+    let out = std::env::temp_dir().join(format!("unload-bad-scene-{}", std::process::id()));
+    let out = out.to_str().unwrap();
+    for args in [
+        vec!["train", "--config", config, "--out", out],
+        vec!["replay", "--train-config", config],
+        vec!["actor", "--config", config],
+        vec!["learner", "--config", config, "--out", out],
+    ] {
+        let output = unload(&args);
+        assert!(!output.status.success(), "{args:?} accepted the config");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            stderr.contains("env.scene") && stderr.contains("tidy"),
+            "{args:?}: {stderr}"
+        );
+    }
+}

@@ -9,6 +9,9 @@ use unload_learner::LearnerConfig;
 use unload_replay::ReplayConfig;
 use unload_sim::{EnvConfig, RewardKind, SceneFamily};
 
+/// The most actors one run may have (each actor process has its own replay publisher).
+pub const MAX_ACTORS: u32 = 64;
+
 /// The paper's hyperparameters.
 pub const PAPER_PRESET: &str = include_str!("../../assets/train/paper.toml");
 /// A preset that shows learning on a 2-core CPU in about 10 minutes.
@@ -282,8 +285,8 @@ impl TrainConfig {
         );
         ensure!(s.eval_episodes > 0, "schedule.eval_episodes must be > 0");
         ensure!(
-            (1..=64).contains(&s.actors),
-            "schedule.actors must be in 1..=64, got {}",
+            (1..=MAX_ACTORS).contains(&s.actors),
+            "schedule.actors must be in 1..={MAX_ACTORS}, got {}",
             s.actors
         );
         ensure!(

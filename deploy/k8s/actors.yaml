@@ -4,7 +4,7 @@
 # across nodes; Kubernetes restarts a dead actor pod, and it rejoins. Ids must be
 # unique: each pod derives one from its name (1000 + a hash), and the head refuses a
 # duplicate (the pod then retries until the other one's id is freed or it exits and is
-# restarted). Requests come from measured RSS and CPU (README, "Kubernetes").
+# restarted). Requests come from measured RSS and CPU (docs/remote-and-kubernetes.md, "Kubernetes").
 apiVersion: apps/v1
 kind: Deployment
 metadata:

@@ -3,7 +3,7 @@
 # emptyDir) for iceoryx2. Checkpoints, replay snapshots and actor state live on the
 # PersistentVolumeClaim of the StatefulSet, so a restarted pod resumes
 # (--resume-if-present). Remote actors (actors.yaml) connect to the Service
-# `unload-head` on 7447. Requests come from measured RSS and CPU (README, "Kubernetes").
+# `unload-head` on 7447. Requests come from measured RSS and CPU (docs/remote-and-kubernetes.md, "Kubernetes").
 #
 # GPU learner: build the image with `--features cuda`, set `device = "cuda"` in the
 # config (ConfigMap below) and add `nvidia.com/gpu: 1` to the container's limits:

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use unload_actors::builder::{RunOptions, train_single_process};
 use unload_actors::launcher::{LaunchOptions, launch};
-use unload_actors::training_config::TrainConfig;
+use unload_actors::training_config::{MAX_ACTORS, TrainConfig};
 
 /// Arguments of `unload train`.
 #[derive(clap::Args)]
@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long)]
     single_process: bool,
     /// Actor processes (default: the config's schedule.actors).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_ACTORS)))]
     actors: Option<u32>,
     /// Print the final summary as one JSON line (the last line of stdout).
     #[arg(long)]

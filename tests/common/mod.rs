@@ -1,22 +1,29 @@
 //! What the process tests share.
 
-use std::path::Path;
+use unload_actors::training_config::TrainConfig;
 
 /// The quick preset shrunk so a whole multi-process run takes seconds: width / 8,
 /// batch 8 (one batch per env step), a small replay warm-up and random phase, short
 /// evaluations.
-pub fn small_quick_config() -> String {
-    let quick = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/train/quick.toml"),
-    )
-    .unwrap();
-    quick
-        .replace("width_divisor = 4", "width_divisor = 8")
-        .replace("batch_size = 16", "batch_size = 8")
-        .replace("samples_per_insert = 16.0", "samples_per_insert = 8.0")
-        .replace("tolerance = 1600.0", "tolerance = 400.0")
-        .replace("min_size = 100", "min_size = 40")
-        .replace("random_steps = 300", "random_steps = 40")
-        .replace("eval_every_episodes = 5", "eval_every_episodes = 2")
-        .replace("eval_episodes = 3", "eval_episodes = 1")
+pub fn small_quick() -> TrainConfig {
+    let mut config = TrainConfig::preset("quick").unwrap();
+    config.learner.network.width_divisor = 8;
+    config.learner.batch_size = 8;
+    let limiter = &mut config.replay.rate_limiter;
+    limiter.samples_per_insert = 8.0;
+    limiter.tolerance = 400.0;
+    limiter.min_size = 40;
+    config.schedule.random_steps = 40;
+    config.schedule.eval_every_episodes = 2;
+    config.schedule.eval_episodes = 1;
+    config.validate().unwrap();
+    config
+}
+
+/// [`small_quick`] with `change` applied, as TOML.
+pub fn small_quick_config(change: impl FnOnce(&mut TrainConfig)) -> String {
+    let mut config = small_quick();
+    change(&mut config);
+    config.validate().unwrap();
+    config.to_toml().unwrap()
 }

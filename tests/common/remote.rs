@@ -19,8 +19,11 @@ pub const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
 
 /// The launcher tests' small config, with short remote timeouts.
 pub fn write_config(dir: &Path) {
-    let config = crate::common::small_quick_config()
-        + "\n[remote]\nweights_every_steps = 10\nactor_timeout_s = 3\nrequest_timeout_s = 20\n";
+    let config = crate::common::small_quick_config(|c| {
+        c.remote.weights_every_steps = 10;
+        c.remote.actor_timeout_s = 3;
+        c.remote.request_timeout_s = 20;
+    });
     std::fs::write(dir.join("train.toml"), config).unwrap();
 }
 

@@ -64,7 +64,7 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
         "picks / parcels",
         (0.0, 1.0),
         &groups,
-        ((110 * groups.len()).max(480) as u32, 420),
+        ((150 * groups.len()).max(480) as u32, 420),
     )
 }
 

@@ -154,29 +154,6 @@ impl Policy for HeuristicPolicy {
                 .unwrap_or(0);
             return Action::from_index(safe);
         };
-        let n = face.pixels.len() as f32;
-        let u = face
-            .pixels
-            .iter()
-            .map(|&i| (i % OBS_SIZE) as f32)
-            .sum::<f32>()
-            / n;
-        let v = face
-            .pixels
-            .iter()
-            .map(|&i| (i / OBS_SIZE) as f32)
-            .sum::<f32>()
-            / n;
-        let distance = |i: usize| {
-            let (du, dv) = ((i % OBS_SIZE) as f32 - u, (i / OBS_SIZE) as f32 - v);
-            du * du + dv * dv
-        };
-        let best = face
-            .pixels
-            .iter()
-            .copied()
-            .min_by(|&a, &b| distance(a).total_cmp(&distance(b)).then(a.cmp(&b)))
-            .expect("a face has at least MIN_PIXELS pixels");
-        Action::from_index(best)
+        super::aim_at_face(&face.pixels, 0.0)
     }
 }

@@ -3,7 +3,7 @@
 
 use super::Policy;
 use crate::config::{ColumnOrder, ScriptedConfig};
-use crate::env::{Action, OBS_SIZE, Observation};
+use crate::env::{Action, Observation};
 use std::collections::BTreeMap;
 
 /// The spec's scripted heuristic, read off the observation's segmentation and point map.
@@ -78,34 +78,6 @@ impl Policy for ScriptedPolicy {
             // Nothing to see: any pixel (the episode removes the top parcel).
             return Action::from_index(0);
         };
-        let n = face.pixels.len() as f32;
-        let u = face
-            .pixels
-            .iter()
-            .map(|&i| (i % OBS_SIZE) as f32)
-            .sum::<f32>()
-            / n;
-        let v = face
-            .pixels
-            .iter()
-            .map(|&i| (i / OBS_SIZE) as f32)
-            .sum::<f32>()
-            / n;
-        let v = v - self.config.rows_above as f32;
-        // The face pixel nearest to the aim (the aim itself when it lies on the face).
-        let best = face
-            .pixels
-            .iter()
-            .copied()
-            .min_by(|&a, &b| {
-                let d = |i: usize| {
-                    let du = (i % OBS_SIZE) as f32 - u;
-                    let dv = (i / OBS_SIZE) as f32 - v;
-                    du * du + dv * dv
-                };
-                d(a).total_cmp(&d(b)).then(a.cmp(&b))
-            })
-            .expect("a face has at least one pixel");
-        Action::from_index(best)
+        super::aim_at_face(&face.pixels, self.config.rows_above as f32)
     }
 }
