@@ -126,11 +126,13 @@ fn physics_steps_per_decision(env: &UnloadEnv, decisions: usize) -> f64 {
     steps as f64 / decisions.max(1) as f64
 }
 
-/// Median of `values` (the mean of the middle two for an even count).
-fn median(values: &mut [f64]) -> f64 {
+/// Median of `values` (the mean of the middle two for an even count; NaN for none).
+pub fn median(values: &mut [f64]) -> f64 {
     values.sort_by(f64::total_cmp);
     let n = values.len();
-    if n % 2 == 1 {
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
         values[n / 2]
     } else {
         (values[n / 2 - 1] + values[n / 2]) / 2.0

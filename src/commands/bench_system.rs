@@ -31,7 +31,7 @@ use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
 use unload_learner::{Learner, PolicyWeights};
 use unload_replay::transport::ipc::cleanup_stale;
 use unload_replay::{ReplayConfig, ServiceConfig, Shutdown};
-use unload_sim::bench::bench_scripted;
+use unload_sim::bench::{bench_scripted, median};
 use unload_sim::rollout::run_episode;
 use unload_sim::{EnvConfig, PolicyKind, UnloadEnv};
 
@@ -108,17 +108,6 @@ fn progress(message: impl Display) {
 /// A figure with its bar (`bar` says how `met` was decided).
 fn barred(value: Option<f64>, bar: &str, met: impl Fn(f64) -> bool) -> Value {
     json!({ "value": value, "bar": bar, "met": value.is_some_and(met) })
-}
-
-/// Median of `values` (the mean of the middle two for an even count).
-fn median(values: &mut [f64]) -> f64 {
-    values.sort_by(f64::total_cmp);
-    let n = values.len();
-    if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        (values[n / 2 - 1] + values[n / 2]) / 2.0
-    }
 }
 
 /// Scripted decisions/s (`unload bench sim`) and those of uniform random in W_I,

@@ -1,8 +1,9 @@
 //! The bridge's table of remote actors: who is connected (id, process token), when
-//! each was last heard from, and the channel to its forwarder.
+//! each was last heard from, and the channel to its forwarder. A concurrent map: the
+//! query handlers of different actors do not wait for each other.
 
-use std::collections::HashMap;
-use std::sync::Mutex;
+use dashmap::DashMap;
+use dashmap::mapref::entry::Entry;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
@@ -30,7 +31,7 @@ struct Peer {
 
 /// The remote actors a bridge knows.
 pub struct Peers {
-    peers: Mutex<HashMap<u32, Peer>>,
+    peers: DashMap<u32, Peer>,
     /// Ids of the head's local actors (`0..local`): never given to a remote actor.
     local: u32,
     /// Silence after which a peer is dropped.
@@ -53,14 +54,10 @@ impl Peers {
     /// `timeout` drops a peer.
     pub fn new(local: u32, timeout: Duration) -> Self {
         Self {
-            peers: Mutex::new(HashMap::new()),
+            peers: DashMap::new(),
             local,
             timeout,
         }
-    }
-
-    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<u32, Peer>> {
-        self.peers.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// Admits `hello`'s actor: `Ok(Some(_))` for a new peer (start its forwarder),
@@ -75,11 +72,15 @@ impl Peers {
             );
             return Err(Box::new((Refusal::DuplicateId, why, query)));
         }
-        let mut peers = self.lock();
-        if let Some(peer) = peers.get_mut(&id) {
+        // The entry holds its shard's lock: check and replace are one step.
+        let entry = self.peers.entry(id);
+        if let Entry::Occupied(occupied) = &entry {
+            let peer = occupied.get();
             if peer.token == hello.token {
-                peer.last_seen = Instant::now();
                 let _ = peer.work.send(Work::Hello(query));
+                if let Entry::Occupied(mut occupied) = entry {
+                    occupied.get_mut().last_seen = Instant::now();
+                }
                 return Ok(None);
             }
             let silent = peer.last_seen.elapsed();
@@ -91,33 +92,27 @@ impl Peers {
                 );
                 return Err(Box::new((Refusal::DuplicateId, why, query)));
             }
-        }
-        let (work, inbox) = mpsc::channel();
-        let _ = work.send(Work::Hello(query));
-        let busy = Arc::new(AtomicBool::new(false));
-        let replaced = peers.insert(
-            id,
-            Peer {
-                token: hello.token,
-                work,
-                last_seen: Instant::now(),
-                busy: busy.clone(),
-            },
-        );
-        if replaced.is_some() {
             eprintln!(
                 "bridge: remote actor {id} came back as a new process; the old one is dropped"
             );
         }
+        let (work, inbox) = mpsc::channel();
+        let _ = work.send(Work::Hello(query));
+        let busy = Arc::new(AtomicBool::new(false));
+        entry.insert(Peer {
+            token: hello.token,
+            work,
+            last_seen: Instant::now(),
+            busy: busy.clone(),
+        });
         Ok(Some(Admitted { work: inbox, busy }))
     }
 
     /// Hands `query` to the forwarder of `id` if `token` is its process; gives it back
     /// if the bridge does not know that process (it restarted, or dropped it).
     pub fn route(&self, id: u32, token: u64, query: Query) -> Result<(), Box<Query>> {
-        let mut peers = self.lock();
-        match peers.get_mut(&id).filter(|p| p.token == token) {
-            Some(peer) => {
+        match self.peers.get_mut(&id).filter(|p| p.token == token) {
+            Some(mut peer) => {
                 peer.last_seen = Instant::now();
                 peer.work.send(Work::Chunk(query)).map_err(|e| match e.0 {
                     Work::Chunk(q) | Work::Hello(q) => Box::new(q),
@@ -129,43 +124,38 @@ impl Peers {
 
     /// Notes that `id`'s forwarder just answered.
     pub fn touch(&self, id: u32, token: u64) {
-        if let Some(peer) = self.lock().get_mut(&id).filter(|p| p.token == token) {
+        if let Some(mut peer) = self.peers.get_mut(&id).filter(|p| p.token == token) {
             peer.last_seen = Instant::now();
         }
     }
 
     /// Forgets `id` if `token` is still its process.
     pub fn remove(&self, id: u32, token: u64) {
-        let mut peers = self.lock();
-        if peers.get(&id).is_some_and(|p| p.token == token) {
-            peers.remove(&id);
-        }
+        self.peers.remove_if(&id, |_, p| p.token == token);
     }
 
     /// Drops every peer silent for longer than the timeout; returns them with their
     /// silence.
     pub fn drop_silent(&self) -> Vec<(u32, Duration)> {
-        let mut peers = self.lock();
-        let silent: Vec<(u32, Duration)> = peers
-            .iter()
-            .filter(|(_, p)| {
-                !p.busy.load(Ordering::Relaxed) && p.last_seen.elapsed() > self.timeout
-            })
-            .map(|(id, p)| (*id, p.last_seen.elapsed()))
-            .collect();
-        for (id, _) in &silent {
-            peers.remove(id);
-        }
+        let mut silent = Vec::new();
+        self.peers.retain(|id, p| {
+            let quiet = p.last_seen.elapsed();
+            let keep = p.busy.load(Ordering::Relaxed) || quiet <= self.timeout;
+            if !keep {
+                silent.push((*id, quiet));
+            }
+            keep
+        });
         silent
     }
 
     /// Peers connected now.
     pub fn count(&self) -> usize {
-        self.lock().len()
+        self.peers.len()
     }
 
     /// Forgets every peer (their forwarders stop).
     pub fn clear(&self) {
-        self.lock().clear();
+        self.peers.clear();
     }
 }
