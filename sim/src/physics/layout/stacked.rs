@@ -70,12 +70,12 @@ pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
                     })
                 });
                 if rest + h <= region.top && balanced {
-                    placed = Some(([w, h, d], [x, y], first, rest));
+                    placed = Some(([w, h, d], [x, y], last, rest));
                     break 'tries;
                 }
             }
         }
-        let Some(([w, h, d], [x, y], first, rest)) = placed else {
+        let Some(([w, h, d], [x, y], last, rest)) = placed else {
             // Nothing fits this stretch: close it up to its lower neighbour.
             let run_end = (start..n)
                 .find(|&iy| height(&skyline, iy) > floor)
@@ -107,7 +107,6 @@ pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
             mass,
             look,
         ));
-        let last = first + (w / CELL).ceil() as usize;
         let top = rest + CLEARANCE + h;
         skyline.raise(
             Cells {
