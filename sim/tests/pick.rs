@@ -1,6 +1,7 @@
 //! The physical pick: a bottom pull takes its own column only, the arm does not push the
-//! parcel it holds, an overloaded grip fails the pick, the way out of the camera's view
-//! cannot undo a placed pick.
+//! parcel it holds, an overloaded grip fails the pick, a
+//! parcel pinned by the ones above is lost from the cup, the way out of the camera's
+//! view cannot undo a placed pick.
 
 mod common;
 
@@ -92,6 +93,35 @@ fn a_grip_weaker_than_the_parcels_weight_drops_it_and_fails_the_pick() {
             assert!(failure.contains("lost from the cup"), "{failure}");
         }
     }
+}
+
+#[test]
+fn a_parcel_the_grip_carries_alone_is_lost_when_others_press_on_it_from_above() {
+    // 2 kg cubes: one alone loads the cup with 19.6 N along its face (75 N held).
+    // Pulled from under the five above it in its column, it
+    // drags 98 N of load on its top (friction 1.0) and is tipped by it as it comes out:
+    // more than the cup holds (with the grip's limits lifted the same pull succeeds).
+    let pull = |mass: f32, id: u32| {
+        let mut config = EnvConfig::default();
+        config.scene.parcel.mass = mass;
+        let mut env = UnloadEnv::new(config).unwrap();
+        let observation = env.reset(3);
+        let c = env.scene().unwrap().center(id).unwrap();
+        let action = common::pixel_of(&env, [c.x - 0.125, c.y, c.z + 0.06]).unwrap();
+        assert_eq!(observation.segmentation[action.index()], id as i32);
+        env.step(action).unwrap().info
+    };
+    // The middle column j = 2: bottom parcel 2, top parcel 6 * 6 + 2.
+    let (bottom, top) = (2, 38);
+    let alone = pull(2.0, top);
+    assert!(alone.success, "the top 2 kg parcel: {alone:?}");
+    let pinned = pull(2.0, bottom);
+    assert!(!pinned.success, "the pinned 2 kg parcel: {pinned:?}");
+    let failure = pinned.failure.unwrap_or_default();
+    assert!(failure.contains("lost from the cup"), "{failure}");
+    // The same pull under 0.5 kg parcels (25 N on its top) holds.
+    let light = pull(0.5, bottom);
+    assert!(light.success, "the pinned 0.5 kg parcel: {light:?}");
 }
 
 #[test]
