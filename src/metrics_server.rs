@@ -4,12 +4,14 @@
 //! It runs hyper (HTTP/1) on a small tokio runtime of its own, in a background
 //! thread, so the synchronous callers need no runtime. Each connection is its
 //! own task with a header read timeout, a bound on the header size and an
-//! overall time limit, and at most `MAX_CONNECTIONS` are served at once: an
-//! idle or slow client can neither block the others nor grow memory.
+//! overall time limit. Every connection is accepted at once; past
+//! `MAX_CONNECTIONS` the oldest open one is hung up on, so idle or slow clients
+//! can neither keep a scrape waiting nor grow memory (a scrape takes
+//! milliseconds: the oldest connections are the stalled ones).
 
+use std::collections::VecDeque;
 use std::convert::Infallible;
 use std::net::SocketAddr;
-use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
@@ -22,7 +24,7 @@ use hyper::{Method, Request, Response, StatusCode};
 use hyper_util::rt::{TokioIo, TokioTimer};
 use prometheus::{Encoder, TEXT_FORMAT, TextEncoder};
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::{OwnedSemaphorePermit, Semaphore};
+use tokio::task::AbortHandle;
 
 /// A client must send a request's whole head within this, or is hung up on.
 const HEADER_READ_TIMEOUT: Duration = Duration::from_secs(5);
@@ -30,8 +32,8 @@ const HEADER_READ_TIMEOUT: Duration = Duration::from_secs(5);
 const CONNECTION_TIMEOUT: Duration = Duration::from_secs(30);
 /// The largest request head (request line and headers) read, in bytes.
 const MAX_HEAD_BYTES: usize = 16 * 1024;
-/// Connections served at once; more wait in the listen backlog.
-const MAX_CONNECTIONS: usize = 64;
+/// Connections open at once; a new one past this closes the oldest.
+const MAX_CONNECTIONS: usize = 256;
 /// Pause after a failed accept (e.g. out of file descriptors) before the next.
 const ACCEPT_BACKOFF: Duration = Duration::from_millis(100);
 
@@ -68,17 +70,20 @@ pub fn serve_if_asked(addr: Option<SocketAddr>) -> anyhow::Result<Option<SocketA
     Ok(Some(bound))
 }
 
-/// Accepts connections for ever, each served by its own task.
+/// Accepts connections for ever, each served by its own task; past
+/// `MAX_CONNECTIONS` open ones, the oldest is closed.
 async fn serve(listener: TcpListener) {
-    let permits = Arc::new(Semaphore::new(MAX_CONNECTIONS));
+    let mut open: VecDeque<AbortHandle> = VecDeque::new();
     loop {
-        // Never closed, so this only ends with the process.
-        let Ok(permit) = permits.clone().acquire_owned().await else {
-            return;
-        };
         match listener.accept().await {
             Ok((stream, _)) => {
-                tokio::spawn(serve_connection(stream, permit));
+                open.retain(|task| !task.is_finished());
+                if open.len() >= MAX_CONNECTIONS
+                    && let Some(oldest) = open.pop_front()
+                {
+                    oldest.abort();
+                }
+                open.push_back(tokio::spawn(serve_connection(stream)).abort_handle());
             }
             Err(e) => {
                 eprintln!("metrics: cannot accept a connection: {e}");
@@ -88,8 +93,8 @@ async fn serve(listener: TcpListener) {
     }
 }
 
-/// Serves one connection; its permit is released when it ends.
-async fn serve_connection(stream: TcpStream, _permit: OwnedSemaphorePermit) {
+/// Serves one connection.
+async fn serve_connection(stream: TcpStream) {
     let connection = http1::Builder::new()
         .timer(TokioTimer::new())
         .header_read_timeout(HEADER_READ_TIMEOUT)
@@ -146,7 +151,7 @@ mod tests {
     use std::net::{SocketAddr, TcpListener, TcpStream};
     use std::time::Duration;
 
-    use super::{HEADER_READ_TIMEOUT, MAX_CONNECTIONS, MAX_HEAD_BYTES, spawn};
+    use super::{HEADER_READ_TIMEOUT, MAX_HEAD_BYTES, spawn};
 
     /// A healthy server answers within this. It is shorter than the header
     /// timeout, so a server held up by another client's idle connection misses it.
@@ -279,23 +284,33 @@ mod tests {
     }
 
     #[test]
-    fn a_connection_over_the_limit_is_served_once_a_slot_frees() {
+    fn a_scrape_is_answered_within_a_second_while_300_idle_clients_are_connected() {
         let addr = server();
-        let idle: Vec<_> = (0..MAX_CONNECTIONS)
+        let mut idle: Vec<_> = (0..300)
             .map(|_| TcpStream::connect(addr).unwrap())
             .collect();
-        let mut waiting = connect(addr);
-        waiting
-            .write_all(request("GET", "/metrics").as_bytes())
-            .unwrap();
-        // Closed by the clients, long before the header timeout would close them.
-        drop(idle);
-        let mut response = String::new();
-        waiting.read_to_string(&mut response).unwrap();
-        assert!(response.starts_with("HTTP/1.1 200 OK"), "{response}");
-        // The slots are all given back.
-        for _ in 0..=MAX_CONNECTIONS {
-            assert_serves_metrics(addr);
+        for _ in 0..3 {
+            let mut scrape = TcpStream::connect(addr).unwrap();
+            scrape
+                .set_read_timeout(Some(Duration::from_secs(1)))
+                .unwrap();
+            scrape
+                .write_all(request("GET", "/metrics").as_bytes())
+                .unwrap();
+            let mut response = String::new();
+            scrape
+                .read_to_string(&mut response)
+                .unwrap_or_else(|e| panic!("no answer within 1 s: {e}"));
+            assert!(response.starts_with("HTTP/1.1 200 OK"), "{response}");
+        }
+        // The oldest idle clients were hung up on to make room, long before the
+        // header timeout.
+        let first = &mut idle[0];
+        first.set_read_timeout(Some(deadline())).unwrap();
+        match first.read(&mut [0; 64]) {
+            Ok(0) => {}
+            Err(e) if e.kind() == ErrorKind::ConnectionReset => {}
+            other => panic!("the oldest idle connection is still open: {other:?}"),
         }
     }
 

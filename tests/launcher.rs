@@ -75,6 +75,17 @@ impl Launch {
 
     /// Waits for the exit (at most `limit`), asserts success, returns the JSON summary.
     fn finish(&mut self, limit: Duration) -> serde_json::Value {
+        let (status, summary) = self.exit(limit);
+        assert!(
+            status.success(),
+            "unload train failed ({status}):\n{}",
+            self.stderr()
+        );
+        summary
+    }
+
+    /// Waits for the exit (at most `limit`): its status and the JSON summary.
+    fn exit(&mut self, limit: Duration) -> (std::process::ExitStatus, serde_json::Value) {
         let mut child = self.child.take().unwrap();
         let deadline = Instant::now() + limit;
         let status = loop {
@@ -92,13 +103,9 @@ impl Launch {
         };
         let run = self.out.file_name().unwrap().to_string_lossy();
         let stdout = std::fs::read_to_string(self.dir.join(format!("{run}.stdout"))).unwrap();
-        assert!(
-            status.success(),
-            "unload train failed ({status}):\n{}",
-            self.stderr()
-        );
-        serde_json::from_str(stdout.lines().last().unwrap_or_default())
-            .unwrap_or_else(|e| panic!("no JSON summary ({e}): {stdout}"))
+        let summary = serde_json::from_str(stdout.lines().last().unwrap_or_default())
+            .unwrap_or_else(|e| panic!("no JSON summary ({e}): {stdout}\n{}", self.stderr()));
+        (status, summary)
     }
 
     fn signal(&self, signal: &str) {
@@ -254,6 +261,13 @@ fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
     });
     for (role, addr) in &targets {
         let body = get(addr, "/metrics").unwrap_or_else(|e| panic!("{role} at {addr}: {e}"));
+        if role == "launcher" {
+            // Every started role's restart counter is there from the start, at 0.
+            for started in ["replay", "learner", "actor"] {
+                let zero = format!("launcher_restarts_total{{role=\"{started}\"}} 0");
+                assert!(body.lines().any(|l| l == zero), "{zero}:\n{body}");
+            }
+        }
         let mut promtool = Command::new("promtool")
             .args(["check", "metrics"])
             .stdin(Stdio::piped())
@@ -463,6 +477,46 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
         !second_run.status.success() && refusal.contains("in use by another run"),
         "{refusal}"
     );
+    // So is a role started by hand on its directory, with or without a token.
+    let launcher = run.child.as_ref().unwrap().id();
+    for (role, token) in [
+        (
+            &[
+                "learner",
+                "--config",
+                "run/config.toml",
+                "--out",
+                "run",
+                "--resume-if-present",
+            ][..],
+            None,
+        ),
+        (&["replay", "--train-config", "run/config.toml"][..], None),
+        (
+            &["actor", "--config", "run/config.toml", "--id", "9"][..],
+            Some("another-run"),
+        ),
+    ] {
+        let mut hand = Command::new(UNLOAD);
+        hand.args(role).current_dir(&dir);
+        if role[0] == "actor" {
+            hand.args(["--state", "run/actors/actor-9.json"]);
+        }
+        if let Some(token) = token {
+            hand.env("UNLOAD_RUN_TOKEN", token);
+        }
+        let hand = hand.output().unwrap();
+        let refusal = String::from_utf8_lossy(&hand.stderr);
+        let expected = match token {
+            None => format!("in use by another run (pid {launcher})"),
+            Some(_) => format!("belongs to another run (pid {launcher})"),
+        };
+        assert!(
+            !hand.status.success() && refusal.contains(&expected),
+            "{role:?}: {refusal}"
+        );
+    }
+    assert!(!run.out.join("actors/actor-9.json").exists());
     assert_eq!(
         pids_running_in(&run.out).len(),
         4,
@@ -511,6 +565,68 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
         .unwrap();
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume-if-present"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_failed_final_snapshot_fails_the_run_and_a_corrupt_checkpoint_stops_it_at_once() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = fresh_dir("failed-snapshot");
+    write_config(&dir, |_| {});
+    let mut run = Launch::start(&dir, "run", &["--actors", "1", "--steps", "100000"]);
+    wait_for(Duration::from_secs(180), "3 learner updates", || {
+        (run.metric("learner", "learner_updates_total")? >= 3.0).then_some(())
+    });
+    // A directory where the snapshot goes: its final write cannot replace it.
+    let snapshot = run.out.join("replay.snapshot");
+    let _ = std::fs::remove_file(&snapshot);
+    std::fs::create_dir_all(snapshot.join("in-the-way")).unwrap();
+    run.signal("-TERM");
+    let (status, summary) = run.exit(Duration::from_secs(120));
+    assert!(!status.success(), "{summary}");
+    assert_eq!(summary["complete"], false, "{summary}");
+    let failed = summary["failed_stops"].to_string();
+    assert!(
+        failed.contains("replay exited with code") && failed.contains("replay.snapshot"),
+        "{failed}"
+    );
+    assert!(
+        run.stderr().contains("the run is not complete"),
+        "{}",
+        run.stderr()
+    );
+
+    // A corrupt checkpoint fails the learner's start the same way every time: the run
+    // stops at once with its message instead of restarting it.
+    std::fs::remove_dir_all(&snapshot).unwrap();
+    let online = run.out.join("checkpoint/online.safetensors");
+    let mut bytes = std::fs::read(&online).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x01;
+    std::fs::write(&online, bytes).unwrap();
+    let resumed = Command::new(UNLOAD)
+        .args([
+            "train",
+            "--config",
+            "train.toml",
+            "--out",
+            "run",
+            "--actors",
+            "1",
+        ])
+        .args(["--steps", "100000", "--resume-if-present"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(!resumed.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("learner cannot start")
+            && stderr.contains("online.safetensors")
+            && !stderr.contains("restarting it"),
+        "{stderr}"
+    );
+    assert!(pids_running_in(&run.out).is_empty());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -15,6 +15,7 @@ use unload_sim::UnloadEnv;
 use crate::actor::{Actor, ActorProgress, ActorSettings};
 use crate::builder::start_learner;
 use crate::learning_loop::{LearnerLoop, TrainSummary};
+use crate::start_failure::start_failed;
 use crate::training_config::TrainConfig;
 use crate::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use crate::weights_source::{WeightsPublisher, WeightsSource};
@@ -93,7 +94,7 @@ pub fn run_actor_with(
     weights: impl WeightsSource,
 ) -> anyhow::Result<ActorProcessSummary> {
     let resume = match &role.state {
-        Some(path) => read_actor_progress(path)?,
+        Some(path) => read_actor_progress(path).map_err(start_failed)?,
         None => ActorProgress::default(),
     };
     let started = Instant::now();
@@ -203,7 +204,8 @@ pub fn run_learner_with<C: LearnerReplayClient, P: WeightsPublisher>(
     // The replay's snapshot belongs to the replay process: only the checkpoint counts.
     let mut own = config.clone();
     own.replay.service.snapshot_path = PathBuf::new();
-    let (mut learner, state) = start_learner(&own, out, resume.as_deref(), role.seed)?;
+    let (mut learner, state) =
+        start_learner(&own, out, resume.as_deref(), role.seed).map_err(start_failed)?;
     eprintln!(
         "learner: {} at {} updates, {} env steps",
         if resume.is_some() {

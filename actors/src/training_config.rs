@@ -462,5 +462,11 @@ mod tests {
         let too_big = QUICK_PRESET.replace("batch_size = 16", "batch_size = 300");
         let error = format!("{:#}", TrainConfig::from_toml(&too_big).unwrap_err());
         assert!(error.contains("max_batch"), "{error}");
+        let infinite = QUICK_PRESET.replace("alpha = 0.6", "alpha = inf");
+        let error = format!("{:#}", TrainConfig::from_toml(&infinite).unwrap_err());
+        assert!(
+            error.contains("finite") && error.contains("got inf"),
+            "{error}"
+        );
     }
 }

@@ -297,7 +297,8 @@ impl ReplayParams {
         }
         anyhow::ensure!(
             self.alpha >= 0.0 && self.alpha.is_finite(),
-            "replay.alpha must be >= 0"
+            "replay.alpha must be a finite number >= 0, got {}",
+            self.alpha
         );
         for (name, beta) in [("beta_start", self.beta_start), ("beta_end", self.beta_end)] {
             anyhow::ensure!(
@@ -307,7 +308,8 @@ impl ReplayParams {
         }
         anyhow::ensure!(
             self.priority_epsilon > 0.0 && self.priority_epsilon.is_finite(),
-            "replay.priority_epsilon must be > 0"
+            "replay.priority_epsilon must be a finite number > 0, got {}",
+            self.priority_epsilon
         );
         Ok(())
     }
@@ -344,7 +346,8 @@ impl RateLimiterConfig {
     pub fn validate(&self, max_batch: usize) -> anyhow::Result<()> {
         anyhow::ensure!(
             self.samples_per_insert > 0.0 && self.samples_per_insert.is_finite(),
-            "rate_limiter.samples_per_insert must be > 0"
+            "rate_limiter.samples_per_insert must be a finite number > 0, got {}",
+            self.samples_per_insert
         );
         let needed = (self.samples_per_insert + max_batch as f64) / 2.0;
         anyhow::ensure!(

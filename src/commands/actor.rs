@@ -8,6 +8,8 @@ use std::path::PathBuf;
 
 use unload_actors::processes::{ActorRole, run_actor_process};
 use unload_actors::remote::actor::run_remote_actor;
+use unload_actors::run_lock::RunLock;
+use unload_actors::start_failure::start_failed;
 
 use super::role::Started;
 
@@ -38,6 +40,12 @@ pub struct Args {
 
 /// Runs the actor until it is told to stop; prints a JSON summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let _run = args
+        .state
+        .as_deref()
+        .map(RunLock::join_for_file)
+        .transpose()
+        .map_err(start_failed)?;
     let Started {
         config,
         wait,

@@ -9,6 +9,8 @@ use std::path::PathBuf;
 
 use unload_actors::processes::{LearnerRole, run_learner_process};
 use unload_actors::remote::learner::run_remote_learner;
+use unload_actors::run_lock::RunLock;
+use unload_actors::start_failure::start_failed;
 
 use super::role::Started;
 
@@ -36,6 +38,7 @@ pub struct Args {
 /// Trains until the system has taken the schedule's env steps or SIGTERM/SIGINT;
 /// prints a JSON summary (`complete` says which).
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let _run = RunLock::join(&args.out).map_err(start_failed)?;
     let Started {
         config,
         wait,

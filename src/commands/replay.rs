@@ -7,6 +7,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
+use unload_actors::run_lock::RunLock;
+use unload_actors::start_failure::start_failed;
 use unload_actors::training_config::TrainConfig;
 use unload_replay::transport::ipc::IpcServer;
 use unload_replay::{ReplayConfig, ReplayMetrics, ReplayService, ServerTransport, Shutdown};
@@ -62,10 +64,15 @@ pub struct Args {
 
 /// Runs the service until SIGTERM/SIGINT; prints a one-line JSON summary on exit.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut config = args.service.load()?;
+    let mut config = args.service.load().map_err(start_failed)?;
     if let Some(path) = args.snapshot {
         config.service.snapshot_path = PathBuf::from(path);
     }
+    let snapshot = &config.service.snapshot_path;
+    let _run = (!snapshot.as_os_str().is_empty())
+        .then(|| RunLock::join_for_file(snapshot))
+        .transpose()
+        .map_err(start_failed)?;
     let shutdown = Shutdown::on_signals()?;
     let metrics = ReplayMetrics::register(prometheus::default_registry())
         .context("cannot register the replay metrics")?;
@@ -74,7 +81,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let service = if args.fresh {
         ReplayService::new(&config)
     } else {
-        ReplayService::restore_or_new(&config)?
+        ReplayService::restore_or_new(&config).map_err(start_failed)?
     };
     let restored = service.replay().len();
     eprintln!(

@@ -21,15 +21,15 @@ pub struct Args {
     #[arg(long, default_value_t = 64)]
     pub batch_size: usize,
     /// Gives up when one batch takes longer than this, seconds.
-    #[arg(long, default_value_t = 30.0)]
-    pub timeout_s: f64,
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    pub timeout_s: u64,
 }
 
 /// Samples, checks each transition against its synthetic identity, updates
 /// priorities, and prints `{"batches", "seconds", "batches_per_s"}`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = args.service.load()?;
-    let timeout = Duration::from_secs_f64(args.timeout_s);
+    let timeout = Duration::from_secs(args.timeout_s);
     let mut learner = IpcLearner::connect(&config, Shutdown::on_signals()?, timeout)?;
     let mut batch = Batch::default();
     let mut priorities = vec![0.0f32; args.batch_size];

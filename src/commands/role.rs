@@ -4,6 +4,7 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
+use unload_actors::start_failure::start_failed;
 use unload_actors::training_config::TrainConfig;
 use unload_replay::Shutdown;
 
@@ -41,10 +42,10 @@ impl RoleArgs {
     pub fn start(&self) -> anyhow::Result<Started> {
         let shutdown = Shutdown::on_signals()?;
         let metrics = crate::metrics_server::serve_if_asked(self.metrics_addr)?;
-        let mut config = self.config.load()?;
+        let mut config = self.config.load().map_err(start_failed)?;
         if let Some(name) = &self.replay_name {
             config.replay.service.name.clone_from(name);
-            config.validate()?;
+            config.validate().map_err(start_failed)?;
         }
         let wait_s = self.wait_s.unwrap_or(config.launcher.connect_timeout_s);
         Ok(Started {

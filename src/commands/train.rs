@@ -87,6 +87,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config.schedule.actors = actors;
     }
     config.validate()?;
+    let mut failed_stops = Vec::new();
     let summary = if args.single_process {
         crate::metrics_server::serve_if_asked(args.metrics_addr)?;
         let existing = args.out.join("checkpoint");
@@ -115,7 +116,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .unwrap_or_else(|| SocketAddr::from(([127, 0, 0, 1], 0)));
         let bound = crate::metrics_server::spawn(metrics)?;
         eprintln!("metrics on http://{bound}/metrics");
-        let summary = launch(
+        let launched = launch(
             config.clone(),
             LaunchOptions {
                 out: args.out.clone(),
@@ -129,13 +130,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 remote_learner: args.remote_learner,
             },
         )?;
-        serde_json::to_string(&summary)?
+        failed_stops = launched.failed_stops.clone();
+        serde_json::to_string(&launched)?
     };
     if args.json {
         println!("{summary}");
     } else {
         eprintln!("{summary}");
     }
+    anyhow::ensure!(
+        failed_stops.is_empty(),
+        "the run is not complete: {}",
+        failed_stops.join("; ")
+    );
     eprintln!(
         "results in {} (metrics.csv, curves.png, checkpoint/)",
         args.out.display()

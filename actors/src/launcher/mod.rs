@@ -102,6 +102,10 @@ pub struct LaunchSummary {
     pub actors: Vec<ActorReport>,
     /// Gaps in the actors' sequence numbers seen by the last replay incarnation.
     pub lost: u64,
+    /// Roles that did not exit cleanly when stopped (a final snapshot or checkpoint
+    /// that could not be written), each with what it logged last; when there are any,
+    /// the run is not `complete` and `unload train` exits non-zero.
+    pub failed_stops: Vec<String>,
 }
 
 /// The config every role of the run reads: `config` with the actor count, a replay
@@ -127,7 +131,7 @@ pub fn launch(config: TrainConfig, mut options: LaunchOptions) -> anyhow::Result
         .with_context(|| format!("cannot create {}", options.out.display()))?;
     // Roles get absolute paths: they do not depend on the working directory.
     options.out = std::fs::canonicalize(&options.out)?;
-    let _lock = RunLock::acquire(&options.out)?;
+    let lock = RunLock::acquire(&options.out)?;
     let config = resolve_config(config, &options)?;
     let used = unload_learner::checkpoint_exists(&options.out.join("checkpoint"))
         || config.replay.service.snapshot_path.exists();
@@ -146,7 +150,7 @@ pub fn launch(config: TrainConfig, mut options: LaunchOptions) -> anyhow::Result
         .enable_all()
         .build()
         .context("cannot start the launcher's runtime")?
-        .block_on(Supervisor::new(config, config_path, options).run())
+        .block_on(Supervisor::new(config, config_path, options, lock.token().into()).run())
 }
 
 /// The state of one launched run.
@@ -162,11 +166,29 @@ struct Supervisor {
     learner: Option<TrainSummary>,
     replay_summary: Option<serde_json::Value>,
     actor_summaries: HashMap<u32, ActorProcessSummary>,
+    failed_stops: Vec<String>,
+    /// The run lock's token, handed to every role (`RUN_TOKEN_ENV`).
+    run_token: String,
 }
 
 impl Supervisor {
-    fn new(config: TrainConfig, config_path: PathBuf, options: LaunchOptions) -> Self {
+    fn new(
+        config: TrainConfig,
+        config_path: PathBuf,
+        options: LaunchOptions,
+        run_token: String,
+    ) -> Self {
         let (sender, events) = mpsc::unbounded_channel();
+        let started = [
+            Some(RoleKind::Replay),
+            (!options.remote_learner).then_some(RoleKind::Learner),
+            (options.actors > 0).then_some(RoleKind::Actor(0)),
+            options.zenoh_listen.as_ref().map(|_| RoleKind::Bridge),
+        ];
+        for kind in started.into_iter().flatten() {
+            // Each started role's counter is exported from the start, at 0.
+            RESTARTS.with_label_values(&[kind.label()]);
+        }
         let mut targets = BTreeMap::new();
         if let Some(addr) = &options.launcher_metrics {
             targets.insert("launcher".into(), (RoleKind::Launcher, addr.clone()));
@@ -183,6 +205,8 @@ impl Supervisor {
             learner: None,
             replay_summary: None,
             actor_summaries: HashMap::new(),
+            failed_stops: Vec::new(),
+            run_token,
         }
     }
 
@@ -233,6 +257,7 @@ impl Supervisor {
             binary: o.binary.clone(),
             args,
             log: o.out.join("logs").join(format!("{}.log", kind.name())),
+            run_token: self.run_token.clone(),
         }
     }
 
@@ -383,18 +408,37 @@ impl Supervisor {
                     log.display()
                 );
             }
-            Event::Finished(RoleKind::Learner, line) | Event::Stopped(RoleKind::Learner, line) => {
-                self.learner = serde_json::from_str(&line).ok().or(self.learner.take());
-                return Ok(true);
+            Event::CannotStart(kind) => {
+                let log = self.spec(kind).log;
+                anyhow::bail!(
+                    "{} cannot start, and a restart would fail the same way: {} (see {})",
+                    kind.name(),
+                    log_tail(&log, 1),
+                    log.display()
+                );
             }
-            Event::Finished(kind, line) | Event::Stopped(kind, line) => {
-                self.record_stop(kind, &line)
+            Event::Stopped(kind, line, failure) => {
+                if let Some(why) = failure {
+                    let log = self.spec(kind).log;
+                    let message = format!(
+                        "{} {why} when stopped: {} (see {})",
+                        kind.name(),
+                        log_tail(&log, 1),
+                        log.display()
+                    );
+                    eprintln!("launcher: {message}");
+                    self.failed_stops.push(message);
+                }
+                return Ok(self.record_stop(kind, &line));
             }
+            Event::Finished(kind, line) => return Ok(self.record_stop(kind, &line)),
         }
         Ok(false)
     }
 
-    fn record_stop(&mut self, kind: RoleKind, line: &str) {
+    /// Keeps the summary line of a role that ended; true for the learner (the run is
+    /// done).
+    fn record_stop(&mut self, kind: RoleKind, line: &str) -> bool {
         match kind {
             RoleKind::Replay => self.replay_summary = serde_json::from_str(line).ok(),
             RoleKind::Actor(id) => {
@@ -402,11 +446,13 @@ impl Supervisor {
                     self.actor_summaries.insert(id, summary);
                 }
             }
-            RoleKind::Learner
-            | RoleKind::Launcher
-            | RoleKind::Bridge
-            | RoleKind::RemoteActor(_) => {}
+            RoleKind::Learner => {
+                self.learner = serde_json::from_str(line).ok().or(self.learner.take());
+                return true;
+            }
+            RoleKind::Launcher | RoleKind::Bridge | RoleKind::RemoteActor(_) => {}
         }
+        false
     }
 
     /// Handles events until every role of `kinds` has stopped.
@@ -420,7 +466,7 @@ impl Supervisor {
                 return;
             };
             let kind = match &event {
-                Event::Stopped(kind, _) | Event::Finished(kind, _) => Some(*kind),
+                Event::Stopped(kind, _, _) | Event::Finished(kind, _) => Some(*kind),
                 _ => None,
             };
             if let Err(error) = self.on_event(event) {
@@ -497,6 +543,7 @@ impl Supervisor {
             mode: "unknown: the learner left no summary".into(),
         });
         run.wall_s = started.elapsed().as_secs_f64();
+        run.complete &= self.failed_stops.is_empty();
         LaunchSummary {
             run,
             restarts: self.restarts,
@@ -506,6 +553,7 @@ impl Supervisor {
                 .as_ref()
                 .and_then(|s| s["lost"].as_u64())
                 .unwrap_or(0),
+            failed_stops: self.failed_stops.clone(),
         }
     }
 }

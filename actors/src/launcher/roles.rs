@@ -9,6 +9,8 @@ use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
 use tokio::process::{Child, Command};
 use tokio::sync::{mpsc, watch};
 
+use crate::start_failure::EXIT_START_FAILED;
+
 /// Which role a process plays.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum RoleKind {
@@ -59,8 +61,13 @@ pub enum Event {
     Crashed(RoleKind, String),
     /// The role exited cleanly on its own; its last stdout line.
     Finished(RoleKind, String),
-    /// The role was stopped as asked; its last stdout line (empty if none).
-    Stopped(RoleKind, String),
+    /// The role's start-up failed on what a restart would read again
+    /// ([`crate::start_failure`]); it is not restarted.
+    CannotStart(RoleKind),
+    /// The role was stopped as asked: its last stdout line (empty if none) and, if it
+    /// did not exit cleanly (a final snapshot or checkpoint that could not be written),
+    /// how it ended.
+    Stopped(RoleKind, String, Option<String>),
 }
 
 /// How to start one role.
@@ -73,6 +80,8 @@ pub struct RoleSpec {
     pub args: Vec<String>,
     /// Where its stderr goes (appended across restarts).
     pub log: PathBuf,
+    /// The run lock's token: the role shows it to join the run's directory.
+    pub run_token: String,
 }
 
 impl RoleSpec {
@@ -80,6 +89,7 @@ impl RoleSpec {
         let mut command = Command::new(&self.binary);
         command
             .args(&self.args)
+            .env(crate::run_lock::RUN_TOKEN_ENV, &self.run_token)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -113,7 +123,7 @@ pub async fn supervise(
     let mut backoff = Duration::from_millis(250);
     loop {
         if *stop.borrow() {
-            let _ = events.send(Event::Stopped(spec.kind, String::new()));
+            let _ = events.send(Event::Stopped(spec.kind, String::new(), None));
             return;
         }
         let mut child = match spec.spawn() {
@@ -146,9 +156,20 @@ pub async fn supervise(
         };
         let line = last_line.await.unwrap_or_default();
         let _ = log.await;
+        if status
+            .as_ref()
+            .is_ok_and(|s| s.code() == Some(i32::from(EXIT_START_FAILED)))
+            && !asked
+        {
+            let _ = events.send(Event::CannotStart(spec.kind));
+            // Still ends with `Stopped`, as every role does, once the run stops.
+            stopped(&mut stop).await;
+            let _ = events.send(Event::Stopped(spec.kind, String::new(), None));
+            return;
+        }
         let status = describe(status);
         if asked {
-            let _ = events.send(Event::Stopped(spec.kind, line));
+            let _ = events.send(Event::Stopped(spec.kind, line, status));
             return;
         }
         if status.is_none() && !restart_clean_exit(&line) {
