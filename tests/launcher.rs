@@ -569,18 +569,27 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
 }
 
 #[test]
-fn a_failed_final_snapshot_fails_the_run_and_a_corrupt_checkpoint_stops_it_at_once() {
+fn a_failed_final_snapshot_fails_the_run_a_restarting_learner_keeps_its_progress_and_a_corrupt_checkpoint_stops_it_at_once()
+ {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = fresh_dir("failed-snapshot");
     write_config(&dir, |_| {});
     let mut run = Launch::start(&dir, "run", &["--actors", "1", "--steps", "100000"]);
-    wait_for(Duration::from_secs(180), "3 learner updates", || {
-        (run.metric("learner", "learner_updates_total")? >= 3.0).then_some(())
+    let checkpoint = run.out.join("checkpoint/checkpoint.json");
+    wait_for(Duration::from_secs(180), "the first checkpoint", || {
+        checkpoint.is_file().then_some(())
     });
     // A directory where the snapshot goes: its final write cannot replace it.
     let snapshot = run.out.join("replay.snapshot");
     let _ = std::fs::remove_file(&snapshot);
     std::fs::create_dir_all(snapshot.join("in-the-way")).unwrap();
+    // The learner is killed and the run stopped while it restarts: the summary still
+    // has the checkpoint's progress.
+    let checkpointed = wait_for(Duration::from_secs(10), "the checkpoint's updates", || {
+        let text = std::fs::read_to_string(&checkpoint).ok()?;
+        serde_json::from_str::<serde_json::Value>(&text).ok()?["updates"].as_u64()
+    });
+    kill9(role_pid(&run.out, "learner", None));
     run.signal("-TERM");
     let (status, summary) = run.exit(Duration::from_secs(120));
     assert!(!status.success(), "{summary}");
@@ -590,6 +599,12 @@ fn a_failed_final_snapshot_fails_the_run_and_a_corrupt_checkpoint_stops_it_at_on
         failed.contains("replay exited with code") && failed.contains("replay.snapshot"),
         "{failed}"
     );
+    assert!(!failed.contains("learner"), "{failed}");
+    assert!(
+        summary["updates"].as_u64().unwrap() >= checkpointed.max(1),
+        "{summary}"
+    );
+    assert!(summary["env_steps"].as_u64().unwrap() > 0, "{summary}");
     assert!(
         run.stderr().contains("the run is not complete"),
         "{}",

@@ -30,12 +30,12 @@ const SLOT_BYTES: u64 = 4 + 4 + 8 + MASK_WORDS as u64 * 8 + 4 + 4 + 2 + 2 + 4 + 
 #[derive(Debug, thiserror::Error)]
 pub enum SnapshotError {
     /// The file system refused.
-    #[error("snapshot {path}: {source}")]
+    #[error("snapshot {path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (in the message, not a `source`, so that it is printed once).
+        cause: std::io::Error,
     },
     /// The file does not start with the snapshot magic.
     #[error(
@@ -110,9 +110,9 @@ impl PrioritizedReplay {
     /// Writes the whole replay to `path` crash-safely. Returns the bytes written.
     /// To keep inserting meanwhile, call it on a clone (cheap) from another thread.
     pub fn write_snapshot(&self, path: &Path) -> Result<u64, SnapshotError> {
-        let io = |source| SnapshotError::Io {
+        let io = |cause| SnapshotError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         };
         let dir = path
             .parent()
@@ -158,7 +158,7 @@ impl PrioritizedReplay {
     /// the RNG state from the file.
     pub fn read_snapshot(path: &Path, params: &ReplayParams) -> Result<Self, SnapshotError> {
         let p = || path.to_path_buf();
-        let io = |source| SnapshotError::Io { path: p(), source };
+        let io = |cause| SnapshotError::Io { path: p(), cause };
         let file = File::open(path).map_err(io)?;
         let actual = file.metadata().map_err(io)?.len();
         let mut r = BufReader::with_capacity(1 << 20, file);

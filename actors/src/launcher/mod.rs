@@ -23,7 +23,7 @@ use tokio::signal::unix::{SignalKind, signal};
 use tokio::sync::{mpsc, watch};
 
 use crate::evaluation::Evaluation;
-use crate::learning_loop::TrainSummary;
+use crate::learning_loop::{RunState, TrainSummary};
 use crate::processes::{ActorProcessSummary, read_actor_progress};
 use crate::run_lock::RunLock;
 use crate::training_config::TrainConfig;
@@ -518,6 +518,27 @@ impl Supervisor {
         (Instant::now(), now)
     }
 
+    /// What the checkpoint holds, for a learner stopped before it printed a summary
+    /// (a SIGTERM during its start-up).
+    fn progress_in_checkpoint(&self) -> TrainSummary {
+        let checkpoint = self.options.out.join("checkpoint");
+        let meta = unload_learner::read_meta(&checkpoint).ok();
+        let state = meta
+            .as_ref()
+            .and_then(|m| RunState::from_checkpoint(m.extra.clone(), &checkpoint).ok());
+        TrainSummary {
+            env_steps: state.as_ref().map_or(0, |s| s.env_steps),
+            updates: meta.as_ref().map_or(0, |m| m.updates),
+            episodes: state.as_ref().map_or(0, |s| s.episodes),
+            wall_s: 0.0,
+            complete: false,
+            final_eval: Evaluation::default(),
+            baseline_random_safe: Evaluation::default(),
+            params: 0,
+            mode: "unknown: the learner left no summary (progress from its checkpoint)".into(),
+        }
+    }
+
     fn summary(&self, started: Instant) -> LaunchSummary {
         let learner = self.learner.clone();
         let actors = (0..self.options.actors)
@@ -531,17 +552,7 @@ impl Supervisor {
                 }
             })
             .collect();
-        let mut run = learner.unwrap_or_else(|| TrainSummary {
-            env_steps: 0,
-            updates: 0,
-            episodes: 0,
-            wall_s: 0.0,
-            complete: false,
-            final_eval: Evaluation::default(),
-            baseline_random_safe: Evaluation::default(),
-            params: 0,
-            mode: "unknown: the learner left no summary".into(),
-        });
+        let mut run = learner.unwrap_or_else(|| self.progress_in_checkpoint());
         run.wall_s = started.elapsed().as_secs_f64();
         run.complete &= self.failed_stops.is_empty();
         LaunchSummary {

@@ -167,11 +167,14 @@ pub async fn supervise(
             let _ = events.send(Event::Stopped(spec.kind, String::new(), None));
             return;
         }
-        let status = describe(status);
         if asked {
-            let _ = events.send(Event::Stopped(spec.kind, line, status));
+            // Killed by the SIGTERM itself: it had not installed its handler yet, so
+            // it had loaded nothing it could have saved.
+            let failure = describe(&status).filter(|_| !died_of(&status, libc::SIGTERM));
+            let _ = events.send(Event::Stopped(spec.kind, line, failure));
             return;
         }
+        let status = describe(&status);
         if status.is_none() && !restart_clean_exit(&line) {
             let _ = events.send(Event::Finished(spec.kind, line));
             return;
@@ -217,8 +220,14 @@ async fn terminate(child: &mut Child) -> std::io::Result<ExitStatus> {
     }
 }
 
+/// Whether the process was killed by `signal`.
+fn died_of(status: &std::io::Result<ExitStatus>, signal: i32) -> bool {
+    use std::os::unix::process::ExitStatusExt;
+    status.as_ref().is_ok_and(|s| s.signal() == Some(signal))
+}
+
 /// `None` for a clean exit, else what happened.
-fn describe(status: std::io::Result<ExitStatus>) -> Option<String> {
+fn describe(status: &std::io::Result<ExitStatus>) -> Option<String> {
     use std::os::unix::process::ExitStatusExt;
     match status {
         Ok(s) if s.success() => None,
