@@ -12,8 +12,9 @@ use unload_replay::{ReplayMetrics, ReplayService, Shutdown};
 use unload_sim::UnloadEnv;
 
 use crate::actor::{Actor, ActorProgress, ActorSettings};
-use crate::learning_loop::{LearnerLoop, RunState, TrainSummary};
+use crate::learning_loop::{LearnerLoop, TrainSummary};
 use crate::run_lock::RunLock;
+use crate::run_state::RunState;
 use crate::training_config::TrainConfig;
 use crate::weights_broadcast::WeightsBroadcast;
 

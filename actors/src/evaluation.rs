@@ -7,7 +7,7 @@ use unload_replay::WorkspaceMask;
 use unload_sim::rollout::run_episode;
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, SceneFamily, StepResult, UnloadEnv};
 
-use crate::learning_loop::RunState;
+use crate::run_state::RunState;
 
 /// Means over the evaluation episodes, in the paper's terms.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -15,7 +15,8 @@ use crate::evaluation::Evaluation;
 use crate::evaluator::Evaluator;
 use crate::metrics::LearnerMetrics;
 use crate::report::training_log::LogRow;
-use crate::training_config::{EnvSettings, Schedule, TrainConfig};
+use crate::run_state::RunState;
+use crate::training_config::TrainConfig;
 use crate::weights_source::WeightsPublisher;
 
 /// What the run achieved, printed as JSON at the end.
@@ -39,47 +40,6 @@ pub struct TrainSummary {
     pub params: usize,
     /// Device and precision of the learner.
     pub mode: String,
-}
-
-/// Run state stored in the checkpoint next to the learner's own.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RunState {
-    /// Environment steps so far.
-    pub env_steps: u64,
-    /// Actor episodes so far.
-    pub episodes: u64,
-    /// The run's seed.
-    pub seed: u64,
-    /// Wall seconds of earlier invocations.
-    pub wall_s: f64,
-    /// The task settings of the run (eval needs the reward).
-    pub env: EnvSettings,
-    /// The schedule of the run.
-    pub schedule: Schedule,
-}
-
-impl RunState {
-    /// The state of a run that has not started.
-    pub fn fresh(config: &TrainConfig, seed: u64) -> Self {
-        Self {
-            env_steps: 0,
-            episodes: 0,
-            seed,
-            wall_s: 0.0,
-            env: config.env.clone(),
-            schedule: config.schedule.clone(),
-        }
-    }
-
-    /// Reads the run state a checkpoint's metadata holds.
-    pub fn from_checkpoint(extra: serde_json::Value, dir: &Path) -> anyhow::Result<Self> {
-        serde_json::from_value(extra).with_context(|| {
-            format!(
-                "{} holds no run state: was it written by `unload train` or `unload learner`?",
-                dir.display()
-            )
-        })
-    }
 }
 
 /// The learner loop of one run.

@@ -24,6 +24,7 @@ pub mod processes;
 pub mod remote;
 pub mod report;
 pub mod run_lock;
+pub mod run_state;
 pub mod start_failure;
 pub mod training_config;
 pub mod weights_broadcast;

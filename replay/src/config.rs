@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::frame_store::Frame;
-use crate::prioritized_replay::Slot;
+use crate::slot::Slot;
 use crate::{OBS_BYTES, Transition, WorkspaceMask};
 
 /// The embedded defaults (`assets/replay.toml`).

@@ -25,6 +25,7 @@ mod priority_tree;
 pub mod rate_limiter;
 pub mod service;
 pub mod shutdown;
+mod slot;
 pub mod snapshot;
 pub mod transition;
 pub mod transport;

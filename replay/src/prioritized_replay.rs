@@ -11,6 +11,7 @@ use crate::config::ReplayParams;
 use crate::cow_chunks::CowChunks;
 use crate::frame_store::{Frame, FrameStore};
 use crate::priority_tree::PriorityTree;
+use crate::slot::Slot;
 use crate::transition::TransitionError;
 use crate::{Batch, SampleKey, Transition, WorkspaceMask};
 
@@ -18,22 +19,6 @@ use crate::{Batch, SampleKey, Transition, WorkspaceMask};
 /// between two calls; refusals from further ids are only counted in
 /// [`Counters::rejected`] (a sender with garbage ids cannot grow the map without bound).
 pub const MAX_REJECTING_ACTORS: usize = 256;
-
-/// What one slot of the ring holds besides its two frames.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Slot {
-    pub(crate) obs: u32,
-    pub(crate) next_obs: u32,
-    pub(crate) generation: u64,
-    pub(crate) next_mask: WorkspaceMask,
-    pub(crate) reward: f32,
-    pub(crate) discount: f32,
-    pub(crate) action: u16,
-    pub(crate) step: u16,
-    pub(crate) actor_id: u32,
-    pub(crate) episode_id: u64,
-    pub(crate) weight_version: u64,
-}
 
 /// One sampled transition, borrowed from the replay while a batch is gathered.
 #[derive(Clone, Copy, Debug)]

@@ -15,8 +15,9 @@ use rand_chacha::ChaCha8Rng;
 use crate::config::ReplayParams;
 use crate::cow_chunks::CowChunks;
 use crate::frame_store::{Frame, FrameStore};
-use crate::prioritized_replay::{Counters, PrioritizedReplay, Slot};
+use crate::prioritized_replay::{Counters, PrioritizedReplay};
 use crate::priority_tree::PriorityTree;
+use crate::slot::Slot;
 use crate::transition::{TransitionError, check_stored};
 use crate::{MASK_WORDS, OBS_BYTES, WorkspaceMask};
 

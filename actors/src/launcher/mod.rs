@@ -23,9 +23,10 @@ use tokio::signal::unix::{SignalKind, signal};
 use tokio::sync::{mpsc, watch};
 
 use crate::evaluation::Evaluation;
-use crate::learning_loop::{RunState, TrainSummary};
+use crate::learning_loop::TrainSummary;
 use crate::processes::{ActorProcessSummary, read_actor_progress};
 use crate::run_lock::RunLock;
+use crate::run_state::RunState;
 use crate::training_config::TrainConfig;
 use observe::{Reading, write_targets};
 pub use observe::{metric_sum, scrape};

@@ -22,12 +22,13 @@ use unload_learner::PolicyWeights;
 use unload_replay::Shutdown;
 use unload_replay::transport::ipc::config_fingerprint;
 use zenoh::Wait;
-use zenoh::query::{Query, Queryable};
+use zenoh::query::Query;
 
 use super::bridge_metrics::{ACTORS, DROPPED, WEIGHTS_SERVED};
 use super::forwarder::{Forwarder, refuse, reply_ok};
 use super::learner_host::{LEARNER_KEYS, LearnerHost};
 use super::peers::Peers;
+use super::queries::{Queries, serve_queries};
 use super::wire::{Reader, Refusal, decode_chunk_header, decode_hello, decode_weights_request};
 use crate::training_config::TrainConfig;
 use crate::weights_ipc::IpcWeightsIn;
@@ -141,28 +142,6 @@ fn spawn_loop(
             }
         });
     })
-}
-
-/// A bridge service's queries, in arrival order.
-pub type Queries = Queryable<zenoh::handlers::FifoChannelHandler<Query>>;
-
-/// Calls `turn` with each query of `queryable` (the `name` service) and with `None`
-/// after 200 ms without one, until `shutdown` or the queryable closes.
-pub fn serve_queries(
-    name: &str,
-    queryable: &Queries,
-    shutdown: &Shutdown,
-    mut turn: impl FnMut(Option<Query>),
-) {
-    while !shutdown.requested() {
-        match queryable.recv_timeout(Duration::from_millis(200)) {
-            Ok(query) => turn(query),
-            Err(e) => {
-                eprintln!("bridge: {name} queryable closed: {e}");
-                return;
-            }
-        }
-    }
 }
 
 fn payload(query: &Query) -> Vec<u8> {

@@ -19,7 +19,7 @@ use unload_replay::transport::ipc::{IpcLearner, config_fingerprint};
 use unload_replay::{Batch, LearnerReplayClient, Shutdown};
 use zenoh::query::Query;
 
-use super::bridge::{Queries, serve_queries};
+use super::queries::{Queries, serve_queries};
 
 use super::forwarder::{refuse, reply_ok};
 use super::learner_wire::{

@@ -27,6 +27,7 @@ pub mod learner_link;
 pub mod learner_wire;
 pub mod link;
 mod peers;
+mod queries;
 pub mod sink;
 pub mod weights;
 pub mod wire;
