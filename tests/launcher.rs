@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use unload_actors::launcher::metric_sum;
 use unload_actors::training_config::TrainConfig;
+use unload_replay::PrioritizedReplay;
 
 mod common;
 
@@ -443,6 +444,23 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
 
     let summary = run.finish(Duration::from_secs(900));
     assert_eq!(summary["complete"], true, "{summary}");
+    // The killed actor's restart went on with its next episode: no step of any
+    // episode was delivered twice.
+    let config = TrainConfig::from_path(&run.out.join("config.toml")).unwrap();
+    let replay =
+        PrioritizedReplay::read_snapshot(&run.out.join("replay.snapshot"), &config.replay.replay)
+            .unwrap();
+    let mut steps = std::collections::HashSet::new();
+    for key in replay.keys() {
+        let t = replay.get(key).unwrap();
+        assert!(
+            steps.insert((t.actor_id, t.episode_id, t.step)),
+            "actor {} episode {} step {} is in the replay twice",
+            t.actor_id,
+            t.episode_id,
+            t.step
+        );
+    }
     assert_eq!(summary["restarts"]["actor"], 1, "{summary}");
     assert_eq!(summary["restarts"]["learner"], 1, "{summary}");
     assert_eq!(summary["restarts"]["replay"], 1, "{summary}");

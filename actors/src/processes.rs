@@ -130,6 +130,16 @@ fn play(
     let mut picks = 0;
     let mut version = actor.weights_version();
     while !shutdown.requested() {
+        if let Some(path) = &role.state {
+            // Claimed before it is played: a restarted actor goes on with the next
+            // episode, so the part of this one already delivered is never sent twice.
+            let progress = actor.progress();
+            let claimed = ActorProgress {
+                episodes: progress.episodes + 1,
+                ..progress
+            };
+            write_actor_progress(path, claimed)?;
+        }
         let episode = match actor.run_episode() {
             Ok(episode) => episode,
             // Stopped while waiting to deliver: the unfinished episode is dropped.
