@@ -32,6 +32,16 @@ fn write_config(dir: &Path, change: impl FnOnce(&mut TrainConfig)) -> PathBuf {
     path
 }
 
+/// `unload train` with `dir`'s train.toml on its run directory `run`, to the end.
+fn train_on_run(dir: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(UNLOAD)
+        .args(["train", "--config", "train.toml", "--out", "run"])
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
 fn fresh_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("unload-launcher-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -484,12 +494,7 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
     );
     // A second run on the same directory is refused while this one lives, and touches
     // nothing of it (config, shared memory, roles).
-    let second_run = Command::new(UNLOAD)
-        .args(["train", "--config", "train.toml", "--out", "run"])
-        .args(["--actors", "1", "--resume-if-present"])
-        .current_dir(&dir)
-        .output()
-        .unwrap();
+    let second_run = train_on_run(&dir, &["--actors", "1", "--resume-if-present"]);
     let refusal = String::from_utf8_lossy(&second_run.stderr);
     assert!(
         !second_run.status.success() && refusal.contains("in use by another run"),
@@ -568,19 +573,7 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
     assert!(resumed["episodes"].as_u64().unwrap() >= first["episodes"].as_u64().unwrap());
     assert!(resumed["env_steps"].as_u64().unwrap() >= first["env_steps"].as_u64().unwrap() + 60);
     // Without --resume-if-present a used directory is refused with a clear error.
-    let refused = Command::new(UNLOAD)
-        .args([
-            "train",
-            "--config",
-            "train.toml",
-            "--out",
-            "run",
-            "--actors",
-            "1",
-        ])
-        .current_dir(&dir)
-        .output()
-        .unwrap();
+    let refused = train_on_run(&dir, &["--actors", "1"]);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume-if-present"));
     std::fs::remove_dir_all(&dir).unwrap();
@@ -637,20 +630,10 @@ fn a_failed_final_snapshot_fails_the_run_a_restarting_learner_keeps_its_progress
     let middle = bytes.len() / 2;
     bytes[middle] ^= 0x01;
     std::fs::write(&online, bytes).unwrap();
-    let resumed = Command::new(UNLOAD)
-        .args([
-            "train",
-            "--config",
-            "train.toml",
-            "--out",
-            "run",
-            "--actors",
-            "1",
-        ])
-        .args(["--steps", "100000", "--resume-if-present"])
-        .current_dir(&dir)
-        .output()
-        .unwrap();
+    let resumed = train_on_run(
+        &dir,
+        &["--actors", "1", "--steps", "100000", "--resume-if-present"],
+    );
     let stderr = String::from_utf8_lossy(&resumed.stderr);
     assert!(!resumed.status.success(), "{stderr}");
     assert!(
