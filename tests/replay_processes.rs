@@ -10,7 +10,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use unload_actors::launcher::metric_sum;
 use unload_replay::{PrioritizedReplay, ReplayConfig};
+
+mod common;
+#[path = "common/remote.rs"]
+mod remote;
 
 const EXE: &str = env!("CARGO_BIN_EXE_unload");
 
@@ -106,7 +111,8 @@ fn actors_service_and_learner_survive_a_killed_actor() {
     let config_arg = config_path.as_str();
     let limit = Duration::from_secs(60);
 
-    let service = Guard::spawn(&["replay", "--config", config_arg]);
+    let metrics = format!("127.0.0.1:{}", remote::free_port("127.0.0.1"));
+    let service = Guard::spawn(&["replay", "--config", config_arg, "--metrics-addr", &metrics]);
     // Actor 1 would send for a long time; actor 2 sends 30 episodes of 42, paced so
     // that it is still sending when actor 1 is killed.
     let victim = Guard::spawn(&[
@@ -143,8 +149,12 @@ fn actors_service_and_learner_survive_a_killed_actor() {
         "32",
     ]);
 
-    std::thread::sleep(Duration::from_millis(1500));
-    assert!(victim.0.id() > 0);
+    // Killed once it has delivered some transitions.
+    let victims_inserts = || {
+        let body = remote::get(&metrics)?;
+        metric_sum(&body, "replay_actor_inserts_total{actor=\"1\"}").filter(|&n| n >= 8.0)
+    };
+    remote::wait_for(limit, "actor 1's first inserts", &dir.0, victims_inserts);
     let mut victim = victim;
     assert!(
         victim.0.try_wait().unwrap().is_none(),
