@@ -6,8 +6,10 @@
 //!
 //! Every role that writes into a run directory joins it first ([`RunLock::join`]): a
 //! role the launcher started shows the run's token (in its environment, written next
-//! to the holder's pid in the lock file); a role started by hand takes the lock itself,
-//! so it is refused while a run owns the directory, and a run is refused while it lives.
+//! to the holder's pid in the lock file); a learner started by hand takes the lock
+//! itself (so a run is refused while it lives), a replay or an actor started by hand
+//! checks that no run holds it ([`RunLock::join_for_file`]): both are refused while a
+//! run owns the directory.
 
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
@@ -33,6 +35,8 @@ pub enum RunMembership {
     Owner(RunLock),
     /// Started by the run that holds the lock.
     Member,
+    /// A file outside any live run's directory (a standalone actor's state, say).
+    Outside,
 }
 
 impl RunLock {
@@ -95,19 +99,26 @@ impl RunLock {
         Ok(RunMembership::Member)
     }
 
-    /// [`Self::join`] for the run directory of `file`: its own directory, or the one
-    /// above when that holds a run's lock (an actor's `DIR/actors/actor-N.json`).
+    /// For a role about to write `file`: the run directory is its own directory, or the
+    /// one above, that holds a `run.lock` (an actor's `DIR/actors/actor-N.json`). With
+    /// the run's token it joins as in [`Self::join`]; without, it is refused while a run
+    /// holds that lock, and otherwise writes outside any run (holding nothing, so that
+    /// standalone actors can keep their state files side by side).
     pub fn join_for_file(file: &Path) -> anyhow::Result<RunMembership> {
         let parent = file
             .parent()
             .filter(|d| !d.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        let dir = parent
+        let run = parent
             .ancestors()
             .take(2)
-            .find(|d| d.join("run.lock").exists())
-            .unwrap_or(parent);
-        Self::join(dir)
+            .find(|d| d.join("run.lock").exists());
+        match (run, std::env::var_os(RUN_TOKEN_ENV)) {
+            (Some(dir), Some(_)) => Self::join(dir),
+            // Taken and let go at once: only that no run holds it counts.
+            (Some(dir), None) => Self::acquire(dir).map(|_| RunMembership::Outside),
+            (None, _) => Ok(RunMembership::Outside),
+        }
     }
 }
 
@@ -127,6 +138,31 @@ mod tests {
         );
         drop(first);
         RunLock::acquire(&dir).expect("free again once dropped");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn files_outside_a_live_run_are_written_side_by_side_and_inside_one_refused() {
+        let dir = std::env::temp_dir().join(format!("unload-run-files-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("actors")).unwrap();
+        // Both held at once, as two standalone actors would.
+        let side_by_side: Vec<_> = ["a.json", "b.json"]
+            .map(|name| RunLock::join_for_file(&dir.join(name)).unwrap())
+            .into_iter()
+            .collect();
+        for joined in &side_by_side {
+            assert!(matches!(joined, RunMembership::Outside), "{joined:?}");
+        }
+        let run = RunLock::acquire(&dir).unwrap();
+        let error = RunLock::join_for_file(&dir.join("actors/actor-9.json")).unwrap_err();
+        let error = format!("{error:#}");
+        assert!(
+            error.contains(&format!("pid {}", std::process::id())),
+            "{error}"
+        );
+        drop(run);
+        let joined = RunLock::join_for_file(&dir.join("actors/actor-9.json")).unwrap();
+        assert!(matches!(joined, RunMembership::Outside), "{joined:?}");
         std::fs::remove_dir_all(dir).unwrap();
     }
 }
