@@ -52,6 +52,8 @@ enum Command {
 enum BenchTarget {
     /// Simulator decisions per second on one core.
     Sim(commands::bench_sim::Args),
+    /// The simulator driven from Python (unload_gym) against Rust alone; the vector env.
+    Python(commands::bench_python::Args),
     /// Replay inserts, samples, updates, and iceoryx2 throughput.
     Replay(commands::bench_replay::Args),
     /// Learner update and action latency against PyTorch.
@@ -80,6 +82,7 @@ fn main() -> std::process::ExitCode {
         Command::Bridge(args) => commands::bridge::run(args),
         Command::Bench { target } => match target {
             BenchTarget::Sim(args) => commands::bench_sim::run(args),
+            BenchTarget::Python(args) => commands::bench_python::run(args),
             BenchTarget::Replay(args) => commands::bench_replay::run(args),
             BenchTarget::Learner(args) => commands::bench_learner::run(args),
             BenchTarget::Precision(args) => commands::bench_precision::run(args),

@@ -106,7 +106,7 @@ fn progress(message: impl Display) {
 }
 
 /// A figure with its bar (`bar` says how `met` was decided).
-fn barred(value: Option<f64>, bar: &str, met: impl Fn(f64) -> bool) -> Value {
+pub(crate) fn barred(value: Option<f64>, bar: &str, met: impl Fn(f64) -> bool) -> Value {
     json!({ "value": value, "bar": bar, "met": value.is_some_and(met) })
 }
 

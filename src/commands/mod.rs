@@ -6,6 +6,7 @@ pub mod actor;
 pub mod bench_learner;
 pub mod bench_links;
 pub mod bench_precision;
+pub mod bench_python;
 pub mod bench_replay;
 pub mod bench_sim;
 pub mod bench_system;

@@ -107,6 +107,19 @@ impl Default for CameraConfig {
 }
 
 impl CameraConfig {
+    /// The far end of the depth clip range (m): no pixel sees farther along the optical axis.
+    pub fn far(&self) -> f32 {
+        self.values.clip.far
+    }
+
+    /// A bound on every world coordinate of a point the camera sees (m): the camera's
+    /// distance from the origin plus twice the far clip (every ray lies within 60 degrees
+    /// of the optical axis, so it is at most twice as long as its depth).
+    pub fn point_bound(&self) -> f32 {
+        let [x, y, z] = self.values.pose.position;
+        (x * x + y * y + z * z).sqrt() + 2.0 * self.far()
+    }
+
     /// Parses and validates a camera config in the format of `assets/camera.toml`.
     pub fn from_toml_str(text: &str) -> Result<Self> {
         let values: CameraValues = toml::from_str(text)

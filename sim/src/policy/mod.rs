@@ -53,7 +53,7 @@ pub enum PolicyKind {
 
 impl PolicyKind {
     /// A policy of this kind; the random ones draw from `seed`.
-    pub fn build(self, seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy> {
+    pub fn build(self, seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy + Send> {
         match self {
             Self::Scripted => Box::new(ScriptedPolicy::new(scripted.clone())),
             Self::Heuristic => Box::new(HeuristicPolicy),

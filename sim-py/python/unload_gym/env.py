@@ -1,0 +1,97 @@
+"""``unload/Unload-v0``: one simulator of the unloading task as a ``gymnasium.Env``."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from . import _core, spaces
+
+#: Seeds tried in a row when a scene settles with nothing left to pick.
+RESET_TRIES = 100
+
+
+class UnloadEnv(gym.Env):
+    """The robotic unloading task: each action picks at one pixel of the 64 x 64 image.
+
+    Keywords:
+      scene: "paper" (the paper's 7 x 6 wall), "mixed", "messy" or "blend".
+      reward: "vertical" (R_v = 1 + 2 z_pick per pick) or "binary" (R_b = 1); None takes
+        the simulator's default (vertical).
+      observation: the planes to observe: "rgb" (a Box of uint8, the agent's input), or
+        several of "rgb", "depth", "points", "mask" (a Dict).
+      action: "discrete" (Discrete(4096), pixel v * 64 + u) or "multi-discrete" ((v, u)).
+      render_mode: None or "rgb_array" (the camera's full 720 x 1280 picture).
+
+    An episode ends (``terminated``) when no parcel is left; every decision removes at
+    least one parcel, so it never needs truncating. ``info`` holds the episode so far
+    (picks, failures by reason, disturbed, fallen, ...), the step's details under "step"
+    and the W_I mask as "action_mask".
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        scene: str = "paper",
+        reward: str | None = None,
+        observation=("rgb",),
+        action: str = "discrete",
+        render_mode: str | None = None,
+    ):
+        self._planes = spaces.check_planes(observation)
+        self.action_space = spaces.action_space(action)
+        self._action = action
+        self.observation_space = spaces.observation_space(self._planes)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode={render_mode!r}: use None or 'rgb_array'")
+        self.render_mode = render_mode
+        self.simulator = _core.Simulator(
+            scene, reward, depth="depth" in self._planes, points="points" in self._planes
+        )
+        self._mask = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Starts the episode of ``seed`` (the same as ``unload sim --seed``); without a
+        seed, the next training seed from the env's generator. A scene that settles with
+        nothing to pick is passed over for the generator's next seed (info["seed"] says
+        which was played)."""
+        if seed is not None:
+            seed = spaces.seed_value(seed)
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset takes no options, got {options!r}")
+        for _ in range(RESET_TRIES):
+            if seed is None:
+                seed = _core.training_seed(int(self.np_random.integers(2**63)))
+            raw = self.simulator.reset(seed)
+            if not self.simulator.done:
+                break
+            seed = None
+        return self._observe(raw), self._info(self.simulator.info())
+
+    def step(self, action):
+        index = spaces.action_index(action, self._action)
+        raw, reward, done, info = self.simulator.step(index)
+        return self._observe(raw), float(reward), bool(done), False, self._info(info)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        full = self.simulator.render_full()
+        if full is None:
+            return None
+        rgb, height, width = full
+        return np.frombuffer(rgb, np.uint8).reshape(height, width, 3)
+
+    def action_masks(self) -> np.ndarray:
+        """Which actions pick inside the workspace W_I (bool, 4096), for masked agents."""
+        return self._mask.astype(bool)
+
+    def _observe(self, raw: dict):
+        self._mask = np.frombuffer(raw["mask"], np.uint8)
+        return spaces.observation(raw, self._planes)
+
+    def _info(self, info: dict) -> dict:
+        info["action_mask"] = self.action_masks()
+        return info

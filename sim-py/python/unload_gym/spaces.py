@@ -1,0 +1,114 @@
+"""The observation and action spaces, and the checks that turn bad input into clear errors."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+from gymnasium import spaces
+
+from ._core import MAX_DEPTH, NUM_ACTIONS, OBS_SIZE, POINT_BOUND
+
+#: The planes an observation can carry.
+PLANES = ("rgb", "depth", "points", "mask")
+#: The action spaces by name.
+ACTIONS = ("discrete", "multi-discrete")
+
+
+def plane_space(name: str) -> spaces.Box:
+    """The space of one plane of a 64 x 64 observation."""
+    side = (OBS_SIZE, OBS_SIZE)
+    if name == "rgb":
+        return spaces.Box(0, 255, side + (3,), np.uint8)
+    if name == "depth":
+        return spaces.Box(0.0, MAX_DEPTH, side, np.float32)
+    if name == "points":
+        return spaces.Box(-POINT_BOUND, POINT_BOUND, side + (3,), np.float32)
+    return spaces.Box(0, 1, side, np.uint8)
+
+
+def check_planes(observation) -> tuple[str, ...]:
+    """The planes asked for, or a ValueError that lists the valid ones."""
+    names = (observation,) if isinstance(observation, str) else tuple(observation)
+    unknown = [n for n in names if n not in PLANES]
+    if unknown or not names or len(set(names)) != len(names):
+        raise ValueError(
+            f"observation={observation!r}: give one or more distinct planes of {PLANES}"
+        )
+    return names
+
+
+def observation_space(planes: tuple[str, ...]) -> spaces.Space:
+    """A Box for RGB alone (the agent's observation), a Dict for several planes."""
+    if planes == ("rgb",):
+        return plane_space("rgb")
+    return spaces.Dict({name: plane_space(name) for name in planes})
+
+
+def action_space(action: str) -> spaces.Space:
+    """Discrete(4096) over pixel indices v * 64 + u, or MultiDiscrete([64, 64]) as (v, u)."""
+    if action == "discrete":
+        return spaces.Discrete(NUM_ACTIONS)
+    if action == "multi-discrete":
+        return spaces.MultiDiscrete([OBS_SIZE, OBS_SIZE])
+    raise ValueError(f"action={action!r}: use one of {ACTIONS}")
+
+
+def observation(raw: dict, planes: tuple[str, ...], batch: int | None = None):
+    """The observation (or a batch of them) from the simulator's bytearrays."""
+    lead = () if batch is None else (batch,)
+    side = lead + (OBS_SIZE, OBS_SIZE)
+    shapes = {"rgb": side + (3,), "depth": side, "points": side + (3,), "mask": side}
+    dtypes = {"rgb": np.uint8, "depth": np.float32, "points": np.float32, "mask": np.uint8}
+    arrays = {
+        name: np.frombuffer(raw[name], dtypes[name]).reshape(shapes[name]) for name in planes
+    }
+    return arrays["rgb"] if planes == ("rgb",) else arrays
+
+
+def _integer(value, what: str) -> int:
+    """An integer from a Python or NumPy integer, else a TypeError."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{what} must be an integer, got {type(value).__name__} {value!r}")
+    return int(value)
+
+
+def action_index(action, kind: str) -> int:
+    """The pixel index of one action of the space `kind`, or a clear TypeError/ValueError."""
+    if kind == "discrete":
+        if isinstance(action, np.ndarray):
+            if action.shape != ():
+                raise ValueError(
+                    f"a Discrete({NUM_ACTIONS}) action is one integer, got an array of "
+                    f"shape {action.shape}"
+                )
+            action = action[()]
+        index = _integer(action, "a Discrete action")
+        if not 0 <= index < NUM_ACTIONS:
+            raise ValueError(
+                f"action {index} is outside Discrete({NUM_ACTIONS}): a pixel index "
+                f"v * {OBS_SIZE} + u in 0..{NUM_ACTIONS - 1}"
+            )
+        return index
+    pair = np.asarray(action)
+    if pair.shape != (2,):
+        raise ValueError(
+            f"a MultiDiscrete([{OBS_SIZE}, {OBS_SIZE}]) action is (v, u), got shape {pair.shape}"
+        )
+    if not np.issubdtype(pair.dtype, np.integer):
+        raise TypeError(f"a MultiDiscrete action must hold integers, got dtype {pair.dtype}")
+    v, u = (int(x) for x in pair)
+    if not (0 <= v < OBS_SIZE and 0 <= u < OBS_SIZE):
+        raise ValueError(
+            f"action (v={v}, u={u}) is outside MultiDiscrete([{OBS_SIZE}, {OBS_SIZE}]): "
+            f"row and column are 0..{OBS_SIZE - 1}"
+        )
+    return v * OBS_SIZE + u
+
+
+def seed_value(seed) -> int:
+    """A seed as the simulator takes it (0 <= seed < 2**64), else a clear error."""
+    seed = _integer(seed, "seed")
+    if not 0 <= seed < 2**64:
+        raise ValueError(f"seed must be in 0..2**64 - 1, got {seed}")
+    return seed

@@ -1,0 +1,104 @@
+//! [`Simulator`]: one unloading environment, driven from Python.
+
+use crate::convert::{self, PlaneBuffers, Planes};
+use pyo3::exceptions::PyRuntimeError;
+use pyo3::prelude::*;
+use pyo3::types::{PyByteArray, PyDict};
+use unload_sim::{EnvConfig, Observation, UnloadEnv};
+
+/// One simulator: `reset(seed)` and `step(action)` as [`UnloadEnv`] defines them, with
+/// the GIL released while the physics runs.
+#[pyclass(module = "unload_gym._core")]
+pub struct Simulator {
+    env: UnloadEnv,
+    observation: Option<Observation>,
+    planes: Planes,
+}
+
+impl Simulator {
+    /// The observation the next decision is taken in.
+    pub fn observation(&self) -> PyResult<&Observation> {
+        self.observation
+            .as_ref()
+            .ok_or_else(|| PyRuntimeError::new_err("no episode is running: call reset() first"))
+    }
+
+    /// The config the simulator was built from.
+    pub fn config(&self) -> &EnvConfig {
+        self.env.config()
+    }
+
+    fn planes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let mut buffers = PlaneBuffers::default();
+        let frame = self
+            .env
+            .frame()
+            .expect("an observation comes with its frame");
+        convert::push_planes(&mut buffers, self.observation()?, &frame.depth, self.planes);
+        buffers.into_dict(py, self.planes)
+    }
+}
+
+#[pymethods]
+impl Simulator {
+    /// A simulator of scene family `scene` ("paper", "mixed", "messy", "blend") with
+    /// reward `reward` ("binary", "vertical"; None: the asset's `episode.toml`), whose
+    /// observations also carry depth and world points when asked.
+    #[new]
+    #[pyo3(signature = (scene = "paper", reward = None, depth = false, points = false))]
+    fn new(scene: &str, reward: Option<&str>, depth: bool, points: bool) -> PyResult<Self> {
+        let config = convert::env_config(scene, reward)?;
+        Ok(Self {
+            env: UnloadEnv::new(config).map_err(convert::runtime)?,
+            observation: None,
+            planes: Planes { depth, points },
+        })
+    }
+
+    /// Starts the episode of `seed` (the same as `unload sim --seed`); returns the
+    /// observation's planes.
+    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyDict>> {
+        let env = &mut self.env;
+        self.observation = Some(py.detach(|| env.reset(seed)));
+        self.planes(py)
+    }
+
+    /// Takes decision `action` (pixel index v * 64 + u); returns (planes, reward, done,
+    /// info).
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: i64,
+    ) -> PyResult<(Bound<'py, PyDict>, f32, bool, Bound<'py, PyDict>)> {
+        let action = convert::action(action)?;
+        self.observation()?;
+        if self.env.is_done() {
+            return Err(PyRuntimeError::new_err(
+                "the episode has ended: call reset() before stepping again",
+            ));
+        }
+        let env = &mut self.env;
+        let result = py.detach(|| env.step(action)).map_err(convert::runtime)?;
+        self.observation = Some(result.observation);
+        let info = convert::info(py, self.env.summary(), Some(&result.info))?;
+        Ok((self.planes(py)?, result.reward, result.done, info))
+    }
+
+    /// The episode so far as the info dict (without a "step" entry).
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        convert::info(py, self.env.summary(), None)
+    }
+
+    /// Whether the episode has ended (True before the first reset too).
+    #[getter]
+    fn done(&self) -> bool {
+        self.observation.is_none() || self.env.is_done()
+    }
+
+    /// The current scene as the camera's full picture: (rgb bytes, height, width), or
+    /// None before the first reset.
+    fn render_full<'py>(&self, py: Python<'py>) -> Option<(Bound<'py, PyByteArray>, usize, usize)> {
+        let frame = py.detach(|| self.env.render_full())?;
+        Some((PyByteArray::new(py, &frame.rgb), frame.height, frame.width))
+    }
+}

@@ -1,0 +1,180 @@
+"""unload/Unload-v0: spaces, episodes, determinism, options and bad input."""
+
+import unittest
+
+import gymnasium
+import numpy as np
+
+import unload_gym
+from unload_gym import Policy
+
+
+def make(**kwargs):
+    return gymnasium.make("unload/Unload-v0", **kwargs)
+
+
+def play(env, policy, seed):
+    """Plays one episode; returns the observations, rewards and the last info."""
+    obs, info = env.reset(seed=seed)
+    observations, rewards = [obs], []
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy.act(env))
+        observations.append(obs)
+        rewards.append(reward)
+        if terminated or truncated:
+            return observations, rewards, info, (terminated, truncated)
+
+
+class Episodes(unittest.TestCase):
+    def test_a_scripted_episode_clears_the_wall_and_info_counts_it(self):
+        env = make()
+        self.assertEqual(env.observation_space, gymnasium.spaces.Box(0, 255, (64, 64, 3), np.uint8))
+        self.assertEqual(env.action_space, gymnasium.spaces.Discrete(4096))
+        observations, rewards, info, (terminated, truncated) = play(env, Policy("scripted"), 3)
+        self.assertTrue(terminated)
+        self.assertFalse(truncated)
+        self.assertEqual(info["parcels"], 42)
+        self.assertGreaterEqual(info["picks"], 40)
+        self.assertEqual(info["steps"], len(rewards))
+        self.assertAlmostEqual(info["return"], sum(rewards), places=3)
+        for key in ("failures", "disturbed", "fallen", "out_of_workspace", "pick_rate"):
+            self.assertIn(key, info)
+        self.assertEqual(info["step"]["remaining"], 0)
+        self.assertTrue(all(env.observation_space.contains(o) for o in observations))
+
+    def test_the_same_seed_and_actions_give_the_same_episode(self):
+        first = play(make(), Policy("random-safe", seed=9), 5)
+        second = play(make(), Policy("random-safe", seed=9), 5)
+        self.assertEqual(len(first[0]), len(second[0]))
+        for a, b in zip(first[0], second[0]):
+            np.testing.assert_array_equal(a, b)
+        self.assertEqual(first[1], second[1])
+        other = make().reset(seed=6)[0]
+        self.assertFalse(np.array_equal(first[0][0], other))
+
+    def test_a_step_after_the_end_raises_until_reset(self):
+        env = make()
+        play(env, Policy("scripted"), 1)
+        with self.assertRaisesRegex(RuntimeError, "call reset"):
+            env.step(0)
+        env.reset(seed=1)
+        env.step(Policy("scripted").act(env))
+
+    def test_binary_reward_pays_one_per_pick_and_vertical_more_for_high_picks(self):
+        _, binary, info, _ = play(make(reward="binary"), Policy("scripted"), 2)
+        self.assertEqual(sum(binary), info["picks"])
+        _, vertical, _, _ = play(make(reward="vertical"), Policy("scripted"), 2)
+        self.assertGreater(sum(vertical), sum(binary))
+
+    def test_reset_without_a_seed_draws_training_seeds_from_the_env_generator(self):
+        env = make()
+        env.reset(seed=4)
+        a = env.reset()[1]["seed"]
+        env.reset(seed=4)
+        b = env.reset()[1]["seed"]
+        self.assertEqual(a, b)
+        self.assertLess(a, 2**63)
+        self.assertEqual(unload_gym.held_out_seed("mixed", 3), 2**63 + 2**56 + 3)
+
+
+class Options(unittest.TestCase):
+    def test_all_planes_come_with_their_shapes_and_the_mask_is_w_i(self):
+        env = make(observation=("rgb", "depth", "points", "mask"))
+        obs, info = env.reset(seed=0)
+        self.assertTrue(env.observation_space.contains(obs))
+        self.assertEqual(obs["depth"].shape, (64, 64))
+        self.assertEqual(obs["points"].shape, (64, 64, 3))
+        np.testing.assert_array_equal(obs["mask"].reshape(-1).astype(bool), info["action_mask"])
+        np.testing.assert_array_equal(obs["rgb"], make().reset(seed=0)[0])
+        seen = obs["depth"] > 0
+        self.assertTrue(seen.any() and not seen.all())
+        np.testing.assert_array_equal(np.any(obs["points"] != 0, axis=-1), seen)
+        self.assertTrue(obs["mask"][seen].any() and not obs["mask"][~seen].any())
+
+    def test_a_multi_discrete_action_is_the_pixel_row_then_column(self):
+        flat, pair = make(), make(action="multi-discrete")
+        self.assertEqual(pair.action_space, gymnasium.spaces.MultiDiscrete([64, 64]))
+        flat.reset(seed=8)
+        pair.reset(seed=8)
+        index = Policy("scripted").act(flat)
+        a = flat.step(index)
+        b = pair.step(np.array(divmod(index, 64)))
+        np.testing.assert_array_equal(a[0], b[0])
+        self.assertEqual(a[1], b[1])
+
+    def test_rgb_array_renders_the_full_picture(self):
+        env = make(render_mode="rgb_array")
+        env.reset(seed=0)
+        frame = env.render()
+        self.assertEqual(frame.shape, (720, 1280, 3))
+        self.assertEqual(frame.dtype, np.uint8)
+        self.assertGreater(frame.std(), 10)
+
+    def test_the_scene_families_differ(self):
+        walls = {s: make(scene=s).reset(seed=0)[1]["parcels"] for s in ("paper", "mixed")}
+        self.assertEqual(walls["paper"], 42)
+        self.assertNotEqual(walls["mixed"], 42)
+        self.assertEqual(make(scene="messy").reset(seed=0)[1]["scene"], "messy")
+
+
+class BadInput(unittest.TestCase):
+    def setUp(self):
+        self.env = make()
+        self.env.reset(seed=0)
+
+    def test_an_action_outside_the_space_is_a_value_error(self):
+        for action in (4096, -1, 10**30):
+            with self.assertRaisesRegex(ValueError, "outside Discrete\\(4096\\)"):
+                self.env.step(action)
+        with self.assertRaisesRegex(ValueError, "shape"):
+            self.env.step(np.array([1, 2]))
+
+    def test_a_wrong_dtype_is_a_type_error(self):
+        for action in (3.0, "7", None, True, np.float32(2)):
+            with self.assertRaisesRegex(TypeError, "must be an integer"):
+                self.env.step(action)
+        pair = make(action="multi-discrete")
+        pair.reset(seed=0)
+        with self.assertRaisesRegex(TypeError, "integers"):
+            pair.step(np.array([1.5, 2.0]))
+        with self.assertRaisesRegex(ValueError, "outside MultiDiscrete"):
+            pair.step(np.array([64, 0]))
+
+    def test_the_env_survives_bad_actions(self):
+        for action in (5000, 2.5):
+            with self.assertRaises((ValueError, TypeError)):
+                self.env.step(action)
+        self.env.step(Policy("scripted").act(self.env))
+
+    def test_unknown_or_bad_keywords_are_clear_errors(self):
+        with self.assertRaisesRegex(TypeError, "colour"):
+            make(colour="red")
+        with self.assertRaisesRegex(ValueError, "paper"):
+            make(scene="pyramid")
+        with self.assertRaisesRegex(ValueError, "binary"):
+            make(reward="golden")
+        with self.assertRaisesRegex(ValueError, "planes"):
+            make(observation=("rgb", "infrared"))
+        with self.assertRaisesRegex(ValueError, "discrete"):
+            make(action="continuous")
+        with self.assertRaisesRegex(ValueError, "render_mode"):
+            make(render_mode="ansi")
+        with self.assertRaisesRegex(ValueError, "random-safe"):
+            Policy("greedy")
+
+    def test_bad_seeds_are_clear_errors(self):
+        with self.assertRaisesRegex(ValueError, "seed"):
+            self.env.reset(seed=-1)
+        with self.assertRaisesRegex(ValueError, "seed"):
+            self.env.reset(seed=2**64)
+        with self.assertRaisesRegex(TypeError, "seed"):
+            self.env.reset(seed=1.5)
+
+    def test_a_step_before_the_first_reset_is_a_clear_error(self):
+        raw = unload_gym.UnloadEnv()
+        with self.assertRaisesRegex(RuntimeError, "reset"):
+            raw.step(0)
+
+
+if __name__ == "__main__":
+    unittest.main()
