@@ -39,6 +39,8 @@ cat > "$root/.cargo/config.toml" <<TOML
 # Written by scripts/setup.sh: where tch finds libtorch.
 [env]
 LIBTORCH = "$libtorch"
+# The interpreter PyO3 builds sim-py (the Python package) for.
+PYO3_PYTHON = "$venv/bin/python"
 
 # Binaries and tests find libtorch's shared libraries without LD_LIBRARY_PATH.
 [target.x86_64-unknown-linux-gnu]
