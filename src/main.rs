@@ -41,6 +41,9 @@ enum Command {
     Generalize(commands::generalize::Args),
     /// The paper's ablation: mask off/on x R_b/R_v, K seeds each, with CSV and plots.
     Ablation(commands::ablation::Args),
+    /// A training run under kill -9 of random roles: memory, descriptors, IPC files and
+    /// counters checked, as CSV, PNG and JSON.
+    Soak(commands::soak::Args),
     /// Benchmarks that print one JSON object.
     Bench {
         #[command(subcommand)]
@@ -77,6 +80,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(args) => commands::eval::run(args),
         Command::Generalize(args) => commands::generalize::run(args),
         Command::Ablation(args) => commands::ablation::run(args),
+        Command::Soak(args) => commands::soak::run(args),
         Command::Actor(args) => commands::actor::run(args),
         Command::Learner(args) => commands::learner::run(args),
         Command::Bridge(args) => commands::bridge::run(args),

@@ -1,6 +1,7 @@
 //! Everything one training run needs, in one typed config (a preset file of
 //! `assets/train/`), validated before anything starts.
 
+use crate::toml_location;
 use std::path::Path;
 
 use anyhow::{Context, ensure};
@@ -256,9 +257,16 @@ impl TrainConfig {
 
     /// Parses and validates TOML. A file with `extends = "NAME"` takes the built-in
     /// preset NAME and replaces the keys it gives (tables merge key by key).
+    /// A key the reader refuses is named with its line in `text`.
     pub fn from_toml(text: &str) -> anyhow::Result<Self> {
         let table = resolve_extends(toml::from_str(text)?, 0)?;
-        let config: Self = toml::Value::Table(table).try_into()?;
+        let config: Self = toml::Value::Table(table).try_into().map_err(|e| {
+            let error = anyhow::Error::from(e);
+            match toml_location::locate(text, &format!("{error:#}")) {
+                Some((line, key)) => error.context(format!("line {line}, {key}")),
+                None => error,
+            }
+        })?;
         config.validate()?;
         Ok(config)
     }
@@ -462,6 +470,19 @@ mod tests {
         let too_big = QUICK_PRESET.replace("batch_size = 16", "batch_size = 300");
         let error = format!("{:#}", TrainConfig::from_toml(&too_big).unwrap_err());
         assert!(error.contains("max_batch"), "{error}");
+        let service = "extends = \"quick\"\n\n[learner]\nbatch_size = 16\n\n\
+                       [replay.service]\nsnapshot_period_s = \"x\"\n";
+        let error = format!("{:#}", TrainConfig::from_toml(service).unwrap_err());
+        assert!(
+            error.starts_with("line 7, replay.service.snapshot_period_s: "),
+            "{error}"
+        );
+        let typo = "extends = \"quick\"\n[replay.service]\nsnapshot_perod_s = 5\n";
+        let error = format!("{:#}", TrainConfig::from_toml(typo).unwrap_err());
+        assert!(
+            error.starts_with("line 3, replay.service.snapshot_perod_s: "),
+            "{error}"
+        );
         let infinite = QUICK_PRESET.replace("alpha = 0.6", "alpha = inf");
         let error = format!("{:#}", TrainConfig::from_toml(&infinite).unwrap_err());
         assert!(

@@ -8,11 +8,9 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use serde::Serialize;
 use unload_actors::remote::wire::{Reader, decode_chunk_body, decode_chunk_header, encode_chunk};
-use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};
-use unload_sim::{EnvConfig, PolicyKind, UnloadEnv};
+use unload_replay::Transition;
 
 /// Arguments of `unload bench transport`.
 #[derive(clap::Args, Debug)]
@@ -42,42 +40,6 @@ struct Row {
     decode_us_per_transition: f64,
     transitions_per_s_1gbit: f64,
     transitions_per_s_10gbit: f64,
-}
-
-/// Real transitions of `episodes` random-safe episodes.
-fn transitions(episodes: u64) -> anyhow::Result<Vec<Transition>> {
-    let config = EnvConfig::default();
-    let mut env = UnloadEnv::new(config.clone())?;
-    let mut policy = PolicyKind::RandomSafe.build(0, &config.episode.scripted);
-    let mut out = Vec::new();
-    for episode in 0..episodes {
-        let mut obs = env.reset(episode);
-        for step in 0u16.. {
-            let action = policy.act(&obs);
-            let result = env.step(action)?;
-            let frame = |o: &unload_sim::Observation| -> anyhow::Result<[u8; OBS_BYTES]> {
-                o.rgb.as_slice().try_into().context("observation size")
-            };
-            out.push(Transition {
-                obs: frame(&obs)?,
-                next_obs: frame(&result.observation)?,
-                next_mask: WorkspaceMask::from_bools(&result.observation.workspace_mask),
-                reward: result.reward,
-                discount: if result.done { 0.0 } else { 1.0 },
-                priority: 1.0,
-                action: action.index() as u16,
-                step,
-                actor_id: 0,
-                episode_id: episode,
-                weight_version: 0,
-            });
-            if result.done {
-                break;
-            }
-            obs = result.observation;
-        }
-    }
-    Ok(out)
 }
 
 fn measure(ts: &[Transition], chunk: usize, lz4: bool, passes: usize) -> anyhow::Result<Row> {
@@ -116,7 +78,7 @@ fn measure(ts: &[Transition], chunk: usize, lz4: bool, passes: usize) -> anyhow:
 
 /// Runs the benchmark and prints its result.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let ts = transitions(args.episodes)?;
+    let ts = unload_actors::sample_transitions::random_safe(args.episodes)?;
     let mut rows = Vec::new();
     for chunk in [1, 4, 16] {
         for lz4 in [false, true] {

@@ -20,4 +20,5 @@ pub mod replay_actor;
 pub mod replay_learner;
 pub mod role;
 pub mod sim;
+pub mod soak;
 pub mod train;
