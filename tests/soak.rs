@@ -35,8 +35,16 @@ fn a_three_minute_soak_survives_its_kills_and_passes_its_checks() {
     assert_eq!(report["met"], true, "{report:#}");
     let kills = report["kills"].as_array().unwrap();
     assert!(
-        kills.len() >= 3,
+        kills.len() >= 4,
         "only {} kills in 3 minutes: {report:#}",
+        kills.len()
+    );
+    let mut killed: Vec<&str> = kills.iter().map(|k| k["role"].as_str().unwrap()).collect();
+    killed.sort();
+    killed.dedup();
+    assert!(
+        killed.len() >= kills.len().min(5),
+        "the kills go round the roles: {killed:?} in {} kills",
         kills.len()
     );
     let restarts = &report["faulted"]["restarts"];

@@ -80,7 +80,10 @@ fn test_config(env_steps: u64) -> TrainConfig {
     config.learner.batch_size = 8;
     config.replay.rate_limiter.min_size = 40;
     config.replay.rate_limiter.samples_per_insert = 8.0;
-    config.replay.rate_limiter.tolerance = 400.0;
+    // The least drift the limiter allows (about 17 updates): the updates keep up with the
+    // env steps however busy the machine is (at 400, a loaded learner reached env step
+    // 100 with 8 updates).
+    config.replay.rate_limiter.tolerance = 132.0;
     config.schedule.env_steps = env_steps;
     config.schedule.random_steps = 40;
     config.schedule.eval_every_episodes = 2;

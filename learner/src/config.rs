@@ -182,11 +182,18 @@ impl LearnerConfig {
     }
 }
 
+/// Most critics K: each adds a decoder (the paper uses 2); a bound so that a weights
+/// blob or config from elsewhere cannot make the learner build millions of them.
+pub const MAX_CRITICS: usize = 16;
+
 impl NetworkConfig {
     /// Checks K and the width divisor.
     pub fn validate(&self) -> anyhow::Result<()> {
-        if self.critics == 0 {
-            bail!("network.critics (K) must be at least 1");
+        if !(1..=MAX_CRITICS).contains(&self.critics) {
+            bail!(
+                "network.critics (K) must be in 1..={MAX_CRITICS}, got {}",
+                self.critics
+            );
         }
         if ![1, 2, 4, 8, 16].contains(&self.width_divisor) {
             bail!(

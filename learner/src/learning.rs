@@ -3,8 +3,8 @@
 
 use anyhow::{Context, bail, ensure};
 use tch::{Kind, Tensor};
-use unload_replay::Batch;
 use unload_replay::transition::NUM_ACTIONS;
+use unload_replay::{Batch, mask_bit};
 
 use crate::adam::Adam;
 use crate::config::LearnerConfig;
@@ -290,7 +290,7 @@ impl Learner {
             let b = self.config.mask_bias;
             let bias: Vec<f32> = (0..n * NUM_ACTIONS)
                 .map(|i| {
-                    if batch.next_mask[i / 64] >> (i % 64) & 1 == 1 {
+                    if mask_bit(&batch.next_mask, i) {
                         b
                     } else {
                         0.0

@@ -174,7 +174,7 @@ impl PolicyWeights {
             format == FORMAT || format == FORMAT_BF16,
             "policy-weights format {format}, this build reads {FORMAT} (fp32) and {FORMAT_BF16} (bf16)"
         );
-        let width = if format == FORMAT_BF16 { 2 } else { 4 };
+        let width: usize = if format == FORMAT_BF16 { 2 } else { 4 };
         let version = r.u64()?;
         let network = NetworkConfig {
             critics: r.u64()? as usize,
@@ -196,8 +196,13 @@ impl PolicyWeights {
             let shape = (0..rank)
                 .map(|_| Ok(r.u64()? as usize))
                 .collect::<anyhow::Result<Vec<_>>>()?;
-            let numel: usize = shape.iter().product();
-            let raw = r.take(numel.checked_mul(width).context("tensor size overflows")?)?;
+            let bytes = shape
+                .iter()
+                .try_fold(width, |n, &d| n.checked_mul(d))
+                .with_context(|| {
+                    format!("tensor {name} claims shape {shape:?}: its size overflows")
+                })?;
+            let raw = r.take(bytes)?;
             let data = if width == 2 {
                 raw.chunks_exact(2)
                     .map(|c| f32::from_bits(u32::from(u16::from_le_bytes([c[0], c[1]])) << 16))

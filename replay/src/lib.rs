@@ -42,6 +42,7 @@ pub use shutdown::Shutdown;
 pub use snapshot::SnapshotError;
 pub use transition::{
     MASK_WORDS, NUM_ACTIONS, OBS_BYTES, OBS_SIDE, Transition, TransitionError, WorkspaceMask,
+    mask_bit,
 };
 pub use transport::{
     LearnerReplayClient, ReplayProgress, SampleRequest, ServerTransport, TransitionSink,

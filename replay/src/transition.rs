@@ -32,13 +32,19 @@ impl WorkspaceMask {
 
     /// Whether pixel `index` is inside the workspace.
     pub fn contains(&self, index: usize) -> bool {
-        self.0[index / 64] >> (index % 64) & 1 == 1
+        mask_bit(&self.0, index)
     }
 
     /// Number of pixels inside the workspace.
     pub fn count(&self) -> u32 {
         self.0.iter().map(|w| w.count_ones()).sum()
     }
+}
+
+/// Bit `index` of mask words laid end to end (one [`WorkspaceMask`], or a batch's
+/// `next_mask`: bit `item * NUM_ACTIONS + action`).
+pub fn mask_bit(words: &[u64], index: usize) -> bool {
+    words[index / 64] >> (index % 64) & 1 == 1
 }
 
 /// One transition (s, a, r, gamma, s') with the bookkeeping Ape-X needs.

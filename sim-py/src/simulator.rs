@@ -1,9 +1,12 @@
 //! [`Simulator`]: one unloading environment, driven from Python.
 
 use crate::convert::{self, PlaneBuffers, Planes};
+use crate::worker;
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyDict};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use unload_sim::{EnvConfig, Observation, UnloadEnv};
 
 /// One simulator: `reset(seed)` and `step(action)` as [`UnloadEnv`] defines them, with
@@ -55,11 +58,13 @@ impl Simulator {
         })
     }
 
-    /// Starts the episode of `seed` (the same as `unload sim --seed`); returns the
-    /// observation's planes.
+    /// Starts the episode of `seed` (the same as `unload sim --seed`; a seed whose scene
+    /// settles with nothing to pick is passed over, see [`worker::start_episode`]);
+    /// returns the observation's planes.
     fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyDict>> {
         let env = &mut self.env;
-        self.observation = Some(py.detach(|| env.reset(seed)));
+        let mut stream = ChaCha8Rng::seed_from_u64(seed);
+        self.observation = Some(py.detach(|| worker::start_episode(env, seed, &mut stream)));
         self.planes(py)
     }
 

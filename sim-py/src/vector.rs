@@ -3,12 +3,16 @@
 
 use crate::convert::{self, PlaneBuffers, Planes};
 use crate::worker::{self, Command, Done, Outcome};
-use crossbeam_channel::{Receiver, Sender};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::thread::JoinHandle;
+use std::time::Duration;
 use unload_sim::{EnvConfig, Observation, UnloadEnv};
+
+/// How often a wait for the simulators lets Python handle signals (Ctrl-C).
+const SIGNAL_CHECK: Duration = Duration::from_millis(50);
 
 /// What `step` and `recv` return: (env ids, planes, rewards, terminated, infos).
 type Results<'py> = (
@@ -34,6 +38,8 @@ pub struct VectorSimulator {
     pending: Vec<bool>,
     config: EnvConfig,
     planes: Planes,
+    /// The process that started the threads (a forked copy has none).
+    pid: u32,
 }
 
 impl VectorSimulator {
@@ -74,12 +80,18 @@ impl VectorSimulator {
         ids: &[usize],
         command: impl Fn(usize) -> PyResult<Command>,
     ) -> PyResult<()> {
+        self.same_process()?;
         let mut seen = vec![false; self.latest.len()];
         for &id in ids {
             if id >= seen.len() {
                 return Err(self.unknown(id));
             }
-            if std::mem::replace(&mut seen[id], true) || self.pending[id] {
+            if std::mem::replace(&mut seen[id], true) {
+                return Err(PyValueError::new_err(format!(
+                    "environment {id} appears twice in env_ids"
+                )));
+            }
+            if self.pending[id] {
                 return Err(PyRuntimeError::new_err(format!(
                     "environment {id} is already stepping: recv() its result first"
                 )));
@@ -105,10 +117,24 @@ impl VectorSimulator {
     /// Waits for `count` results (GIL released), keeps them and returns the ids of their
     /// simulators in arrival order.
     fn wait(&mut self, py: Python<'_>, count: usize) -> PyResult<Vec<usize>> {
-        let results = &self.results;
-        let done: Vec<Done> = py.detach(|| results.iter().take(count).collect());
-        if done.len() < count {
-            return Err(PyRuntimeError::new_err("the simulator threads ended"));
+        self.same_process()?;
+        let mut done: Vec<Done> = Vec::with_capacity(count);
+        let mut interrupted = None;
+        while done.len() < count {
+            let results = &self.results;
+            match py.detach(|| results.recv_timeout(SIGNAL_CHECK)) {
+                Ok(d) => done.push(d),
+                Err(RecvTimeoutError::Timeout) => {
+                    // Ctrl-C and other signals are seen here, between two waits.
+                    if let Err(e) = py.check_signals() {
+                        interrupted = Some(e);
+                        break;
+                    }
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(PyRuntimeError::new_err("the simulator threads ended"));
+                }
+            }
         }
         let mut ids = Vec::with_capacity(count);
         let mut failures = Vec::new();
@@ -122,10 +148,33 @@ impl VectorSimulator {
                 Err(e) => failures.push(format!("environment {id}: {e}")),
             }
         }
+        if let Some(e) = interrupted {
+            return Err(e);
+        }
         if !failures.is_empty() {
             return Err(PyRuntimeError::new_err(failures.join("; ")));
         }
         Ok(ids)
+    }
+
+    /// Fails in a forked copy, whose simulator threads stayed in the parent.
+    fn same_process(&self) -> PyResult<()> {
+        if std::process::id() != self.pid {
+            return Err(PyRuntimeError::new_err(
+                "this vector env was made in another process (before a fork): its threads \
+                 are not here; make the env in the process that uses it",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Waits for every pending result and drops them.
+    fn drain(&mut self, py: Python<'_>) -> PyResult<()> {
+        let waiting = self.pending.iter().filter(|&&p| p).count();
+        if waiting > 0 {
+            self.wait(py, waiting)?;
+        }
+        Ok(())
     }
 
     /// The latest results of simulators `ids`, in that order.
@@ -151,6 +200,17 @@ impl VectorSimulator {
             terminated,
             infos,
         ))
+    }
+
+    /// Fails unless `call` got one `what` per simulator.
+    fn one_per_simulator(&self, call: &str, what: &str, got: usize) -> PyResult<()> {
+        if got != self.latest.len() {
+            return Err(PyValueError::new_err(format!(
+                "{call} needs one {what} per simulator: {got} {what}s for {} simulators",
+                self.latest.len()
+            )));
+        }
+        Ok(())
     }
 
     fn ensure_idle(&self) -> PyResult<()> {
@@ -200,23 +260,20 @@ impl VectorSimulator {
             pending: vec![false; num_envs],
             config,
             planes: Planes { depth, points },
+            pid: std::process::id(),
         })
     }
 
-    /// Resets simulator i with `seeds[i]`; returns the batched planes and the infos.
+    /// Resets simulator i with `seeds[i]` (after finishing and dropping any step sent and
+    /// not received); returns the batched planes and the infos.
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seeds: Vec<u64>,
     ) -> PyResult<(Bound<'py, PyDict>, Vec<Bound<'py, PyDict>>)> {
-        self.ensure_idle()?;
-        if seeds.len() != self.latest.len() {
-            return Err(PyValueError::new_err(format!(
-                "reset needs one seed per simulator: {} seeds for {} simulators",
-                seeds.len(),
-                self.latest.len()
-            )));
-        }
+        self.one_per_simulator("reset", "seed", seeds.len())?;
+        // Steps still running are finished and their results dropped.
+        self.drain(py)?;
         self.send_to(&self.all(), |i| Ok(Command::Reset(seeds[i])))?;
         self.wait(py, seeds.len())?;
         let (_, planes, _, _, infos) = self.results(py, self.all())?;
@@ -237,13 +294,7 @@ impl VectorSimulator {
         Vec<Bound<'py, PyDict>>,
     )> {
         self.ensure_idle()?;
-        if actions.len() != self.latest.len() {
-            return Err(PyValueError::new_err(format!(
-                "step needs one action per simulator: {} actions for {} simulators",
-                actions.len(),
-                self.latest.len()
-            )));
-        }
+        self.one_per_simulator("step", "action", actions.len())?;
         self.send_to(&self.all(), |i| {
             Ok(Command::Step(convert::action(actions[i])?))
         })?;
@@ -266,16 +317,22 @@ impl VectorSimulator {
         })
     }
 
-    /// Waits for the first `count` simulators sent to finish; returns (env ids, planes,
-    /// rewards, terminated, infos) in the order they finished.
+    /// Waits for the first `count` simulators sent to finish (all of them when fewer
+    /// are stepping); returns (env ids, planes, rewards, terminated, infos) in the order
+    /// they finished.
     fn recv<'py>(&mut self, py: Python<'py>, count: usize) -> PyResult<Results<'py>> {
         let waiting = self.pending.iter().filter(|&&p| p).count();
-        if count == 0 || count > waiting {
-            return Err(PyValueError::new_err(format!(
-                "recv({count}): {waiting} environments are stepping; ask for 1..={waiting}"
-            )));
+        if waiting == 0 {
+            return Err(PyRuntimeError::new_err(
+                "no environment is stepping: send() actions first",
+            ));
         }
-        let ids = self.wait(py, count)?;
+        if count == 0 {
+            return Err(PyValueError::new_err(
+                "recv(0): ask for at least one result",
+            ));
+        }
+        let ids = self.wait(py, count.min(waiting))?;
         self.results(py, ids)
     }
 

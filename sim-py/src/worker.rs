@@ -53,21 +53,24 @@ struct Slot {
     depth: bool,
 }
 
-impl Slot {
-    /// Starts the episode of `seed`; a scene that settles with nothing to pick (no
-    /// decision to take) is passed over for the next seed of the slot's stream.
-    fn reset(&mut self, seed: u64) -> Observation {
-        let mut seed = seed;
-        let mut observation = self.env.reset(seed);
-        for _ in 1..RESET_TRIES {
-            if !self.env.is_done() {
-                break;
-            }
-            seed = seeds::training(self.seeds.random());
-            observation = self.env.reset(seed);
+/// Starts the episode of `seed` in `env`. A scene that settles with nothing to pick (no
+/// decision to take) is passed over for the next training seed of `stream`; the single
+/// env and the vector both start episodes so.
+pub fn start_episode(env: &mut UnloadEnv, seed: u64, stream: &mut ChaCha8Rng) -> Observation {
+    let mut observation = env.reset(seed);
+    for _ in 1..RESET_TRIES {
+        if !env.is_done() {
+            break;
         }
+        observation = env.reset(seeds::training(stream.random()));
+    }
+    observation
+}
+
+impl Slot {
+    fn reset(&mut self, seed: u64) -> Observation {
         self.ended = false;
-        observation
+        start_episode(&mut self.env, seed, &mut self.seeds)
     }
 
     fn run(&mut self, command: Command) -> anyhow::Result<Outcome> {

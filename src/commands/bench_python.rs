@@ -21,7 +21,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Steps of each vector env and of each set of separate envs.
-    #[arg(long, default_value_t = 120)]
+    #[arg(long, default_value_t = 150)]
     pub steps: usize,
     /// Runs of each vector figure (the median is reported; runs are interleaved).
     #[arg(long, default_value_t = 3)]
@@ -92,6 +92,8 @@ pub fn run(args: Args) -> Result<()> {
             "scripted": rust_scripted.picks_per_episode,
         },
         "vector": vectors,
+        "vector_steps": python["steps"],
+        "vector_repeats": python["repeats"],
         "vector_2_vs_1": {
             "random-safe": scaling("vector_decisions_per_s"),
             "random-safe_async": scaling("async_decisions_per_s"),

@@ -22,6 +22,8 @@ pub const HEADER_BYTES: usize = 16;
 pub const MAX_CHUNK: usize = 1024;
 /// Most bytes of an advertised metrics address.
 pub const MAX_ADDRESS: usize = 256;
+/// The most an lz4 block expands (a sequence of `n` bytes holds at most `255 n` bytes).
+const LZ4_MAX_RATIO: usize = 255;
 /// Bytes of one packed transition with both frames.
 pub const PACKED_BYTES: usize = 1 + 2 * OBS_BYTES + MASK_WORDS * 8 + 4 * 3 + 2 * 2 + 4 + 8 * 2;
 
@@ -392,7 +394,9 @@ pub fn decode_chunk_body(
             "compressed chunk of {len} bytes for {} transitions",
             chunk.count
         );
-        let mut out = vec![0u8; limit];
+        // No lz4 block expands more than 255-fold: a short message cannot make the
+        // receiver allocate the largest chunk.
+        let mut out = vec![0u8; limit.min(len.saturating_mul(LZ4_MAX_RATIO))];
         let n = lz4_flex::block::decompress_into(body, &mut out)
             .map_err(|e| anyhow::anyhow!("lz4: {e}"))?;
         out.truncate(n);

@@ -1,7 +1,7 @@
 """Decisions per second driven from Python (run by ``unload bench python``, which adds
 the Rust-only baseline of ``unload bench sim`` from the same run).
 
-``python -m unload_gym.bench --episodes 5 --seed 0 --steps 120 --json`` prints:
+``python -m unload_gym.bench --episodes 5 --seed 0 --steps 150 --json`` prints:
 - ``single``: per policy, the median decisions/s of whole episodes of one env (a fresh
   env per episode, seeds seed, seed + 1, ...: the episodes ``unload bench sim`` plays),
   and the most a vector of 2 stepped together could gain with these decision times;
@@ -98,7 +98,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--steps", type=int, default=120, help="vector steps per N")
+    parser.add_argument("--steps", type=int, default=150, help="vector steps per N")
     parser.add_argument("--repeats", type=int, default=3, help="vector runs per figure (median)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -125,6 +125,7 @@ def main() -> None:
             for n in sizes
         ],
         "repeats": args.repeats,
+        "steps": args.steps,
     }
     print(json.dumps(report) if args.json else json.dumps(report, indent=2))
 

@@ -7,10 +7,6 @@ import numpy as np
 
 from . import _core, spaces
 
-#: Seeds tried in a row when a scene settles with nothing left to pick.
-RESET_TRIES = 100
-
-
 class UnloadEnv(gym.Env):
     """The robotic unloading task: each action picks at one pixel of the 64 x 64 image.
 
@@ -39,10 +35,10 @@ class UnloadEnv(gym.Env):
         action: str = "discrete",
         render_mode: str | None = None,
     ):
-        self._planes = spaces.check_planes(observation)
-        self.action_space = spaces.action_space(action)
+        self._planes, self.observation_space, self.action_space = spaces.spaces_of(
+            observation, action
+        )
         self._action = action
-        self.observation_space = spaces.observation_space(self._planes)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r}: use None or 'rgb_array'")
         self.render_mode = render_mode
@@ -54,20 +50,16 @@ class UnloadEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Starts the episode of ``seed`` (the same as ``unload sim --seed``); without a
         seed, the next training seed from the env's generator. A scene that settles with
-        nothing to pick is passed over for the generator's next seed (info["seed"] says
-        which was played)."""
+        nothing to pick is passed over for the next seed drawn from the seed given, as the
+        vector env does (info["seed"] says which was played)."""
         if seed is not None:
             seed = spaces.seed_value(seed)
         super().reset(seed=seed)
         if options:
             raise ValueError(f"reset takes no options, got {options!r}")
-        for _ in range(RESET_TRIES):
-            if seed is None:
-                seed = _core.training_seed(int(self.np_random.integers(2**63)))
-            raw = self.simulator.reset(seed)
-            if not self.simulator.done:
-                break
-            seed = None
+        if seed is None:
+            seed = _core.training_seed(int(self.np_random.integers(2**63)))
+        raw = self.simulator.reset(seed)
         return self._observe(raw), self._info(self.simulator.info())
 
     def step(self, action):
@@ -85,13 +77,13 @@ class UnloadEnv(gym.Env):
         return np.frombuffer(rgb, np.uint8).reshape(height, width, 3)
 
     def action_masks(self) -> np.ndarray:
-        """Which actions pick inside the workspace W_I (bool, 4096), for masked agents."""
+        """Which pixel indices (the Discrete actions) pick inside the workspace W_I:
+        bool, 4096, for masked agents. It is per pixel, not per MultiDiscrete component."""
         return self._mask.astype(bool)
 
     def _observe(self, raw: dict):
-        self._mask = np.frombuffer(raw["mask"], np.uint8)
+        self._mask = np.frombuffer(raw["mask"], np.uint8).copy()
         return spaces.observation(raw, self._planes)
 
     def _info(self, info: dict) -> dict:
-        info["action_mask"] = self.action_masks()
-        return info
+        return spaces.info_with_mask(info, self._mask)

@@ -54,6 +54,13 @@ def action_space(action: str) -> spaces.Space:
     raise ValueError(f"action={action!r}: use one of {ACTIONS}")
 
 
+def spaces_of(observation, action: str) -> tuple[tuple[str, ...], spaces.Space, spaces.Space]:
+    """The planes, the observation space and the action space of the keywords
+    ``observation`` and ``action`` (of one environment)."""
+    planes = check_planes(observation)
+    return planes, observation_space(planes), action_space(action)
+
+
 def observation(raw: dict, planes: tuple[str, ...], batch: int | None = None):
     """The observation (or a batch of them) from the simulator's bytearrays."""
     lead = () if batch is None else (batch,)
@@ -66,8 +73,8 @@ def observation(raw: dict, planes: tuple[str, ...], batch: int | None = None):
     return arrays["rgb"] if planes == ("rgb",) else arrays
 
 
-def _integer(value, what: str) -> int:
-    """An integer from a Python or NumPy integer, else a TypeError."""
+def integer(value, what: str) -> int:
+    """An integer from a Python or NumPy integer (not a bool), else a TypeError."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{what} must be an integer, got {type(value).__name__} {value!r}")
     return int(value)
@@ -83,7 +90,7 @@ def action_index(action, kind: str) -> int:
                     f"shape {action.shape}"
                 )
             action = action[()]
-        index = _integer(action, "a Discrete action")
+        index = integer(action, "a Discrete action")
         if not 0 <= index < NUM_ACTIONS:
             raise ValueError(
                 f"action {index} is outside Discrete({NUM_ACTIONS}): a pixel index "
@@ -106,9 +113,17 @@ def action_index(action, kind: str) -> int:
     return v * OBS_SIZE + u
 
 
-def seed_value(seed) -> int:
+def seed_value(seed, what: str = "seed") -> int:
     """A seed as the simulator takes it (0 <= seed < 2**64), else a clear error."""
-    seed = _integer(seed, "seed")
+    seed = integer(seed, what)
     if not 0 <= seed < 2**64:
-        raise ValueError(f"seed must be in 0..2**64 - 1, got {seed}")
+        raise ValueError(f"{what} must be in 0..2**64 - 1, got {seed}")
     return seed
+
+
+def info_with_mask(info: dict, mask: np.ndarray) -> dict:
+    """The simulator's info with the W_I mask of the observation, and the seed as
+    uint64 (held-out seeds have bit 63 set, beyond int64)."""
+    info["seed"] = np.uint64(info["seed"])
+    info["action_mask"] = mask.astype(bool)
+    return info

@@ -15,13 +15,17 @@ class UnloadVectorEnv(VectorEnv):
     Takes the keywords of :class:`unload_gym.UnloadEnv` (but render_mode). Autoreset is
     Gymnasium 1.x's next-step mode: the step after a sub-environment terminates resets it
     (its action is ignored, its reward is 0). ``reset(seed=s)`` seeds sub-environment i
-    with ``s + i``; the episodes after the first take training seeds from each
-    sub-environment's own stream.
+    with ``s + i`` (or ``seed[i]`` from a list); the episodes after the first take
+    training seeds from each sub-environment's own stream.
 
     ``step`` waits for every sub-environment, so one slow pick holds up the batch. The
     asynchronous pair, after EnvPool, does not: ``send(actions, env_ids)`` starts some
-    sub-environments and ``recv()`` returns the first ``batch_size`` to finish, with
-    their ids in ``info["env_id"]``.
+    sub-environments and ``recv()`` returns the first ``batch_size`` to finish (or all
+    that are stepping, if fewer): observation, reward and terminated rows in the order
+    of ``info["env_id"]``, the other info keys per sub-environment as ``step`` gives
+    them (``_key`` marks those received). ``reset`` finishes and drops any step sent
+    and not received. One env serves one Python thread at a time, and it does not
+    survive a fork: make it in the process that uses it.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -35,42 +39,41 @@ class UnloadVectorEnv(VectorEnv):
         action: str = "discrete",
         batch_size: int | None = None,
     ):
-        self._planes = spaces.check_planes(observation)
+        num_envs = spaces.integer(num_envs, "num_envs")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        self._planes, self.single_observation_space, self.single_action_space = (
+            spaces.spaces_of(observation, action)
+        )
         self.num_envs = num_envs
-        self.batch_size = num_envs if batch_size is None else batch_size
+        self.batch_size = num_envs if batch_size is None else spaces.integer(batch_size, "batch_size")
         if not 1 <= self.batch_size <= num_envs:
             raise ValueError(f"batch_size must be in 1..={num_envs}, got {batch_size}")
-        self.single_observation_space = spaces.observation_space(self._planes)
-        self.single_action_space = spaces.action_space(action)
         self._action = action
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.simulator = _core.VectorSimulator(
+        self._simulator = _core.VectorSimulator(
             num_envs,
             scene,
             reward,
             depth="depth" in self._planes,
             points="points" in self._planes,
         )
-        self._masks = None
+        self._masks = np.zeros((num_envs, _core.NUM_ACTIONS), np.uint8)
+
+    @property
+    def simulator(self):
+        """The Rust vector behind the env (for :class:`unload_gym.Policy`)."""
+        if self._simulator is None:
+            raise RuntimeError("the vector env is closed")
+        return self._simulator
 
     def reset(self, *, seed=None, options: dict | None = None):
         if options:
             raise ValueError(f"reset takes no options, got {options!r}")
-        seeded = seed[0] if isinstance(seed, (list, tuple)) and seed else seed
-        super().reset(seed=None if seeded is None else spaces.seed_value(seeded))
-        if seed is None:
-            draws = self.np_random.integers(2**63, size=self.num_envs)
-            seeds = [_core.training_seed(int(s)) for s in draws]
-        elif isinstance(seed, (list, tuple)):
-            if len(seed) != self.num_envs:
-                raise ValueError(f"{len(seed)} seeds for {self.num_envs} environments")
-            seeds = [spaces.seed_value(s) for s in seed]
-        else:
-            first = spaces.seed_value(seed)
-            seeds = [spaces.seed_value(first + i) for i in range(self.num_envs)]
+        seeds = self._seeds(seed)
         raw, infos = self.simulator.reset(seeds)
-        return self._observe(raw), self._merge(infos, self._masks)
+        return self._observe(raw), self._merge(infos, range(self.num_envs))
 
     def step(self, actions):
         actions = np.asarray(actions)
@@ -84,38 +87,67 @@ class UnloadVectorEnv(VectorEnv):
             np.asarray(rewards, np.float64),
             np.asarray(terminated, np.bool_),
             np.zeros(self.num_envs, np.bool_),
-            self._merge(infos, self._masks),
+            self._merge(infos, range(self.num_envs)),
         )
 
     def send(self, actions, env_ids=None) -> None:
         """Starts a step of sub-environments ``env_ids`` (default: all) and returns at once."""
-        ids = range(self.num_envs) if env_ids is None else [int(i) for i in env_ids]
+        if env_ids is None:
+            ids = list(range(self.num_envs))
+        else:
+            ids = [spaces.integer(i, "an env id") for i in np.asarray(env_ids).reshape(-1)]
+        actions = list(actions) if np.ndim(actions) else [actions]
         indices = [spaces.action_index(a, self._action) for a in actions]
-        self.simulator.send(indices, list(ids))
+        self.simulator.send(indices, ids)
 
     def recv(self):
         """The first ``batch_size`` sub-environments sent to that finish: (obs, rewards,
-        terminated, truncated, info), ordered as ``info["env_id"]``."""
+        terminated, truncated, info), rows in the order of ``info["env_id"]``."""
         ids, raw, rewards, terminated, infos = self.simulator.recv(self.batch_size)
         n = len(ids)
         obs = spaces.observation(raw, self._planes, batch=n)
         masks = np.frombuffer(raw["mask"], np.uint8).reshape(n, -1)
-        info = self._merge(infos, masks)
+        self._masks[ids] = masks
+        info = self._merge(infos, ids)
         info["env_id"] = np.asarray(ids)
         return (obs, np.asarray(rewards, np.float64), np.asarray(terminated, np.bool_),
                 np.zeros(n, np.bool_), info)
 
     def action_masks(self) -> np.ndarray:
-        """Which actions pick inside W_I, per sub-environment (bool, N x 4096)."""
+        """Which pixel indices pick inside W_I, per sub-environment (bool, N x 4096), as of
+        each one's last reset, step or receive."""
         return self._masks.astype(bool)
 
+    def close_extras(self, **kwargs) -> None:
+        """Stops the simulator threads (after their current step)."""
+        self._simulator = None
+
+    def _seeds(self, seed) -> list[int]:
+        """One seed per sub-environment from ``reset``'s ``seed``, seeding the env's
+        generator (which draws the seeds not given) with the first."""
+        if seed is None or isinstance(seed, (int, np.integer)):
+            first = None if seed is None else spaces.seed_value(seed)
+            given = [None if first is None else first + i for i in range(self.num_envs)]
+            if first is not None and given[-1] >= 2**64:
+                raise ValueError(
+                    f"seed {first} + {self.num_envs - 1} (one per environment) passes 2**64 - 1"
+                )
+        else:
+            given = [None if s is None else spaces.seed_value(s) for s in list(seed)]
+            if len(given) != self.num_envs:
+                raise ValueError(f"{len(given)} seeds for {self.num_envs} environments")
+        super().reset(seed=given[0])
+        return [
+            s if s is not None else _core.training_seed(int(self.np_random.integers(2**63)))
+            for s in given
+        ]
+
     def _observe(self, raw: dict):
-        self._masks = np.frombuffer(raw["mask"], np.uint8).reshape(self.num_envs, -1)
+        self._masks = np.frombuffer(raw["mask"], np.uint8).reshape(self.num_envs, -1).copy()
         return spaces.observation(raw, self._planes, batch=self.num_envs)
 
-    def _merge(self, infos: list[dict], masks: np.ndarray) -> dict:
+    def _merge(self, infos: list[dict], ids) -> dict:
         merged: dict = {}
-        for i, info in enumerate(infos):
-            info["action_mask"] = masks[i].astype(bool)
-            merged = self._add_info(merged, info, i)
+        for env_id, info in zip(ids, infos):
+            merged = self._add_info(merged, spaces.info_with_mask(info, self._masks[env_id]), env_id)
         return merged

@@ -1,6 +1,7 @@
 //! `unload soak`: `train --actors 2` (with a Zenoh bridge) under kill -9 of a random role
-//! every 2 to 5 minutes, for an hour by default, sampling every role's memory,
-//! descriptors and threads and the IPC files every 10 s. At the end it writes
+//! (rounds of the five roles in random order) every 2 to 5 minutes, for an hour by
+//! default, sampling every role's memory, descriptors and threads and the IPC files
+//! every 10 s. At the end it writes
 //! `soak.csv`, `soak.png` and `soak.json` and checks:
 //! - memory and descriptors flat after the warm-up (at most 10 % growth);
 //! - no file left in /dev/shm or /tmp/iceoryx2 after the final SIGTERM;
@@ -18,6 +19,7 @@ mod record;
 use anyhow::{Context, ensure};
 use launch::Launch;
 use processes::{Role, ipc_files, run_processes};
+use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use record::Sample;
@@ -118,6 +120,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let mut next_kill = kill_delay(&mut rng, &args);
+    let mut round: Vec<Role> = Vec::new();
     let (mut samples, mut kills) = (Vec::new(), Vec::new());
     let start = Instant::now();
     let mut next_sample = Duration::ZERO;
@@ -129,12 +132,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             next_sample += Duration::from_secs(args.sample_s);
         }
         if now >= next_kill {
-            let role = TARGETS[rng.random_range(0..TARGETS.len())];
+            // Rounds of the roles in random order: every role is killed once in each
+            // five kills. A role that is restarting is tried again at the next kill.
+            if round.is_empty() {
+                round = TARGETS.to_vec();
+                round.shuffle(&mut rng);
+            }
+            let role = round[round.len() - 1];
             let pid = run_processes(&faulted.dir)
                 .into_iter()
                 .find_map(|(r, pid)| (r == role).then_some(pid));
             if let Some(pid) = pid {
                 processes::signal(pid, "KILL")?;
+                round.pop();
                 kills.push(json!({"t_s": now.as_secs_f64(), "role": role.name(), "pid": pid}));
                 eprintln!(
                     "soak: {:.1} min: kill -9 {} (pid {pid})",
