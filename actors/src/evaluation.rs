@@ -30,6 +30,33 @@ impl Policy for GreedyPolicy<'_> {
     }
 }
 
+/// Decisions of two greedy policies over the same states.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Agreement {
+    /// States seen.
+    pub decisions: u64,
+    /// States where both picked the same pixel.
+    pub same: u64,
+}
+
+/// Acts greedily with `acting`, and asks `other` what it would have picked.
+struct Compare<'a> {
+    acting: &'a mut ActorPolicy,
+    other: &'a mut ActorPolicy,
+    agreement: Agreement,
+}
+
+impl Policy for Compare<'_> {
+    fn act(&mut self, observation: &Observation) -> Action {
+        let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
+        let picked = self.acting.greedy(&observation.rgb, &mask);
+        let theirs = self.other.greedy(&observation.rgb, &mask);
+        self.agreement.decisions += 1;
+        self.agreement.same += u64::from(picked == theirs);
+        Action::from_index(usize::from(picked))
+    }
+}
+
 impl Evaluation {
     /// The means over `summaries` (zeros when empty).
     pub fn mean(summaries: &[EpisodeSummary]) -> Self {
@@ -103,6 +130,30 @@ impl CheckpointPlayer {
             Some(error) => Err(error.context("the checkpoint's network failed while acting")),
             None => Ok(summary),
         }
+    }
+
+    /// Plays one greedy episode per seed and counts, over every decision, how often
+    /// `other` (the same network with other weights, e.g. rounded to bf16) picks the
+    /// same pixel.
+    pub fn greedy_agreement(
+        &mut self,
+        other: &mut ActorPolicy,
+        seeds: &[u64],
+    ) -> anyhow::Result<Agreement> {
+        let mut compare = Compare {
+            acting: &mut self.policy,
+            other,
+            agreement: Agreement::default(),
+        };
+        for &seed in seeds {
+            run_episode(&mut self.env, &mut compare, seed, |_, _| Ok(()))?;
+            for policy in [&mut *compare.acting, &mut *compare.other] {
+                if let Some(error) = policy.take_error() {
+                    return Err(error.context("a network failed while acting"));
+                }
+            }
+        }
+        Ok(compare.agreement)
     }
 
     /// The mean of one greedy episode per seed.

@@ -32,6 +32,11 @@ pub struct TrainSummary {
     pub wall_s: f64,
     /// Whether the schedule's env steps were reached (false: stopped early).
     pub complete: bool,
+    /// Transitions sampled per transition inserted from the end of the random phase
+    /// (`schedule.random_steps`) to the end of this learner's run: what the rate
+    /// limiter holds near `samples_per_insert` (`null`: the run ended before).
+    #[serde(default)]
+    pub samples_per_insert: Option<f64>,
     /// The last greedy evaluation.
     pub final_eval: Evaluation,
     /// Uniform random over in-workspace pixels on the same evaluation seeds.
@@ -40,6 +45,38 @@ pub struct TrainSummary {
     pub params: usize,
     /// Device and precision of the learner.
     pub mode: String,
+}
+
+/// The replay ratio achieved after the random phase: sampled transitions per
+/// inserted one, counted from the first batch past `schedule.random_steps`.
+struct AchievedRatio {
+    random_steps: u64,
+    batch_size: u64,
+    /// Env steps and updates at that batch.
+    start: Option<(u64, u64)>,
+}
+
+impl AchievedRatio {
+    fn new(config: &TrainConfig) -> Self {
+        Self {
+            random_steps: config.schedule.random_steps,
+            batch_size: config.learner.batch_size as u64,
+            start: None,
+        }
+    }
+
+    /// Notes the counters after a batch.
+    fn observe(&mut self, env_steps: u64, updates: u64) {
+        if self.start.is_none() && env_steps >= self.random_steps {
+            self.start = Some((env_steps, updates));
+        }
+    }
+
+    fn achieved(&self, env_steps: u64, updates: u64) -> Option<f64> {
+        let (steps0, updates0) = self.start?;
+        let inserted = env_steps.checked_sub(steps0).filter(|&n| n > 0)?;
+        Some(((updates - updates0) * self.batch_size) as f64 / inserted as f64)
+    }
 }
 
 /// The learner loop of one run.
@@ -86,6 +123,7 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
         };
         let mut next_eval = progress.episodes + schedule.eval_every_episodes;
         let mut window = UpdateWindow::default();
+        let mut ratio = AchievedRatio::new(self.config);
         let mut batch = Batch::default();
         let mut last_status = Instant::now();
         let wall_s = |state: &RunState| state.wall_s + started.elapsed().as_secs_f64();
@@ -159,6 +197,7 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
                 progress.inserts = progress.inserts.max(batch.progress.inserts);
                 progress.episodes = progress.episodes.max(batch.progress.episodes);
                 metrics.record_progress(progress.inserts, progress.episodes);
+                ratio.observe(progress.inserts, learner.updates());
                 // Trap: a NaN loss must not overwrite the last good checkpoint.
                 let stats = learner.update(&batch).context(
                     "training stopped; the last good checkpoint is kept: resume from it with a lower learning rate",
@@ -212,6 +251,7 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
             episodes: progress.episodes,
             wall_s: started.elapsed().as_secs_f64(),
             complete,
+            samples_per_insert: ratio.achieved(progress.inserts, learner.updates()),
             final_eval: evaluator.last,
             baseline_random_safe: evaluator.baseline,
             params: learner.architecture().param_count(),

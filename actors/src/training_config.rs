@@ -45,6 +45,9 @@ pub struct TrainConfig {
     pub remote: RemoteConfig,
 }
 
+/// Largest `remote.chunks_in_flight`.
+pub const MAX_CHUNKS_IN_FLIGHT: usize = 64;
+
 /// How remote actors and the head's Zenoh bridge talk.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -63,6 +66,10 @@ pub struct RemoteConfig {
     pub request_timeout_s: u64,
     /// Compress transitions with lz4 (see `unload bench transport`).
     pub lz4: bool,
+    /// Chunks a remote actor keeps on their way to the head before it waits for the
+    /// oldest answer (1: each chunk waits for its answer). More hide the round trip;
+    /// a killed actor loses at most this many chunks that were never answered.
+    pub chunks_in_flight: usize,
 }
 
 impl Default for RemoteConfig {
@@ -73,6 +80,7 @@ impl Default for RemoteConfig {
             actor_timeout_s: 30,
             request_timeout_s: 60,
             lz4: true,
+            chunks_in_flight: 8,
         }
     }
 }
@@ -337,6 +345,11 @@ impl TrainConfig {
         ensure!(
             r.weights_every_steps > 0 && r.actor_timeout_s > 0 && r.request_timeout_s > 0,
             "remote.weights_every_steps, remote.actor_timeout_s and remote.request_timeout_s must be > 0"
+        );
+        ensure!(
+            (1..=MAX_CHUNKS_IN_FLIGHT).contains(&r.chunks_in_flight),
+            "remote.chunks_in_flight = {} must be in 1..={MAX_CHUNKS_IN_FLIGHT}",
+            r.chunks_in_flight
         );
         let l = &self.launcher;
         ensure!(

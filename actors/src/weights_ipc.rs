@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use anyhow::Context;
-use unload_learner::PolicyWeights;
+use unload_learner::{PolicyWeights, WireFormat};
 use unload_replay::ServiceConfig;
 use unload_replay::transport::ipc::{IpcWeightsPublisher, IpcWeightsSubscriber};
 
@@ -23,7 +23,13 @@ impl IpcWeightsOut {
 
 impl WeightsPublisher for IpcWeightsOut {
     fn publish(&mut self, weights: PolicyWeights) -> anyhow::Result<()> {
-        self.0.publish(weights.version, &weights.to_bytes())
+        let format = WireFormat::Fp32;
+        let len = weights.encoded_len(format);
+        // SAFETY: `encode_into` initialises all of its buffer or panics.
+        unsafe {
+            self.0
+                .publish_with(weights.version, len, |out| weights.encode_into(out, format))
+        }
     }
 
     fn serve_late_joiners(&mut self) {

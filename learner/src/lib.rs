@@ -22,4 +22,4 @@ pub use device::Runtime;
 pub use learning::{Learner, UpdateStats};
 pub use networks::{Architecture, ParamSpec};
 pub use policy::ActorPolicy;
-pub use weights::{NamedTensor, PolicyWeights};
+pub use weights::{NamedTensor, PolicyWeights, WireFormat};

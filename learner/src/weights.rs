@@ -1,6 +1,8 @@
 //! Network weights as plain data: what the learner exports for the actors, free of
 //! libtorch types so any transport (channel, shared memory, file) can carry it.
 
+use std::mem::MaybeUninit;
+
 use anyhow::{Context, bail, ensure};
 use tch::Tensor;
 
@@ -31,9 +33,34 @@ pub struct PolicyWeights {
 
 const MAGIC: &[u8; 8] = b"ULWEIGHT";
 const FORMAT: u32 = 1;
-/// [`FORMAT`] with every value as bf16 (the upper half of its fp32 bits, rounded to
-/// nearest even): half the bytes, for weights crossing a network.
 const FORMAT_BF16: u32 = 2;
+
+/// How the values of [`PolicyWeights`] are written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WireFormat {
+    /// fp32, exact.
+    Fp32,
+    /// bf16 (the upper half of the fp32 bits, rounded to nearest even): half the
+    /// bytes, 8 mantissa bits.
+    Bf16,
+}
+
+impl WireFormat {
+    /// Bytes per value.
+    fn width(self) -> usize {
+        match self {
+            Self::Fp32 => 4,
+            Self::Bf16 => 2,
+        }
+    }
+
+    fn code(self) -> u32 {
+        match self {
+            Self::Fp32 => FORMAT,
+            Self::Bf16 => FORMAT_BF16,
+        }
+    }
+}
 
 impl PolicyWeights {
     /// Copies `params` (any device, kind and layout) to plain fp32 data.
@@ -123,45 +150,82 @@ impl PolicyWeights {
     /// tensor count, then per tensor its name, shape and values. Names and shapes are
     /// implied by the network, so only the values are large.
     pub fn to_bytes(&self) -> Vec<u8> {
-        self.encode(false)
+        self.encode(WireFormat::Fp32)
     }
 
     /// [`PolicyWeights::to_bytes`] with the values rounded to bf16 (2 bytes each);
     /// [`PolicyWeights::from_bytes`] reads both.
     pub fn to_bytes_bf16(&self) -> Vec<u8> {
-        self.encode(true)
+        self.encode(WireFormat::Bf16)
     }
 
-    fn encode(&self, bf16: bool) -> Vec<u8> {
-        let values: usize = self.tensors.iter().map(|t| t.data.len()).sum();
-        let mut out = Vec::with_capacity(64 + values * 4 + self.tensors.len() * 64);
-        out.extend_from_slice(MAGIC);
-        let format = if bf16 { FORMAT_BF16 } else { FORMAT };
-        out.extend_from_slice(&format.to_le_bytes());
+    /// The bytes in `format` as a new buffer.
+    pub fn encode(&self, format: WireFormat) -> Vec<u8> {
+        let len = self.encoded_len(format);
+        let mut out = Vec::with_capacity(len);
+        self.encode_into(&mut out.spare_capacity_mut()[..len], format);
+        // SAFETY: `encode_into` wrote all `len` bytes.
+        unsafe { out.set_len(len) };
+        out
+    }
+
+    /// Length of the encoding in `format`.
+    pub fn encoded_len(&self, format: WireFormat) -> usize {
+        let tensors: usize = self
+            .tensors
+            .iter()
+            .map(|t| 16 + t.name.len() + 8 * t.shape.len() + format.width() * t.data.len())
+            .sum();
+        MAGIC.len() + 4 + 4 * 8 + tensors
+    }
+
+    /// Writes the encoding in `format` into `out` (e.g. a shared-memory loan, so
+    /// nothing is copied twice). On return all of `out` is initialised.
+    ///
+    /// # Panics
+    /// When `out` is not [`PolicyWeights::encoded_len`] long.
+    pub fn encode_into(&self, out: &mut [MaybeUninit<u8>], format: WireFormat) {
+        assert_eq!(out.len(), self.encoded_len(format), "weights buffer length");
+        let mut w = Writer { out, at: 0 };
+        w.put(MAGIC);
+        w.put(&format.code().to_le_bytes());
         for word in [
             self.version,
             self.network.critics as u64,
             self.network.width_divisor as u64,
             self.tensors.len() as u64,
         ] {
-            out.extend_from_slice(&word.to_le_bytes());
+            w.put(&word.to_le_bytes());
         }
         for t in &self.tensors {
-            out.extend_from_slice(&(t.name.len() as u64).to_le_bytes());
-            out.extend_from_slice(t.name.as_bytes());
-            out.extend_from_slice(&(t.shape.len() as u64).to_le_bytes());
+            w.put(&(t.name.len() as u64).to_le_bytes());
+            w.put(t.name.as_bytes());
+            w.put(&(t.shape.len() as u64).to_le_bytes());
             for &d in &t.shape {
-                out.extend_from_slice(&(d as u64).to_le_bytes());
+                w.put(&(d as u64).to_le_bytes());
             }
-            for v in &t.data {
-                if bf16 {
-                    out.extend_from_slice(&to_bf16(*v).to_le_bytes());
-                } else {
-                    out.extend_from_slice(&v.to_le_bytes());
+            // Through a small buffer: the loop compiles to plain copies.
+            let mut buf = [0u8; 4096];
+            let per = buf.len() / format.width();
+            for values in t.data.chunks(per) {
+                let n = values.len() * format.width();
+                match format {
+                    WireFormat::Fp32 => {
+                        for (b, v) in buf.chunks_exact_mut(4).zip(values) {
+                            b.copy_from_slice(&v.to_le_bytes());
+                        }
+                    }
+                    WireFormat::Bf16 => {
+                        for (b, v) in buf.chunks_exact_mut(2).zip(values) {
+                            b.copy_from_slice(&to_bf16(*v).to_le_bytes());
+                        }
+                    }
                 }
+                w.put(&buf[..n]);
             }
         }
-        out
+        // What `encoded_len` promised, so callers may rely on `out` being initialised.
+        assert_eq!(w.at, w.out.len(), "weights encoding length");
     }
 
     /// Parses [`PolicyWeights::to_bytes`] (or [`PolicyWeights::to_bytes_bf16`]) output
@@ -203,15 +267,17 @@ impl PolicyWeights {
                     format!("tensor {name} claims shape {shape:?}: its size overflows")
                 })?;
             let raw = r.take(bytes)?;
-            let data = if width == 2 {
-                raw.chunks_exact(2)
-                    .map(|c| f32::from_bits(u32::from(u16::from_le_bytes([c[0], c[1]])) << 16))
-                    .collect()
+            // Into a zeroed buffer, value by value: the loops compile to vector code.
+            let mut data = vec![0f32; bytes / width];
+            if width == 2 {
+                for (v, c) in data.iter_mut().zip(raw.chunks_exact(2)) {
+                    *v = f32::from_bits(u32::from(u16::from_le_bytes([c[0], c[1]])) << 16);
+                }
             } else {
-                raw.chunks_exact(4)
-                    .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-                    .collect()
-            };
+                for (v, c) in data.iter_mut().zip(raw.chunks_exact(4)) {
+                    *v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                }
+            }
             tensors.push(NamedTensor { name, shape, data });
         }
         ensure!(
@@ -239,6 +305,24 @@ fn to_bf16(v: f32) -> u16 {
     (bits.wrapping_add(round) >> 16) as u16
 }
 
+/// Fills a possibly uninitialised buffer front to back.
+struct Writer<'a> {
+    out: &'a mut [MaybeUninit<u8>],
+    at: usize,
+}
+
+impl Writer<'_> {
+    fn put(&mut self, bytes: &[u8]) {
+        let dst = &mut self.out[self.at..self.at + bytes.len()];
+        // SAFETY: `dst` holds `bytes.len()` bytes (the slice above is bounds-checked),
+        // and `MaybeUninit<u8>` has the layout of `u8`.
+        unsafe {
+            std::ptr::copy_nonoverlapping(bytes.as_ptr(), dst.as_mut_ptr().cast(), bytes.len());
+        }
+        self.at += bytes.len();
+    }
+}
+
 struct Reader<'a> {
     bytes: &'a [u8],
     at: usize,
@@ -257,5 +341,82 @@ impl<'a> Reader<'a> {
 
     fn u64(&mut self) -> anyhow::Result<u64> {
         Ok(u64::from_le_bytes(self.take(8)?.try_into()?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn weights() -> PolicyWeights {
+        let network = NetworkConfig {
+            critics: 2,
+            width_divisor: 16,
+        };
+        let tensors = Architecture::new(network)
+            .param_specs()
+            .into_iter()
+            .enumerate()
+            .map(|(i, spec)| NamedTensor {
+                name: spec.name.clone(),
+                shape: spec.shape.iter().map(|&d| d as usize).collect(),
+                // Values that bf16 cannot hold exactly, over several magnitudes.
+                data: (0..spec.numel())
+                    .map(|j| {
+                        ((i * 7919 + j) as f32 * 0.618_034).sin() * 10f32.powi(j as i32 % 5 - 2)
+                    })
+                    .collect(),
+            })
+            .collect();
+        PolicyWeights {
+            version: 7,
+            network,
+            tensors,
+        }
+    }
+
+    #[test]
+    fn fp32_round_trip_is_exact_and_bf16_rounds_each_value() {
+        let w = weights();
+        let fp32 = w.to_bytes();
+        assert_eq!(fp32.len(), w.encoded_len(WireFormat::Fp32));
+        assert_eq!(PolicyWeights::from_bytes(&fp32).unwrap(), w);
+        let bf16 = w.to_bytes_bf16();
+        assert_eq!(bf16.len(), w.encoded_len(WireFormat::Bf16));
+        let back = PolicyWeights::from_bytes(&bf16).unwrap();
+        for (a, b) in w.tensors.iter().zip(&back.tensors) {
+            for (x, y) in a.data.iter().zip(&b.data) {
+                assert_eq!(y.to_bits(), u32::from(to_bf16(*x)) << 16);
+                assert!((x - y).abs() <= x.abs() / 256.0, "{x} -> {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_layout_is_the_documented_one() {
+        let w = weights();
+        let bytes = w.to_bytes();
+        assert_eq!(&bytes[..8], MAGIC);
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), FORMAT);
+        assert_eq!(u64::from_le_bytes(bytes[12..20].try_into().unwrap()), 7);
+        let first = &w.tensors[0];
+        let name_at = 44;
+        assert_eq!(
+            u64::from_le_bytes(bytes[name_at..name_at + 8].try_into().unwrap()),
+            first.name.len() as u64
+        );
+        let values_at = name_at + 16 + first.name.len() + 8 * first.shape.len();
+        assert_eq!(
+            f32::from_le_bytes(bytes[values_at..values_at + 4].try_into().unwrap()),
+            first.data[0]
+        );
+    }
+
+    #[test]
+    #[should_panic(expected = "weights buffer length")]
+    fn a_buffer_of_another_length_is_refused() {
+        let w = weights();
+        let mut out = vec![MaybeUninit::uninit(); w.encoded_len(WireFormat::Fp32) - 1];
+        w.encode_into(&mut out, WireFormat::Fp32);
     }
 }

@@ -22,7 +22,7 @@ pub const MAX_ACTOR_QUEUE: usize = 1024;
 pub const MAX_BATCH: usize = 4096;
 /// Longest `service.name`: iceoryx2 allows 255 bytes and appends `/<topic>`.
 pub const MAX_NAME_LEN: usize = 200;
-/// Longest of `idle_sleep_us`, `dead_node_check_ms` and `send_retry_ms`, in
+/// Longest of `dead_node_check_ms` and `send_retry_ms`, in
 /// microseconds (60 s).
 pub const MAX_PERIOD_US: u64 = 60_000_000;
 /// Bytes of one sampled transition in a batch's shared memory: s, s', mask, key,
@@ -96,8 +96,6 @@ pub struct ServiceConfig {
     pub actor_queue: usize,
     /// Largest batch a learner may request.
     pub max_batch: usize,
-    /// Idle sleep of the service loop, microseconds.
-    pub idle_sleep_us: u64,
     /// Period of dead-node cleanup, milliseconds.
     pub dead_node_check_ms: u64,
     /// How long one blocked delivery waits before checking its receiver, milliseconds.
@@ -192,7 +190,6 @@ impl ServiceConfig {
             );
         }
         for (key, value, per_us) in [
-            ("idle_sleep_us", self.idle_sleep_us, 1),
             ("dead_node_check_ms", self.dead_node_check_ms, 1_000),
             ("send_retry_ms", self.send_retry_ms, 1_000),
         ] {
@@ -435,11 +432,7 @@ mod tests {
 
     #[test]
     fn periods_are_bounded() {
-        for (key, bad) in [
-            ("idle_sleep_us", 60_000_001),
-            ("dead_node_check_ms", 60_001),
-            ("send_retry_ms", 60_001),
-        ] {
+        for (key, bad) in [("dead_node_check_ms", 60_001), ("send_retry_ms", 60_001)] {
             refused(
                 &format!("[service]\n{key} = 0\n"),
                 &format!("service.{key}"),

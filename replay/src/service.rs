@@ -80,7 +80,8 @@ impl ReplayService {
     /// limiter allows (else keep it: the learner waits); take transitions while the
     /// limiter allows (else leave them queued: the actors wait); every
     /// `dead_node_check_ms` do transport upkeep and refresh the metrics; every
-    /// `snapshot_period_s` start a background snapshot from a cheap clone.
+    /// `snapshot_period_s` start a background snapshot from a cheap clone. With
+    /// nothing to do it sleeps until the transport wakes it or upkeep is due.
     pub fn run(
         mut self,
         transport: &mut dyn ServerTransport,
@@ -103,7 +104,6 @@ impl ReplayService {
         shutdown: &Shutdown,
         writer: &mut Option<JoinHandle<()>>,
     ) -> anyhow::Result<()> {
-        let idle = Duration::from_micros(self.config.idle_sleep_us.max(1));
         let upkeep = Duration::from_millis(self.config.dead_node_check_ms.max(1));
         let period = Duration::from_secs(self.config.snapshot_period_s);
         let mut pending: Option<SampleRequest> = None;
@@ -180,7 +180,9 @@ impl ReplayService {
                 *writer = self.spawn_snapshot()?;
             }
             if !busy {
-                transport.wait(idle, self.limiter.can_insert(self.replay.len()));
+                // Woken by whatever arrives; else sleeps until the next upkeep.
+                let until_upkeep = upkeep.saturating_sub(last_upkeep.elapsed());
+                transport.wait(until_upkeep, self.limiter.can_insert(self.replay.len()));
             }
         }
         Ok(())

@@ -242,7 +242,7 @@ fn peers_with_another_config_are_refused_at_the_handshake() {
     // Paths and timings are the peer's own business.
     let mut relaxed = config.clone();
     relaxed.service.snapshot_path = "elsewhere/replay.snapshot".into();
-    relaxed.service.idle_sleep_us = 7;
+    relaxed.service.send_retry_ms += 7;
     let mut sink = IpcSink::connect(&relaxed, Shutdown::new(), TIMEOUT).unwrap();
     sink.send(&transitions(8..12)).unwrap();
     sink.flush(TIMEOUT).unwrap();

@@ -1,11 +1,16 @@
 //! `unload bench precision`: what bf16 changes in an update of a trained run, against
-//! fp32 on the same weights and the same replay batches: TD targets and priorities.
+//! fp32 on the same weights and the same replay batches: TD targets and priorities;
+//! and whether weights sent as bf16 act as the fp32 ones do: the greedy pick of both
+//! at every state of the run's evaluation episodes.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use unload_actors::evaluation::{Agreement, CheckpointPlayer};
+use unload_actors::evaluator::evaluation_seeds;
 use unload_actors::training_config::TrainConfig;
 use unload_learner::precision_effect::measure;
+use unload_learner::{ActorPolicy, PolicyWeights, WireFormat, load_policy_weights};
 use unload_replay::PrioritizedReplay;
 
 /// Arguments.
@@ -35,7 +40,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let snapshot = args.run.join("replay.snapshot");
     let mut replay = PrioritizedReplay::read_snapshot(&snapshot, &config.replay.replay)
         .with_context(|| format!("cannot read the replay snapshot {}", snapshot.display()))?;
-    let effect = measure(&args.run.join("checkpoint"), &mut replay, args.batches)?;
+    let checkpoint = args.run.join("checkpoint");
+    let effect = measure(&checkpoint, &mut replay, args.batches)?;
+    let wire = wire_bf16_agreement(&checkpoint, &config)?;
     if !args.json {
         eprintln!(
             "bf16 vs fp32 over {} transitions: targets off by {:.4} on average (|y| {:.3}), \
@@ -47,7 +54,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             effect.mean_priority,
             100.0 * effect.priority_order_agreement
         );
+        eprintln!(
+            "weights sent as bf16: the same greedy pick at {} of {} states of the run's evaluation episodes",
+            wire.same, wire.decisions
+        );
     }
-    println!("{}", serde_json::to_string(&effect)?);
+    let mut report = serde_json::to_value(&effect)?;
+    report["wire_bf16"] = serde_json::json!({
+        "decisions": wire.decisions,
+        "same": wire.same,
+        "agreement": wire.same as f64 / wire.decisions.max(1) as f64,
+    });
+    println!("{report}");
     Ok(())
+}
+
+/// Plays the run's evaluation episodes with the checkpoint's weights, asking at every
+/// state what the same weights after a bf16 round trip would pick.
+fn wire_bf16_agreement(checkpoint: &Path, config: &TrainConfig) -> anyhow::Result<Agreement> {
+    let mut player = CheckpointPlayer::open(checkpoint, None)?;
+    let (weights, learner) = load_policy_weights(checkpoint)?;
+    let rounded = PolicyWeights::from_bytes(&weights.encode(WireFormat::Bf16))?;
+    let mut other = ActorPolicy::new(&learner, &rounded)?;
+    let seeds = evaluation_seeds(
+        player.state.env.scene,
+        player.state.seed,
+        config.schedule.eval_episodes,
+    );
+    player.greedy_agreement(&mut other, &seeds)
 }

@@ -1,5 +1,6 @@
 //! `unload bench system`: the whole system's speed in one invocation, printed as one
 //! JSON object with each figure next to its bar:
+//! - the CPU an idle `unload replay` process takes, as a share of one core;
 //! - actor scaling: decisions/s of 2 actor processes against twice those of 1, over
 //!   a `unload replay` process, with weights the bench publishes once (no learner);
 //! - the share of an actor's wall time spent in `sink.send` (`actor_send_seconds_total`);
@@ -41,6 +42,12 @@ const SCALING_BAR: f64 = 0.85;
 const IPC_SHARE_BAR: f64 = 0.05;
 /// Bar of `weights_broadcast_p50_ms`.
 const BROADCAST_BAR_MS: f64 = 50.0;
+/// Bar of `replay_idle_core_share`.
+const IDLE_SHARE_BAR: f64 = 0.01;
+/// Longest window of `replay_idle_core_share`.
+const IDLE_WINDOW: Duration = Duration::from_secs(10);
+/// Clock ticks per second of `/proc/PID/stat` (Linux's USER_HZ).
+const USER_HZ: f64 = 100.0;
 /// Bar of `replay_ratio_error`.
 const RATIO_ERROR_BAR: f64 = 0.05;
 /// Subscribers of the weights broadcast.
@@ -84,11 +91,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let sim = simulator()?;
     progress("weights broadcast: paper network to 4 subscribers");
     let broadcast = bench.weights_broadcast()?;
-    let (scaling, ipc_share) = bench.actor_scaling()?;
+    let (idle, scaling, ipc_share) = bench.actor_scaling()?;
     let (training, replay_ratio_error) = bench.training()?;
     let report = json!({
         "seconds": args.seconds,
         "cpus": std::thread::available_parallelism().map_or(0, |n| n.get()),
+        "replay_idle_core_share": idle,
         "actor_scaling_efficiency": scaling,
         "ipc_share": ipc_share,
         "weights_broadcast_p50_ms": broadcast,
@@ -152,6 +160,10 @@ struct ActorsRun {
     decisions_per_s: f64,
     /// Per actor: fraction of its wall time spent in `sink.send`.
     ipc_share: Vec<f64>,
+    /// Per actor: CPU seconds per second (1 = a whole core).
+    actor_core_share: Vec<f64>,
+    /// The replay's CPU seconds per second.
+    replay_core_share: f64,
     /// Seconds of the window.
     window_s: f64,
 }
@@ -345,8 +357,9 @@ impl Bench {
 
     /// Decisions/s of 1 and 2 actor processes (network policy, then uniform random)
     /// over one replay with the rate limiter off; no learner: the bench publishes
-    /// the weights once. Returns the scaling efficiency and the send share.
-    fn actor_scaling(&self) -> anyhow::Result<(Value, Value)> {
+    /// the weights once. Returns the replay's idle CPU share (before the actors come),
+    /// the scaling efficiency and the send share.
+    fn actor_scaling(&self) -> anyhow::Result<(Value, Value, Value)> {
         let mut config = TrainConfig::preset("quick")?;
         config.replay.rate_limiter.tolerance = f64::INFINITY;
         config.replay.rate_limiter.min_size = NO_SAMPLING;
@@ -363,7 +376,8 @@ impl Bench {
                 "cannot clean up the replay's services: {error:#}"
             ));
         }
-        let [one, two, random_one, random_two] = result?;
+        let (idle, [one, two, random_one, random_two]) = result?;
+        let idle = barred(Some(idle), "<= 0.01", |v| v <= IDLE_SHARE_BAR);
         let efficiency = |one: &ActorsRun, two: &ActorsRun| {
             (one.decisions_per_s > 0.0).then(|| two.decisions_per_s / (2.0 * one.decisions_per_s))
         };
@@ -371,11 +385,15 @@ impl Bench {
         scaling["decisions_per_s_1_actor"] = json!(one.decisions_per_s);
         scaling["decisions_per_s_2_actors"] = json!(two.decisions_per_s);
         scaling["window_s"] = json!([one.window_s, two.window_s]);
+        scaling["actor_core_share"] = json!([one.actor_core_share, two.actor_core_share]);
+        scaling["replay_core_share"] = json!([one.replay_core_share, two.replay_core_share]);
         scaling["random_policy"] = json!({
             "value": efficiency(&random_one, &random_two),
             "decisions_per_s_1_actor": random_one.decisions_per_s,
             "decisions_per_s_2_actors": random_two.decisions_per_s,
             "window_s": [random_one.window_s, random_two.window_s],
+            "actor_core_share": [random_one.actor_core_share, random_two.actor_core_share],
+            "replay_core_share": [random_one.replay_core_share, random_two.replay_core_share],
         });
         let max_share = |runs: &[&ActorsRun]| {
             runs.iter()
@@ -386,7 +404,7 @@ impl Bench {
         share["per_actor_1_actor"] = json!(one.ipc_share);
         share["per_actor_2_actors"] = json!(two.ipc_share);
         share["random_policy"] = json!(max_share(&[&random_one, &random_two]));
-        Ok((scaling, share))
+        Ok((idle, scaling, share))
     }
 
     fn scaling_runs(
@@ -394,7 +412,7 @@ impl Bench {
         config: &TrainConfig,
         network: &str,
         random: &str,
-    ) -> anyhow::Result<[ActorsRun; 4]> {
+    ) -> anyhow::Result<(f64, [ActorsRun; 4])> {
         progress("actor scaling: starting a replay process and publishing weights");
         let mut replay = self.spawn(
             "replay",
@@ -407,6 +425,7 @@ impl Bench {
             ],
         )?;
         let replay_addr = replay.metrics_addr(self)?;
+        let idle = self.idle_core_share(&mut replay)?;
         let weights = Learner::new(config.learner.clone())?.policy_weights()?;
         let _publisher = Threads::publisher(config.replay.service.clone(), weights)?;
         let short = (self.window / 3).max(Duration::from_secs(1));
@@ -424,7 +443,21 @@ impl Bench {
             run("2 actors, uniform random", random, &[4, 5], short)?,
         ];
         replay.stop(Duration::from_secs(10))?;
-        Ok(runs)
+        Ok((idle, runs))
+    }
+
+    /// CPU seconds per second that `replay` takes with no peer, after 2 s of start-up,
+    /// over the window (at most [`IDLE_WINDOW`]).
+    fn idle_core_share(&self, replay: &mut Proc) -> anyhow::Result<f64> {
+        let window = self.window.min(IDLE_WINDOW);
+        progress(format_args!(
+            "idle replay: its CPU over {} s",
+            window.as_secs_f64()
+        ));
+        self.sleep(Duration::from_secs(2), &mut [&mut *replay])?;
+        let (before, start) = (replay.cpu_seconds()?, Instant::now());
+        self.sleep(window, &mut [&mut *replay])?;
+        Ok((replay.cpu_seconds()? - before) / start.elapsed().as_secs_f64())
     }
 
     /// Starts actors `ids`, waits until each has sent transitions, measures the
@@ -490,9 +523,19 @@ impl Bench {
             .iter()
             .map(|a| actor_reading(a))
             .collect::<anyhow::Result<Vec<_>>>()?;
+        let cpu_before = procs
+            .iter()
+            .map(|p| p.cpu_seconds())
+            .collect::<anyhow::Result<Vec<_>>>()?;
         self.sleep(window, &mut procs)?;
         let inserted = self.metric(replay_addr, "replay_inserts_total")? - inserts;
         let window_s = start.elapsed().as_secs_f64();
+        // Actors first, the replay last (as in `procs`).
+        let core_share = procs
+            .iter()
+            .zip(cpu_before)
+            .map(|(p, before)| Ok((p.cpu_seconds()? - before) / window_s))
+            .collect::<anyhow::Result<Vec<f64>>>()?;
         let mut ipc_share = Vec::new();
         for (addr, (t0, sent0)) in addrs.iter().zip(before) {
             let (t1, sent1) = actor_reading(addr)?;
@@ -502,9 +545,13 @@ impl Bench {
         for actor in actors {
             actor.stop(Duration::from_secs(5))?;
         }
+        let (replay_core_share, actor_core_share) =
+            core_share.split_last().expect("the replay is in procs");
         Ok(ActorsRun {
             decisions_per_s: inserted / window_s,
             ipc_share,
+            actor_core_share: actor_core_share.to_vec(),
+            replay_core_share: *replay_core_share,
             window_s,
         })
     }
@@ -515,21 +562,16 @@ impl Bench {
     fn training(&self) -> anyhow::Result<(Value, Value)> {
         let quick = TrainConfig::preset("quick")?;
         let spi = quick.replay.rate_limiter.samples_per_insert;
-        let (batch, min_size) = (
-            quick.learner.batch_size as f64,
-            quick.replay.rate_limiter.min_size as f64,
-        );
         let mut runs = serde_json::Map::new();
         let mut ratios = serde_json::Map::new();
         let mut errors = Vec::new();
         for actors in [1u32, 2] {
             let multi = self.train(false, actors)?;
             let single = self.train(true, actors)?;
-            // achieved = updates * batch_size / (env_steps - min_size), from the summary.
-            let achieved = multi.summary.as_ref().and_then(|s| {
-                let (steps, updates) = (s["env_steps"].as_f64()?, s["updates"].as_f64()?);
-                (steps > min_size).then(|| updates * batch / (steps - min_size))
-            });
+            let achieved = multi
+                .summary
+                .as_ref()
+                .and_then(|s| s["samples_per_insert"].as_f64());
             let error = achieved.map(|a| (a - spi).abs() / spi);
             errors.push(error);
             ratios.insert(
@@ -809,6 +851,24 @@ impl Proc {
                 self.name,
                 self.log_tail()
             ),
+        }
+    }
+
+    /// User and system CPU seconds the process has used so far.
+    fn cpu_seconds(&self) -> anyhow::Result<f64> {
+        let path = format!("/proc/{}/stat", self.child.id());
+        let stat = std::fs::read_to_string(&path).with_context(|| format!("cannot read {path}"))?;
+        // Fields after the command name (which may hold spaces): state is field 3,
+        // utime and stime are fields 14 and 15.
+        let fields: Vec<&str> = stat
+            .rsplit_once(") ")
+            .map_or("", |(_, rest)| rest)
+            .split(' ')
+            .collect();
+        let ticks = |i: usize| fields.get(i - 3).and_then(|f| f.parse::<f64>().ok());
+        match (ticks(14), ticks(15)) {
+            (Some(user), Some(system)) => Ok((user + system) / USER_HZ),
+            _ => anyhow::bail!("{path} has no utime and stime: {stat:?}"),
         }
     }
 

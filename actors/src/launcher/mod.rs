@@ -533,6 +533,7 @@ impl Supervisor {
             episodes: state.as_ref().map_or(0, |s| s.episodes),
             wall_s: 0.0,
             complete: false,
+            samples_per_insert: None,
             final_eval: Evaluation::default(),
             baseline_random_safe: Evaluation::default(),
             params: 0,

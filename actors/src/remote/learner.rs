@@ -31,7 +31,7 @@ pub fn run_remote_learner(
     let ends = LearnerLink::new(link, &config, wait);
     let fp32 = config.remote.weights_fp32;
     let connect = || {
-        let client = ZenohLearner(ends.clone());
+        let client = ZenohLearner::new(ends.clone());
         Ok((client, ZenohWeightsOut { link: ends, fp32 }))
     };
     run_learner_with(&config, role, connect, shutdown)

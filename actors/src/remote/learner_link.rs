@@ -14,7 +14,7 @@ use zenoh::bytes::ZBytes;
 use super::learner_wire::{
     MAX_WAIT_MS, SampleAsk, decode_batch, encode_priorities, encode_publish, encode_sample,
 };
-use super::link::{Answer, HeadLink};
+use super::link::{Answer, HeadLink, Pending};
 use super::sink::process_token;
 use super::wire::Refusal;
 use crate::training_config::TrainConfig;
@@ -87,8 +87,33 @@ impl LearnerLink {
     }
 }
 
-/// A remote learner's [`LearnerReplayClient`].
-pub struct ZenohLearner(pub LearnerLink);
+/// A remote learner's [`LearnerReplayClient`]. As soon as it has a batch it asks for
+/// the next one, so the head gathers and sends it while the learner updates (that
+/// batch is drawn before the current one's priorities arrive, as over iceoryx2).
+pub struct ZenohLearner {
+    link: LearnerLink,
+    /// The next batch asked for: its size, and the answer to come.
+    next: Option<(usize, Pending)>,
+}
+
+impl ZenohLearner {
+    /// A learner client over `link`.
+    pub fn new(link: LearnerLink) -> Self {
+        Self { link, next: None }
+    }
+
+    fn ask(&self, batch_size: usize, timeout: Duration) -> anyhow::Result<(Vec<u8>, Duration)> {
+        let ask = SampleAsk {
+            batch_size: u32::try_from(batch_size)?,
+            wait_ms: (timeout.as_millis() as u32).min(MAX_WAIT_MS),
+        };
+        let link = &self.link;
+        Ok((
+            encode_sample(link.fingerprint, link.token, ask),
+            link.timeout + timeout,
+        ))
+    }
+}
 
 impl LearnerReplayClient for ZenohLearner {
     fn sample_into(
@@ -97,22 +122,37 @@ impl LearnerReplayClient for ZenohLearner {
         timeout: Duration,
         out: &mut Batch,
     ) -> anyhow::Result<bool> {
-        let ask = SampleAsk {
-            batch_size: u32::try_from(batch_size)?,
-            wait_ms: (timeout.as_millis() as u32).min(MAX_WAIT_MS),
+        let prefetched = match self.next.take() {
+            Some((size, pending)) if size == batch_size => match pending.answer() {
+                Answer::Ok(bytes) => Some(bytes),
+                // Asked anew below, with the retries of `request`.
+                _ => None,
+            },
+            _ => None,
         };
-        let link = &self.0;
-        let message = encode_sample(link.fingerprint, link.token, ask);
-        let bytes = link.request("sample", message, link.timeout + timeout)?;
+        let bytes = match prefetched {
+            Some(bytes) => bytes,
+            None => {
+                let (message, wait) = self.ask(batch_size, timeout)?;
+                self.link.request("sample", message, wait)?
+            }
+        };
         if bytes.is_empty() {
             return Ok(false);
         }
         decode_batch(&bytes, batch_size, out).map_err(|e| e.context("a batch from the head"))?;
+        let (message, wait) = self.ask(batch_size, timeout)?;
+        self.next = Some((
+            batch_size,
+            self.link
+                .link
+                .ask("learner/sample", ZBytes::from(message), wait),
+        ));
         Ok(true)
     }
 
     fn update_priorities(&mut self, keys: &[SampleKey], priorities: &[f32]) -> anyhow::Result<()> {
-        let link = &self.0;
+        let link = &self.link;
         let message = encode_priorities(link.fingerprint, link.token, keys, priorities);
         link.request("priorities", message, link.timeout)?;
         Ok(())

@@ -4,6 +4,8 @@
 use std::time::{Duration, Instant};
 
 use zenoh::bytes::ZBytes;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::query::Reply;
 use zenoh::{Session, Wait};
 
 use super::wire::Refusal;
@@ -37,26 +39,20 @@ impl HeadLink {
 
     /// Sends `payload` to the head's `service` and waits up to `timeout` for the answer.
     pub fn request(&self, service: &str, payload: ZBytes, timeout: Duration) -> Answer {
-        let replies = match self
-            .session
-            .get(super::key(service))
-            .payload(payload)
-            .timeout(timeout)
-            .wait()
-        {
-            Ok(replies) => replies,
-            Err(_) => return Answer::Silent,
-        };
-        let Ok(reply) = replies.recv() else {
-            return Answer::Silent;
-        };
-        match reply.into_result() {
-            Ok(sample) => Answer::Ok(sample.payload().to_bytes().into_owned()),
-            Err(error) => {
-                let (refusal, text) = Refusal::parse(&error.payload().to_bytes());
-                Answer::Refused(refusal, text)
-            }
-        }
+        self.ask(service, payload, timeout).answer()
+    }
+
+    /// Sends `payload` to the head's `service` without waiting; the answer (within
+    /// `timeout`) comes with [`Pending::answer`].
+    pub fn ask(&self, service: &str, payload: ZBytes, timeout: Duration) -> Pending {
+        Pending(
+            self.session
+                .get(super::key(service))
+                .payload(payload)
+                .timeout(timeout)
+                .wait()
+                .ok(),
+        )
     }
 
     /// The run's config file, as the head serves it (waits up to `wait`).
@@ -74,6 +70,37 @@ impl HeadLink {
                 Answer::Silent => {
                     backoff.wait(shutdown, &format!("no bridge answers at {}", self.endpoint))?
                 }
+            }
+        }
+    }
+}
+
+/// A request on its way (`None` inside: it could not be sent).
+pub struct Pending(Option<FifoChannelHandler<Reply>>);
+
+impl Pending {
+    /// Waits for the answer (at most the request's timeout).
+    pub fn answer(self) -> Answer {
+        self.answer_by(None)
+    }
+
+    /// [`Pending::answer`], silent after `deadline` at the latest.
+    pub fn answer_by(self, deadline: Option<Instant>) -> Answer {
+        let Some(replies) = self.0 else {
+            return Answer::Silent;
+        };
+        let reply = match deadline {
+            None => replies.recv().ok(),
+            Some(deadline) => replies.recv_deadline(deadline).ok().flatten(),
+        };
+        let Some(reply) = reply else {
+            return Answer::Silent;
+        };
+        match reply.into_result() {
+            Ok(sample) => Answer::Ok(sample.payload().to_bytes().into_owned()),
+            Err(error) => {
+                let (refusal, text) = Refusal::parse(&error.payload().to_bytes());
+                Answer::Refused(refusal, text)
             }
         }
     }

@@ -5,6 +5,7 @@
 
 use std::time::{Duration, Instant};
 
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, SendError};
@@ -30,6 +31,8 @@ pub struct IpcLearner {
     requests: Publisher<Svc, RequestMsg, ()>,
     updates: Publisher<Svc, [PriorityUpdate], ()>,
     batches: Subscriber<Svc, [BatchItem], BatchHeader>,
+    /// Woken after each batch the replay sends (to any learner).
+    wake: Listener<Svc>,
     /// Our requests' ids are `first_id..next_id`.
     first_id: u64,
     next_id: u64,
@@ -90,12 +93,15 @@ impl IpcLearner {
             .map_err(|e| {
                 anyhow::anyhow!("cannot subscribe to batches (another learner?): {e:?}")
             })?;
+        // Listening before the first request, so no answer's notification is missed.
+        let wake = services.learner_wake.listener()?;
         let first_id = token();
         let mut learner = Self {
             services,
             requests,
             updates,
             batches,
+            wake,
             first_id,
             next_id: first_id,
             pending: None,
@@ -155,6 +161,35 @@ impl IpcLearner {
         self.services.cleanup_dead_nodes();
         self.send_request(0)?;
         Ok(())
+    }
+
+    /// One look for the batch of `batch_size`: asks for it when nothing is pending,
+    /// takes what the replay sent, pings a silent replay. True when `out` holds it.
+    fn try_take(&mut self, batch_size: usize, out: &mut Batch) -> anyhow::Result<bool> {
+        // An answer the service could not deliver is never sent again: ask anew
+        // now and then (a late answer to the old id is ignored).
+        if self.asked.elapsed() > ASK_AGAIN_AFTER {
+            self.pending = None;
+        }
+        if self.pending.is_none()
+            && let Some(id) = self.send_request(batch_size)?
+        {
+            self.pending = Some(SampleRequest { id, batch_size });
+            self.asked = Instant::now();
+        }
+        if let Answer::Batch = self.receive(out)? {
+            return Ok(true);
+        }
+        self.ping_if_due()?;
+        if let Some(since) = self.silent_since {
+            anyhow::ensure!(
+                since.elapsed() < self.timeout || self.shutdown.requested(),
+                "the replay service {} has not answered for {:?}; is `unload replay` running?",
+                self.services.config.name,
+                self.timeout
+            );
+        }
+        Ok(false)
     }
 
     /// Takes every waiting answer; copies the pending request's batch into `out`.
@@ -233,34 +268,17 @@ impl LearnerReplayClient for IpcLearner {
             self.pending = None;
         }
         let deadline = Instant::now() + timeout;
-        let got = poll_until(deadline, || {
-            // An answer the service could not deliver is never sent again: ask anew
-            // now and then (a late answer to the old id is ignored).
-            if self.asked.elapsed() > ASK_AGAIN_AFTER {
-                self.pending = None;
+        loop {
+            if self.try_take(batch_size, out)? {
+                break;
             }
-            if self.pending.is_none()
-                && let Some(id) = self.send_request(batch_size)?
-            {
-                self.pending = Some(SampleRequest { id, batch_size });
-                self.asked = Instant::now();
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(false);
             }
-            if let Answer::Batch = self.receive(out)? {
-                return Ok(Some(()));
-            }
-            self.ping_if_due()?;
-            if let Some(since) = self.silent_since {
-                anyhow::ensure!(
-                    since.elapsed() < self.timeout || self.shutdown.requested(),
-                    "the replay service {} has not answered for {:?}; is `unload replay` running?",
-                    self.services.config.name,
-                    self.timeout
-                );
-            }
-            Ok(None)
-        })?;
-        if got.is_none() {
-            return Ok(false);
+            // Woken by the replay's next answer; 20 ms at most, so pings go on.
+            let nap = (deadline - now).min(Duration::from_millis(20));
+            let _ = self.wake.timed_wait(|_| {}, nap);
         }
         if self.services.config.learner_prefetch
             && let Some(id) = self.send_request(batch_size)?

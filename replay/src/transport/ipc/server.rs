@@ -5,6 +5,7 @@ use std::collections::{HashMap, VecDeque};
 use std::mem::MaybeUninit;
 use std::time::{Duration, Instant};
 
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, SendError};
@@ -50,6 +51,8 @@ pub struct IpcServer {
     requests: Subscriber<Svc, RequestMsg, ()>,
     updates: Subscriber<Svc, [PriorityUpdate], ()>,
     batches: Publisher<Svc, [BatchItem], BatchHeader>,
+    /// Woken by every send to us.
+    wake: Listener<Svc>,
     senders: HashMap<u64, SenderState>,
     /// Senders in the order their transitions are taken, one chunk each in turn.
     order: Vec<u64>,
@@ -59,8 +62,6 @@ pub struct IpcServer {
     refused: u64,
     fingerprint: u64,
     incarnation: u64,
-    idle_sleep: Duration,
-    idle_turns: u32,
     keys: Vec<SampleKey>,
     priorities: Vec<f32>,
 }
@@ -115,7 +116,9 @@ impl IpcServer {
             )
             .create()
             .map_err(|e| busy("send batches", &e))?;
+        let wake = services.replay_wake.listener()?;
         Ok(Self {
+            wake,
             control,
             acks,
             requests,
@@ -129,8 +132,6 @@ impl IpcServer {
             refused: 0,
             fingerprint: super::config_fingerprint(config),
             incarnation: token(),
-            idle_sleep: Duration::from_micros(service.idle_sleep_us),
-            idle_turns: 0,
             keys: Vec::new(),
             priorities: Vec::new(),
             services,
@@ -186,9 +187,10 @@ impl IpcServer {
     /// Answers `request_id` with no items and `status`.
     fn answer_empty(&self, request_id: u64, status: u64) -> anyhow::Result<()> {
         let header = self.header(request_id, status, ReplayProgress::default());
-        match send_header_only(&self.batches, header)
-            .map_err(|e| anyhow::anyhow!("cannot loan an empty batch: {e:?}"))?
-        {
+        let sent = send_header_only(&self.batches, header)
+            .map_err(|e| anyhow::anyhow!("cannot loan an empty batch: {e:?}"))?;
+        self.services.learner_wake.notify();
+        match sent {
             Ok(_) | Err(SendError::UnableToDeliver) => Ok(()),
             Err(e) => Err(anyhow::anyhow!("cannot send an answer: {e:?}")),
         }
@@ -212,7 +214,6 @@ impl ServerTransport for IpcServer {
                 Ok(None) | Err(_) => continue,
             };
             self.turn = at + 1;
-            self.idle_turns = 0;
             state.last_seen = Instant::now();
             let header = *sample.user_header();
             let payload = sample.payload();
@@ -283,9 +284,7 @@ impl ServerTransport for IpcServer {
                 });
             }
         }
-        if any {
-            self.idle_turns = 0;
-        }
+        if any {}
         Ok(any)
     }
 
@@ -304,9 +303,7 @@ impl ServerTransport for IpcServer {
             apply(&self.keys, &self.priorities);
             n += self.keys.len();
         }
-        if n > 0 {
-            self.idle_turns = 0;
-        }
+        if n > 0 {}
         Ok(n)
     }
 
@@ -341,6 +338,7 @@ impl ServerTransport for IpcServer {
             send_header_only(&self.batches, header)
                 .map_err(|e| anyhow::anyhow!("cannot loan an empty batch: {e:?}"))?
         };
+        self.services.learner_wake.notify();
         match result {
             Ok(_) | Err(SendError::UnableToDeliver) => Ok(()),
             Err(e) => Err(anyhow::anyhow!("cannot send a batch: {e:?}")),
@@ -348,10 +346,11 @@ impl ServerTransport for IpcServer {
     }
 
     fn wait(&mut self, timeout: Duration, _transitions: bool) {
-        // Idle for a while: back off from idle_sleep_us to 2 ms between polls.
-        self.idle_turns = self.idle_turns.saturating_add(1);
-        let backoff = self.idle_sleep * (1 << (self.idle_turns / 64).min(6));
-        std::thread::sleep(timeout.min(backoff).min(Duration::from_millis(2)));
+        // Notified after every send to us, so sleeping the whole `timeout` misses
+        // nothing: a notification that came while we were busy returns at once.
+        // Held-back transitions wake us too; their sender then blocks on its full
+        // queue, so that costs at most `actor_queue` wake-ups.
+        let _ = self.wake.timed_wait(|_| {}, timeout);
     }
 
     fn housekeeping(&mut self) -> anyhow::Result<()> {

@@ -1,17 +1,24 @@
 //! The iceoryx2 services of one replay, opened or created with explicit limits (the
 //! defaults of iceoryx2 0.10 are lossy and tiny), and the send/poll helpers every end
 //! uses.
+//!
+//! Nobody polls: whoever sends the replay something (an actor's transitions or hello,
+//! the learner's request or priorities) then notifies its [`Wake`] event, and the
+//! replay notifies the learner's after each batch.
 
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo, LoanError, SendError};
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::{
     Builder as PubSubBuilder, PublishSubscribeOpenOrCreateError,
 };
+use iceoryx2::service::port_factory::event::PortFactory as Event;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSub;
 use iceoryx2::service::port_factory::publisher::PortFactoryPublisher;
 
@@ -41,6 +48,10 @@ pub(super) struct Services {
     pub batches: PubSub<Svc, [BatchItem], BatchHeader>,
     /// Learner -> actors: the newest acting weights (lossy, history of one).
     pub weights: PubSub<Svc, [u8], WeightsHeader>,
+    /// Actors and learner -> service: "something was sent to you".
+    pub replay_wake: Wake,
+    /// Service -> learner: "a batch was sent".
+    pub learner_wake: Wake,
     pub config: ServiceConfig,
     last_cleanup: std::cell::Cell<Instant>,
 }
@@ -105,6 +116,69 @@ fn open_topic<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
             config.name
         )
     })
+}
+
+/// An iceoryx2 event that wakes a receiver after a send to it. Best effort: a
+/// notification that cannot be made only delays the receiver until its own timeout
+/// (the replay's upkeep period, the learner's 20 ms).
+pub(super) struct Wake {
+    event: Event<Svc>,
+    /// Our notifier, made on the first notify (`None` inside: none could be made).
+    notifier: std::cell::OnceCell<Option<Notifier<Svc>>>,
+    name: String,
+}
+
+impl Wake {
+    /// Opens or creates the event `topic` of `config`, with room for a notifier on
+    /// every node of every actor.
+    fn open(node: &Node<Svc>, config: &ServiceConfig, topic: &str) -> anyhow::Result<Self> {
+        let nodes = 2 * (config.max_actors + SPARE);
+        let name = format!("{}/{topic}", config.name);
+        let event = node
+            .service_builder(&self::name(config, topic)?)
+            .event()
+            .max_nodes(nodes)
+            .max_notifiers(nodes)
+            .max_listeners(SPARE)
+            .open_or_create()
+            .with_context(|| {
+                format!(
+                    "cannot open iceoryx2 event {name} (a replay with other limits may be using this name; pick another service.name)"
+                )
+            })?;
+        Ok(Self {
+            event,
+            notifier: std::cell::OnceCell::new(),
+            name,
+        })
+    }
+
+    /// The receiver's end.
+    pub fn listener(&self) -> anyhow::Result<Listener<Svc>> {
+        self.event.listener_builder().create().map_err(|e| {
+            anyhow::anyhow!(
+                "cannot listen on {}: {e:?} (are other replays or learners using this service.name?)",
+                self.name
+            )
+        })
+    }
+
+    /// Wakes every listener.
+    pub fn notify(&self) {
+        let notifier = self.notifier.get_or_init(|| {
+            let made = self.event.notifier_builder().create();
+            if let Err(e) = &made {
+                eprintln!(
+                    "cannot notify {} ({e:?}); its receiver will see this process's sends late",
+                    self.name
+                );
+            }
+            made.ok()
+        });
+        if let Some(notifier) = notifier {
+            let _ = notifier.notify();
+        }
+    }
 }
 
 /// Whether anyone subscribes to `service`.
@@ -201,6 +275,8 @@ impl Services {
                 },
                 |b| b.open_or_create(),
             )?,
+            replay_wake: Wake::open(&node, config, "wake/replay")?,
+            learner_wake: Wake::open(&node, config, "wake/learner")?,
             node,
             config: config.clone(),
             last_cleanup: std::cell::Cell::new(Instant::now()),
@@ -276,9 +352,9 @@ pub(super) fn token() -> u64 {
         ^ n.wrapping_mul(0x9E37_79B9_7F4A_7C15)
 }
 
-/// Sends one sample built by `send`; on a full receiver that does not drain (or a
-/// dead one), cleans dead nodes and retries while `alive()` says the receiver exists.
-/// Returns false when no receiver is left.
+/// Sends one sample built by `send` to the replay service and wakes it; on a full
+/// receiver that does not drain (or a dead one), cleans dead nodes and retries while
+/// `alive()` says the receiver exists. Returns false when no receiver is left.
 pub(super) fn deliver(
     services: &Services,
     alive: &dyn Fn() -> bool,
@@ -286,7 +362,10 @@ pub(super) fn deliver(
 ) -> anyhow::Result<bool> {
     loop {
         match send() {
-            Ok(n) if n > 0 => return Ok(true),
+            Ok(n) if n > 0 => {
+                services.replay_wake.notify();
+                return Ok(true);
+            }
             Ok(_) | Err(SendError::UnableToDeliver) => {
                 services.cleanup_dead_nodes_now_and_then();
                 if !alive() {

@@ -114,6 +114,7 @@ impl IpcSink {
             || {
                 // Lossy service: a full queue drops the oldest; we repeat anyway.
                 let _ = self.control.send_copy(header);
+                self.services.replay_wake.notify();
                 Ok(())
             },
             || {

@@ -3,6 +3,8 @@
 //! Lossy with a history of one: a slow or dead actor never blocks the learner, and an
 //! actor that joins late gets the newest version at once.
 
+use std::mem::MaybeUninit;
+
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -31,12 +33,33 @@ impl IpcWeightsPublisher {
 
     /// Makes `bytes` (version `version`) the newest weights.
     pub fn publish(&mut self, version: u64, bytes: &[u8]) -> anyhow::Result<()> {
+        // SAFETY: the closure initialises all of `out`, which is `bytes.len()` long
+        // (`MaybeUninit<u8>` has the layout of `u8`).
+        unsafe {
+            self.publish_with(version, bytes.len(), |out| {
+                std::ptr::copy_nonoverlapping(bytes.as_ptr(), out.as_mut_ptr().cast(), bytes.len())
+            })
+        }
+    }
+
+    /// Makes the `len` bytes that `write` puts straight into shared memory (version
+    /// `version`) the newest weights.
+    ///
+    /// # Safety
+    /// `write` must initialise all of the slice it is given (unless it panics): the
+    /// bytes are then read (checksummed) and sent as they are.
+    pub unsafe fn publish_with(
+        &mut self,
+        version: u64,
+        len: usize,
+        write: impl FnOnce(&mut [MaybeUninit<u8>]),
+    ) -> anyhow::Result<()> {
         if self.publisher.is_none() {
             let publisher = self
                 .services
                 .weights
                 .publisher_builder()
-                .initial_max_slice_len(bytes.len())
+                .initial_max_slice_len(len)
                 .max_loaned_samples(1)
                 .create()
                 .map_err(|e| {
@@ -48,14 +71,14 @@ impl IpcWeightsPublisher {
         }
         let publisher = self.publisher.as_ref().expect("created above");
         let mut sample = publisher
-            .loan_slice_uninit(bytes.len())
-            .map_err(|e| anyhow::anyhow!("cannot loan {} bytes for weights: {e:?}", bytes.len()))?;
-        *sample.user_header_mut() = WeightsHeader {
-            version,
-            checksum: u64::from(crc32fast::hash(bytes)),
-        };
+            .loan_slice_uninit(len)
+            .map_err(|e| anyhow::anyhow!("cannot loan {len} bytes for weights: {e:?}"))?;
+        write(sample.payload_mut());
+        // SAFETY: `write` initialised the payload (the caller's promise).
+        let mut sample = unsafe { sample.assume_init() };
+        let checksum = u64::from(crc32fast::hash(sample.payload()));
+        *sample.user_header_mut() = WeightsHeader { version, checksum };
         sample
-            .write_from_slice(bytes)
             .send()
             .map_err(|e| anyhow::anyhow!("cannot send weights: {e:?}"))?;
         Ok(())
