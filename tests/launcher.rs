@@ -11,6 +11,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use unload_actors::launcher::inspect::{Role, run_processes};
 use unload_actors::launcher::metric_sum;
 use unload_actors::training_config::TrainConfig;
 use unload_replay::PrioritizedReplay;
@@ -183,44 +184,17 @@ impl Drop for Launch {
     }
 }
 
-/// Processes whose command line names `out` (the roles of that run).
+/// The live processes of the run in `out` (its roles and launcher).
 fn pids_running_in(out: &Path) -> Vec<u32> {
-    let needle = out.to_string_lossy().to_string();
-    let mut pids = Vec::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
-        let zombie = std::fs::read_to_string(entry.path().join("stat"))
-            .is_ok_and(|stat| stat.split(' ').nth(2) == Some("Z"));
-        if cmdline.contains(&needle) && cmdline.contains(UNLOAD) && !zombie {
-            pids.push(pid);
-        }
-    }
-    pids
+    run_processes(out).into_iter().map(|(_, pid)| pid).collect()
 }
 
-/// The pid of role `role` ("replay", "learner", "actor --config ... --id 0") of a run.
-fn role_pid(out: &Path, subcommand: &str, id: Option<u32>) -> u32 {
-    for pid in pids_running_in(out) {
-        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-        let args: Vec<String> = String::from_utf8_lossy(&cmdline)
-            .split('\0')
-            .map(str::to_string)
-            .collect();
-        let id_matches = id.is_none_or(|id| {
-            args.windows(2)
-                .any(|w| w[0] == "--id" && w[1] == id.to_string())
-        });
-        if args.get(1).map(String::as_str) == Some(subcommand) && id_matches {
-            return pid;
-        }
-    }
-    panic!("no {subcommand} process of {}", out.display());
+/// The pid of the run's `role`.
+fn role_pid(out: &Path, role: Role) -> u32 {
+    run_processes(out)
+        .into_iter()
+        .find_map(|(r, pid)| (r == role).then_some(pid))
+        .unwrap_or_else(|| panic!("no {} process of {}", role.name(), out.display()))
 }
 
 fn kill9(pid: u32) {
@@ -400,7 +374,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     wait_for(minute, "60 transitions in the replay", || {
         (run.metric("replay", "replay_inserts_total")? >= 60.0).then_some(())
     });
-    kill9(role_pid(&run.out, "actor", Some(0)));
+    kill9(role_pid(&run.out, Role::Actor(0)));
     wait_for(minute, "the actor's restart", || {
         (restarts(&run, "actor")? >= 1.0).then_some(())
     });
@@ -409,7 +383,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
         let updates = run.metric("learner", "learner_updates_total")?;
         (updates >= 25.0).then_some(updates)
     });
-    kill9(role_pid(&run.out, "learner", None));
+    kill9(role_pid(&run.out, Role::Learner));
     wait_for(minute, "the learner's restart", || {
         (restarts(&run, "learner")? >= 1.0).then_some(())
     });
@@ -427,7 +401,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     );
 
     let inserted = run.metric("replay", "replay_inserts_total").unwrap();
-    kill9(role_pid(&run.out, "replay", None));
+    kill9(role_pid(&run.out, Role::Replay));
     wait_for(minute, "the replay's restart", || {
         (restarts(&run, "replay")? >= 1.0).then_some(())
     });
@@ -600,7 +574,7 @@ fn a_failed_final_snapshot_fails_the_run_a_restarting_learner_keeps_its_progress
         let text = std::fs::read_to_string(&checkpoint).ok()?;
         serde_json::from_str::<serde_json::Value>(&text).ok()?["updates"].as_u64()
     });
-    kill9(role_pid(&run.out, "learner", None));
+    kill9(role_pid(&run.out, Role::Learner));
     run.signal("-TERM");
     let (status, summary) = run.exit(Duration::from_secs(120));
     assert!(!status.success(), "{summary}");

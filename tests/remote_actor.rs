@@ -7,6 +7,7 @@
 
 use std::sync::Mutex;
 use std::time::Duration;
+use unload_actors::launcher::inspect::Role;
 use unload_actors::remote::wire::{self, Hello, Refusal, WeightsRequest};
 use unload_actors::training_config::TrainConfig;
 use unload_replay::transport::ipc::config_fingerprint;
@@ -53,13 +54,26 @@ fn a_remote_actor_trains_beside_a_local_one_and_rejoins_after_kill_9() {
         || metric(&dir, "remote-actor-100", "actor_weights_version").filter(|v| *v > first),
     );
 
-    // kill -9 of the remote actor; a new process with the same id rejoins.
-    let before = inserts(100).unwrap();
+    // kill -9 of the remote actor; a new process with the same id rejoins. (The old
+    // process's chunks in flight may still land after the kill: the new process's
+    // inserts are counted from its admission.)
     let _ = remote.0.kill();
     let _ = remote.0.wait();
     let episodes = |text: &str| text.matches("episode").count();
     let log_before = episodes(&std::fs::read_to_string(dir.join("remote-100.stderr")).unwrap());
     let _remote = start_remote(&dir, netns.as_ref(), head_host, port, 100);
+    wait_for(
+        Duration::from_secs(120),
+        "the bridge to drop the killed actor and admit the new one",
+        &dir,
+        || {
+            let log = std::fs::read_to_string(dir.join("run/logs/bridge.log")).ok()?;
+            let dropped = log.contains("remote actor 100 silent")
+                || log.contains("came back as a new process");
+            (dropped && log.matches("remote actor 100 joined").count() >= 2).then_some(())
+        },
+    );
+    let before = inserts(100).unwrap();
     wait_for(
         Duration::from_secs(180),
         "inserts from the restarted remote actor",
@@ -67,12 +81,6 @@ fn a_remote_actor_trains_beside_a_local_one_and_rejoins_after_kill_9() {
         || (inserts(100)? > before + 20.0).then_some(()),
     );
     assert!(still_running(&mut head), "the head stopped");
-    let bridge_log = std::fs::read_to_string(dir.join("run/logs/bridge.log")).unwrap();
-    assert!(
-        bridge_log.contains("remote actor 100 silent")
-            || bridge_log.contains("came back as a new process"),
-        "the bridge did not drop the killed actor:\n{bridge_log}"
-    );
     let log_after = std::fs::read_to_string(dir.join("remote-100.stderr")).unwrap();
     assert!(episodes(&log_after) > log_before);
     let state: serde_json::Value =
@@ -286,7 +294,7 @@ fn a_bridge_killed_with_9_is_restarted_and_the_remote_actor_rejoins() {
     wait_for(wait, "inserts from remote actor 100", &dir, || {
         (inserts()? >= 20.0).then_some(())
     });
-    let bridge = run_pids(&dir, " bridge ");
+    let bridge = run_pids(&dir, Role::Bridge);
     assert_eq!(bridge.len(), 1, "bridge processes: {bridge:?}");
     let killed = std::process::Command::new("kill")
         .args(["-9", &bridge[0].to_string()])
@@ -295,7 +303,7 @@ fn a_bridge_killed_with_9_is_restarted_and_the_remote_actor_rejoins() {
     assert!(killed.success());
     wait_for(wait, "the launcher to restart the bridge", &dir, || {
         let restarts = labelled(&dir, "launcher", "launcher_restarts_total{role=\"bridge\"}")?;
-        (restarts >= 1.0 && run_pids(&dir, " bridge ").len() == 1).then_some(())
+        (restarts >= 1.0 && run_pids(&dir, Role::Bridge).len() == 1).then_some(())
     });
     let before = inserts().unwrap();
     wait_for(wait, "inserts through the restarted bridge", &dir, || {

@@ -18,7 +18,7 @@ use remote::{
     Hostile, Netns, Proc, assert_ran_on, get, isolated, labelled, metric, remote_host, run_head,
     still_running, wait_for,
 };
-use unload_actors::launcher::metric_sum;
+use unload_actors::launcher::{metric_sum, metrics_address};
 use unload_actors::remote::learner_wire::{
     SampleAsk, encode_priorities, encode_publish, encode_sample,
 };
@@ -43,10 +43,7 @@ fn start_learner(dir: &Path, netns: Option<&Netns>, head: &str, port: u16) -> Pr
 /// `learner_updates_total` of the newest learner process (its last metrics line).
 fn updates(dir: &Path) -> Option<f64> {
     let log = std::fs::read_to_string(dir.join("learner.stderr")).ok()?;
-    let addr = log.lines().rev().find_map(|l| {
-        l.strip_prefix("metrics on http://")?
-            .strip_suffix("/metrics")
-    })?;
+    let addr = log.lines().rev().find_map(metrics_address)?;
     metric_sum(&get(addr)?, "learner_updates_total")
 }
 

@@ -2,49 +2,17 @@
 //! iceoryx2) is restarted each time, the run completes, and it leaves no file in
 //! /dev/shm or /tmp/iceoryx2. Its own test binary: the IPC-file check is global.
 
-use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn ipc_files() -> BTreeSet<String> {
-    fn walk(dir: &Path, out: &mut BTreeSet<String>) {
-        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-            let path = entry.path();
-            if path.is_dir() {
-                walk(&path, out);
-            } else {
-                out.insert(path.to_string_lossy().into_owned());
-            }
-        }
-    }
-    let mut files = BTreeSet::new();
-    walk(Path::new("/dev/shm"), &mut files);
-    walk(Path::new("/tmp/iceoryx2"), &mut files);
-    files
-}
+use unload_actors::launcher::inspect::{Role, ipc_files, run_processes};
 
 /// The pid of the run's learner process, if one lives.
 fn learner_pid(out: &Path) -> Option<u32> {
-    let needle = out.to_string_lossy().to_string();
-    std::fs::read_dir("/proc")
-        .ok()?
-        .flatten()
-        .find_map(|entry| {
-            let pid: u32 = entry.file_name().to_str()?.parse().ok()?;
-            let stat = std::fs::read_to_string(entry.path().join("stat")).ok()?;
-            if stat.rsplit_once(") ")?.1.starts_with('Z') {
-                return None;
-            }
-            let cmdline = std::fs::read(entry.path().join("cmdline")).ok()?;
-            let args: Vec<String> = cmdline
-                .split(|&b| b == 0)
-                .map(|a| String::from_utf8_lossy(a).into_owned())
-                .collect();
-            (args.get(1).map(String::as_str) == Some("learner")
-                && args.iter().any(|a| a.contains(&needle)))
-            .then_some(pid)
-        })
+    run_processes(out)
+        .into_iter()
+        .find_map(|(role, pid)| (role == Role::Learner).then_some(pid))
 }
 
 #[test]

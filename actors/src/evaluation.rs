@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use unload_learner::{ActorPolicy, load_policy_weights, read_meta};
+use unload_learner::{ActorPolicy, PolicyWeights, load_policy_weights, read_meta};
 use unload_replay::WorkspaceMask;
 use unload_sim::rollout::run_episode;
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, SceneFamily, StepResult, UnloadEnv};
@@ -31,12 +31,14 @@ impl Policy for GreedyPolicy<'_> {
 }
 
 /// Decisions of two greedy policies over the same states.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Agreement {
     /// States seen.
     pub decisions: u64,
     /// States where both picked the same pixel.
     pub same: u64,
+    /// Mean distance between the two picks where they differ, pixels.
+    pub mean_distance_px: f64,
 }
 
 /// Acts greedily with `acting`, and asks `other` what it would have picked.
@@ -51,8 +53,19 @@ impl Policy for Compare<'_> {
         let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
         let picked = self.acting.greedy(&observation.rgb, &mask);
         let theirs = self.other.greedy(&observation.rgb, &mask);
-        self.agreement.decisions += 1;
-        self.agreement.same += u64::from(picked == theirs);
+        let a = &mut self.agreement;
+        a.decisions += 1;
+        if picked == theirs {
+            a.same += 1;
+        } else {
+            let (p, q) = (
+                Action::from_index(usize::from(picked)),
+                Action::from_index(usize::from(theirs)),
+            );
+            let distance = f64::from(p.u.abs_diff(q.u)).hypot(f64::from(p.v.abs_diff(q.v)));
+            let differing = (a.decisions - a.same) as f64;
+            a.mean_distance_px += (distance - a.mean_distance_px) / differing;
+        }
         Action::from_index(usize::from(picked))
     }
 }
@@ -154,6 +167,11 @@ impl CheckpointPlayer {
             }
         }
         Ok(compare.agreement)
+    }
+
+    /// Acts with `weights` from now on (the same network).
+    pub fn set_weights(&mut self, weights: &PolicyWeights) -> anyhow::Result<()> {
+        self.policy.set_weights(weights)
     }
 
     /// The mean of one greedy episode per seed.

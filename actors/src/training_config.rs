@@ -55,8 +55,9 @@ pub struct RemoteConfig {
     /// A remote actor asks the head for newer weights at most every this many env
     /// steps (Ape-X actors pulled every 400 frames); only the newest version travels.
     pub weights_every_steps: u64,
-    /// Weights travel as fp32 instead of bf16 (half the bytes, what the actors' bf16
-    /// inference would round to anyway).
+    /// Weights travel as fp32 instead of bf16. bf16 is half the bytes; it moves the
+    /// greedy pick (a few pixels) at 3-26 % of the states of trained quick runs, with
+    /// the same evaluation score within noise (`unload bench precision`).
     pub weights_fp32: bool,
     /// The head drops a remote actor it has not heard from for this long, seconds;
     /// its id is then free again.

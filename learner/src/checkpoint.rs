@@ -23,6 +23,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail, ensure};
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
+use unload_replay::Fnv1a;
 
 use crate::config::LearnerConfig;
 use crate::learning::Learner;
@@ -429,7 +430,7 @@ fn sync_dir(dir: &Path) -> anyhow::Result<()> {
 fn checksum(path: &Path) -> anyhow::Result<String> {
     let mut file = fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let mut buf = vec![0u8; 1 << 20];
-    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut hash = Fnv1a::default();
     loop {
         let n = file
             .read(&mut buf)
@@ -437,11 +438,9 @@ fn checksum(path: &Path) -> anyhow::Result<String> {
         if n == 0 {
             break;
         }
-        for &byte in &buf[..n] {
-            hash = (hash ^ u64::from(byte)).wrapping_mul(0x0000_0100_0000_01b3);
-        }
+        hash.update(&buf[..n]);
     }
-    Ok(format!("{hash:016x}"))
+    Ok(format!("{:016x}", hash.finish()))
 }
 
 #[cfg(test)]

@@ -22,6 +22,10 @@ pub const MAX_ACTOR_QUEUE: usize = 1024;
 pub const MAX_BATCH: usize = 4096;
 /// Longest `service.name`: iceoryx2 allows 255 bytes and appends `/<topic>`.
 pub const MAX_NAME_LEN: usize = 200;
+/// Keys of `[service]` that files of earlier versions hold and this one ignores, with
+/// why (an old run directory's `config.toml` stays readable).
+const RETIRED_SERVICE_KEYS: &[(&str, &str)] =
+    &[("idle_sleep_us", "the replay sleeps until a peer wakes it")];
 /// Longest of `dead_node_check_ms` and `send_retry_ms`, in
 /// microseconds (60 s).
 pub const MAX_PERIOD_US: u64 = 60_000_000;
@@ -122,9 +126,16 @@ impl ReplayConfig {
     /// Parses `text` as overrides of the embedded defaults and validates the result.
     pub fn from_toml_str(text: &str) -> anyhow::Result<Self> {
         let mut merged: toml::Table = DEFAULT_TOML.parse()?;
-        let overrides: toml::Table = text
+        let mut overrides: toml::Table = text
             .parse()
             .map_err(|e| anyhow::anyhow!("replay config is not valid TOML: {e}"))?;
+        if let Some(toml::Value::Table(service)) = overrides.get_mut("service") {
+            for (key, why) in RETIRED_SERVICE_KEYS {
+                if service.remove(*key).is_some() {
+                    eprintln!("note: service.{key} is no longer used ({why}); ignored");
+                }
+            }
+        }
         merge(&mut merged, overrides);
         let config: Self = toml::Value::Table(merged).try_into().map_err(|e| {
             anyhow::anyhow!("replay config: {e} (see assets/replay.toml for the keys)")
@@ -428,6 +439,13 @@ mod tests {
             );
             ReplayConfig::from_toml_str(&format!("[service]\n{key} = {good}\n")).unwrap();
         }
+    }
+
+    #[test]
+    fn retired_keys_are_ignored_and_unknown_ones_refused() {
+        let config = ReplayConfig::from_toml_str("[service]\nidle_sleep_us = 50\n").unwrap();
+        assert_eq!(config, ReplayConfig::default());
+        refused("[service]\nidle_sleep_ms = 50\n", "idle_sleep_ms");
     }
 
     #[test]

@@ -18,6 +18,7 @@
 pub mod batch;
 pub mod config;
 mod cow_chunks;
+mod fnv1a;
 mod frame_store;
 pub mod metrics;
 pub mod prioritized_replay;
@@ -32,6 +33,7 @@ pub mod transport;
 
 pub use batch::{Batch, SampleKey};
 pub use config::{RateLimiterConfig, ReplayConfig, ReplayParams, ServiceConfig};
+pub use fnv1a::{Fnv1a, fnv1a};
 pub use metrics::ReplayMetrics;
 pub use prioritized_replay::{
     BatchWriter, Counters, PrioritizedReplay, Rejected, SampledTransition,

@@ -431,3 +431,25 @@ fn weights_checks() {
     }
     assert_eq!(read(&slow, 0), Some((53, weights(53))));
 }
+
+#[test]
+fn a_replay_whose_upkeep_is_a_minute_away_is_woken_by_every_send() {
+    // Between turns the replay sleeps until its next upkeep unless a peer's send wakes
+    // it: with upkeep a minute away, every answer below comes from a wake-up.
+    let mut config = config("woken", "min_size = 1");
+    config.service.dead_node_check_ms = 60_000;
+    let served = Served::start(&config);
+    let mut sink = IpcSink::connect(&config, Shutdown::new(), TIMEOUT).unwrap();
+    let mut learner = IpcLearner::connect(&config, Shutdown::new(), TIMEOUT).unwrap();
+    for round in 0..5u16 {
+        sink.send(&transitions(round * 4..round * 4 + 4)).unwrap();
+        sink.flush(TIMEOUT).unwrap();
+        let batch = learner
+            .sample(4, TIMEOUT)
+            .unwrap()
+            .expect("a batch within the timeout");
+        learner.update_priorities(&batch.keys, &[1.0; 4]).unwrap();
+    }
+    let replay = served.stop();
+    assert_eq!(replay.counters().inserts, 20);
+}

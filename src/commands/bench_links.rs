@@ -27,7 +27,7 @@ use unload_replay::{ReplayService, ServerTransport, Shutdown, Transition, Transi
 /// Concurrent senders of each transport.
 pub const SENDERS: u32 = 4;
 /// Bar of `zenoh_transitions_per_s`.
-const RATE_BAR: f64 = 5_000.0;
+const RATE_BAR: f64 = 30_000.0;
 /// Bar of `zenoh_weights_fetch_ms`.
 const FETCH_BAR_MS: f64 = 500.0;
 /// Timed weights fetches (after one warm-up).
@@ -283,7 +283,7 @@ pub fn measure(ts: Vec<Transition>, window: Duration) -> anyhow::Result<Value> {
         "senders": SENDERS,
         "weights_bytes_fp32": weights.to_bytes().len(),
         "zenoh_transitions_per_s": rate,
-        "zenoh_transitions_per_s_bar": ">= 5000",
+        "zenoh_transitions_per_s_bar": ">= 30000",
         "zenoh_transitions_per_s_met": rate.is_some_and(|r| r >= RATE_BAR),
         "zenoh_lost": zenoh["figures"]["lost"],
         "zenoh_bytes_per_transition": zenoh["bytes_per_transition"],

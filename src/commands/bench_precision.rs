@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use unload_actors::evaluation::{Agreement, CheckpointPlayer};
+use unload_actors::evaluation::{Agreement, CheckpointPlayer, Evaluation};
 use unload_actors::evaluator::evaluation_seeds;
 use unload_actors::training_config::TrainConfig;
 use unload_learner::precision_effect::measure;
@@ -42,7 +42,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("cannot read the replay snapshot {}", snapshot.display()))?;
     let checkpoint = args.run.join("checkpoint");
     let effect = measure(&checkpoint, &mut replay, args.batches)?;
-    let wire = wire_bf16_agreement(&checkpoint, &config)?;
+    let wire = wire_bf16_effect(&checkpoint, &config)?;
     if !args.json {
         eprintln!(
             "bf16 vs fp32 over {} transitions: targets off by {:.4} on average (|y| {:.3}), \
@@ -54,24 +54,40 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             effect.mean_priority,
             100.0 * effect.priority_order_agreement
         );
+        let a = &wire.agreement;
         eprintln!(
-            "weights sent as bf16: the same greedy pick at {} of {} states of the run's evaluation episodes",
-            wire.same, wire.decisions
+            "weights sent as bf16: the same greedy pick at {} of {} states of the run's evaluation episodes \
+             ({:.1} px apart on average where not); picks {:.3} against {:.3} with fp32 weights",
+            a.same, a.decisions, a.mean_distance_px, wire.bf16.picks, wire.fp32.picks
         );
     }
     let mut report = serde_json::to_value(&effect)?;
+    let a = &wire.agreement;
     report["wire_bf16"] = serde_json::json!({
-        "decisions": wire.decisions,
-        "same": wire.same,
-        "agreement": wire.same as f64 / wire.decisions.max(1) as f64,
+        "decisions": a.decisions,
+        "same": a.same,
+        "agreement": a.same as f64 / a.decisions.max(1) as f64,
+        "mean_distance_px": a.mean_distance_px,
+        "eval_fp32": wire.fp32,
+        "eval_bf16": wire.bf16,
     });
     println!("{report}");
     Ok(())
 }
 
+/// What weights sent as bf16 change in acting.
+struct WireEffect {
+    /// Their greedy picks against the fp32 ones, state by state.
+    agreement: Agreement,
+    /// The evaluation with fp32 and with bf16 weights.
+    fp32: Evaluation,
+    bf16: Evaluation,
+}
+
 /// Plays the run's evaluation episodes with the checkpoint's weights, asking at every
-/// state what the same weights after a bf16 round trip would pick.
-fn wire_bf16_agreement(checkpoint: &Path, config: &TrainConfig) -> anyhow::Result<Agreement> {
+/// state what the same weights after a bf16 round trip would pick; then plays them
+/// with those weights.
+fn wire_bf16_effect(checkpoint: &Path, config: &TrainConfig) -> anyhow::Result<WireEffect> {
     let mut player = CheckpointPlayer::open(checkpoint, None)?;
     let (weights, learner) = load_policy_weights(checkpoint)?;
     let rounded = PolicyWeights::from_bytes(&weights.encode(WireFormat::Bf16))?;
@@ -81,5 +97,13 @@ fn wire_bf16_agreement(checkpoint: &Path, config: &TrainConfig) -> anyhow::Resul
         player.state.seed,
         config.schedule.eval_episodes,
     );
-    player.greedy_agreement(&mut other, &seeds)
+    let agreement = player.greedy_agreement(&mut other, &seeds)?;
+    let fp32 = player.evaluate(&seeds)?;
+    player.set_weights(&rounded)?;
+    let bf16 = player.evaluate(&seeds)?;
+    Ok(WireEffect {
+        agreement,
+        fp32,
+        bf16,
+    })
 }

@@ -1,12 +1,14 @@
 //! `unload bench system`: the whole system's speed in one invocation, printed as one
 //! JSON object with each figure next to its bar:
-//! - the CPU an idle `unload replay` process takes, as a share of one core;
+//! - an `unload replay` process alone: the CPU it takes idle, as a share of one core,
+//!   and the time from an actor's send to its insert (`--baseline-exe`: also another
+//!   build's replay, in the same run);
 //! - actor scaling: decisions/s of 2 actor processes against twice those of 1, over
 //!   a `unload replay` process, with weights the bench publishes once (no learner);
 //! - the share of an actor's wall time spent in `sink.send` (`actor_send_seconds_total`);
 //! - the paper-size network's weights broadcast to 4 iceoryx2 subscribers;
 //! - env steps/s and updates/s of `unload train --actors 1|2` against
-//!   `--single-process`, and the replay ratio the multi-process runs achieved;
+//!   `--single-process`, and the replay ratio a whole quick run achieved;
 //! - the simulator's decisions/s, scripted and uniform random in W_I.
 //!
 //! Progress goes to stderr, one line per phase. Every child process is killed and
@@ -25,12 +27,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde_json::{Value, json};
-use unload_actors::launcher::{metric_sum, scrape};
+use unload_actors::launcher::{metric_sum, metrics_address, scrape};
 use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
 use unload_learner::{Learner, PolicyWeights};
-use unload_replay::transport::ipc::cleanup_stale;
+use unload_replay::TransitionSink;
+use unload_replay::transport::ipc::{IpcSink, cleanup_stale};
 use unload_replay::{ReplayConfig, ServiceConfig, Shutdown};
 use unload_sim::bench::{bench_scripted, median};
 use unload_sim::rollout::run_episode;
@@ -46,6 +49,10 @@ const BROADCAST_BAR_MS: f64 = 50.0;
 const IDLE_SHARE_BAR: f64 = 0.01;
 /// Longest window of `replay_idle_core_share`.
 const IDLE_WINDOW: Duration = Duration::from_secs(10);
+/// Timed sends of `replay_alone`.
+const LATENCY_SENDS: usize = 300;
+/// Pause between them.
+const LATENCY_GAP: Duration = Duration::from_millis(20);
 /// Clock ticks per second of `/proc/PID/stat` (Linux's USER_HZ).
 const USER_HZ: f64 = 100.0;
 /// Bar of `replay_ratio_error`.
@@ -72,6 +79,11 @@ pub struct Args {
     /// Seconds of each measured window (each actor count, each training run).
     #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
     pub seconds: u64,
+    /// Another build's `unload` binary (e.g. of the previous commit): its replay
+    /// process is measured alone beside this build's (idle CPU, send-to-insert
+    /// latency), in the same run.
+    #[arg(long)]
+    pub baseline_exe: Option<PathBuf>,
 }
 
 /// Runs every phase and prints the JSON object.
@@ -91,12 +103,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let sim = simulator()?;
     progress("weights broadcast: paper network to 4 subscribers");
     let broadcast = bench.weights_broadcast()?;
-    let (idle, scaling, ipc_share) = bench.actor_scaling()?;
+    progress("replay alone: idle CPU and send-to-insert latency");
+    let mut replay_alone = json!({ "this_build": bench.replay_alone(&bench.exe, "this")? });
+    if let Some(exe) = &args.baseline_exe {
+        replay_alone["baseline_build"] = bench.replay_alone(exe, "baseline")?;
+    }
+    let idle = replay_alone["this_build"]["idle_core_share"].as_f64();
+    let mut idle = barred(idle, "<= 0.01", |v| v <= IDLE_SHARE_BAR);
+    idle["baseline_build"] = replay_alone["baseline_build"]["idle_core_share"].clone();
+    let (scaling, ipc_share) = bench.actor_scaling()?;
     let (training, replay_ratio_error) = bench.training()?;
     let report = json!({
         "seconds": args.seconds,
         "cpus": std::thread::available_parallelism().map_or(0, |n| n.get()),
         "replay_idle_core_share": idle,
+        "replay_alone": replay_alone,
         "actor_scaling_efficiency": scaling,
         "ipc_share": ipc_share,
         "weights_broadcast_p50_ms": broadcast,
@@ -357,9 +378,8 @@ impl Bench {
 
     /// Decisions/s of 1 and 2 actor processes (network policy, then uniform random)
     /// over one replay with the rate limiter off; no learner: the bench publishes
-    /// the weights once. Returns the replay's idle CPU share (before the actors come),
-    /// the scaling efficiency and the send share.
-    fn actor_scaling(&self) -> anyhow::Result<(Value, Value, Value)> {
+    /// the weights once. Returns the scaling efficiency and the send share.
+    fn actor_scaling(&self) -> anyhow::Result<(Value, Value)> {
         let mut config = TrainConfig::preset("quick")?;
         config.replay.rate_limiter.tolerance = f64::INFINITY;
         config.replay.rate_limiter.min_size = NO_SAMPLING;
@@ -376,8 +396,7 @@ impl Bench {
                 "cannot clean up the replay's services: {error:#}"
             ));
         }
-        let (idle, [one, two, random_one, random_two]) = result?;
-        let idle = barred(Some(idle), "<= 0.01", |v| v <= IDLE_SHARE_BAR);
+        let [one, two, random_one, random_two] = result?;
         let efficiency = |one: &ActorsRun, two: &ActorsRun| {
             (one.decisions_per_s > 0.0).then(|| two.decisions_per_s / (2.0 * one.decisions_per_s))
         };
@@ -404,7 +423,7 @@ impl Bench {
         share["per_actor_1_actor"] = json!(one.ipc_share);
         share["per_actor_2_actors"] = json!(two.ipc_share);
         share["random_policy"] = json!(max_share(&[&random_one, &random_two]));
-        Ok((idle, scaling, share))
+        Ok((scaling, share))
     }
 
     fn scaling_runs(
@@ -412,7 +431,7 @@ impl Bench {
         config: &TrainConfig,
         network: &str,
         random: &str,
-    ) -> anyhow::Result<(f64, [ActorsRun; 4])> {
+    ) -> anyhow::Result<[ActorsRun; 4]> {
         progress("actor scaling: starting a replay process and publishing weights");
         let mut replay = self.spawn(
             "replay",
@@ -425,7 +444,6 @@ impl Bench {
             ],
         )?;
         let replay_addr = replay.metrics_addr(self)?;
-        let idle = self.idle_core_share(&mut replay)?;
         let weights = Learner::new(config.learner.clone())?.policy_weights()?;
         let _publisher = Threads::publisher(config.replay.service.clone(), weights)?;
         let short = (self.window / 3).max(Duration::from_secs(1));
@@ -443,7 +461,76 @@ impl Bench {
             run("2 actors, uniform random", random, &[4, 5], short)?,
         ];
         replay.stop(Duration::from_secs(10))?;
-        Ok((idle, runs))
+        Ok(runs)
+    }
+
+    /// An `unload replay` process of `exe` (rate limiter off): the CPU it takes with no
+    /// peer, then the time from one actor's send of a chunk until the replay confirms
+    /// it has it (`IpcSink::flush`), [`LATENCY_SENDS`] times, a chunk every
+    /// [`LATENCY_GAP`] as an actor between decisions.
+    fn replay_alone(&self, exe: &Path, label: &str) -> anyhow::Result<Value> {
+        let overrides = "[rate_limiter]\nmin_size = 1000000000\ntolerance = inf\n";
+        let path = self.dir.0.join(format!("replay-{label}.toml"));
+        std::fs::write(&path, overrides)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        let mut config = ReplayConfig::from_toml_str(overrides)?;
+        config.service.name = format!("unload-bench/system-{}-{label}", std::process::id());
+        let config_arg = path.to_str().context("temp path is not UTF-8")?;
+        let mut replay = Proc::spawn(
+            exe,
+            &format!("replay-{label}"),
+            &[
+                "replay",
+                "--config",
+                config_arg,
+                "--name",
+                &config.service.name,
+                "--snapshot",
+                "",
+                "--metrics-addr",
+                "127.0.0.1:0",
+            ],
+            self.dir.0.join(format!("replay-{label}.log")),
+        )?;
+        replay.metrics_addr(self)?;
+        let result = self.idle_and_latency(&config, &mut replay);
+        replay.stop(Duration::from_secs(10))?;
+        if let Err(error) = cleanup_stale(&config) {
+            progress(format_args!(
+                "cannot clean up the replay's services: {error:#}"
+            ));
+        }
+        let (idle, mut latencies) = result?;
+        latencies.sort_by(f64::total_cmp);
+        let p99 = latencies[(latencies.len() * 99 / 100).min(latencies.len() - 1)];
+        Ok(json!({
+            "exe": exe.display().to_string(),
+            "idle_core_share": idle,
+            "send_to_insert_p50_ms": median(&mut latencies),
+            "send_to_insert_p99_ms": p99,
+            "sends": LATENCY_SENDS,
+        }))
+    }
+
+    fn idle_and_latency(
+        &self,
+        config: &ReplayConfig,
+        replay: &mut Proc,
+    ) -> anyhow::Result<(f64, Vec<f64>)> {
+        let idle = self.idle_core_share(replay)?;
+        let transitions = unload_actors::sample_transitions::random_safe(1)?;
+        let chunk = &transitions[..transitions.len().min(4)];
+        let mut sink = IpcSink::connect(config, self.shutdown.clone(), Duration::from_secs(60))?;
+        let mut latencies = Vec::with_capacity(LATENCY_SENDS);
+        for _ in 0..LATENCY_SENDS {
+            self.check(&mut [&mut *replay])?;
+            let start = Instant::now();
+            sink.send(chunk)?;
+            sink.flush(Duration::from_secs(10))?;
+            latencies.push(start.elapsed().as_secs_f64() * 1e3);
+            std::thread::sleep(LATENCY_GAP);
+        }
+        Ok((idle, latencies))
     }
 
     /// CPU seconds per second that `replay` takes with no peer, after 2 s of start-up,
@@ -564,16 +651,9 @@ impl Bench {
         let spi = quick.replay.rate_limiter.samples_per_insert;
         let mut runs = serde_json::Map::new();
         let mut ratios = serde_json::Map::new();
-        let mut errors = Vec::new();
         for actors in [1u32, 2] {
             let multi = self.train(false, actors)?;
             let single = self.train(true, actors)?;
-            let achieved = multi
-                .summary
-                .as_ref()
-                .and_then(|s| s["samples_per_insert"].as_f64());
-            let error = achieved.map(|a| (a - spi).abs() / spi);
-            errors.push(error);
             ratios.insert(
                 format!("actors_{actors}"),
                 json!({
@@ -581,20 +661,58 @@ impl Bench {
                     "updates_per_s": multi.updates_per_s / single.updates_per_s,
                 }),
             );
-            let mut multi_json = multi.to_json(spi);
-            multi_json["replay_ratio_achieved"] = json!(achieved);
-            runs.insert(format!("multi_process_{actors}"), multi_json);
+            runs.insert(format!("multi_process_{actors}"), multi.to_json(spi));
             runs.insert(format!("single_process_{actors}"), single.to_json(spi));
         }
         runs.insert("multi_over_single".into(), Value::Object(ratios));
-        let worst = errors
-            .iter()
-            .try_fold(0.0f64, |worst, e| e.map(|e| worst.max(e)));
-        let mut ratio = barred(worst, "<= 0.05", |v| v <= RATIO_ERROR_BAR);
-        ratio["actors_1"] = json!(errors[0]);
-        ratio["actors_2"] = json!(errors[1]);
+        // The rate limiter lets either side run `tolerance` sampled transitions ahead
+        // (100 updates at the quick preset), which swamps a short window: the ratio is
+        // measured over a whole run.
+        let whole = self.whole_run()?;
+        let achieved = whole["samples_per_insert"].as_f64();
+        let error = achieved.map(|a| (a - spi).abs() / spi);
+        let mut ratio = barred(error, "<= 0.05", |v| v <= RATIO_ERROR_BAR);
+        ratio["achieved_samples_per_insert"] = json!(achieved);
         ratio["configured_samples_per_insert"] = json!(spi);
+        ratio["run"] = whole;
         Ok((Value::Object(runs), ratio))
+    }
+
+    /// The quick preset's whole run with 2 actors (`unload train --actors 2 --preset
+    /// quick`): its summary, whose `samples_per_insert` is the ratio achieved from the
+    /// end of the random phase to the end.
+    fn whole_run(&self) -> anyhow::Result<Value> {
+        progress("training: the quick preset's whole run, 2 actors (minutes)");
+        let out = self.dir.0.join("train-whole");
+        let out_arg = out.to_str().context("temp path is not UTF-8")?;
+        let mut train = self.spawn(
+            "train-whole",
+            &[
+                "train", "--preset", "quick", "--actors", "2", "--seed", "0", "--json", "--out",
+                out_arg,
+            ],
+        )?;
+        let deadline = Instant::now() + Duration::from_secs(3600);
+        while train.child.try_wait()?.is_none() {
+            anyhow::ensure!(!self.shutdown.requested(), "interrupted");
+            anyhow::ensure!(
+                Instant::now() < deadline,
+                "the quick run did not finish within an hour"
+            );
+            std::thread::sleep(POLL);
+        }
+        let summary = train.stop(Duration::ZERO)?;
+        let summary: Value = summary
+            .as_deref()
+            .and_then(|line| serde_json::from_str(line).ok())
+            .context("the quick run printed no summary")?;
+        Ok(json!({
+            "env_steps": summary["env_steps"],
+            "updates": summary["updates"],
+            "wall_s": summary["wall_s"],
+            "complete": summary["complete"],
+            "samples_per_insert": summary["samples_per_insert"],
+        }))
     }
 
     /// One `unload train` run: env steps (replay inserts) and updates per second over
@@ -949,10 +1067,7 @@ impl Drop for Proc {
 fn copy_stderr(stderr: impl Read, mut log: File, metrics: &mpsc::Sender<String>) {
     for line in BufReader::new(stderr).lines() {
         let Ok(line) = line else { return };
-        if let Some(addr) = line
-            .strip_prefix("metrics on http://")
-            .and_then(|rest| rest.strip_suffix("/metrics"))
-        {
+        if let Some(addr) = metrics_address(&line) {
             let _ = metrics.send(addr.to_string());
         }
         let _ = writeln!(log, "{line}");

@@ -115,7 +115,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .metrics_addr
             .unwrap_or_else(|| SocketAddr::from(([127, 0, 0, 1], 0)));
         let bound = crate::metrics_server::spawn(metrics)?;
-        eprintln!("metrics on http://{bound}/metrics");
+        eprintln!("{}", unload_actors::launcher::metrics_line(bound));
         let launched = launch(
             config.clone(),
             LaunchOptions {

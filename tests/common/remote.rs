@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use unload_actors::launcher::inspect::{Role, run_processes};
 use unload_actors::launcher::metric_sum;
 use unload_actors::remote::wire::Refusal;
 use zenoh::Wait;
@@ -331,24 +332,16 @@ pub fn assert_ran_on(head: &mut Proc, dir: &Path, said: &[&str]) {
 pub fn still_running(head: &mut Proc) -> bool {
     head.0.try_wait().unwrap().is_none()
 }
-/// Whether any process of the run in `dir` (its command line names `dir/run`) lives.
+/// Whether any process of the run in `dir/run` lives.
 pub fn run_processes_alive(dir: &Path) -> bool {
-    !run_pids(dir, "").is_empty()
+    !run_processes(&dir.join("run")).is_empty()
 }
 
-/// The live processes of the run in `dir` whose command line also holds `word`.
-pub fn run_pids(dir: &Path, word: &str) -> Vec<u32> {
-    let needle = dir.join("run").to_string_lossy().to_string();
-    let entries = std::fs::read_dir("/proc").unwrap().flatten();
-    entries
-        .filter(|entry| {
-            let zombie = std::fs::read_to_string(entry.path().join("stat"))
-                .is_ok_and(|stat| stat.split(' ').nth(2) == Some("Z"));
-            let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
-            let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
-            !zombie && cmdline.contains(&needle) && cmdline.contains(word)
-        })
-        .filter_map(|entry| entry.file_name().to_str()?.parse().ok())
+/// The live processes of role `role` of the run in `dir/run`.
+pub fn run_pids(dir: &Path, role: Role) -> Vec<u32> {
+    run_processes(&dir.join("run"))
+        .into_iter()
+        .filter_map(|(r, pid)| (r == role).then_some(pid))
         .collect()
 }
 

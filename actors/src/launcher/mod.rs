@@ -7,6 +7,7 @@
 //! (or when the learner is done) stops the actors, then the learner (checkpoint),
 //! then the replay (snapshot).
 
+pub mod inspect;
 mod observe;
 mod roles;
 
@@ -31,6 +32,7 @@ use crate::training_config::TrainConfig;
 use observe::{Reading, write_targets};
 pub use observe::{metric_sum, scrape};
 use roles::{Event, RoleKind, RoleSpec, log_tail, supervise};
+pub use roles::{metrics_address, metrics_line};
 
 static RESTARTS: LazyLock<IntCounterVec> = LazyLock::new(|| {
     register_int_counter_vec!(
@@ -117,7 +119,7 @@ pub fn resolve_config(
 ) -> anyhow::Result<TrainConfig> {
     let out = &options.out;
     config.schedule.actors = options.actors;
-    let id = unload_replay::transport::ipc::fnv1a(out.as_os_str().as_encoded_bytes());
+    let id = unload_replay::fnv1a(out.as_os_str().as_encoded_bytes());
     config.replay.service.name = format!("unload/{id:016x}");
     config.replay.service.snapshot_path = out.join("replay.snapshot");
     config.validate()?;

@@ -288,7 +288,13 @@ async fn open_log(path: &Path) -> Option<tokio::fs::File> {
         .ok()
 }
 
-/// The `HOST:PORT` of a `metrics on http://HOST:PORT/metrics` line.
+/// The line a role prints to stderr once it serves its metrics on `addr`; the
+/// launcher (and tests) read the address back with [`metrics_address`].
+pub fn metrics_line(addr: impl std::fmt::Display) -> String {
+    format!("metrics on http://{addr}/metrics")
+}
+
+/// The `HOST:PORT` of a [`metrics_line`].
 pub fn metrics_address(line: &str) -> Option<&str> {
     line.strip_prefix("metrics on http://")?
         .strip_suffix("/metrics")

@@ -184,8 +184,9 @@ fn hello(head: &Arc<Head>, query: Query) {
     if !hello.metrics.is_empty() {
         // The launcher lists it in prometheus-targets.json.
         eprintln!(
-            "remote actor {} metrics on http://{}/metrics",
-            hello.actor_id, hello.metrics
+            "remote actor {} {}",
+            hello.actor_id,
+            crate::launcher::metrics_line(&hello.metrics)
         );
     }
     let forwarder = Forwarder {

@@ -10,7 +10,8 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use unload_replay::transport::ipc::{config_fingerprint, fnv1a};
+use unload_replay::fnv1a;
+use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{Shutdown, Transition, TransitionSink};
 use zenoh::bytes::ZBytes;
 

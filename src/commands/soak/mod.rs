@@ -18,7 +18,6 @@ mod record;
 
 use anyhow::{Context, ensure};
 use launch::Launch;
-use processes::{Role, ipc_files, run_processes};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -28,6 +27,7 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use unload_actors::evaluation::CheckpointPlayer;
+use unload_actors::launcher::inspect::{Role, ipc_files, run_processes};
 use unload_actors::training_config::TrainConfig;
 use unload_sim::SceneFamily;
 use unload_sim::seeds::held_out;
@@ -111,7 +111,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     std::fs::write(&config_path, &config_text)?;
     let config = TrainConfig::from_toml(&config_text)?;
-    let ipc_before: BTreeSet<String> = all_ipc_files();
+    let ipc_before: BTreeSet<String> = ipc_files();
 
     let mut faulted = Launch::start(&out.join("faulted"), &config_path, &args)?;
     let mut baseline = match args.baseline {
@@ -170,7 +170,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     eprintln!("soak: stopping the runs after {:.1} min", minutes(soaked));
     let faulted_summary = faulted.stop()?;
     let baseline_summary = baseline.as_mut().map(Launch::stop).transpose()?;
-    let leftovers: Vec<String> = all_ipc_files().difference(&ipc_before).cloned().collect();
+    let leftovers: Vec<String> = ipc_files().difference(&ipc_before).cloned().collect();
 
     record::write_csv(&out.join("soak.csv"), &samples)?;
     record::write_png(&out.join("soak.png"), &samples)?;
@@ -227,25 +227,18 @@ fn kill_delay(rng: &mut ChaCha8Rng, args: &Args) -> Duration {
     Duration::from_secs(rng.random_range(args.kill_min_s..=args.kill_max_s))
 }
 
-fn all_ipc_files() -> BTreeSet<String> {
-    let (shm, iceoryx2) = ipc_files();
-    shm.into_iter()
-        .map(|f| format!("/dev/shm/{f}"))
-        .chain(iceoryx2)
-        .collect()
-}
-
 fn sample(run: &Launch, now: Duration) -> Sample {
     let processes = run_processes(&run.dir)
         .into_iter()
         .filter_map(|(role, pid)| processes::sample(role, pid))
         .collect();
-    let (shm, iceoryx2) = ipc_files();
+    let files = ipc_files();
+    let shm_files = files.iter().filter(|f| f.starts_with("/dev/shm/")).count();
     Sample {
         t_s: now.as_secs_f64(),
         processes,
-        shm_files: shm.len(),
-        iceoryx2_files: iceoryx2.len(),
+        shm_files,
+        iceoryx2_files: files.len() - shm_files,
     }
 }
 

@@ -1,10 +1,11 @@
 //! What the soak saw, every sample period: each role's memory, descriptors and threads,
 //! and the IPC files; written as CSV and PNG, and judged against the soak's bars.
 
-use super::processes::{ProcessSample, Role};
+use super::processes::ProcessSample;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
+use unload_actors::launcher::inspect::Role;
 use unload_actors::report::charts::{Chart, Series, save_line_charts};
 
 /// One sample: every process of the faulted run, and the IPC file counts.

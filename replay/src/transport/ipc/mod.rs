@@ -33,6 +33,7 @@ pub use weights::{IpcWeightsPublisher, IpcWeightsSubscriber};
 use iceoryx2::prelude::*;
 
 use crate::config::ReplayConfig;
+use crate::fnv1a;
 use crate::{MASK_WORDS, OBS_BYTES, SampleKey, Transition, WorkspaceMask};
 
 type Svc = ipc_threadsafe::Service;
@@ -44,13 +45,6 @@ unsafe impl ZeroCopySend for Transition {}
 unsafe impl ZeroCopySend for WorkspaceMask {}
 // SAFETY: as above.
 unsafe impl ZeroCopySend for SampleKey {}
-
-/// 64-bit FNV-1a of `bytes`: stable across builds and machines.
-pub fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
-}
 
 /// Fingerprint of everything in `config` that peers of one replay must agree on: the
 /// replay and rate-limiter parameters, the transport's sizes and the transition

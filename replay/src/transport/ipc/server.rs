@@ -284,7 +284,6 @@ impl ServerTransport for IpcServer {
                 });
             }
         }
-        if any {}
         Ok(any)
     }
 
@@ -303,7 +302,6 @@ impl ServerTransport for IpcServer {
             apply(&self.keys, &self.priorities);
             n += self.keys.len();
         }
-        if n > 0 {}
         Ok(n)
     }
 
