@@ -189,6 +189,15 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         ),
         Err(Some(Refusal::Malformed))
     );
+    // A chunk after a gap (the ones before it never came): refused, so the actor
+    // resends from the gap instead of losing it.
+    assert_eq!(
+        peer.ask(
+            "chunk",
+            wire::encode_chunk(fingerprint, 1, 1000, &[transition(200)], false)
+        ),
+        Err(Some(Refusal::OutOfOrder))
+    );
     // Another process's token.
     assert_eq!(
         peer.ask(

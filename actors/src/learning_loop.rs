@@ -197,7 +197,6 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
                 progress.inserts = progress.inserts.max(batch.progress.inserts);
                 progress.episodes = progress.episodes.max(batch.progress.episodes);
                 metrics.record_progress(progress.inserts, progress.episodes);
-                ratio.observe(progress.inserts, learner.updates());
                 // Trap: a NaN loss must not overwrite the last good checkpoint.
                 let stats = learner.update(&batch).context(
                     "training stopped; the last good checkpoint is kept: resume from it with a lower learning rate",
@@ -213,6 +212,8 @@ impl<C: LearnerReplayClient, P: WeightsPublisher> LearnerLoop<'_, C, P> {
                 window.q += f64::from(stats.mean_q);
                 window.n += 1;
                 metrics.record(&stats);
+                // After the update: the batch that starts the count is not in it.
+                ratio.observe(progress.inserts, learner.updates());
                 if stats.updates % schedule.publish_every_updates == 0 {
                     self.weights.publish(learner.policy_weights()?)?;
                 }

@@ -104,8 +104,18 @@ pub fn run_actor_with(
             Ok(None) => {}
             Err(error) => eprintln!("actor {}: {error:#}; waiting for the next version", role.id),
         }
+        if shutdown.requested() {
+            // Stopped before it could act: a clean stop, nothing played.
+            return Ok(ActorProcessSummary {
+                id: role.id,
+                episodes: resume.episodes,
+                env_steps: resume.env_steps,
+                picks: 0,
+                weights_version: 0,
+            });
+        }
         anyhow::ensure!(
-            started.elapsed() < wait && !shutdown.requested(),
+            started.elapsed() < wait,
             "no weights were published within {wait:?}: is `unload learner` running on this replay?"
         );
         std::thread::sleep(Duration::from_millis(20));

@@ -13,6 +13,9 @@ use crate::shutdown::Shutdown;
 use crate::snapshot::SnapshotError;
 use crate::transport::{ReplayProgress, SampleRequest, ServerTransport};
 
+/// The longest the loop sleeps between turns: a stop requested by another thread (which
+/// wakes nothing) is seen within this, and so is a peer that never notifies.
+const LONGEST_SLEEP: Duration = Duration::from_millis(100);
 /// Chunks of transitions taken per loop turn before requests are looked at again.
 const CHUNKS_PER_TURN: usize = 64;
 
@@ -182,7 +185,10 @@ impl ReplayService {
             if !busy {
                 // Woken by whatever arrives; else sleeps until the next upkeep.
                 let until_upkeep = upkeep.saturating_sub(last_upkeep.elapsed());
-                transport.wait(until_upkeep, self.limiter.can_insert(self.replay.len()));
+                transport.wait(
+                    until_upkeep.min(LONGEST_SLEEP),
+                    self.limiter.can_insert(self.replay.len()),
+                );
             }
         }
         Ok(())

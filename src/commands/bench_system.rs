@@ -502,11 +502,16 @@ impl Bench {
         }
         let (idle, mut latencies) = result?;
         latencies.sort_by(f64::total_cmp);
-        let p99 = latencies[(latencies.len() * 99 / 100).min(latencies.len() - 1)];
+        // Nearest rank: the smallest value at or above 99 % of them.
+        let p99 = latencies[(latencies.len() * 99).div_ceil(100).saturating_sub(1)];
+        let p50 = median(&mut latencies);
+        progress(format_args!(
+            "replay alone ({label} build): idle {idle:.4} of a core, send to insert p50 {p50:.3} ms, p99 {p99:.3} ms"
+        ));
         Ok(json!({
             "exe": exe.display().to_string(),
             "idle_core_share": idle,
-            "send_to_insert_p50_ms": median(&mut latencies),
+            "send_to_insert_p50_ms": p50,
             "send_to_insert_p99_ms": p99,
             "sends": LATENCY_SENDS,
         }))

@@ -114,18 +114,24 @@ impl Forwarder {
             reply_ok(query, sink.sent().to_le_bytes().to_vec());
             return true;
         }
-        if chunk.seq < sink.sent() {
+        if chunk.seq != sink.sent() {
+            // Before: it overlaps what was received. After: a chunk before it was lost on
+            // the way (the actor keeps several in flight), and taking this one would lose
+            // that one for good; the actor says hello again and resends from the gap.
+            let (refusal, what) = if chunk.seq < sink.sent() {
+                (Refusal::Malformed, "overlaps what was received")
+            } else {
+                (Refusal::OutOfOrder, "comes after a gap")
+            };
             let why = format!(
-                "chunk {}..{end} of remote actor {} overlaps what was received (up to {})",
+                "chunk {}..{end} of remote actor {} {what} (received up to {})",
                 chunk.seq,
                 chunk.actor_id,
                 sink.sent()
             );
-            refuse(query, Refusal::Malformed, &why);
+            refuse(query, refusal, &why);
             return true;
         }
-        // A gap (chunks that never arrived) becomes a gap the replay counts as lost.
-        sink.skip_to(chunk.seq);
         if let Err(error) = sink.send(&transitions) {
             refuse(query, Refusal::ReplayUnavailable, &format!("{error:#}"));
             return false;

@@ -88,8 +88,8 @@ impl LearnerLink {
 }
 
 /// A remote learner's [`LearnerReplayClient`]. As soon as it has a batch it asks for
-/// the next one, so the head gathers and sends it while the learner updates (that
-/// batch is drawn before the current one's priorities arrive, as over iceoryx2).
+/// the next one, so the head gathers and sends it while the learner updates (with the
+/// head's own prefetch, that batch is drawn two updates before its priorities arrive).
 pub struct ZenohLearner {
     link: LearnerLink,
     /// The next batch asked for: its size, and the answer to come.

@@ -136,7 +136,10 @@ impl ZenohSink {
                     self.in_flight.pop_front();
                     return Ok(());
                 }
-                Answer::Refused(Some(Refusal::UnknownActor | Refusal::ReplayUnavailable), why)
+                Answer::Refused(
+                    Some(Refusal::UnknownActor | Refusal::ReplayUnavailable | Refusal::OutOfOrder),
+                    why,
+                )
                 | Answer::Refused(None, why) => {
                     eprintln!("actor {}: {why}; joining again", self.hello.actor_id)
                 }

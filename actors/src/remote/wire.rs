@@ -70,6 +70,9 @@ pub enum Refusal {
     ReplayUnavailable = 5,
     /// Another live remote learner is connected (one at a time).
     LearnerTaken = 6,
+    /// A chunk came after a gap (a chunk before it was lost on the way): say hello
+    /// again and resend from the first chunk not answered.
+    OutOfOrder = 7,
 }
 
 impl Refusal {
@@ -82,6 +85,7 @@ impl Refusal {
             Self::UnknownActor => "unknown_actor",
             Self::ReplayUnavailable => "replay_unavailable",
             Self::LearnerTaken => "learner_taken",
+            Self::OutOfOrder => "out_of_order",
         }
     }
 
@@ -103,6 +107,7 @@ impl Refusal {
             Self::UnknownActor,
             Self::ReplayUnavailable,
             Self::LearnerTaken,
+            Self::OutOfOrder,
         ]
         .into_iter()
         .find(|r| *r as u8 == code);

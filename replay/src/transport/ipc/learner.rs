@@ -15,7 +15,7 @@ use super::messages::{
     BatchHeader, BatchItem, PriorityUpdate, RequestMsg, STATUS_CONFIG_MISMATCH, STATUS_OK,
     STATUS_TOO_LARGE,
 };
-use super::services::{Services, deliver, has_subscribers, poll_until, token};
+use super::services::{Services, deliver, has_subscribers, nap, poll_until, token};
 use crate::config::ReplayConfig;
 use crate::prioritized_replay::{BatchWriter, SampledTransition};
 use crate::{Batch, LearnerReplayClient, SampleKey, SampleRequest, Shutdown};
@@ -277,8 +277,7 @@ impl LearnerReplayClient for IpcLearner {
                 return Ok(false);
             }
             // Woken by the replay's next answer; 20 ms at most, so pings go on.
-            let nap = (deadline - now).min(Duration::from_millis(20));
-            let _ = self.wake.timed_wait(|_| {}, nap);
+            nap(&self.wake, (deadline - now).min(Duration::from_millis(20)));
         }
         if self.services.config.learner_prefetch
             && let Some(id) = self.send_request(batch_size)?

@@ -46,13 +46,18 @@ unsafe impl ZeroCopySend for WorkspaceMask {}
 // SAFETY: as above.
 unsafe impl ZeroCopySend for SampleKey {}
 
+/// How peers use the services (2: every sender notifies the receiver's wake event),
+/// part of the fingerprint: a peer of another build that would not wake the replay is
+/// refused at the handshake.
+const PROTOCOL: u32 = 2;
+
 /// Fingerprint of everything in `config` that peers of one replay must agree on: the
-/// replay and rate-limiter parameters, the transport's sizes and the transition
-/// layout. Names, paths and timings are left out.
+/// protocol, the replay and rate-limiter parameters, the transport's sizes and the
+/// transition layout. Names, paths and timings are left out.
 pub fn config_fingerprint(config: &ReplayConfig) -> u64 {
     let s = &config.service;
     let text = format!(
-        "{:?}|{:?}|actors {} chunk {} queue {} batch {}|obs {OBS_BYTES} mask {MASK_WORDS} transition {}",
+        "protocol {PROTOCOL}|{:?}|{:?}|actors {} chunk {} queue {} batch {}|obs {OBS_BYTES} mask {MASK_WORDS} transition {}",
         config.replay,
         config.rate_limiter,
         s.max_actors,

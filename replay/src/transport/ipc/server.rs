@@ -17,7 +17,7 @@ use super::messages::{
     Ack, BatchHeader, BatchItem, ChunkHeader, PriorityUpdate, RequestMsg, STATUS_CONFIG_MISMATCH,
     STATUS_OK, STATUS_TOO_LARGE,
 };
-use super::services::{Services, has_subscribers, send_header_only, token};
+use super::services::{Services, has_subscribers, nap, send_header_only, token};
 use crate::config::ReplayConfig;
 use crate::prioritized_replay::{BatchWriter, SampledTransition};
 use crate::transport::{ReplayProgress, SampleRequest, ServerTransport};
@@ -58,6 +58,9 @@ pub struct IpcServer {
     order: Vec<u64>,
     turn: usize,
     queued: VecDeque<SampleRequest>,
+    /// Flushes that asked for more than had been taken: answered again once it is in
+    /// (a flush usually comes before the replay has taken the chunks sent just ahead).
+    flushes: Vec<ChunkHeader>,
     lost: u64,
     refused: u64,
     fingerprint: u64,
@@ -128,6 +131,7 @@ impl IpcServer {
             order: Vec::new(),
             turn: 0,
             queued: VecDeque::new(),
+            flushes: Vec::new(),
             lost: 0,
             refused: 0,
             fingerprint: super::config_fingerprint(config),
@@ -242,6 +246,22 @@ impl ServerTransport for IpcServer {
 
     fn answer_control(&mut self) -> anyhow::Result<bool> {
         let mut any = false;
+        let (senders, acks, config) = (&self.senders, &self.acks, self.fingerprint);
+        self.flushes
+            .retain(|flush| match senders.get(&flush.sender) {
+                Some(state) if state.received >= flush.seq => {
+                    any = true;
+                    let _ = acks.send_copy(Ack {
+                        sender: flush.sender,
+                        received: state.received,
+                        status: STATUS_OK,
+                        config,
+                    });
+                    false
+                }
+                Some(_) => true,
+                None => false,
+            });
         while let Ok(Some(sample)) = self.control.receive() {
             any = true;
             let header = *sample.payload();
@@ -255,6 +275,10 @@ impl ServerTransport for IpcServer {
                 );
                 (0, STATUS_CONFIG_MISMATCH)
             };
+            if header.kind == ChunkHeader::FLUSH && status == STATUS_OK && received < header.seq {
+                self.flushes.retain(|f| f.sender != header.sender);
+                self.flushes.push(header);
+            }
             // Lossy service: never blocks; the actor repeats its hello/flush.
             let _ = self.acks.send_copy(Ack {
                 sender: header.sender,
@@ -348,7 +372,7 @@ impl ServerTransport for IpcServer {
         // nothing: a notification that came while we were busy returns at once.
         // Held-back transitions wake us too; their sender then blocks on its full
         // queue, so that costs at most `actor_queue` wake-ups.
-        let _ = self.wake.timed_wait(|_| {}, timeout);
+        nap(&self.wake, timeout);
     }
 
     fn housekeeping(&mut self) -> anyhow::Result<()> {

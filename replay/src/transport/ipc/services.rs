@@ -377,6 +377,22 @@ pub(super) fn deliver(
     }
 }
 
+/// Sleeps on `wake` for up to `timeout`, returning at its first notification.
+///
+/// Trap: iceoryx2 waits with `SO_RCVTIMEO` in whole microseconds, and a timeout of 0
+/// means forever; a timeout under 1 ms only takes what is pending. A listener that
+/// fails sleeps instead of spinning.
+pub(super) fn nap(wake: &Listener<Svc>, timeout: Duration) {
+    let result = if timeout < Duration::from_millis(1) {
+        wake.try_wait(|_| {})
+    } else {
+        wake.timed_wait(|_| {}, timeout)
+    };
+    if result.is_err() {
+        std::thread::sleep(timeout.min(Duration::from_millis(2)));
+    }
+}
+
 /// Polls `ready` every 20 us-1 ms until it returns `Some` or `deadline` passes.
 pub(super) fn poll_until<T>(
     deadline: Instant,

@@ -195,13 +195,6 @@ impl IpcSink {
         Ok(())
     }
 
-    /// Skips the sequence numbers up to `seq` (no effect if already past it): the
-    /// transitions in between were lost before they reached this sink, and the replay
-    /// counts them as lost when the next chunk arrives.
-    pub fn skip_to(&mut self, seq: u64) {
-        self.seq = self.seq.max(seq);
-    }
-
     /// Sequence number of the next transition (transitions sent so far, from the
     /// first sequence number).
     pub fn sent(&self) -> u64 {
