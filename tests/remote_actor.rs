@@ -87,10 +87,7 @@ fn a_remote_actor_trains_beside_a_local_one_and_rejoins_after_kill_9() {
         serde_json::from_slice(&std::fs::read(dir.join("remote-100.json")).unwrap()).unwrap();
     assert!(state["episodes"].as_u64().unwrap() >= 1, "{state}");
     assert_eq!(metric(&dir, "replay", "replay_lost_total"), Some(0.0));
-    assert_eq!(
-        metric(&dir, "bridge", "bridge_refused_total{reason=\"malformed\"}"),
-        None
-    );
+    assert_no_malformed_message(&dir);
 }
 
 fn transition(actor_id: u32) -> Transition {

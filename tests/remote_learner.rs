@@ -15,8 +15,8 @@ mod common;
 mod remote;
 
 use remote::{
-    Hostile, Netns, Proc, assert_ran_on, get, isolated, labelled, metric, remote_host, run_head,
-    still_running, wait_for,
+    Hostile, Netns, Proc, assert_no_malformed_message, assert_ran_on, get, isolated, labelled,
+    metric, remote_host, run_head, still_running, wait_for,
 };
 use unload_actors::launcher::{metric_sum, metrics_address};
 use unload_actors::remote::learner_wire::{
@@ -95,10 +95,7 @@ fn a_remote_learner_trains_the_head_and_resumes_after_kill_9() {
     });
     assert!(still_running(&mut head), "the head stopped");
     assert_eq!(metric(&dir, "replay", "replay_lost_total"), Some(0.0));
-    assert_eq!(
-        metric(&dir, "bridge", "bridge_refused_total{reason=\"malformed\"}"),
-        None
-    );
+    assert_no_malformed_message(&dir);
     let bridge = std::fs::read_to_string(dir.join("run/logs/bridge.log")).unwrap();
     assert!(bridge.contains("remote learner"), "{bridge}");
     let head_log = std::fs::read_to_string(dir.join("head.stderr")).unwrap();

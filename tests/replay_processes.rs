@@ -7,10 +7,10 @@
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use unload_actors::launcher::metric_sum;
+use unload_actors::launcher::{ChildGuard, metric_sum};
 use unload_replay::{PrioritizedReplay, ReplayConfig};
 
 mod common;
@@ -20,7 +20,7 @@ mod remote;
 const EXE: &str = env!("CARGO_BIN_EXE_unload");
 
 /// A child process killed (and reaped) when dropped, so a failing test leaves none.
-struct Guard(Child);
+struct Guard(ChildGuard);
 
 impl Guard {
     fn spawn(args: &[&str]) -> Self {
@@ -30,7 +30,7 @@ impl Guard {
             .stderr(Stdio::inherit())
             .spawn()
             .expect("cannot start the unload binary");
-        Self(child)
+        Self(ChildGuard(child))
     }
 
     /// Waits up to `limit` for exit; returns success and the stdout.
@@ -63,13 +63,6 @@ impl Guard {
             .unwrap()
             .success();
         assert!(ok, "kill {signal} failed");
-    }
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
     }
 }
 

@@ -190,13 +190,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
     /// Loads newer weights if there are any. Weights that cannot be read or loaded are
     /// refused (logged and counted): the actor keeps acting with what it has.
     fn refresh_weights(&mut self) {
-        let loaded = self
-            .weights
-            .newer_than(self.policy.version())
-            .and_then(|newer| match newer {
-                Some(weights) => self.policy.set_weights(&weights),
-                None => Ok(()),
-            });
+        let loaded = self.weights.load_newer(&mut self.policy);
         self.metrics
             .weights_version
             .set(self.policy.version() as i64);

@@ -8,6 +8,7 @@ use anyhow::{Context, ensure};
 use serde::{Deserialize, Serialize};
 use unload_learner::LearnerConfig;
 use unload_replay::ReplayConfig;
+use unload_replay::config::merge_toml;
 use unload_sim::{EnvConfig, RewardKind, SceneFamily};
 
 /// The most actors one run may have (each actor process has its own replay publisher).
@@ -222,20 +223,8 @@ fn resolve_extends(mut table: toml::Table, depth: usize) -> anyhow::Result<toml:
         .as_str()
         .context("extends must be the name of a built-in preset, e.g. extends = \"quick\"")?;
     let mut merged = resolve_extends(toml::from_str(preset_text(name)?)?, depth + 1)?;
-    merge(&mut merged, table);
+    merge_toml(&mut merged, table);
     Ok(merged)
-}
-
-/// Puts every key of `over` into `base`, merging tables present in both.
-fn merge(base: &mut toml::Table, over: toml::Table) {
-    for (key, value) in over {
-        match (base.get_mut(&key), value) {
-            (Some(toml::Value::Table(inner)), toml::Value::Table(value)) => merge(inner, value),
-            (_, value) => {
-                base.insert(key, value);
-            }
-        }
-    }
 }
 
 fn replay_overrides<'de, D: serde::Deserializer<'de>>(

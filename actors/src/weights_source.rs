@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use unload_learner::PolicyWeights;
+use unload_learner::{ActorPolicy, PolicyWeights};
 
 /// A place that holds the newest published weights, seen from an actor.
 pub trait WeightsSource {
@@ -12,6 +12,16 @@ pub trait WeightsSource {
     /// changed. An error means published weights exist but cannot be read (the
     /// caller keeps what it has).
     fn newer_than(&self, have: u64) -> anyhow::Result<Option<Arc<PolicyWeights>>>;
+
+    /// Loads the newest weights into `policy` if their version differs from the
+    /// policy's: `Ok(true)` when it did. Sources that hold the encoded payload read it
+    /// in place. On an error the policy keeps its weights.
+    fn load_newer(&self, policy: &mut ActorPolicy) -> anyhow::Result<bool> {
+        match self.newer_than(policy.version())? {
+            Some(weights) => policy.set_weights(&weights).map(|()| true),
+            None => Ok(false),
+        }
+    }
 }
 
 /// The learner's side: publishes new versions. Never waits for an actor.

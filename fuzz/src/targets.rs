@@ -5,12 +5,11 @@ use unload_actors::remote::learner_wire::{
     decode_batch, decode_learner_header, decode_priorities, decode_sample,
 };
 use unload_actors::remote::wire::{
-    Kind, Reader, Refusal, decode_chunk_body, decode_chunk_header, decode_hello,
-    decode_weights_request,
+    Kind, Refusal, decode_chunk_body, decode_chunk_header, decode_hello, decode_weights_request,
 };
 use unload_actors::training_config::TrainConfig;
 use unload_learner::{Architecture, LearnerConfig, PolicyWeights, load_policy_weights, read_meta};
-use unload_replay::{Batch, PrioritizedReplay, ReplayConfig};
+use unload_replay::{Batch, LeReader, PrioritizedReplay, ReplayConfig};
 
 /// The replay's `service.max_batch` and `replay.capacity` the Zenoh decoders check against.
 pub(crate) const MAX_BATCH: usize = 64;
@@ -23,7 +22,7 @@ pub(crate) const BATCH: usize = 4;
 pub fn zenoh_actor(data: &[u8]) -> bool {
     let hello = decode_hello(data).is_ok();
     let request = decode_weights_request(data).is_ok();
-    let mut r = Reader::new(data);
+    let mut r = LeReader::new(data);
     let chunk = decode_chunk_header(&mut r)
         .and_then(|(_, chunk)| decode_chunk_body(&mut r, &chunk))
         .is_ok();
@@ -36,7 +35,7 @@ pub fn zenoh_actor(data: &[u8]) -> bool {
 pub fn zenoh_learner(data: &[u8]) -> bool {
     let mut accepted = false;
     for kind in [Kind::Sample, Kind::Priorities, Kind::Publish] {
-        let mut r = Reader::new(data);
+        let mut r = LeReader::new(data);
         if decode_learner_header(&mut r, kind).is_err() {
             continue;
         }

@@ -79,6 +79,16 @@ impl Runtime {
         format!("{kind}-{layout}-{device}")
     }
 
+    /// `t`, a tensor nothing else holds, in the compute kind on the device in this
+    /// layout: `t` itself when it already is (no copy), else [`Runtime::place`].
+    pub fn adopt(&self, t: Tensor) -> anyhow::Result<Tensor> {
+        let t = t.f_to_kind(self.compute)?;
+        if t.device() == self.device && !(self.channels_last && t.dim() == 4) {
+            return Ok(t);
+        }
+        self.place(&t)
+    }
+
     /// A fresh copy of `t` (own storage, no grad tracking) on the device in this layout,
     /// keeping its kind.
     pub fn place(&self, t: &Tensor) -> anyhow::Result<Tensor> {

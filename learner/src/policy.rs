@@ -3,12 +3,13 @@
 
 use anyhow::{bail, ensure};
 use rand::Rng;
-use tch::Tensor;
+use tch::{Device, Kind, Tensor};
 use unload_replay::transition::{NUM_ACTIONS, OBS_BYTES};
 use unload_replay::{Transition, WorkspaceMask};
 
-use crate::config::LearnerConfig;
+use crate::config::{LearnerConfig, NetworkConfig};
 use crate::device::Runtime;
+use crate::encoded_weights::EncodedWeights;
 use crate::learning::to_vec;
 use crate::losses;
 use crate::networks::Architecture;
@@ -24,6 +25,9 @@ pub struct ActorPolicy {
     runtime: Runtime,
     /// Parameters in the compute kind, on the device.
     params: Vec<Tensor>,
+    /// A second set like `params` that encoded weights are written into, then swapped
+    /// in: a payload refused halfway leaves `params` as they were.
+    spare: Vec<Tensor>,
     version: u64,
     epsilon: f64,
     mask: bool,
@@ -44,6 +48,7 @@ impl ActorPolicy {
             arch: Architecture::new(config.network),
             runtime: Runtime::new(config)?,
             params: Vec::new(),
+            spare: Vec::new(),
             version: 0,
             epsilon: config.epsilon,
             mask: config.mask,
@@ -61,22 +66,61 @@ impl ActorPolicy {
     /// Replaces the weights (same network shape required; NaN/inf refused, keeping the
     /// old ones).
     pub fn set_weights(&mut self, weights: &PolicyWeights) -> anyhow::Result<()> {
+        self.check_network(weights.network)?;
+        self.install(weights.version, weights.to_tensors()?)
+    }
+
+    /// [`ActorPolicy::set_weights`] from an encoded payload, read where it lies, checked
+    /// against its CRC32 `checksum` when given. On the CPU in fp32 each value is copied
+    /// once, from the payload into a spare parameter set in the network's layout that
+    /// then takes the place of the current one (allocated once); elsewhere through new
+    /// tensors.
+    pub fn set_weights_encoded(
+        &mut self,
+        weights: &EncodedWeights,
+        checksum: Option<u32>,
+    ) -> anyhow::Result<()> {
+        self.check_network(weights.network)?;
+        if self.runtime.device != Device::Cpu || self.runtime.compute != Kind::Float {
+            if let Some(checksum) = checksum {
+                weights.check_checksum(checksum)?;
+            }
+            return self.install(weights.version, weights.to_tensors()?);
+        }
+        if self.spare.len() != self.params.len() {
+            self.spare = self
+                .params
+                .iter()
+                .map(|p| p.f_empty_like())
+                .collect::<Result<_, _>>()?;
+        }
+        weights.write_into(&mut self.spare, checksum)?;
+        std::mem::swap(&mut self.params, &mut self.spare);
+        self.version = weights.version;
+        self.cache.clear();
+        Ok(())
+    }
+
+    fn check_network(&self, theirs: NetworkConfig) -> anyhow::Result<()> {
         let ours = self.arch.config();
         ensure!(
-            weights.network == ours,
+            theirs == ours,
             "policy weights are for K = {}, width divisor {}; this policy has K = {}, width divisor {}",
-            weights.network.critics,
-            weights.network.width_divisor,
+            theirs.critics,
+            theirs.width_divisor,
             ours.critics,
             ours.width_divisor
         );
-        let placed = weights
-            .to_tensors()?
-            .iter()
-            .map(|t| self.runtime.place(&t.f_to_kind(self.runtime.compute)?))
+        Ok(())
+    }
+
+    /// Makes fp32 CPU `tensors` (already checked) the parameters.
+    fn install(&mut self, version: u64, tensors: Vec<Tensor>) -> anyhow::Result<()> {
+        self.params = tensors
+            .into_iter()
+            .map(|t| self.runtime.adopt(t))
             .collect::<anyhow::Result<Vec<_>>>()?;
-        self.params = placed;
-        self.version = weights.version;
+        self.version = version;
         self.cache.clear();
         Ok(())
     }

@@ -3,10 +3,11 @@
 
 use std::mem::MaybeUninit;
 
-use anyhow::{Context, bail, ensure};
+use anyhow::{bail, ensure};
 use tch::Tensor;
 
 use crate::config::NetworkConfig;
+use crate::encoded_weights::EncodedWeights;
 use crate::networks::Architecture;
 
 /// One named fp32 tensor, row-major (contiguous NCHW for conv weights).
@@ -31,9 +32,9 @@ pub struct PolicyWeights {
     pub tensors: Vec<NamedTensor>,
 }
 
-const MAGIC: &[u8; 8] = b"ULWEIGHT";
-const FORMAT: u32 = 1;
-const FORMAT_BF16: u32 = 2;
+pub(crate) const MAGIC: &[u8; 8] = b"ULWEIGHT";
+pub(crate) const FORMAT: u32 = 1;
+pub(crate) const FORMAT_BF16: u32 = 2;
 
 /// How the values of [`PolicyWeights`] are written.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -104,34 +105,15 @@ impl PolicyWeights {
     /// Checks names, shapes and values against the architecture: a mismatch or a
     /// non-finite value is an error naming the tensor.
     pub fn validate(&self) -> anyhow::Result<()> {
-        let specs = Architecture::new(self.network).param_specs();
-        ensure!(
-            specs.len() == self.tensors.len(),
-            "weights hold {} tensors, the network (K = {}, width divisor {}) has {}",
-            self.tensors.len(),
-            self.network.critics,
-            self.network.width_divisor,
-            specs.len()
-        );
-        for (spec, t) in specs.iter().zip(&self.tensors) {
-            let shape: Vec<usize> = spec.shape.iter().map(|&d| d as usize).collect();
-            ensure!(
-                t.name == spec.name && t.shape == shape && t.data.len() == spec.numel(),
-                "weights tensor {} {:?} ({} values) does not match parameter {} {:?}",
-                t.name,
-                t.shape,
-                t.data.len(),
-                spec.name,
-                shape
-            );
-            if let Some(bad) = t.data.iter().find(|v| !v.is_finite()) {
-                bail!(
-                    "weights tensor {} holds a non-finite value ({bad}): refusing NaN/inf weights",
-                    t.name
-                );
-            }
-        }
-        Ok(())
+        check_layout(
+            self.network,
+            self.tensors
+                .iter()
+                .map(|t| (t.name.as_str(), t.shape.as_slice(), t.data.len())),
+        )?;
+        self.tensors
+            .iter()
+            .try_for_each(|t| check_finite(&t.name, &t.data))
     }
 
     /// fp32 CPU tensors in parameter order (after [`PolicyWeights::validate`]).
@@ -163,7 +145,7 @@ impl PolicyWeights {
     pub fn encode(&self, format: WireFormat) -> Vec<u8> {
         let len = self.encoded_len(format);
         let mut out = Vec::with_capacity(len);
-        self.encode_into(&mut out.spare_capacity_mut()[..len], format);
+        let _ = self.encode_into(&mut out.spare_capacity_mut()[..len], format);
         // SAFETY: `encode_into` wrote all `len` bytes.
         unsafe { out.set_len(len) };
         out
@@ -180,13 +162,18 @@ impl PolicyWeights {
     }
 
     /// Writes the encoding in `format` into `out` (e.g. a shared-memory loan, so
-    /// nothing is copied twice). On return all of `out` is initialised.
+    /// nothing is copied twice) and returns its CRC32, computed on the way. On return
+    /// all of `out` is initialised.
     ///
     /// # Panics
     /// When `out` is not [`PolicyWeights::encoded_len`] long.
-    pub fn encode_into(&self, out: &mut [MaybeUninit<u8>], format: WireFormat) {
+    pub fn encode_into(&self, out: &mut [MaybeUninit<u8>], format: WireFormat) -> u32 {
         assert_eq!(out.len(), self.encoded_len(format), "weights buffer length");
-        let mut w = Writer { out, at: 0 };
+        let mut w = Writer {
+            out,
+            at: 0,
+            hasher: crc32fast::Hasher::new(),
+        };
         w.put(MAGIC);
         w.put(&format.code().to_le_bytes());
         for word in [
@@ -226,73 +213,53 @@ impl PolicyWeights {
         }
         // What `encoded_len` promised, so callers may rely on `out` being initialised.
         assert_eq!(w.at, w.out.len(), "weights encoding length");
+        w.hasher.finalize()
     }
 
     /// Parses [`PolicyWeights::to_bytes`] (or [`PolicyWeights::to_bytes_bf16`]) output
     /// and validates it.
     pub fn from_bytes(bytes: &[u8]) -> anyhow::Result<Self> {
-        let mut r = Reader { bytes, at: 0 };
-        ensure!(r.take(8)? == MAGIC, "not a policy-weights blob (bad magic)");
-        let format = u32::from_le_bytes(r.take(4)?.try_into()?);
-        ensure!(
-            format == FORMAT || format == FORMAT_BF16,
-            "policy-weights format {format}, this build reads {FORMAT} (fp32) and {FORMAT_BF16} (bf16)"
-        );
-        let width: usize = if format == FORMAT_BF16 { 2 } else { 4 };
-        let version = r.u64()?;
-        let network = NetworkConfig {
-            critics: r.u64()? as usize,
-            width_divisor: r.u64()? as usize,
-        };
-        network.validate().context("policy-weights blob")?;
-        let count = r.u64()? as usize;
-        ensure!(
-            count <= 10_000,
-            "policy-weights blob claims {count} tensors"
-        );
-        let mut tensors = Vec::with_capacity(count);
-        for _ in 0..count {
-            let name_len = r.u64()? as usize;
-            let name = String::from_utf8(r.take(name_len)?.to_vec())
-                .context("tensor name is not UTF-8")?;
-            let rank = r.u64()? as usize;
-            ensure!(rank <= 8, "tensor {name} claims rank {rank}");
-            let shape = (0..rank)
-                .map(|_| Ok(r.u64()? as usize))
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            let bytes = shape
-                .iter()
-                .try_fold(width, |n, &d| n.checked_mul(d))
-                .with_context(|| {
-                    format!("tensor {name} claims shape {shape:?}: its size overflows")
-                })?;
-            let raw = r.take(bytes)?;
-            // Into a zeroed buffer, value by value: the loops compile to vector code.
-            let mut data = vec![0f32; bytes / width];
-            if width == 2 {
-                for (v, c) in data.iter_mut().zip(raw.chunks_exact(2)) {
-                    *v = f32::from_bits(u32::from(u16::from_le_bytes([c[0], c[1]])) << 16);
-                }
-            } else {
-                for (v, c) in data.iter_mut().zip(raw.chunks_exact(4)) {
-                    *v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-                }
-            }
-            tensors.push(NamedTensor { name, shape, data });
-        }
-        ensure!(
-            r.at == bytes.len(),
-            "policy-weights blob has {} trailing bytes",
-            bytes.len() - r.at
-        );
-        let weights = Self {
-            version,
-            network,
-            tensors,
-        };
-        weights.validate()?;
-        Ok(weights)
+        EncodedWeights::parse(bytes)?.to_policy_weights()
     }
+}
+
+/// Checks `(name, shape, value count)` of each tensor against the parameters of
+/// `network`, in order.
+pub(crate) fn check_layout<'a>(
+    network: NetworkConfig,
+    tensors: impl ExactSizeIterator<Item = (&'a str, &'a [usize], usize)>,
+) -> anyhow::Result<()> {
+    let specs = Architecture::new(network).param_specs();
+    ensure!(
+        specs.len() == tensors.len(),
+        "weights hold {} tensors, the network (K = {}, width divisor {}) has {}",
+        tensors.len(),
+        network.critics,
+        network.width_divisor,
+        specs.len()
+    );
+    for (spec, (name, shape, values)) in specs.iter().zip(tensors) {
+        let expected: Vec<usize> = spec.shape.iter().map(|&d| d as usize).collect();
+        ensure!(
+            name == spec.name && shape == expected.as_slice() && values == spec.numel(),
+            "weights tensor {name} {shape:?} ({values} values) does not match parameter {} {expected:?}",
+            spec.name,
+        );
+    }
+    Ok(())
+}
+
+/// An error naming tensor `name` when one of its `values` is NaN or infinite.
+pub(crate) fn check_finite(name: &str, values: &[f32]) -> anyhow::Result<()> {
+    // A flag over all values (vectorised) first; the search only on failure.
+    if values.iter().fold(true, |ok, v| ok & v.is_finite()) {
+        return Ok(());
+    }
+    let bad = values
+        .iter()
+        .find(|v| !v.is_finite())
+        .expect("a non-finite value");
+    bail!("weights tensor {name} holds a non-finite value ({bad}): refusing NaN/inf weights")
 }
 
 /// `v` rounded to the nearest bf16 (ties to even); NaN stays NaN.
@@ -305,14 +272,16 @@ fn to_bf16(v: f32) -> u16 {
     (bits.wrapping_add(round) >> 16) as u16
 }
 
-/// Fills a possibly uninitialised buffer front to back.
+/// Fills a possibly uninitialised buffer front to back, hashing what it writes.
 struct Writer<'a> {
     out: &'a mut [MaybeUninit<u8>],
     at: usize,
+    hasher: crc32fast::Hasher,
 }
 
 impl Writer<'_> {
     fn put(&mut self, bytes: &[u8]) {
+        self.hasher.update(bytes);
         let dst = &mut self.out[self.at..self.at + bytes.len()];
         // SAFETY: `dst` holds `bytes.len()` bytes (the slice above is bounds-checked),
         // and `MaybeUninit<u8>` has the layout of `u8`.
@@ -320,27 +289,6 @@ impl Writer<'_> {
             std::ptr::copy_nonoverlapping(bytes.as_ptr(), dst.as_mut_ptr().cast(), bytes.len());
         }
         self.at += bytes.len();
-    }
-}
-
-struct Reader<'a> {
-    bytes: &'a [u8],
-    at: usize,
-}
-
-impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize) -> anyhow::Result<&'a [u8]> {
-        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
-        let Some(end) = end else {
-            bail!("policy-weights blob is truncated at byte {}", self.at)
-        };
-        let slice = &self.bytes[self.at..end];
-        self.at = end;
-        Ok(slice)
-    }
-
-    fn u64(&mut self) -> anyhow::Result<u64> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into()?))
     }
 }
 
@@ -380,6 +328,12 @@ mod tests {
         let w = weights();
         let fp32 = w.to_bytes();
         assert_eq!(fp32.len(), w.encoded_len(WireFormat::Fp32));
+        let mut out = vec![MaybeUninit::uninit(); fp32.len()];
+        assert_eq!(
+            w.encode_into(&mut out, WireFormat::Fp32),
+            crc32fast::hash(&fp32),
+            "the checksum of what it wrote"
+        );
         assert_eq!(PolicyWeights::from_bytes(&fp32).unwrap(), w);
         let bf16 = w.to_bytes_bf16();
         assert_eq!(bf16.len(), w.encoded_len(WireFormat::Bf16));
@@ -410,6 +364,81 @@ mod tests {
             f32::from_le_bytes(bytes[values_at..values_at + 4].try_into().unwrap()),
             first.data[0]
         );
+    }
+
+    /// Every parameter of `w` as a tensor in `channels_last` layout where 4-d.
+    fn destinations(w: &PolicyWeights, channels_last: bool) -> Vec<Tensor> {
+        w.to_tensors()
+            .unwrap()
+            .iter()
+            .map(|t| {
+                let t = t.zeros_like();
+                if channels_last && t.dim() == 4 {
+                    crate::device::channels_last(&t).unwrap()
+                } else {
+                    t
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_payload_written_into_contiguous_or_channels_last_parameters_holds_its_values() {
+        let w = weights();
+        let bytes = w.to_bytes();
+        let encoded = EncodedWeights::parse(&bytes).unwrap();
+        let expected = w.to_tensors().unwrap();
+        for channels_last in [false, true] {
+            let mut params = destinations(&w, channels_last);
+            let storage: Vec<i64> = params.iter().map(|p| p.data_ptr() as i64).collect();
+            encoded
+                .write_into(&mut params, Some(crc32fast::hash(&bytes)))
+                .unwrap();
+            for ((p, e), at) in params.iter().zip(&expected).zip(&storage) {
+                assert_eq!(p.data_ptr() as i64, *at, "written in place");
+                assert!(p.equal(e), "channels_last {channels_last}: values differ");
+            }
+        }
+        assert_eq!(encoded.to_policy_weights().unwrap(), w);
+    }
+
+    #[test]
+    fn a_payload_that_does_not_match_its_checksum_is_refused() {
+        let w = weights();
+        let sent = crc32fast::hash(&w.to_bytes());
+        // One value changed on the way: still well-formed, no longer what was sent.
+        let mut changed = w.clone();
+        changed.tensors[0].data[1] += 1.0;
+        let bytes = changed.to_bytes();
+        let encoded = EncodedWeights::parse(&bytes).unwrap();
+        let mut params = destinations(&w, true);
+        let error = encoded
+            .write_into(&mut params, Some(sent))
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("arrived corrupt"), "{error}");
+        encoded.write_into(&mut params, None).unwrap();
+    }
+
+    #[test]
+    fn a_payload_with_a_nan_is_refused_naming_its_tensor() {
+        let mut w = weights();
+        let poisoned = w.tensors.len() - 2;
+        w.tensors[poisoned].data[0] = f32::NAN;
+        let bytes = w.to_bytes();
+        let encoded = EncodedWeights::parse(&bytes).unwrap();
+        let mut params = destinations(&weights(), true);
+        let error = encoded
+            .write_into(&mut params, None)
+            .unwrap_err()
+            .to_string();
+        let name = &w.tensors[poisoned].name;
+        assert!(
+            error.contains("non-finite") && error.contains(name.as_str()),
+            "{error}"
+        );
+        assert!(encoded.to_tensors().is_err());
+        assert!(encoded.to_policy_weights().is_err());
     }
 
     #[test]

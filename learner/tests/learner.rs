@@ -5,8 +5,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tch::Tensor;
 use unload_learner::{
-    ActorPolicy, Architecture, Learner, LearnerConfig, NetworkConfig, PolicyWeights, Precision,
-    checkpoint_exists, load_policy_weights, read_meta,
+    ActorPolicy, Architecture, EncodedWeights, Learner, LearnerConfig, NetworkConfig,
+    PolicyWeights, Precision, checkpoint_exists, load_policy_weights, read_meta,
 };
 use unload_replay::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
 use unload_replay::{Batch, Transition, WorkspaceMask};
@@ -340,6 +340,44 @@ fn policy_q_values_equal_the_target_network_and_priority_is_the_td_error() {
     other.network.width_divisor = 8;
     let wrong = Learner::new(other).unwrap().policy_weights().unwrap();
     assert!(fresh_policy.set_weights(&wrong).is_err());
+
+    // Encoded weights are written into the policy's own layout; a payload with a NaN is
+    // refused and the policy acts on with what it had.
+    let mut reseeded = config.clone();
+    reseeded.seed += 1;
+    let mut newer = Learner::new(reseeded).unwrap().policy_weights().unwrap();
+    newer.version = 5;
+    // s2: a state no policy has cached.
+    let s2: Vec<u8> = s.iter().map(|b| b.wrapping_add(1)).collect();
+    let mut reference = ActorPolicy::new(&config, &newer).unwrap();
+    let (expected, expected2) = (
+        reference.q_values(&s).unwrap(),
+        reference.q_values(&s2).unwrap(),
+    );
+    assert_ne!(expected, from_policy, "another seed, other Q-values");
+    let bytes = newer.to_bytes();
+    fresh_policy
+        .set_weights_encoded(&EncodedWeights::parse(&bytes).unwrap(), None)
+        .unwrap();
+    assert_eq!(fresh_policy.version(), 5);
+    assert_eq!(fresh_policy.q_values(&s).unwrap(), expected);
+    let mut poisoned = newer.clone();
+    poisoned.version = 6;
+    let last = poisoned.tensors.len() - 1;
+    poisoned.tensors[last].data[0] = f32::NAN;
+    let bytes = poisoned.to_bytes();
+    let error = fresh_policy
+        .set_weights_encoded(&EncodedWeights::parse(&bytes).unwrap(), None)
+        .unwrap_err();
+    assert!(format!("{error:#}").contains("non-finite"), "{error:#}");
+    assert_eq!(fresh_policy.version(), 5);
+    assert_eq!(fresh_policy.q_values(&s2).unwrap(), expected2);
+    // Loaded twice, the spare set takes its turn: the same values again.
+    let bytes = newer.to_bytes();
+    fresh_policy
+        .set_weights_encoded(&EncodedWeights::parse(&bytes).unwrap(), None)
+        .unwrap();
+    assert_eq!(fresh_policy.q_values(&s).unwrap(), expected);
 }
 
 /// Transition `i` of `batch`, as an actor would have recorded it.
@@ -660,12 +698,14 @@ fn nan_loss_is_an_error_and_leaves_the_state() {
 }
 
 #[test]
-fn cuda_without_a_gpu_is_a_clear_error() {
-    if tch::Cuda::is_available() {
-        return;
-    }
+fn cuda_runs_where_libtorch_sees_a_gpu_and_is_a_clear_error_elsewhere() {
     let mut config = small_config();
     config.device = unload_learner::DeviceChoice::Cuda;
-    let error = format!("{:#}", Learner::new(config).err().unwrap());
+    let result = Learner::new(config);
+    if tch::Cuda::is_available() {
+        result.expect("libtorch sees a GPU: the learner must start on it");
+        return;
+    }
+    let error = format!("{:#}", result.err().unwrap());
     assert!(error.contains("cuda") && error.contains("cpu"), "{error}");
 }

@@ -136,7 +136,7 @@ impl ReplayConfig {
                 }
             }
         }
-        merge(&mut merged, overrides);
+        merge_toml(&mut merged, overrides);
         let config: Self = toml::Value::Table(merged).try_into().map_err(|e| {
             anyhow::anyhow!("replay config: {e} (see assets/replay.toml for the keys)")
         })?;
@@ -368,10 +368,12 @@ impl RateLimiterConfig {
     }
 }
 
-fn merge(base: &mut toml::Table, overrides: toml::Table) {
+/// Puts every key of `overrides` into `base`, merging tables present in both (how a
+/// config file's keys override the defaults, and a preset's those it extends).
+pub fn merge_toml(base: &mut toml::Table, overrides: toml::Table) {
     for (key, value) in overrides {
         match (base.get_mut(&key), value) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_toml(b, o),
             (_, value) => {
                 base.insert(key, value);
             }

@@ -20,6 +20,7 @@ pub mod config;
 mod cow_chunks;
 mod fnv1a;
 mod frame_store;
+pub mod le_reader;
 pub mod metrics;
 pub mod prioritized_replay;
 mod priority_tree;
@@ -34,6 +35,7 @@ pub mod transport;
 pub use batch::{Batch, SampleKey};
 pub use config::{RateLimiterConfig, ReplayConfig, ReplayParams, ServiceConfig};
 pub use fnv1a::{Fnv1a, fnv1a};
+pub use le_reader::LeReader;
 pub use metrics::ReplayMetrics;
 pub use prioritized_replay::{
     BatchWriter, Counters, PrioritizedReplay, Rejected, SampledTransition,

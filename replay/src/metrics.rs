@@ -33,6 +33,9 @@ pub struct ReplayMetrics {
     /// Transitions refused at insert (failed [`crate::Transition::check`]), by `actor`
     /// = the actor id they carried; see [`Self::count_rejected`].
     pub rejected: IntCounterVec,
+    /// Sleeps of the idle service, by `ended_by` = wake (a peer's send woke it) |
+    /// timeout (upkeep was due, or no peer notified).
+    pub sleeps: IntCounterVec,
 }
 
 impl ReplayMetrics {
@@ -52,6 +55,7 @@ impl ReplayMetrics {
         registry.register(Box::new(m.lost.clone()))?;
         registry.register(Box::new(m.snapshot_seconds.clone()))?;
         registry.register(Box::new(m.rejected.clone()))?;
+        registry.register(Box::new(m.sleeps.clone()))?;
         Ok(m)
     }
 
@@ -96,6 +100,13 @@ impl ReplayMetrics {
                     "Transitions refused at insert (bad action, reward, discount or priority)",
                 ),
                 &["actor"],
+            )?,
+            sleeps: IntCounterVec::new(
+                Opts::new(
+                    "replay_sleeps_total",
+                    "Sleeps of the idle service, by what ended them (wake | timeout)",
+                ),
+                &["ended_by"],
             )?,
         })
     }

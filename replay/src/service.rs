@@ -185,10 +185,12 @@ impl ReplayService {
             if !busy {
                 // Woken by whatever arrives; else sleeps until the next upkeep.
                 let until_upkeep = upkeep.saturating_sub(last_upkeep.elapsed());
-                transport.wait(
+                let woken = transport.wait(
                     until_upkeep.min(LONGEST_SLEEP),
                     self.limiter.can_insert(self.replay.len()),
                 );
+                let ended_by = if woken { "wake" } else { "timeout" };
+                self.metrics.sleeps.with_label_values(&[ended_by]).inc();
             }
         }
         Ok(())

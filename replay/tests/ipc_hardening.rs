@@ -18,8 +18,8 @@ use unload_replay::transport::ipc::{
     IpcLearner, IpcServer, IpcSink, IpcWeightsPublisher, IpcWeightsSubscriber, config_fingerprint,
 };
 use unload_replay::{
-    Batch, LearnerReplayClient, OBS_BYTES, PrioritizedReplay, ReplayConfig, ReplayService,
-    Shutdown, Transition, TransitionSink, WorkspaceMask,
+    Batch, LearnerReplayClient, OBS_BYTES, PrioritizedReplay, ReplayConfig, ReplayMetrics,
+    ReplayService, Shutdown, Transition, TransitionSink, WorkspaceMask,
 };
 
 /// Upper bound of every wait; the conditions normally hold within milliseconds.
@@ -75,16 +75,19 @@ fn wait_until(what: &str, mut done: impl FnMut() -> bool) {
 struct Served {
     shutdown: Shutdown,
     thread: Option<JoinHandle<PrioritizedReplay>>,
+    metrics: ReplayMetrics,
 }
 
 impl Served {
     fn start(config: &ReplayConfig) -> Self {
         let mut server = IpcServer::bind(config).unwrap();
         let shutdown = Shutdown::new();
+        let metrics = ReplayMetrics::unregistered().unwrap();
         let thread = {
-            let (config, shutdown) = (config.clone(), shutdown.clone());
+            let (config, shutdown, metrics) = (config.clone(), shutdown.clone(), metrics.clone());
             std::thread::spawn(move || {
                 let replay = ReplayService::new(&config)
+                    .with_metrics(metrics)
                     .run(&mut server, &shutdown)
                     .expect("the replay service failed");
                 // Its ports are gone once `stop` returns.
@@ -95,6 +98,7 @@ impl Served {
         Self {
             shutdown,
             thread: Some(thread),
+            metrics,
         }
     }
 
@@ -450,6 +454,56 @@ fn a_replay_whose_upkeep_is_a_minute_away_is_woken_by_every_send() {
             .expect("a batch within the timeout");
         learner.update_priorities(&batch.keys, &[1.0; 4]).unwrap();
     }
+    // Each round's chunk, request and priorities came while the replay slept; the
+    // 100 ms cap on a sleep would also answer them, so count what ended the sleeps.
+    let sleeps = served.metrics.sleeps.clone();
     let replay = served.stop();
     assert_eq!(replay.counters().inserts, 20);
+    let woken = sleeps.with_label_values(&["wake"]).get();
+    assert!(
+        woken >= 5,
+        "only {woken} sleeps ended by a wake-up in 5 rounds"
+    );
+}
+
+#[test]
+fn weights_whose_checksum_does_not_match_are_refused() {
+    let config = config("corrupt-weights", "min_size = 1\ntolerance = inf");
+    let bytes: Vec<u8> = (0..10_000u32).map(|i| (i * 7) as u8).collect();
+    let mut publisher = IpcWeightsPublisher::open(&config.service).unwrap();
+    let subscriber = IpcWeightsSubscriber::open(&config.service).unwrap();
+    // SAFETY: the closure initialises all of `out`, `bytes.len()` long.
+    unsafe {
+        publisher.publish_with(4, bytes.len(), |out| {
+            std::ptr::copy_nonoverlapping(bytes.as_ptr(), out.as_mut_ptr().cast(), bytes.len());
+            crc32fast::hash(&bytes) ^ 1
+        })
+    }
+    .unwrap();
+    let mut error = None;
+    wait_until("the corrupt version", || {
+        match subscriber.newest(0, |_, _| Ok(())) {
+            Ok(Some(())) => panic!("a payload with a wrong checksum was read"),
+            Ok(None) => false,
+            Err(e) => {
+                error = Some(e.to_string());
+                true
+            }
+        }
+    });
+    let error = error.unwrap();
+    assert!(error.contains("version 4 arrived corrupt"), "{error}");
+    // A reader that checks as it copies is handed the checksum that was sent.
+    publisher.publish(5, &bytes).unwrap();
+    let mut handed = None;
+    wait_until("version 5", || {
+        subscriber
+            .newest_unverified(4, |version, payload, checksum| {
+                handed = Some((version, payload.len(), checksum));
+                Ok(())
+            })
+            .unwrap()
+            .is_some()
+    });
+    assert_eq!(handed, Some((5, bytes.len(), crc32fast::hash(&bytes))));
 }

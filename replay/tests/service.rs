@@ -194,10 +194,10 @@ fn ipc_round_trip_between_threads() {
             got += 1;
         }
     }
+    // Each actor's flush returned once the replay held its chunks.
     for a in actors {
         a.join().unwrap();
     }
-    std::thread::sleep(Duration::from_millis(100));
     shutdown.request();
     let (replay, server) = service.join().unwrap();
     use unload_replay::ServerTransport;

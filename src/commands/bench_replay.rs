@@ -4,10 +4,11 @@
 
 use std::io::Read;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use anyhow::Context;
+use unload_actors::launcher::ChildGuard;
 use unload_replay::{
     Batch, BatchWriter, OBS_BYTES, PrioritizedReplay, ReplayConfig, SampleKey, SampledTransition,
 };
@@ -191,36 +192,25 @@ struct Ipc {
     batches_per_s: f64,
 }
 
-/// A child process killed (and reaped) when dropped.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn spawn(exe: &PathBuf, args: &[&str]) -> anyhow::Result<Guard> {
+fn spawn(exe: &PathBuf, args: &[&str]) -> anyhow::Result<ChildGuard> {
     let child = Command::new(exe)
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
         .with_context(|| format!("cannot start {} {}", exe.display(), args.join(" ")))?;
-    Ok(Guard(child))
+    Ok(ChildGuard(child))
 }
 
 /// Waits for the child and parses the last stdout line as JSON.
-fn finish(mut guard: Guard, what: &str) -> anyhow::Result<serde_json::Value> {
+fn finish(mut guard: ChildGuard, what: &str) -> anyhow::Result<serde_json::Value> {
     let mut out = String::new();
     guard
-        .0
         .stdout
         .take()
         .context("stdout")?
         .read_to_string(&mut out)?;
-    let status = guard.0.wait()?;
+    let status = guard.wait()?;
     anyhow::ensure!(status.success(), "{what} failed ({status})");
     let line = out
         .lines()

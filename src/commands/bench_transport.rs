@@ -9,7 +9,8 @@
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use unload_actors::remote::wire::{Reader, decode_chunk_body, decode_chunk_header, encode_chunk};
+use unload_actors::remote::wire::{decode_chunk_body, decode_chunk_header, encode_chunk};
+use unload_replay::LeReader;
 use unload_replay::Transition;
 
 /// Arguments of `unload bench transport`.
@@ -53,7 +54,7 @@ fn measure(ts: &[Transition], chunk: usize, lz4: bool, passes: usize) -> anyhow:
         encode = encode.min(start.elapsed().as_secs_f64());
         let start = Instant::now();
         for message in &messages {
-            let mut r = Reader::new(message);
+            let mut r = LeReader::new(message);
             let (_, header) = decode_chunk_header(&mut r)?;
             std::hint::black_box(decode_chunk_body(&mut r, &header)?);
         }

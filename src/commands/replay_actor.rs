@@ -27,6 +27,10 @@ pub struct Args {
     /// Pause after each send, microseconds.
     #[arg(long, default_value_t = 0)]
     pub pause_us: u64,
+    /// After each send, wait until the service confirms it has the chunk, and print
+    /// each send's milliseconds from send to confirmation (`send_to_insert_ms`).
+    #[arg(long)]
+    pub flush_each: bool,
 }
 
 /// The synthetic transition `step` of `episode`: its obs encodes (actor, episode,
@@ -79,13 +83,14 @@ fn unix_s() -> f64 {
 }
 
 /// Sends `episodes * steps` transitions, waits until the service confirmed them all,
-/// and prints `{"actor_id", "sent", "start_unix_s", "end_unix_s"}`.
+/// and prints `{"actor_id", "sent", "start_unix_s", "end_unix_s", "send_to_insert_ms"}`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = args.service.load()?;
     let mut sink = IpcSink::connect(&config, Shutdown::on_signals()?, Duration::from_secs(30))?;
     let start = unix_s();
     let started = Instant::now();
     let mut chunk = Vec::with_capacity(args.chunk);
+    let mut latencies = Vec::new();
     for episode in 0..args.episodes {
         for step in 0..args.steps {
             chunk.push(synthetic_transition(
@@ -95,8 +100,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 args.steps,
             ));
             if chunk.len() == args.chunk {
+                let sent = Instant::now();
                 sink.send(&chunk)?;
                 chunk.clear();
+                if args.flush_each {
+                    sink.flush(Duration::from_secs(10))?;
+                    latencies.push(sent.elapsed().as_secs_f64() * 1e3);
+                }
                 if args.pause_us > 0 {
                     std::thread::sleep(Duration::from_micros(args.pause_us));
                 }
@@ -112,6 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "sent": sink.sent(),
             "start_unix_s": start,
             "end_unix_s": start + started.elapsed().as_secs_f64(),
+            "send_to_insert_ms": latencies,
         })
     );
     Ok(())

@@ -8,9 +8,11 @@
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// A process killed when the test ends.
+pub use unload_actors::launcher::ChildGuard as Proc;
 use unload_actors::launcher::inspect::{Role, run_processes};
 use unload_actors::launcher::metric_sum;
 use unload_actors::remote::wire::Refusal;
@@ -125,16 +127,6 @@ impl Drop for Netns {
         let _ = Command::new("ip")
             .args(["netns", "del", &self.name])
             .status();
-    }
-}
-
-/// A process killed (with its children) when the test ends.
-pub struct Proc(pub Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
     }
 }
 
@@ -275,6 +267,24 @@ pub fn target(dir: &Path, role: &str) -> Option<String> {
 pub fn metric(dir: &Path, role: &str, name: &str) -> Option<f64> {
     let body = get(&target(dir, role)?)?;
     metric_sum(&body, name)
+}
+
+/// The bridge answers its /metrics and has refused no message as malformed.
+pub fn assert_no_malformed_message(dir: &Path) {
+    let body = target(dir, "bridge")
+        .and_then(|addr| get(&addr))
+        .expect("the bridge's /metrics does not answer");
+    assert!(
+        metric_sum(&body, "bridge_remote_actors").is_some(),
+        "the bridge's /metrics has no bridge_remote_actors:\n{body}"
+    );
+    let malformed = body
+        .lines()
+        .find_map(|l| l.strip_prefix("bridge_refused_total{reason=\"malformed\"}"));
+    assert!(
+        malformed.is_none_or(|v| v.trim() == "0"),
+        "malformed messages: {malformed:?}"
+    );
 }
 
 pub fn labelled(dir: &Path, role: &str, series: &str) -> Option<f64> {

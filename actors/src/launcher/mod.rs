@@ -7,6 +7,7 @@
 //! (or when the learner is done) stops the actors, then the learner (checkpoint),
 //! then the replay (snapshot).
 
+mod child_guard;
 pub mod inspect;
 mod observe;
 mod roles;
@@ -29,6 +30,7 @@ use crate::processes::{ActorProcessSummary, read_actor_progress};
 use crate::run_lock::RunLock;
 use crate::run_state::RunState;
 use crate::training_config::TrainConfig;
+pub use child_guard::ChildGuard;
 use observe::{Reading, write_targets};
 pub use observe::{metric_sum, scrape};
 use roles::{Event, RoleKind, RoleSpec, log_tail, supervise};

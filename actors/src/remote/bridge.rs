@@ -19,6 +19,7 @@ use std::time::Duration;
 
 use serde::Serialize;
 use unload_learner::PolicyWeights;
+use unload_replay::LeReader;
 use unload_replay::Shutdown;
 use unload_replay::transport::ipc::config_fingerprint;
 use zenoh::Wait;
@@ -29,7 +30,7 @@ use super::forwarder::{Forwarder, refuse, reply_ok};
 use super::learner_host::{LEARNER_KEYS, LearnerHost};
 use super::peers::Peers;
 use super::queries::{Queries, serve_queries};
-use super::wire::{Reader, Refusal, decode_chunk_header, decode_hello, decode_weights_request};
+use super::wire::{Refusal, decode_chunk_header, decode_hello, decode_weights_request};
 use crate::training_config::TrainConfig;
 use crate::weights_ipc::IpcWeightsIn;
 use crate::weights_source::WeightsSource;
@@ -204,7 +205,7 @@ fn hello(head: &Arc<Head>, query: Query) {
 
 fn chunk(head: &Arc<Head>, query: Query) {
     let bytes = payload(&query);
-    let (header, chunk) = match decode_chunk_header(&mut Reader::new(&bytes)) {
+    let (header, chunk) = match decode_chunk_header(&mut LeReader::new(&bytes)) {
         Ok(decoded) => decoded,
         Err(error) => return refuse(&query, Refusal::Malformed, &format!("chunk: {error:#}")),
     };

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
+use unload_replay::LeReader;
 use unload_replay::Shutdown;
 use unload_replay::transport::ipc::IpcSink;
 use unload_replay::{ReplayConfig, TransitionSink};
@@ -15,7 +16,7 @@ use zenoh::query::Query;
 
 use super::bridge_metrics::{REFUSED, TRANSITIONS, WIRE_BYTES};
 use super::peers::{Admitted, Peers, Work};
-use super::wire::{Hello, Reader, Refusal, decode_chunk_body, decode_chunk_header};
+use super::wire::{Hello, Refusal, decode_chunk_body, decode_chunk_header};
 
 /// Answers `query` with `bytes`.
 pub fn reply_ok(query: &Query, bytes: Vec<u8>) {
@@ -91,7 +92,7 @@ impl Forwarder {
     fn chunk(&self, query: &Query, sink: &mut IpcSink, label: &str) -> bool {
         let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
         WIRE_BYTES.inc_by(bytes.len() as u64);
-        let mut r = Reader::new(&bytes);
+        let mut r = LeReader::new(&bytes);
         let decoded =
             decode_chunk_header(&mut r).and_then(|(_, c)| Ok((c, decode_chunk_body(&mut r, &c)?)));
         let (chunk, transitions) = match decoded {

@@ -15,6 +15,7 @@
 use std::time::{Duration, Instant};
 
 use unload_learner::PolicyWeights;
+use unload_replay::LeReader;
 use unload_replay::transport::ipc::{IpcLearner, config_fingerprint};
 use unload_replay::{Batch, LearnerReplayClient, Shutdown};
 use zenoh::query::Query;
@@ -25,7 +26,7 @@ use super::forwarder::{refuse, reply_ok};
 use super::learner_wire::{
     LearnerHeader, decode_learner_header, decode_priorities, decode_sample, encode_batch,
 };
-use super::wire::{Kind, Reader, Refusal};
+use super::wire::{Kind, Refusal};
 use crate::training_config::TrainConfig;
 use crate::weights_ipc::IpcWeightsOut;
 use crate::weights_source::WeightsPublisher;
@@ -94,7 +95,7 @@ impl LearnerHost {
                 return refuse(query, Refusal::Malformed, &why);
             }
         };
-        let mut r = Reader::new(&bytes);
+        let mut r = LeReader::new(&bytes);
         let head = match decode_learner_header(&mut r, kind) {
             Ok(head) => head,
             Err(error) => {
@@ -160,7 +161,7 @@ impl LearnerHost {
         Ok(self.client.as_mut().expect("connected above"))
     }
 
-    fn sample(&mut self, r: &mut Reader<'_>) -> Result<Vec<u8>, (Refusal, String)> {
+    fn sample(&mut self, r: &mut LeReader<'_>) -> Result<Vec<u8>, (Refusal, String)> {
         let max_batch = self.config.replay.service.max_batch;
         let ask =
             decode_sample(r, max_batch).map_err(|e| (Refusal::Malformed, format!("{e:#}")))?;
@@ -183,7 +184,7 @@ impl LearnerHost {
         answer
     }
 
-    fn priorities(&mut self, r: &mut Reader<'_>) -> Result<Vec<u8>, (Refusal, String)> {
+    fn priorities(&mut self, r: &mut LeReader<'_>) -> Result<Vec<u8>, (Refusal, String)> {
         let replay = &self.config.replay;
         let (keys, priorities) =
             decode_priorities(r, replay.service.max_batch, replay.replay.capacity)

@@ -8,9 +8,10 @@
 //! optionally lz4-compressed. Each receiver checks every length and value.
 
 use anyhow::{bail, ensure};
+use unload_replay::LeReader;
 use unload_replay::{Batch, MASK_WORDS, NUM_ACTIONS, OBS_BYTES, ReplayProgress, SampleKey};
 
-use super::wire::{Header, Kind, Reader, put_header};
+use super::wire::{Header, Kind, put_header, read_header};
 
 /// The start of every learner request, after its header.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -43,8 +44,8 @@ fn start(kind: Kind, fingerprint: u64, token: u64, capacity: usize) -> Vec<u8> {
 }
 
 /// Reads the header of a learner request of `kind`, leaving `r` at its body.
-pub fn decode_learner_header(r: &mut Reader<'_>, kind: Kind) -> anyhow::Result<LearnerHeader> {
-    let header = r.header(kind)?;
+pub fn decode_learner_header(r: &mut LeReader<'_>, kind: Kind) -> anyhow::Result<LearnerHeader> {
+    let header = read_header(r, kind)?;
     Ok(LearnerHeader {
         header,
         token: r.u64()?,
@@ -60,7 +61,7 @@ pub fn encode_sample(fingerprint: u64, token: u64, ask: SampleAsk) -> Vec<u8> {
 }
 
 /// Decodes a sample request's body; `max_batch` is the replay's largest batch.
-pub fn decode_sample(r: &mut Reader<'_>, max_batch: usize) -> anyhow::Result<SampleAsk> {
+pub fn decode_sample(r: &mut LeReader<'_>, max_batch: usize) -> anyhow::Result<SampleAsk> {
     let ask = SampleAsk {
         batch_size: r.u32()?,
         wait_ms: r.u32()?,
@@ -99,7 +100,7 @@ pub fn encode_priorities(
 /// Decodes priority updates: at most `max_batch`, slots below `capacity`, finite
 /// non-negative priorities.
 pub fn decode_priorities(
-    r: &mut Reader<'_>,
+    r: &mut LeReader<'_>,
     max_batch: usize,
     capacity: usize,
 ) -> anyhow::Result<(Vec<SampleKey>, Vec<f32>)> {
@@ -176,7 +177,7 @@ pub fn encode_batch(batch: &Batch, lz4: bool) -> Vec<u8> {
 /// Decodes a batch answer into `out` (its buffers reused): exactly `batch_size`
 /// transitions, valid actions, finite rewards, discounts and weights.
 pub fn decode_batch(bytes: &[u8], batch_size: usize, out: &mut Batch) -> anyhow::Result<()> {
-    let mut r = Reader::new(bytes);
+    let mut r = LeReader::new(bytes);
     let n = r.u32()? as usize;
     ensure!(n == batch_size, "a batch of {n}, asked for {batch_size}");
     out.progress = ReplayProgress {
@@ -209,7 +210,7 @@ pub fn decode_batch(bytes: &[u8], batch_size: usize, out: &mut Batch) -> anyhow:
         "batch body of {} bytes, {n} transitions take {limit}",
         body.len()
     );
-    let mut r = Reader::new(body);
+    let mut r = LeReader::new(body);
     out.obs.clear();
     out.obs.extend_from_slice(r.take(n * OBS_BYTES)?);
     out.next_obs.clear();
@@ -300,11 +301,11 @@ mod tests {
             wait_ms: 50,
         };
         let bytes = encode_sample(5, 7, ask);
-        let mut r = Reader::new(&bytes);
+        let mut r = LeReader::new(&bytes);
         let head = decode_learner_header(&mut r, Kind::Sample).unwrap();
         assert_eq!((head.header.fingerprint, head.token), (5, 7));
         assert_eq!(decode_sample(&mut r, 64).unwrap(), ask);
-        let mut r = Reader::new(&bytes);
+        let mut r = LeReader::new(&bytes);
         decode_learner_header(&mut r, Kind::Sample).unwrap();
         assert!(decode_sample(&mut r, 4).is_err(), "a batch above max_batch");
 
@@ -313,7 +314,7 @@ mod tests {
             generation: 1,
         }];
         let bytes = encode_priorities(5, 7, &keys, &[0.5]);
-        let mut r = Reader::new(&bytes);
+        let mut r = LeReader::new(&bytes);
         decode_learner_header(&mut r, Kind::Priorities).unwrap();
         assert_eq!(
             decode_priorities(&mut r, 64, 10).unwrap(),
@@ -321,7 +322,7 @@ mod tests {
         );
         for (priority, capacity) in [(f32::NAN, 10), (-1.0, 10), (0.5, 3)] {
             let bytes = encode_priorities(5, 7, &keys, &[priority]);
-            let mut r = Reader::new(&bytes);
+            let mut r = LeReader::new(&bytes);
             decode_learner_header(&mut r, Kind::Priorities).unwrap();
             assert!(decode_priorities(&mut r, 64, capacity).is_err());
         }

@@ -10,7 +10,7 @@
 //! optionally lz4-compressed (`unload bench transport` measures whether that pays).
 
 use anyhow::{Context, bail, ensure};
-use unload_replay::{MASK_WORDS, OBS_BYTES, Transition, WorkspaceMask};
+use unload_replay::{LeReader, MASK_WORDS, OBS_BYTES, Transition, WorkspaceMask};
 
 /// First bytes of every message.
 pub const MAGIC: [u8; 4] = *b"UNLZ";
@@ -160,98 +160,24 @@ pub fn put_header(out: &mut Vec<u8>, header: Header) {
     out.extend_from_slice(&header.fingerprint.to_le_bytes());
 }
 
-/// A cursor over a received message; every read checks the length.
-pub struct Reader<'a> {
-    bytes: &'a [u8],
-    at: usize,
-}
-
-impl<'a> Reader<'a> {
-    /// Starts reading `bytes`.
-    pub fn new(bytes: &'a [u8]) -> Self {
-        Self { bytes, at: 0 }
-    }
-
-    /// The next `n` bytes.
-    pub fn take(&mut self, n: usize) -> anyhow::Result<&'a [u8]> {
-        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
-        let Some(end) = end else {
-            bail!(
-                "message truncated: {n} bytes wanted at byte {} of {}",
-                self.at,
-                self.bytes.len()
-            )
-        };
-        let slice = &self.bytes[self.at..end];
-        self.at = end;
-        Ok(slice)
-    }
-
-    fn array<const N: usize>(&mut self) -> anyhow::Result<[u8; N]> {
-        Ok(self.take(N)?.try_into().expect("take returns N bytes"))
-    }
-
-    /// A u8.
-    pub fn u8(&mut self) -> anyhow::Result<u8> {
-        Ok(self.array::<1>()?[0])
-    }
-
-    /// A little-endian u16.
-    pub fn u16(&mut self) -> anyhow::Result<u16> {
-        Ok(u16::from_le_bytes(self.array()?))
-    }
-
-    /// A little-endian u32.
-    pub fn u32(&mut self) -> anyhow::Result<u32> {
-        Ok(u32::from_le_bytes(self.array()?))
-    }
-
-    /// A little-endian u64.
-    pub fn u64(&mut self) -> anyhow::Result<u64> {
-        Ok(u64::from_le_bytes(self.array()?))
-    }
-
-    /// A little-endian f32.
-    pub fn f32(&mut self) -> anyhow::Result<f32> {
-        Ok(f32::from_le_bytes(self.array()?))
-    }
-
-    /// What is left.
-    pub fn rest(&mut self) -> &'a [u8] {
-        let rest = &self.bytes[self.at..];
-        self.at = self.bytes.len();
-        rest
-    }
-
-    /// Fails unless everything was read.
-    pub fn finish(&self) -> anyhow::Result<()> {
-        ensure!(
-            self.at == self.bytes.len(),
-            "message has {} trailing bytes",
-            self.bytes.len() - self.at
-        );
-        Ok(())
-    }
-
-    /// Reads and checks a [`Header`] of kind `kind`.
-    pub fn header(&mut self, kind: Kind) -> anyhow::Result<Header> {
-        ensure!(self.take(4)? == MAGIC, "not an unload message (bad magic)");
-        let version = self.u16()?;
-        ensure!(
-            version == WIRE_VERSION,
-            "wire version {version}, this build speaks {WIRE_VERSION}"
-        );
-        let got = self.u16()?;
-        ensure!(
-            got == kind as u16,
-            "message kind {got}, expected {}",
-            kind as u16
-        );
-        Ok(Header {
-            kind,
-            fingerprint: self.u64()?,
-        })
-    }
+/// Reads and checks a [`Header`] of kind `kind`.
+pub fn read_header(r: &mut LeReader, kind: Kind) -> anyhow::Result<Header> {
+    ensure!(r.take(4)? == MAGIC, "not an unload message (bad magic)");
+    let version = r.u16()?;
+    ensure!(
+        version == WIRE_VERSION,
+        "wire version {version}, this build speaks {WIRE_VERSION}"
+    );
+    let got = r.u16()?;
+    ensure!(
+        got == kind as u16,
+        "message kind {got}, expected {}",
+        kind as u16
+    );
+    Ok(Header {
+        kind,
+        fingerprint: r.u64()?,
+    })
 }
 
 /// Encodes a hello.
@@ -275,8 +201,8 @@ pub fn encode_hello(fingerprint: u64, hello: &Hello) -> Vec<u8> {
 
 /// Decodes a hello.
 pub fn decode_hello(bytes: &[u8]) -> anyhow::Result<(Header, Hello)> {
-    let mut r = Reader::new(bytes);
-    let header = r.header(Kind::Hello)?;
+    let mut r = LeReader::new(bytes);
+    let header = read_header(&mut r, Kind::Hello)?;
     let (actor_id, token, next_seq) = (r.u32()?, r.u64()?, r.u64()?);
     let len = usize::from(r.u16()?);
     ensure!(len <= MAX_ADDRESS, "metrics address of {len} bytes");
@@ -312,8 +238,8 @@ pub fn encode_weights_request(fingerprint: u64, request: WeightsRequest) -> Vec<
 
 /// Decodes a weights request.
 pub fn decode_weights_request(bytes: &[u8]) -> anyhow::Result<(Header, WeightsRequest)> {
-    let mut r = Reader::new(bytes);
-    let header = r.header(Kind::Weights)?;
+    let mut r = LeReader::new(bytes);
+    let header = read_header(&mut r, Kind::Weights)?;
     let have = r.u64()?;
     let fp32 = match r.u8()? {
         0 => false,
@@ -359,8 +285,8 @@ pub fn encode_chunk(
 }
 
 /// Reads a chunk's header, leaving the reader at its body (for [`decode_chunk_body`]).
-pub fn decode_chunk_header(r: &mut Reader<'_>) -> anyhow::Result<(Header, ChunkHeader)> {
-    let header = r.header(Kind::Chunk)?;
+pub fn decode_chunk_header(r: &mut LeReader<'_>) -> anyhow::Result<(Header, ChunkHeader)> {
+    let header = read_header(r, Kind::Chunk)?;
     let (actor_id, token, seq, count) = (r.u32()?, r.u64()?, r.u64()?, r.u32()?);
     ensure!(
         count > 0 && count as usize <= MAX_CHUNK,
@@ -386,7 +312,7 @@ pub fn decode_chunk_header(r: &mut Reader<'_>) -> anyhow::Result<(Header, ChunkH
 /// Decodes the body of a chunk whose header `chunk` was read, checking every
 /// transition ([`Transition::check`]) and that it comes from `chunk.actor_id`.
 pub fn decode_chunk_body(
-    r: &mut Reader<'_>,
+    r: &mut LeReader<'_>,
     chunk: &ChunkHeader,
 ) -> anyhow::Result<Vec<Transition>> {
     let len = r.u32()? as usize;
@@ -451,7 +377,7 @@ pub fn pack(transitions: &[Transition]) -> Vec<u8> {
 
 /// Unpacks exactly `count` transitions from `bytes` (values not yet checked).
 pub fn unpack(bytes: &[u8], count: usize) -> anyhow::Result<Vec<Transition>> {
-    let mut r = Reader::new(bytes);
+    let mut r = LeReader::new(bytes);
     let mut out: Vec<Transition> = Vec::with_capacity(count);
     for i in 0..count {
         let obs: [u8; OBS_BYTES] = match r.u8()? {
@@ -519,7 +445,7 @@ mod tests {
     fn round_trip(lz4: bool) {
         let ts = episode(4);
         let bytes = encode_chunk(5, 11, 40, &ts, lz4);
-        let mut r = Reader::new(&bytes);
+        let mut r = LeReader::new(&bytes);
         let (header, chunk) = decode_chunk_header(&mut r).unwrap();
         assert_eq!(header.fingerprint, 5);
         assert_eq!(
@@ -554,19 +480,19 @@ mod tests {
     fn every_truncation_and_bad_value_is_an_error() {
         let bytes = encode_chunk(5, 11, 40, &episode(2), false);
         for cut in 0..bytes.len() {
-            let mut r = Reader::new(&bytes[..cut]);
+            let mut r = LeReader::new(&bytes[..cut]);
             let ok = decode_chunk_header(&mut r).and_then(|(_, c)| decode_chunk_body(&mut r, &c));
             assert!(ok.is_err(), "truncated at {cut} was accepted");
         }
         let mut bad = episode(1);
         bad[0].reward = f32::INFINITY;
         let bytes = encode_chunk(5, 11, 0, &bad, true);
-        let mut r = Reader::new(&bytes);
+        let mut r = LeReader::new(&bytes);
         let (_, c) = decode_chunk_header(&mut r).unwrap();
         let error = decode_chunk_body(&mut r, &c).unwrap_err();
         assert!(format!("{error:#}").contains("reward"), "{error:#}");
         let garbage = vec![0xAB; 300];
-        assert!(decode_chunk_header(&mut Reader::new(&garbage)).is_err());
+        assert!(decode_chunk_header(&mut LeReader::new(&garbage)).is_err());
         assert!(decode_hello(&garbage).is_err());
     }
 

@@ -218,13 +218,13 @@ impl ServerTransport for InProcessServer {
         Ok(())
     }
 
-    fn wait(&mut self, timeout: Duration, transitions: bool) {
+    fn wait(&mut self, timeout: Duration, transitions: bool) -> bool {
         let mut select = Select::new();
         if transitions {
             select.recv(&self.transitions);
         }
         select.recv(&self.requests);
         select.recv(&self.updates);
-        let _ = select.ready_timeout(timeout);
+        select.ready_timeout(timeout).is_ok()
     }
 }

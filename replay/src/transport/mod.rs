@@ -98,8 +98,9 @@ pub trait ServerTransport {
     }
 
     /// Waits up to `timeout` for something to arrive (transitions only when
-    /// `transitions` is true: the rate limiter may be holding them back); may return early.
-    fn wait(&mut self, timeout: Duration, transitions: bool);
+    /// `transitions` is true: the rate limiter may be holding them back); may return
+    /// early. Returns whether something arrived (false: the timeout ended it).
+    fn wait(&mut self, timeout: Duration, transitions: bool) -> bool;
 
     /// Periodic upkeep (e.g. cleaning up killed peers); called about every
     /// `service.dead_node_check_ms`.

@@ -277,7 +277,7 @@ impl LearnerReplayClient for IpcLearner {
                 return Ok(false);
             }
             // Woken by the replay's next answer; 20 ms at most, so pings go on.
-            nap(&self.wake, (deadline - now).min(Duration::from_millis(20)));
+            let _ = nap(&self.wake, (deadline - now).min(Duration::from_millis(20)));
         }
         if self.services.config.learner_prefetch
             && let Some(id) = self.send_request(batch_size)?

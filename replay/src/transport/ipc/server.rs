@@ -367,12 +367,12 @@ impl ServerTransport for IpcServer {
         }
     }
 
-    fn wait(&mut self, timeout: Duration, _transitions: bool) {
+    fn wait(&mut self, timeout: Duration, _transitions: bool) -> bool {
         // Notified after every send to us, so sleeping the whole `timeout` misses
         // nothing: a notification that came while we were busy returns at once.
         // Held-back transitions wake us too; their sender then blocks on its full
         // queue, so that costs at most `actor_queue` wake-ups.
-        nap(&self.wake, timeout);
+        nap(&self.wake, timeout)
     }
 
     fn housekeeping(&mut self) -> anyhow::Result<()> {

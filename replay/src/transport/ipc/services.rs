@@ -377,20 +377,23 @@ pub(super) fn deliver(
     }
 }
 
-/// Sleeps on `wake` for up to `timeout`, returning at its first notification.
+/// Sleeps on `wake` for up to `timeout`, returning at its first notification;
+/// returns whether one came.
 ///
 /// Trap: iceoryx2 waits with `SO_RCVTIMEO` in whole microseconds, and a timeout of 0
 /// means forever; a timeout under 1 ms only takes what is pending. A listener that
 /// fails sleeps instead of spinning.
-pub(super) fn nap(wake: &Listener<Svc>, timeout: Duration) {
+pub(super) fn nap(wake: &Listener<Svc>, timeout: Duration) -> bool {
+    let mut notified = false;
     let result = if timeout < Duration::from_millis(1) {
-        wake.try_wait(|_| {})
+        wake.try_wait(|_| notified = true)
     } else {
-        wake.timed_wait(|_| {}, timeout)
+        wake.timed_wait(|_| notified = true, timeout)
     };
     if result.is_err() {
         std::thread::sleep(timeout.min(Duration::from_millis(2)));
     }
+    notified
 }
 
 /// Polls `ready` every 20 us-1 ms until it returns `Some` or `deadline` passes.

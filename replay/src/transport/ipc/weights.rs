@@ -37,22 +37,25 @@ impl IpcWeightsPublisher {
         // (`MaybeUninit<u8>` has the layout of `u8`).
         unsafe {
             self.publish_with(version, bytes.len(), |out| {
-                std::ptr::copy_nonoverlapping(bytes.as_ptr(), out.as_mut_ptr().cast(), bytes.len())
+                std::ptr::copy_nonoverlapping(bytes.as_ptr(), out.as_mut_ptr().cast(), bytes.len());
+                crc32fast::hash(bytes)
             })
         }
     }
 
     /// Makes the `len` bytes that `write` puts straight into shared memory (version
-    /// `version`) the newest weights.
+    /// `version`) the newest weights. `write` returns their CRC32 (`crc32fast`),
+    /// computed as it writes, so the payload is not read again; a wrong one makes every
+    /// subscriber refuse the version.
     ///
     /// # Safety
     /// `write` must initialise all of the slice it is given (unless it panics): the
-    /// bytes are then read (checksummed) and sent as they are.
+    /// bytes are then sent as they are.
     pub unsafe fn publish_with(
         &mut self,
         version: u64,
         len: usize,
-        write: impl FnOnce(&mut [MaybeUninit<u8>]),
+        write: impl FnOnce(&mut [MaybeUninit<u8>]) -> u32,
     ) -> anyhow::Result<()> {
         if self.publisher.is_none() {
             let publisher = self
@@ -73,10 +76,9 @@ impl IpcWeightsPublisher {
         let mut sample = publisher
             .loan_slice_uninit(len)
             .map_err(|e| anyhow::anyhow!("cannot loan {len} bytes for weights: {e:?}"))?;
-        write(sample.payload_mut());
+        let checksum = u64::from(write(sample.payload_mut()));
         // SAFETY: `write` initialised the payload (the caller's promise).
         let mut sample = unsafe { sample.assume_init() };
-        let checksum = u64::from(crc32fast::hash(sample.payload()));
         *sample.user_header_mut() = WeightsHeader { version, checksum };
         sample
             .send()
@@ -126,6 +128,25 @@ impl IpcWeightsSubscriber {
         have: u64,
         read: impl FnOnce(u64, &[u8]) -> anyhow::Result<T>,
     ) -> anyhow::Result<Option<T>> {
+        self.newest_unverified(have, |version, bytes, checksum| {
+            let found = crc32fast::hash(bytes);
+            anyhow::ensure!(
+                found == checksum,
+                "weights version {version} arrived corrupt ({} bytes, checksum {found:08x} instead of {checksum:08x})",
+                bytes.len()
+            );
+            read(version, bytes)
+        })
+    }
+
+    /// [`IpcWeightsSubscriber::newest`] for a reader that checks the payload against
+    /// its CRC32 `checksum` itself (as it copies it, say): `read(version, bytes,
+    /// checksum)` must fail on a mismatch, and keep nothing it read.
+    pub fn newest_unverified<T>(
+        &self,
+        have: u64,
+        read: impl FnOnce(u64, &[u8], u32) -> anyhow::Result<T>,
+    ) -> anyhow::Result<Option<T>> {
         let mut newest = None;
         while let Some(sample) = self
             .subscriber
@@ -141,15 +162,14 @@ impl IpcWeightsSubscriber {
         if header.version == have {
             return Ok(None);
         }
-        let bytes = sample.payload();
-        let checksum = u64::from(crc32fast::hash(bytes));
-        anyhow::ensure!(
-            checksum == header.checksum,
-            "weights version {} arrived corrupt ({} bytes, checksum {checksum:08x} instead of {:08x})",
-            header.version,
-            bytes.len(),
-            header.checksum
-        );
-        read(header.version, bytes).map(Some)
+        // A checksum wider than a CRC32 matches no payload.
+        let checksum = u32::try_from(header.checksum).map_err(|_| {
+            anyhow::anyhow!(
+                "weights version {} carries checksum {:#x}, which is no CRC32",
+                header.version,
+                header.checksum
+            )
+        })?;
+        read(header.version, sample.payload(), checksum).map(Some)
     }
 }

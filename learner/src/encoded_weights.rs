@@ -1,0 +1,361 @@
+//! A weights payload read where it lies (a shared-memory sample, a file's bytes): the
+//! header and every tensor's name and shape are checked against the network first, then
+//! the values are decoded once, straight into what the caller keeps (plain data or the
+//! tensors an [`crate::ActorPolicy`] acts with).
+
+use anyhow::{Context, bail, ensure};
+use tch::{Device, Kind, Tensor};
+use unload_replay::LeReader;
+
+use crate::config::NetworkConfig;
+use crate::weights::{FORMAT, FORMAT_BF16, MAGIC, NamedTensor, PolicyWeights, check_layout};
+
+/// [`PolicyWeights::encode`] output, parsed but not decoded: it borrows the values.
+pub struct EncodedWeights<'a> {
+    /// Learner update count when exported.
+    pub version: u64,
+    /// Shape of the network the tensors belong to.
+    pub network: NetworkConfig,
+    /// Bytes per value: 4 (fp32) or 2 (bf16).
+    width: usize,
+    /// The whole payload.
+    bytes: &'a [u8],
+    tensors: Vec<EncodedTensor<'a>>,
+}
+
+struct EncodedTensor<'a> {
+    name: &'a str,
+    shape: Vec<usize>,
+    /// Where `values` start in the payload.
+    offset: usize,
+    values: &'a [u8],
+}
+
+impl<'a> EncodedWeights<'a> {
+    /// Parses the header and the tensor table of `bytes` and checks them against the
+    /// network it names; the values are not read yet.
+    pub fn parse(bytes: &'a [u8]) -> anyhow::Result<Self> {
+        Self::read(bytes).context("policy-weights blob")
+    }
+
+    fn read(bytes: &'a [u8]) -> anyhow::Result<Self> {
+        let mut r = LeReader::new(bytes);
+        ensure!(r.take(8)? == MAGIC, "bad magic");
+        let format = r.u32()?;
+        let width: usize = match format {
+            FORMAT => 4,
+            FORMAT_BF16 => 2,
+            _ => {
+                bail!("format {format}, this build reads {FORMAT} (fp32) and {FORMAT_BF16} (bf16)")
+            }
+        };
+        let version = r.u64()?;
+        let network = NetworkConfig {
+            critics: r.u64()? as usize,
+            width_divisor: r.u64()? as usize,
+        };
+        network.validate()?;
+        let count = r.u64()? as usize;
+        ensure!(count <= 10_000, "it claims {count} tensors");
+        let mut tensors = Vec::with_capacity(count);
+        for _ in 0..count {
+            let name_len = r.u64()? as usize;
+            let name =
+                std::str::from_utf8(r.take(name_len)?).context("tensor name is not UTF-8")?;
+            let rank = r.u64()? as usize;
+            ensure!(rank <= 8, "tensor {name} claims rank {rank}");
+            let shape = (0..rank)
+                .map(|_| Ok(r.u64()? as usize))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let len = shape
+                .iter()
+                .try_fold(width, |n, &d| n.checked_mul(d))
+                .with_context(|| {
+                    format!("tensor {name} claims shape {shape:?}: its size overflows")
+                })?;
+            let offset = r.position();
+            let values = r.take(len)?;
+            tensors.push(EncodedTensor {
+                name,
+                shape,
+                offset,
+                values,
+            });
+        }
+        r.finish()?;
+        check_layout(
+            network,
+            tensors
+                .iter()
+                .map(|t| (t.name, t.shape.as_slice(), t.values.len() / width)),
+        )?;
+        Ok(Self {
+            version,
+            network,
+            width,
+            bytes,
+            tensors,
+        })
+    }
+
+    /// The values as plain fp32 data (NaN/inf refused).
+    pub fn to_policy_weights(&self) -> anyhow::Result<PolicyWeights> {
+        self.check_finite()?;
+        let tensors = self
+            .tensors
+            .iter()
+            .map(|t| {
+                let mut data = Vec::with_capacity(t.values.len() / self.width);
+                self.each_value(t, |v| data.push(v));
+                NamedTensor {
+                    name: t.name.to_string(),
+                    shape: t.shape.clone(),
+                    data,
+                }
+            })
+            .collect();
+        Ok(PolicyWeights {
+            version: self.version,
+            network: self.network,
+            tensors,
+        })
+    }
+
+    /// The values as new fp32 CPU tensors in parameter order (NaN/inf refused).
+    pub fn to_tensors(&self) -> anyhow::Result<Vec<Tensor>> {
+        self.check_finite()?;
+        self.tensors
+            .iter()
+            .map(|t| {
+                let shape: Vec<i64> = t.shape.iter().map(|&d| d as i64).collect();
+                let mut tensor = Tensor::f_empty(shape.as_slice(), (Kind::Float, Device::Cpu))?;
+                self.write(t, &mut tensor, None)?;
+                Ok(tensor)
+            })
+            .collect()
+    }
+
+    /// Overwrites `params` (fp32 CPU tensors of these shapes, in parameter order,
+    /// contiguous or channels-last) with the values, in one pass: each value is read
+    /// once from the payload and written once into its place, and with `checksum` the
+    /// payload's CRC32 is computed on the way and must match. Shapes and layouts are
+    /// checked first; a NaN, an infinity or a checksum mismatch is found on the way, so
+    /// on those errors `params` are partly written (write into a spare set).
+    pub fn write_into(&self, params: &mut [Tensor], checksum: Option<u32>) -> anyhow::Result<()> {
+        ensure!(
+            params.len() == self.tensors.len(),
+            "{} parameters for {} tensors",
+            params.len(),
+            self.tensors.len()
+        );
+        for (t, param) in self.tensors.iter().zip(params.iter()) {
+            destination_layout(t.name, &t.shape, param)?;
+        }
+        let mut hasher = checksum.map(|_| crc32fast::Hasher::new());
+        let (mut finite, mut read) = (true, 0);
+        for (t, param) in self.tensors.iter().zip(params.iter_mut()) {
+            if let Some(hasher) = hasher.as_mut() {
+                hasher.update(&self.bytes[read..t.offset]);
+            }
+            finite &= self.write(t, param, hasher.as_mut())?;
+            read = t.offset + t.values.len();
+        }
+        if let (Some(mut hasher), Some(expected)) = (hasher, checksum) {
+            hasher.update(&self.bytes[read..]);
+            let found = hasher.finalize();
+            ensure!(
+                found == expected,
+                "weights version {} arrived corrupt: checksum {found:08x} instead of {expected:08x}",
+                self.version
+            );
+        }
+        if !finite {
+            self.check_finite()?;
+        }
+        Ok(())
+    }
+
+    /// An error when the payload's CRC32 is not `expected`.
+    pub fn check_checksum(&self, expected: u32) -> anyhow::Result<()> {
+        let found = crc32fast::hash(self.bytes);
+        ensure!(
+            found == expected,
+            "weights version {} arrived corrupt: checksum {found:08x} instead of {expected:08x}",
+            self.version
+        );
+        Ok(())
+    }
+
+    /// An error naming the first tensor that holds a NaN or an infinity.
+    fn check_finite(&self) -> anyhow::Result<()> {
+        for t in &self.tensors {
+            // A flag over all values (vectorised); the search only on failure.
+            let mut finite = true;
+            self.each_value(t, |v| finite &= v.is_finite());
+            if !finite {
+                let mut bad = None;
+                self.each_value(t, |v| {
+                    if bad.is_none() && !v.is_finite() {
+                        bad = Some(v);
+                    }
+                });
+                bail!(
+                    "weights tensor {} holds a non-finite value ({}): refusing NaN/inf weights",
+                    t.name,
+                    bad.expect("a non-finite value")
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Calls `f` with each value of `t`, in row-major order.
+    fn each_value(&self, t: &EncodedTensor, mut f: impl FnMut(f32)) {
+        if self.width == 2 {
+            for c in t.values.chunks_exact(2) {
+                f(f32::from_bits(
+                    u32::from(u16::from_le_bytes([c[0], c[1]])) << 16,
+                ));
+            }
+        } else {
+            for c in t.values.chunks_exact(4) {
+                f(f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
+            }
+        }
+    }
+
+    /// Writes the values of `t` into `tensor` (contiguous, or channels-last when
+    /// 4-d), feeding their bytes to `hasher`; returns whether they were all finite.
+    fn write(
+        &self,
+        t: &EncodedTensor,
+        tensor: &mut Tensor,
+        mut hasher: Option<&mut crc32fast::Hasher>,
+    ) -> anyhow::Result<bool> {
+        let layout = destination_layout(t.name, &t.shape, tensor)?;
+        let n = t.values.len() / self.width;
+        if n == 0 {
+            return Ok(true);
+        }
+        // SAFETY: `destination_layout` checked that `tensor` is a dense fp32 CPU tensor
+        // of `n` elements, so its storage holds `n` f32 from `data_ptr`; the caller
+        // holds it mutably, and nothing reads it while it is written.
+        let out = unsafe { std::slice::from_raw_parts_mut(tensor.data_ptr().cast::<f32>(), n) };
+        Ok(match layout {
+            Layout::Contiguous if self.width == 4 && cfg!(target_endian = "little") => {
+                copy_fp32(t.values, out, hasher)
+            }
+            Layout::Contiguous => {
+                if let Some(hasher) = hasher.as_mut() {
+                    hasher.update(t.values);
+                }
+                let mut finite = true;
+                let mut slots = out.iter_mut();
+                self.each_value(t, |v| {
+                    finite &= v.is_finite();
+                    if let Some(slot) = slots.next() {
+                        *slot = v;
+                    }
+                });
+                finite
+            }
+            Layout::ChannelsLast => self.write_channels_last(t, out, hasher),
+        })
+    }
+
+    /// The values of a row-major [O, I, H, W] tensor written in [O, H, W, I] order: per
+    /// output channel, its I x HW block is decoded into a buffer (in cache), checked,
+    /// and written transposed.
+    fn write_channels_last(
+        &self,
+        t: &EncodedTensor,
+        out: &mut [f32],
+        mut hasher: Option<&mut crc32fast::Hasher>,
+    ) -> bool {
+        let (inputs, spatial) = (t.shape[1], t.shape[2] * t.shape[3]);
+        let block = inputs * spatial;
+        let mut buffer = vec![0f32; block];
+        let mut finite = true;
+        for (dst, src) in out
+            .chunks_exact_mut(block)
+            .zip(t.values.chunks_exact(block * self.width))
+        {
+            if let Some(hasher) = hasher.as_mut() {
+                hasher.update(src);
+            }
+            if self.width == 4 {
+                for (v, c) in buffer.iter_mut().zip(src.chunks_exact(4)) {
+                    *v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                }
+            } else {
+                for (v, c) in buffer.iter_mut().zip(src.chunks_exact(2)) {
+                    *v = f32::from_bits(u32::from(u16::from_le_bytes([c[0], c[1]])) << 16);
+                }
+            }
+            finite &= buffer.iter().fold(true, |ok, v| ok & v.is_finite());
+            for (i, row) in buffer.chunks_exact(spatial).enumerate() {
+                for (s, &v) in row.iter().enumerate() {
+                    dst[s * inputs + i] = v;
+                }
+            }
+        }
+        finite
+    }
+}
+
+/// Copies little-endian fp32 `bytes` into `out` block by block, hashing and checking
+/// each block while it is in cache; returns whether all values were finite.
+fn copy_fp32(bytes: &[u8], out: &mut [f32], mut hasher: Option<&mut crc32fast::Hasher>) -> bool {
+    const BLOCK: usize = 4096;
+    let mut finite = true;
+    for (dst, src) in out.chunks_mut(BLOCK).zip(bytes.chunks(BLOCK * 4)) {
+        if let Some(hasher) = hasher.as_mut() {
+            hasher.update(src);
+        }
+        // SAFETY: `dst` holds `src.len() / 4` f32, i.e. `src.len()` bytes; the two
+        // cannot overlap (one is the caller's payload, the other a tensor's storage).
+        unsafe {
+            std::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_mut_ptr().cast::<u8>(), src.len());
+        }
+        finite &= dst.iter().fold(true, |ok, v| ok & v.is_finite());
+    }
+    finite
+}
+
+/// How a destination tensor lays out its values.
+enum Layout {
+    /// Row-major.
+    Contiguous,
+    /// A 4-d [O, I, H, W] tensor stored as [O, H, W, I].
+    ChannelsLast,
+}
+
+/// Checks that `tensor` can take values of `shape`: fp32 on the CPU, that shape, and
+/// contiguous or (4-d) channels-last, as [`crate::Runtime`] places parameters.
+fn destination_layout(name: &str, shape: &[usize], tensor: &Tensor) -> anyhow::Result<Layout> {
+    let size: Vec<usize> = tensor.size().iter().map(|&d| d as usize).collect();
+    ensure!(
+        tensor.kind() == Kind::Float && tensor.device() == Device::Cpu && size == shape,
+        "weights tensor {name} {shape:?} cannot go into a {:?} {:?} tensor {size:?}",
+        tensor.kind(),
+        tensor.device()
+    );
+    let strides: Vec<usize> = tensor.stride().iter().map(|&s| s as usize).collect();
+    let agrees =
+        |expected: &[usize]| (0..shape.len()).all(|k| shape[k] <= 1 || strides[k] == expected[k]);
+    let mut row_major = vec![1; shape.len()];
+    for k in (0..shape.len().saturating_sub(1)).rev() {
+        row_major[k] = row_major[k + 1] * shape[k + 1];
+    }
+    if agrees(&row_major) {
+        return Ok(Layout::Contiguous);
+    }
+    if let &[_, i, h, w] = shape
+        && agrees(&[i * h * w, 1, w * i, i])
+    {
+        return Ok(Layout::ChannelsLast);
+    }
+    bail!(
+        "weights tensor {name}: a destination with strides {strides:?} is neither contiguous nor channels-last"
+    )
+}
