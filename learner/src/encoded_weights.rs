@@ -162,12 +162,7 @@ impl<'a> EncodedWeights<'a> {
         }
         if let (Some(mut hasher), Some(expected)) = (hasher, checksum) {
             hasher.update(&self.bytes[read..]);
-            let found = hasher.finalize();
-            ensure!(
-                found == expected,
-                "weights version {} arrived corrupt: checksum {found:08x} instead of {expected:08x}",
-                self.version
-            );
+            self.expect_checksum(hasher.finalize(), expected)?;
         }
         if !finite {
             self.check_finite()?;
@@ -177,7 +172,10 @@ impl<'a> EncodedWeights<'a> {
 
     /// An error when the payload's CRC32 is not `expected`.
     pub fn check_checksum(&self, expected: u32) -> anyhow::Result<()> {
-        let found = crc32fast::hash(self.bytes);
+        self.expect_checksum(crc32fast::hash(self.bytes), expected)
+    }
+
+    fn expect_checksum(&self, found: u32, expected: u32) -> anyhow::Result<()> {
         ensure!(
             found == expected,
             "weights version {} arrived corrupt: checksum {found:08x} instead of {expected:08x}",
