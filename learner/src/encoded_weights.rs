@@ -8,7 +8,9 @@ use tch::{Device, Kind, Tensor};
 use unload_replay::LeReader;
 
 use crate::config::NetworkConfig;
-use crate::weights::{FORMAT, FORMAT_BF16, MAGIC, NamedTensor, PolicyWeights, check_layout};
+use crate::weights::{
+    FORMAT, FORMAT_BF16, MAGIC, NamedTensor, PolicyWeights, all_finite, check_finite, check_layout,
+};
 
 /// [`PolicyWeights::encode`] output, parsed but not decoded: it borrows the values.
 pub struct EncodedWeights<'a> {
@@ -100,20 +102,20 @@ impl<'a> EncodedWeights<'a> {
 
     /// The values as plain fp32 data (NaN/inf refused).
     pub fn to_policy_weights(&self) -> anyhow::Result<PolicyWeights> {
-        self.check_finite()?;
         let tensors = self
             .tensors
             .iter()
             .map(|t| {
-                let mut data = Vec::with_capacity(t.values.len() / self.width);
-                self.each_value(t, |v| data.push(v));
-                NamedTensor {
+                let mut data = vec![0f32; t.values.len() / self.width];
+                decode(self.width, t.values, &mut data);
+                check_finite(t.name, &data)?;
+                Ok(NamedTensor {
                     name: t.name.to_string(),
                     shape: t.shape.clone(),
                     data,
-                }
+                })
             })
-            .collect();
+            .collect::<anyhow::Result<_>>()?;
         Ok(PolicyWeights {
             version: self.version,
             network: self.network,
@@ -123,16 +125,21 @@ impl<'a> EncodedWeights<'a> {
 
     /// The values as new fp32 CPU tensors in parameter order (NaN/inf refused).
     pub fn to_tensors(&self) -> anyhow::Result<Vec<Tensor>> {
-        self.check_finite()?;
-        self.tensors
+        let mut finite = true;
+        let tensors = self
+            .tensors
             .iter()
             .map(|t| {
                 let shape: Vec<i64> = t.shape.iter().map(|&d| d as i64).collect();
                 let mut tensor = Tensor::f_empty(shape.as_slice(), (Kind::Float, Device::Cpu))?;
-                self.write(t, &mut tensor, None)?;
+                finite &= self.write(t, &mut tensor, None)?;
                 Ok(tensor)
             })
-            .collect()
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        if !finite {
+            self.refuse_non_finite()?;
+        }
+        Ok(tensors)
     }
 
     /// Overwrites `params` (fp32 CPU tensors of these shapes, in parameter order,
@@ -165,7 +172,7 @@ impl<'a> EncodedWeights<'a> {
             self.expect_checksum(hasher.finalize(), expected)?;
         }
         if !finite {
-            self.check_finite()?;
+            self.refuse_non_finite()?;
         }
         Ok(())
     }
@@ -184,42 +191,10 @@ impl<'a> EncodedWeights<'a> {
         Ok(())
     }
 
-    /// An error naming the first tensor that holds a NaN or an infinity.
-    fn check_finite(&self) -> anyhow::Result<()> {
-        for t in &self.tensors {
-            // A flag over all values (vectorised); the search only on failure.
-            let mut finite = true;
-            self.each_value(t, |v| finite &= v.is_finite());
-            if !finite {
-                let mut bad = None;
-                self.each_value(t, |v| {
-                    if bad.is_none() && !v.is_finite() {
-                        bad = Some(v);
-                    }
-                });
-                bail!(
-                    "weights tensor {} holds a non-finite value ({}): refusing NaN/inf weights",
-                    t.name,
-                    bad.expect("a non-finite value")
-                );
-            }
-        }
-        Ok(())
-    }
-
-    /// Calls `f` with each value of `t`, in row-major order.
-    fn each_value(&self, t: &EncodedTensor, mut f: impl FnMut(f32)) {
-        if self.width == 2 {
-            for c in t.values.chunks_exact(2) {
-                f(f32::from_bits(
-                    u32::from(u16::from_le_bytes([c[0], c[1]])) << 16,
-                ));
-            }
-        } else {
-            for c in t.values.chunks_exact(4) {
-                f(f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
-            }
-        }
+    /// The error naming the first tensor that holds a NaN or an infinity (for a
+    /// payload already found to hold one).
+    fn refuse_non_finite(&self) -> anyhow::Result<()> {
+        self.to_policy_weights().map(drop)
     }
 
     /// Writes the values of `t` into `tensor` (contiguous, or channels-last when
@@ -247,15 +222,8 @@ impl<'a> EncodedWeights<'a> {
                 if let Some(hasher) = hasher.as_mut() {
                     hasher.update(t.values);
                 }
-                let mut finite = true;
-                let mut slots = out.iter_mut();
-                self.each_value(t, |v| {
-                    finite &= v.is_finite();
-                    if let Some(slot) = slots.next() {
-                        *slot = v;
-                    }
-                });
-                finite
+                decode(self.width, t.values, out);
+                all_finite(out)
             }
             Layout::ChannelsLast => self.write_channels_last(t, out, hasher),
         })
@@ -281,16 +249,8 @@ impl<'a> EncodedWeights<'a> {
             if let Some(hasher) = hasher.as_mut() {
                 hasher.update(src);
             }
-            if self.width == 4 {
-                for (v, c) in buffer.iter_mut().zip(src.chunks_exact(4)) {
-                    *v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-                }
-            } else {
-                for (v, c) in buffer.iter_mut().zip(src.chunks_exact(2)) {
-                    *v = f32::from_bits(u32::from(u16::from_le_bytes([c[0], c[1]])) << 16);
-                }
-            }
-            finite &= buffer.iter().fold(true, |ok, v| ok & v.is_finite());
+            decode(self.width, src, &mut buffer);
+            finite &= all_finite(&buffer);
             for (i, row) in buffer.chunks_exact(spatial).enumerate() {
                 for (s, &v) in row.iter().enumerate() {
                     dst[s * inputs + i] = v;
@@ -298,6 +258,19 @@ impl<'a> EncodedWeights<'a> {
             }
         }
         finite
+    }
+}
+
+/// Decodes little-endian fp32 (`width` 4) or bf16 (`width` 2) `bytes` into `out`.
+fn decode(width: usize, bytes: &[u8], out: &mut [f32]) {
+    if width == 2 {
+        for (v, c) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+            *v = f32::from_bits(u32::from(u16::from_le_bytes([c[0], c[1]])) << 16);
+        }
+    } else {
+        for (v, c) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+            *v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        }
     }
 }
 
@@ -315,7 +288,7 @@ fn copy_fp32(bytes: &[u8], out: &mut [f32], mut hasher: Option<&mut crc32fast::H
         unsafe {
             std::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_mut_ptr().cast::<u8>(), src.len());
         }
-        finite &= dst.iter().fold(true, |ok, v| ok & v.is_finite());
+        finite &= all_finite(dst);
     }
     finite
 }

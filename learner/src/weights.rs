@@ -249,10 +249,16 @@ pub(crate) fn check_layout<'a>(
     Ok(())
 }
 
+/// Whether every one of `values` is finite: a flag over all of them (vectorised), no
+/// early exit.
+pub(crate) fn all_finite(values: &[f32]) -> bool {
+    values.iter().fold(true, |ok, v| ok & v.is_finite())
+}
+
 /// An error naming tensor `name` when one of its `values` is NaN or infinite.
 pub(crate) fn check_finite(name: &str, values: &[f32]) -> anyhow::Result<()> {
-    // A flag over all values (vectorised) first; the search only on failure.
-    if values.iter().fold(true, |ok, v| ok & v.is_finite()) {
+    // The search only on failure.
+    if all_finite(values) {
         return Ok(());
     }
     let bad = values
