@@ -1,6 +1,7 @@
 """UnloadVectorEnv's asynchronous pair (send / recv), held-out seeds, close and fork."""
 
 import os
+import time
 import unittest
 
 import numpy as np
@@ -15,8 +16,14 @@ class Async(unittest.TestCase):
         vec.reset(seed=0)
         policy = Policy("random-safe")
         vec.send(policy.act_vector(vec))
-        seen = set()
-        for _ in range(6):
+        seen, received = set(), 0
+        # Whichever finishes first comes back first: one long pick may hold an env while
+        # the others return several times, so go on until all three came (a deadline,
+        # not a count, bounds the wait).
+        deadline = time.monotonic() + 60
+        while received < 6 or seen != {0, 1, 2}:
+            self.assertLess(time.monotonic(), deadline, f"only envs {seen} came back in 60 s")
+            received += 1
             obs, rewards, terminated, truncated, info = vec.recv()
             (env_id,) = info["env_id"]
             seen.add(int(env_id))
