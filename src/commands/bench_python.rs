@@ -1,7 +1,8 @@
 //! `unload bench python`: decisions per second of the simulator driven from Python (the
 //! `unload_gym` package, `scripts/setup_python.sh`), against the Rust-only figures of
-//! `unload bench sim` for the same policies and episodes in the same run; and the vector
-//! env of N = 1, 2 and the core count against N separate Python-driven envs.
+//! `unload bench sim` for the same policies and episodes in the same run; the vector env
+//! of N = 1, 2 and the core count against N separate Python-driven envs; and, as the
+//! machine's own ceiling for N = 2, the scripted episodes on two Rust threads at once.
 
 use super::bench_system::barred;
 use anyhow::{Context, Result, ensure};
@@ -31,6 +32,21 @@ pub struct Args {
     pub python: PathBuf,
 }
 
+/// Decisions/s of two threads each playing `unload bench sim`'s scripted episodes at once
+/// (the sum of their medians).
+fn two_threads_scripted(config: &EnvConfig, episodes: usize, seed: u64) -> Result<f64> {
+    let runs = std::thread::scope(|scope| {
+        let threads: Vec<_> = (0..2)
+            .map(|_| scope.spawn(|| bench_scripted(config.clone(), episodes, seed)))
+            .collect();
+        threads
+            .into_iter()
+            .map(|t| t.join().map_err(|_| anyhow::anyhow!("a benchmark thread panicked"))?)
+            .collect::<Result<Vec<_>>>()
+    })?;
+    Ok(runs.iter().map(|r| r.decisions_per_s).sum())
+}
+
 /// Runs the benchmark and prints one JSON object.
 pub fn run(args: Args) -> Result<()> {
     ensure!(args.episodes >= 1, "--episodes must be at least 1");
@@ -39,7 +55,9 @@ pub fn run(args: Args) -> Result<()> {
     let config = EnvConfig::default();
     eprintln!("bench python: Rust-only episodes (unload bench sim)");
     let rust_random = bench_random_safe(config.clone(), args.episodes, args.seed)?;
-    let rust_scripted = bench_scripted(config, args.episodes, args.seed)?;
+    let rust_scripted = bench_scripted(config.clone(), args.episodes, args.seed)?;
+    eprintln!("bench python: the same scripted episodes on two Rust threads at once");
+    let rust_two = two_threads_scripted(&config, args.episodes, args.seed)?;
     eprintln!("bench python: the same episodes and the vector envs from Python");
     let output = Command::new(&args.python)
         .args(["-m", "unload_gym.bench", "--json"])
@@ -98,6 +116,8 @@ pub fn run(args: Args) -> Result<()> {
             "random-safe": scaling("vector_decisions_per_s"),
             "random-safe_async": scaling("async_decisions_per_s"),
             "scripted": scaling("scripted_vector_decisions_per_s"),
+            // The machine's own ceiling: two Rust threads of scripted episodes, no Python.
+            "rust_scripted_two_threads": rust_two / rust_scripted.decisions_per_s,
         },
         "cores": std::thread::available_parallelism().map_or(1, |n| n.get()),
     });
