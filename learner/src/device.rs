@@ -83,7 +83,12 @@ impl Runtime {
     /// layout: `t` itself when it already is (no copy), else [`Runtime::place`].
     pub fn adopt(&self, t: Tensor) -> anyhow::Result<Tensor> {
         let t = t.f_to_kind(self.compute)?;
-        if t.device() == self.device && !(self.channels_last && t.dim() == 4) {
+        let wanted = if self.channels_last && t.dim() == 4 {
+            Layout::ChannelsLast
+        } else {
+            Layout::RowMajor
+        };
+        if t.device() == self.device && Layout::of(&t).contains(&wanted) {
             return Ok(t);
         }
         self.place(&t)
@@ -96,7 +101,7 @@ impl Runtime {
         let t = if self.channels_last && t.dim() == 4 {
             channels_last(&t)?
         } else {
-            t
+            t.f_contiguous()?
         };
         let mut fresh = t.f_zeros_like()?;
         fresh.f_copy_(&t)?;
@@ -140,6 +145,41 @@ impl Runtime {
                 })
             })
             .collect()
+    }
+}
+
+/// How a dense tensor lays out its values in memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layout {
+    /// Row-major (contiguous).
+    RowMajor,
+    /// A 4-d [O, I, H, W] tensor stored as [O, H, W, I].
+    ChannelsLast,
+}
+
+impl Layout {
+    /// The layouts `t`'s strides agree with (both, when dimensions of size 1 make them
+    /// the same; none for any other strides).
+    pub fn of(t: &Tensor) -> Vec<Layout> {
+        let shape: Vec<i64> = t.size();
+        let strides = t.stride();
+        let agrees = |expected: &[i64]| {
+            (0..shape.len()).all(|k| shape[k] <= 1 || strides[k] == expected[k])
+        };
+        let mut row_major = vec![1; shape.len()];
+        for k in (0..shape.len().saturating_sub(1)).rev() {
+            row_major[k] = row_major[k + 1] * shape[k + 1];
+        }
+        let mut layouts = Vec::new();
+        if agrees(&row_major) {
+            layouts.push(Layout::RowMajor);
+        }
+        if let &[_, i, h, w] = shape.as_slice()
+            && agrees(&[i * h * w, 1, w * i, i])
+        {
+            layouts.push(Layout::ChannelsLast);
+        }
+        layouts
     }
 }
 

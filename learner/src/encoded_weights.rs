@@ -8,8 +8,10 @@ use tch::{Device, Kind, Tensor};
 use unload_replay::LeReader;
 
 use crate::config::NetworkConfig;
+use crate::device::Layout;
 use crate::weights::{
     FORMAT, FORMAT_BF16, MAGIC, NamedTensor, PolicyWeights, all_finite, check_finite, check_layout,
+    stored_view,
 };
 
 /// [`PolicyWeights::encode`] output, parsed but not decoded: it borrows the values.
@@ -47,6 +49,11 @@ impl<'a> EncodedWeights<'a> {
         let width: usize = match format {
             FORMAT => 4,
             FORMAT_BF16 => 2,
+            1 | 2 => bail!(
+                "format {format}: weights from an older build, which stored convolutions \
+                 row-major; this build reads {FORMAT} (fp32) and {FORMAT_BF16} (bf16): run \
+                 one build on every role"
+            ),
             _ => {
                 bail!("format {format}, this build reads {FORMAT} (fp32) and {FORMAT_BF16} (bf16)")
             }
@@ -123,15 +130,17 @@ impl<'a> EncodedWeights<'a> {
         })
     }
 
-    /// The values as new fp32 CPU tensors in parameter order (NaN/inf refused).
+    /// The values as new fp32 CPU tensors in parameter order, 4-d ones channels-last
+    /// (NaN/inf refused).
     pub fn to_tensors(&self) -> anyhow::Result<Vec<Tensor>> {
         let mut finite = true;
         let tensors = self
             .tensors
             .iter()
             .map(|t| {
-                let shape: Vec<i64> = t.shape.iter().map(|&d| d as i64).collect();
-                let mut tensor = Tensor::f_empty(shape.as_slice(), (Kind::Float, Device::Cpu))?;
+                let n = (t.values.len() / self.width) as i64;
+                let flat = Tensor::f_empty([n], (Kind::Float, Device::Cpu))?;
+                let mut tensor = stored_view(&flat, &t.shape)?;
                 finite &= self.write(t, &mut tensor, None)?;
                 Ok(tensor)
             })
@@ -144,7 +153,8 @@ impl<'a> EncodedWeights<'a> {
 
     /// Overwrites `params` (fp32 CPU tensors of these shapes, in parameter order,
     /// contiguous or channels-last) with the values, in one pass: each value is read
-    /// once from the payload and written once into its place, and with `checksum` the
+    /// once from the payload and written once into its place (a plain copy where the
+    /// 4-d parameters are channels-last, as the payload is), and with `checksum` the
     /// payload's CRC32 is computed on the way and must match. Shapes and layouts are
     /// checked first; a NaN, an infinity or a checksum mismatch is found on the way, so
     /// on those errors `params` are partly written (write into a spare set).
@@ -156,7 +166,7 @@ impl<'a> EncodedWeights<'a> {
             self.tensors.len()
         );
         for (t, param) in self.tensors.iter().zip(params.iter()) {
-            destination_layout(t.name, &t.shape, param)?;
+            destination_layouts(t.name, &t.shape, param)?;
         }
         let mut hasher = checksum.map(|_| crc32fast::Hasher::new());
         let (mut finite, mut read) = (true, 0);
@@ -205,34 +215,38 @@ impl<'a> EncodedWeights<'a> {
         tensor: &mut Tensor,
         mut hasher: Option<&mut crc32fast::Hasher>,
     ) -> anyhow::Result<bool> {
-        let layout = destination_layout(t.name, &t.shape, tensor)?;
+        let layouts = destination_layouts(t.name, &t.shape, tensor)?;
         let n = t.values.len() / self.width;
         if n == 0 {
             return Ok(true);
         }
-        // SAFETY: `destination_layout` checked that `tensor` is a dense fp32 CPU tensor
+        // SAFETY: `destination_layouts` checked that `tensor` is a dense fp32 CPU tensor
         // of `n` elements, so its storage holds `n` f32 from `data_ptr`; the caller
         // holds it mutably, and nothing reads it while it is written.
         let out = unsafe { std::slice::from_raw_parts_mut(tensor.data_ptr().cast::<f32>(), n) };
-        Ok(match layout {
-            Layout::Contiguous if self.width == 4 && cfg!(target_endian = "little") => {
-                copy_fp32(t.values, out, hasher)
+        // The payload's order: row-major, 4-d tensors channels-last.
+        let in_order = if t.shape.len() == 4 {
+            layouts.contains(&Layout::ChannelsLast)
+        } else {
+            layouts.contains(&Layout::RowMajor)
+        };
+        Ok(if !in_order {
+            self.write_row_major(t, out, hasher)
+        } else if self.width == 4 && cfg!(target_endian = "little") {
+            copy_fp32(t.values, out, hasher)
+        } else {
+            if let Some(hasher) = hasher.as_mut() {
+                hasher.update(t.values);
             }
-            Layout::Contiguous => {
-                if let Some(hasher) = hasher.as_mut() {
-                    hasher.update(t.values);
-                }
-                decode(self.width, t.values, out);
-                all_finite(out)
-            }
-            Layout::ChannelsLast => self.write_channels_last(t, out, hasher),
+            decode(self.width, t.values, out);
+            all_finite(out)
         })
     }
 
-    /// The values of a row-major [O, I, H, W] tensor written in [O, H, W, I] order: per
-    /// output channel, its I x HW block is decoded into a buffer (in cache), checked,
-    /// and written transposed.
-    fn write_channels_last(
+    /// The values of a 4-d [O, I, H, W] tensor, stored [O, H, W, I], written row-major:
+    /// per output channel, its HW x I block is decoded into a buffer (in cache),
+    /// checked, and written transposed.
+    fn write_row_major(
         &self,
         t: &EncodedTensor,
         out: &mut [f32],
@@ -251,9 +265,9 @@ impl<'a> EncodedWeights<'a> {
             }
             decode(self.width, src, &mut buffer);
             finite &= all_finite(&buffer);
-            for (i, row) in buffer.chunks_exact(spatial).enumerate() {
-                for (s, &v) in row.iter().enumerate() {
-                    dst[s * inputs + i] = v;
+            for (s, row) in buffer.chunks_exact(inputs).enumerate() {
+                for (i, &v) in row.iter().enumerate() {
+                    dst[i * spatial + s] = v;
                 }
             }
         }
@@ -293,17 +307,10 @@ fn copy_fp32(bytes: &[u8], out: &mut [f32], mut hasher: Option<&mut crc32fast::H
     finite
 }
 
-/// How a destination tensor lays out its values.
-enum Layout {
-    /// Row-major.
-    Contiguous,
-    /// A 4-d [O, I, H, W] tensor stored as [O, H, W, I].
-    ChannelsLast,
-}
-
 /// Checks that `tensor` can take values of `shape`: fp32 on the CPU, that shape, and
-/// contiguous or (4-d) channels-last, as [`crate::Runtime`] places parameters.
-fn destination_layout(name: &str, shape: &[usize], tensor: &Tensor) -> anyhow::Result<Layout> {
+/// contiguous or (4-d) channels-last, as [`crate::Runtime`] places parameters; returns
+/// the layouts its strides agree with.
+fn destination_layouts(name: &str, shape: &[usize], tensor: &Tensor) -> anyhow::Result<Vec<Layout>> {
     let size: Vec<usize> = tensor.size().iter().map(|&d| d as usize).collect();
     ensure!(
         tensor.kind() == Kind::Float && tensor.device() == Device::Cpu && size == shape,
@@ -311,22 +318,11 @@ fn destination_layout(name: &str, shape: &[usize], tensor: &Tensor) -> anyhow::R
         tensor.kind(),
         tensor.device()
     );
-    let strides: Vec<usize> = tensor.stride().iter().map(|&s| s as usize).collect();
-    let agrees =
-        |expected: &[usize]| (0..shape.len()).all(|k| shape[k] <= 1 || strides[k] == expected[k]);
-    let mut row_major = vec![1; shape.len()];
-    for k in (0..shape.len().saturating_sub(1)).rev() {
-        row_major[k] = row_major[k + 1] * shape[k + 1];
-    }
-    if agrees(&row_major) {
-        return Ok(Layout::Contiguous);
-    }
-    if let &[_, i, h, w] = shape
-        && agrees(&[i * h * w, 1, w * i, i])
-    {
-        return Ok(Layout::ChannelsLast);
-    }
-    bail!(
-        "weights tensor {name}: a destination with strides {strides:?} is neither contiguous nor channels-last"
-    )
+    let layouts = Layout::of(tensor);
+    ensure!(
+        !layouts.is_empty(),
+        "weights tensor {name}: a destination with strides {:?} is neither contiguous nor channels-last",
+        tensor.stride()
+    );
+    Ok(layouts)
 }

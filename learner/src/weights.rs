@@ -10,14 +10,17 @@ use crate::config::NetworkConfig;
 use crate::encoded_weights::EncodedWeights;
 use crate::networks::Architecture;
 
-/// One named fp32 tensor, row-major (contiguous NCHW for conv weights).
+/// One named fp32 tensor. Its values are row-major, except that a 4-d [O, I, H, W]
+/// tensor (a convolution's weight) holds them in [O, H, W, I] order: channels-last, the
+/// layout the network keeps on the CPU, so exporting from it and loading into it are
+/// plain copies.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NamedTensor {
     /// Parameter name from [`Architecture::param_specs`].
     pub name: String,
     /// Shape.
     pub shape: Vec<usize>,
-    /// Values, `shape.iter().product()` of them.
+    /// Values, `shape.iter().product()` of them, in the order above.
     pub data: Vec<f32>,
 }
 
@@ -33,8 +36,11 @@ pub struct PolicyWeights {
 }
 
 pub(crate) const MAGIC: &[u8; 8] = b"ULWEIGHT";
-pub(crate) const FORMAT: u32 = 1;
-pub(crate) const FORMAT_BF16: u32 = 2;
+/// fp32 values in [`NamedTensor`] order. Formats 1 and 2 (an older build's) held
+/// convolutions row-major.
+pub(crate) const FORMAT: u32 = 3;
+/// bf16 values in [`NamedTensor`] order.
+pub(crate) const FORMAT_BF16: u32 = 4;
 
 /// How the values of [`PolicyWeights`] are written.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -84,8 +90,14 @@ impl PolicyWeights {
                 let t = t
                     .f_detach()?
                     .f_to_device(tch::Device::Cpu)?
-                    .f_to_kind(tch::Kind::Float)?
-                    .f_contiguous()?;
+                    .f_to_kind(tch::Kind::Float)?;
+                // [O, I, H, W] as [O, H, W, I]: no copy when `t` is channels-last.
+                let t = if t.dim() == 4 {
+                    t.f_permute([0, 2, 3, 1])?
+                } else {
+                    t
+                };
+                let t = t.f_contiguous()?;
                 let mut data = vec![0f32; spec.numel()];
                 t.f_copy_data(&mut data, spec.numel())?;
                 Ok(NamedTensor {
@@ -116,15 +128,13 @@ impl PolicyWeights {
             .try_for_each(|t| check_finite(&t.name, &t.data))
     }
 
-    /// fp32 CPU tensors in parameter order (after [`PolicyWeights::validate`]).
+    /// fp32 CPU tensors in parameter order (after [`PolicyWeights::validate`]); 4-d
+    /// ones have channels-last strides.
     pub fn to_tensors(&self) -> anyhow::Result<Vec<Tensor>> {
         self.validate()?;
         self.tensors
             .iter()
-            .map(|t| {
-                let shape: Vec<i64> = t.shape.iter().map(|&d| d as i64).collect();
-                Ok(Tensor::f_from_slice(&t.data)?.f_view(shape.as_slice())?)
-            })
+            .map(|t| stored_view(&Tensor::f_from_slice(&t.data)?, &t.shape))
             .collect()
     }
 
@@ -221,6 +231,16 @@ impl PolicyWeights {
     pub fn from_bytes(bytes: &[u8]) -> anyhow::Result<Self> {
         EncodedWeights::parse(bytes)?.to_policy_weights()
     }
+}
+
+/// `flat`, values in [`NamedTensor`] order, viewed as a tensor of `shape` (4-d: with
+/// channels-last strides).
+pub(crate) fn stored_view(flat: &Tensor, shape: &[usize]) -> anyhow::Result<Tensor> {
+    let dims: Vec<i64> = shape.iter().map(|&d| d as i64).collect();
+    Ok(match *dims.as_slice() {
+        [o, i, h, w] => flat.f_view([o, h, w, i])?.f_permute([0, 3, 1, 2])?,
+        _ => flat.f_view(dims.as_slice())?,
+    })
 }
 
 /// Checks `(name, shape, value count)` of each tensor against the parameters of
@@ -378,7 +398,7 @@ mod tests {
             .unwrap()
             .iter()
             .map(|t| {
-                let t = t.zeros_like();
+                let t = t.contiguous().zeros_like();
                 if channels_last && t.dim() == 4 {
                     crate::device::channels_last(&t).unwrap()
                 } else {
@@ -396,6 +416,12 @@ mod tests {
         let expected = w.to_tensors().unwrap();
         for channels_last in [false, true] {
             let mut params = destinations(&w, channels_last);
+            let wanted = [crate::device::Layout::RowMajor, crate::device::Layout::ChannelsLast]
+                [usize::from(channels_last)];
+            assert!(params.iter().all(|p| p.dim() != 4
+                || crate::device::Layout::of(p) == [wanted]
+                || p.size()[1] == 1
+                || p.size()[2] * p.size()[3] == 1));
             let storage: Vec<i64> = params.iter().map(|p| p.data_ptr() as i64).collect();
             encoded
                 .write_into(&mut params, Some(crc32fast::hash(&bytes)))
