@@ -83,12 +83,7 @@ impl Runtime {
     /// layout: `t` itself when it already is (no copy), else [`Runtime::place`].
     pub fn adopt(&self, t: Tensor) -> anyhow::Result<Tensor> {
         let t = t.f_to_kind(self.compute)?;
-        let wanted = if self.channels_last && t.dim() == 4 {
-            Layout::ChannelsLast
-        } else {
-            Layout::RowMajor
-        };
-        if t.device() == self.device && Layout::of(&t).contains(&wanted) {
+        if t.device() == self.device && t.stride() == self.strides(&t.size()) {
             return Ok(t);
         }
         self.place(&t)
@@ -97,15 +92,26 @@ impl Runtime {
     /// A fresh copy of `t` (own storage, no grad tracking) on the device in this layout,
     /// keeping its kind.
     pub fn place(&self, t: &Tensor) -> anyhow::Result<Tensor> {
-        let t = t.f_detach()?.f_to_device(self.device)?;
-        let t = if self.channels_last && t.dim() == 4 {
-            channels_last(&t)?
-        } else {
-            t.f_contiguous()?
-        };
-        let mut fresh = t.f_zeros_like()?;
-        fresh.f_copy_(&t)?;
+        let size = t.size();
+        let mut fresh =
+            Tensor::f_empty_strided(&size, self.strides(&size), (t.kind(), self.device))?;
+        fresh.f_copy_(&t.f_detach()?)?;
         Ok(fresh)
+    }
+
+    /// The strides of a tensor of `size` in this layout, exactly as libtorch makes them
+    /// (size-1 dimensions included: libtorch reads a layout's strides to choose its
+    /// convolution kernels).
+    fn strides(&self, size: &[i64]) -> Vec<i64> {
+        if let (true, &[_, i, h, w]) = (self.channels_last, size) {
+            let (i, h, w) = (i.max(1), h.max(1), w.max(1));
+            return vec![i * h * w, 1, w * i, i];
+        }
+        let mut strides = vec![1; size.len()];
+        for k in (0..size.len().saturating_sub(1)).rev() {
+            strides[k] = strides[k + 1] * size[k + 1].max(1);
+        }
+        strides
     }
 
     /// Observations (`n` HWC u8 images, 64x64x3) as the network input
@@ -163,9 +169,8 @@ impl Layout {
     pub fn of(t: &Tensor) -> Vec<Layout> {
         let shape: Vec<i64> = t.size();
         let strides = t.stride();
-        let agrees = |expected: &[i64]| {
-            (0..shape.len()).all(|k| shape[k] <= 1 || strides[k] == expected[k])
-        };
+        let agrees =
+            |expected: &[i64]| (0..shape.len()).all(|k| shape[k] <= 1 || strides[k] == expected[k]);
         let mut row_major = vec![1; shape.len()];
         for k in (0..shape.len().saturating_sub(1)).rev() {
             row_major[k] = row_major[k + 1] * shape[k + 1];
@@ -181,13 +186,6 @@ impl Layout {
         }
         layouts
     }
-}
-
-/// `t` with channels-last strides (same shape and values).
-pub fn channels_last(t: &Tensor) -> anyhow::Result<Tensor> {
-    Ok(t.f_permute([0, 2, 3, 1])?
-        .f_contiguous()?
-        .f_permute([0, 3, 1, 2])?)
 }
 
 fn cuda_device() -> anyhow::Result<Device> {

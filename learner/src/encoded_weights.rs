@@ -310,7 +310,11 @@ fn copy_fp32(bytes: &[u8], out: &mut [f32], mut hasher: Option<&mut crc32fast::H
 /// Checks that `tensor` can take values of `shape`: fp32 on the CPU, that shape, and
 /// contiguous or (4-d) channels-last, as [`crate::Runtime`] places parameters; returns
 /// the layouts its strides agree with.
-fn destination_layouts(name: &str, shape: &[usize], tensor: &Tensor) -> anyhow::Result<Vec<Layout>> {
+fn destination_layouts(
+    name: &str,
+    shape: &[usize],
+    tensor: &Tensor,
+) -> anyhow::Result<Vec<Layout>> {
     let size: Vec<usize> = tensor.size().iter().map(|&d| d as usize).collect();
     ensure!(
         tensor.kind() == Kind::Float && tensor.device() == Device::Cpu && size == shape,

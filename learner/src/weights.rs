@@ -392,20 +392,75 @@ mod tests {
         );
     }
 
-    /// Every parameter of `w` as a tensor in `channels_last` layout where 4-d.
+    fn cpu_runtime(channels_last: bool) -> crate::Runtime {
+        crate::Runtime {
+            device: tch::Device::Cpu,
+            compute: tch::Kind::Float,
+            channels_last,
+        }
+    }
+
+    /// Every parameter of `w` as zeros in `channels_last` layout where 4-d.
     fn destinations(w: &PolicyWeights, channels_last: bool) -> Vec<Tensor> {
+        let runtime = cpu_runtime(channels_last);
         w.to_tensors()
             .unwrap()
             .iter()
-            .map(|t| {
-                let t = t.contiguous().zeros_like();
-                if channels_last && t.dim() == 4 {
-                    crate::device::channels_last(&t).unwrap()
-                } else {
-                    t
-                }
-            })
+            .map(|t| runtime.place(&t.zeros_like()).unwrap())
             .collect()
+    }
+
+    #[test]
+    fn convolutions_travel_channels_last_and_are_placed_with_libtorch_strides() {
+        // Each parameter holds 0, 1, 2, ... in row-major order of its shape.
+        let network = weights().network;
+        let params: Vec<Tensor> = Architecture::new(network)
+            .param_specs()
+            .iter()
+            .map(|spec| {
+                Tensor::arange(spec.numel() as i64, (tch::Kind::Float, tch::Device::Cpu))
+                    .view(spec.shape.as_slice())
+            })
+            .collect();
+        let w = PolicyWeights::from_tensors(1, network, &params).unwrap();
+        let conv = w
+            .tensors
+            .iter()
+            .find(|t| t.shape.len() == 4 && t.shape[1] > 1 && t.shape[2] * t.shape[3] > 1)
+            .expect("a 3x3 convolution with several inputs");
+        // Stored [O, H, W, I]: the second value is input channel 1 at (0, 0, 0).
+        let spatial = (conv.shape[2] * conv.shape[3]) as f32;
+        assert_eq!(conv.data[..2], [0.0, spatial], "{}", conv.name);
+        let back = PolicyWeights::from_bytes(&w.to_bytes())
+            .unwrap()
+            .to_tensors()
+            .unwrap();
+        for channels_last in [false, true] {
+            let runtime = cpu_runtime(channels_last);
+            for (original, t) in params.iter().zip(&back) {
+                let placed = runtime.adopt(t.shallow_clone()).unwrap();
+                assert!(placed.equal(original), "values in their places");
+                let expected: Vec<i64> = match *original.size() {
+                    [_, i, h, w] if channels_last => vec![i * h * w, 1, w * i, i],
+                    _ => original.stride(),
+                };
+                assert_eq!(placed.stride(), expected, "channels_last {channels_last}");
+            }
+        }
+    }
+
+    #[test]
+    fn an_older_builds_row_major_payload_is_refused_saying_so() {
+        let mut bytes = weights().to_bytes();
+        for old in [1u32, 2] {
+            bytes[8..12].copy_from_slice(&old.to_le_bytes());
+            let error = PolicyWeights::from_bytes(&bytes).unwrap_err();
+            let error = format!("{error:#}");
+            assert!(
+                error.contains("older build") && error.contains("one build"),
+                "{error}"
+            );
+        }
     }
 
     #[test]
@@ -416,8 +471,10 @@ mod tests {
         let expected = w.to_tensors().unwrap();
         for channels_last in [false, true] {
             let mut params = destinations(&w, channels_last);
-            let wanted = [crate::device::Layout::RowMajor, crate::device::Layout::ChannelsLast]
-                [usize::from(channels_last)];
+            let wanted = [
+                crate::device::Layout::RowMajor,
+                crate::device::Layout::ChannelsLast,
+            ][usize::from(channels_last)];
             assert!(params.iter().all(|p| p.dim() != 4
                 || crate::device::Layout::of(p) == [wanted]
                 || p.size()[1] == 1

@@ -41,7 +41,10 @@ fn two_threads_scripted(config: &EnvConfig, episodes: usize, seed: u64) -> Resul
             .collect();
         threads
             .into_iter()
-            .map(|t| t.join().map_err(|_| anyhow::anyhow!("a benchmark thread panicked"))?)
+            .map(|t| {
+                t.join()
+                    .map_err(|_| anyhow::anyhow!("a benchmark thread panicked"))?
+            })
             .collect::<Result<Vec<_>>>()
     })?;
     Ok(runs.iter().map(|r| r.decisions_per_s).sum())
