@@ -16,16 +16,10 @@ pub fn env_config(scene: &str, reward: Option<&str>) -> PyResult<EnvConfig> {
         .map_err(|e: anyhow::Error| PyValueError::new_err(e.to_string()))?;
     let mut config = EnvConfig::default().with_scene(family);
     if let Some(reward) = reward {
-        config = config.with_reward(match reward {
-            "binary" => RewardKind::Binary,
-            "vertical" => RewardKind::Vertical,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "unknown reward {other:?}: use \"binary\" (R_b = 1 per pick) or \"vertical\" \
-                     (R_v = 1 + 2 z_pick)"
-                )));
-            }
-        });
+        let reward: RewardKind = reward
+            .parse()
+            .map_err(|e: anyhow::Error| PyValueError::new_err(e.to_string()))?;
+        config = config.with_reward(reward);
     }
     Ok(config)
 }

@@ -7,38 +7,19 @@ use std::time::Instant;
 use unload_sim::episode_recorder::EpisodeRecorder;
 use unload_sim::rollout::run_episode;
 use unload_sim::{
-    Action, EnvConfig, EpisodeSummary, OBS_SIZE, PolicyKind, SceneFamily, StepResult, UnloadEnv,
+    Action, EnvConfig, EpisodeSummary, OBS_SIZE, PolicyKind, RewardKind, SceneFamily, StepResult,
+    UnloadEnv,
 };
-
-/// Which built-in policy drives the arm.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum PolicyArg {
-    /// The top parcel, middle of its front face (the spec's heuristic; privileged: it
-    /// reads the ground-truth segmentation).
-    Scripted,
-    /// The centre of the highest front face seen in the observation (what the agent sees).
-    Heuristic,
-    /// A uniformly random pixel.
-    Random,
-    /// A uniformly random pixel inside the workspace W_I.
-    RandomSafe,
-}
-
-/// Reward of a successful pick.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum RewardArg {
-    /// R_b = 1.
-    Binary,
-    /// R_v = 1 + 2 z_pick.
-    Vertical,
-}
 
 /// Arguments of `unload sim`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Policy choosing the pixels (ignored with --actions).
-    #[arg(long, value_enum, default_value = "scripted")]
-    pub policy: PolicyArg,
+    /// Policy choosing the pixels: scripted (the top parcel, middle of its front face;
+    /// privileged: it reads the ground-truth segmentation), heuristic (the centre of the
+    /// highest front face seen in the observation), random, or random-safe (a random
+    /// pixel inside the workspace W_I).
+    #[arg(long, default_value = "scripted")]
+    pub policy: PolicyKind,
     /// Number of episodes; episode e uses seed S + e (for the wall and the policy).
     #[arg(long, default_value_t = 1)]
     pub episodes: usize,
@@ -60,9 +41,10 @@ pub struct Args {
     /// and print its counts, instead of running the episodes.
     #[arg(long, value_name = "DIR", conflicts_with = "actions")]
     pub reach_map: Option<PathBuf>,
-    /// Reward kind (default: the one in assets/episode.toml).
-    #[arg(long, value_enum)]
-    pub reward: Option<RewardArg>,
+    /// Reward of a successful pick: binary (R_b = 1) or vertical (R_v = 1 + 2 z_pick);
+    /// default: the one in assets/episode.toml.
+    #[arg(long)]
+    pub reward: Option<RewardKind>,
     /// Scene family: paper, mixed, messy or blend (default: the one in assets/scene.toml).
     #[arg(long)]
     pub scene: Option<SceneFamily>,
@@ -75,10 +57,7 @@ pub fn run(args: Args) -> Result<()> {
         config = config.with_scene(family);
     }
     if let Some(reward) = args.reward {
-        config = config.with_reward(match reward {
-            RewardArg::Binary => unload_sim::RewardKind::Binary,
-            RewardArg::Vertical => unload_sim::RewardKind::Vertical,
-        });
+        config = config.with_reward(reward);
     }
     if let Some(dir) = &args.save_frames {
         std::fs::create_dir_all(dir)
@@ -96,12 +75,7 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(dir) = &args.reach_map {
         return reach_maps(&mut env, dir, &args);
     }
-    let kind = match args.policy {
-        PolicyArg::Scripted => PolicyKind::Scripted,
-        PolicyArg::Heuristic => PolicyKind::Heuristic,
-        PolicyArg::Random => PolicyKind::Random,
-        PolicyArg::RandomSafe => PolicyKind::RandomSafe,
-    };
+    let kind = args.policy;
     for episode in 0..args.episodes {
         let seed = args.seed + episode as u64;
         let mut policy = kind.build(seed, &config.episode.scripted);

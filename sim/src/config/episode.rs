@@ -15,6 +15,22 @@ pub enum RewardKind {
     Vertical,
 }
 
+impl std::str::FromStr for RewardKind {
+    type Err = anyhow::Error;
+
+    /// `binary` or `vertical`, as in `assets/episode.toml`.
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "binary" => Ok(Self::Binary),
+            "vertical" => Ok(Self::Vertical),
+            _ => anyhow::bail!(
+                "unknown reward {s:?}: use \"binary\" (R_b = 1 per pick) or \"vertical\" \
+                 (R_v = 1 + 2 z_pick)"
+            ),
+        }
+    }
+}
+
 /// The workspace box W_I.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
