@@ -370,6 +370,16 @@ mod tests {
             ),
             (64, 100_000, 100_000)
         );
+        let l = &paper.learner;
+        assert_eq!(
+            (l.learning_rate, l.gamma, l.tau, l.mask_bias, l.epsilon),
+            (1e-4, 0.99, 0.005, 100.0, 0.1)
+        );
+        assert_eq!(
+            (l.network.critics, l.network.width_divisor),
+            (2, 1),
+            "the paper's ResNet43-8s with K = 2"
+        );
         let quick = TrainConfig::preset("quick").unwrap();
         assert!(quick.learner.network.width_divisor > 1);
         // Keys a preset leaves out keep assets/replay.toml's values.
@@ -462,6 +472,15 @@ mod tests {
         let unknown = format!("{QUICK_PRESET}\n[extra]\nfoo = 1\n");
         let error = format!("{:#}", TrainConfig::from_toml(&unknown).unwrap_err());
         assert!(error.contains("extra"), "{error}");
+        let bad_learner = QUICK_PRESET.replace("\ntau = 0.01\n", "\ntau = 1.5\n");
+        let error = format!("{:#}", TrainConfig::from_toml(&bad_learner).unwrap_err());
+        assert!(error.contains("tau"), "{error}");
+        let unknown_learner = QUICK_PRESET.replace("\ntau = 0.01\n", "\ntau = 0.01\ntua = 1\n");
+        let error = format!(
+            "{:#}",
+            TrainConfig::from_toml(&unknown_learner).unwrap_err()
+        );
+        assert!(error.contains("tua"), "{error}");
         let bad_replay = QUICK_PRESET.replace("capacity = 10000", "capacity = -3");
         assert!(TrainConfig::from_toml(&bad_replay).is_err());
         let ratio_drift = QUICK_PRESET.replace("batch_size = 16", "batch_size = 32");

@@ -82,7 +82,7 @@ fn parse(version: u64, bytes: &[u8]) -> anyhow::Result<EncodedWeights<'_>> {
 mod tests {
     use std::time::{Duration, Instant};
 
-    use unload_learner::{Learner, LearnerConfig, Precision};
+    use unload_learner::{Learner, Precision};
 
     use super::*;
 
@@ -103,7 +103,9 @@ mod tests {
     fn an_actor_loads_weights_in_place_and_refuses_a_payload_that_arrived_corrupt() {
         let mut service = unload_replay::ReplayConfig::default().service;
         service.name = format!("unload-test/weights-ipc-{}", std::process::id());
-        let mut config = LearnerConfig::quick();
+        let mut config = crate::training_config::TrainConfig::preset("quick")
+            .unwrap()
+            .learner;
         config.network.width_divisor = 16;
         config.precision = Precision::Fp32;
         let first = Learner::new(config.clone())

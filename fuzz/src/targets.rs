@@ -102,21 +102,22 @@ pub fn checkpoint_tensors(data: &[u8]) -> bool {
     load_policy_weights(&dir).is_ok()
 }
 
-/// A training config file (and the replay and learner tables read on their own).
+/// A training config file (and the replay's config file read on its own).
 pub fn training_config(data: &[u8]) -> bool {
     let Ok(text) = std::str::from_utf8(data) else {
         return false;
     };
     let train = TrainConfig::from_toml(text).is_ok();
     let replay = ReplayConfig::from_toml_str(text).is_ok();
-    let learner = LearnerConfig::from_toml_str(text, "fuzz input").is_ok();
-    train || replay || learner
+    train || replay
 }
 
 /// The quick preset's learner with the smallest network (1 critic, width / 16): small
 /// seeds, so that the fuzzer's mutations reach every part of a file.
 pub(crate) fn tiny_learner() -> LearnerConfig {
-    let mut config = LearnerConfig::quick();
+    let mut config = TrainConfig::preset("quick")
+        .expect("the built-in quick preset")
+        .learner;
     config.network.critics = 1;
     config.network.width_divisor = 16;
     config

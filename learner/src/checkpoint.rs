@@ -446,13 +446,11 @@ fn checksum(path: &Path) -> anyhow::Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Precision;
 
     /// A small fresh learner whose counter says `updates`.
     fn learner(updates: u64) -> Learner {
-        let mut config = LearnerConfig::quick();
-        config.network.width_divisor = 16;
-        config.precision = Precision::Fp32;
+        let config: LearnerConfig =
+            toml::from_str(include_str!("../tests/small_learner.toml")).unwrap();
         let mut learner = Learner::new(config).unwrap();
         learner.updates = updates;
         learner

@@ -1,15 +1,8 @@
-//! Typed learner hyperparameters, loaded from the `[learner]` table of a training preset
-//! (`assets/train/*.toml`).
+//! Typed learner hyperparameters: the `[learner]` table of a training preset
+//! (`assets/train/*.toml`), which `unload_actors::training_config::TrainConfig` reads and validates.
 
-use std::path::Path;
-
-use anyhow::{Context, bail};
+use anyhow::bail;
 use serde::{Deserialize, Serialize};
-
-/// The paper's preset (`assets/train/paper.toml`), embedded as the default.
-pub const PAPER_TOML: &str = include_str!("../../assets/train/paper.toml");
-/// The 2-core CPU preset (`assets/train/quick.toml`).
-pub const QUICK_TOML: &str = include_str!("../../assets/train/quick.toml");
 
 /// Numeric precision of the forward and backward passes. Master weights and the Adam
 /// state are always fp32.
@@ -95,41 +88,7 @@ fn one_step() -> usize {
     1
 }
 
-#[derive(Deserialize)]
-struct Preset {
-    learner: LearnerConfig,
-}
-
 impl LearnerConfig {
-    /// The paper's hyperparameters.
-    pub fn paper() -> Self {
-        Self::from_toml_str(PAPER_TOML, "assets/train/paper.toml").expect("embedded paper preset")
-    }
-
-    /// The 2-core CPU preset (narrow network, small batch).
-    pub fn quick() -> Self {
-        Self::from_toml_str(QUICK_TOML, "assets/train/quick.toml").expect("embedded quick preset")
-    }
-
-    /// Parses the `[learner]` table of a preset (other tables are ignored) and validates
-    /// it; `origin` names the source in errors.
-    pub fn from_toml_str(text: &str, origin: &str) -> anyhow::Result<Self> {
-        let preset: Preset = toml::from_str(text)
-            .with_context(|| format!("{origin}: not a valid training preset ([learner] table)"))?;
-        preset
-            .learner
-            .validate()
-            .with_context(|| format!("{origin}: bad [learner] value"))?;
-        Ok(preset.learner)
-    }
-
-    /// Reads and validates a preset file.
-    pub fn from_file(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read training preset {}", path.display()))?;
-        Self::from_toml_str(&text, &path.display().to_string())
-    }
-
     /// Checks every value's range; the error names the key and the allowed range.
     pub fn validate(&self) -> anyhow::Result<()> {
         let open01 = |v: f64| v.is_finite() && v > 0.0 && v <= 1.0;

@@ -11,12 +11,10 @@ use unload_learner::{
 use unload_replay::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
 use unload_replay::{Batch, Transition, WorkspaceMask};
 
-/// Quick preset, width / 16, fp32 unless a test asks otherwise.
+/// The quick preset's learner on width / 16, batch 4, fp32 (`small_learner.toml`).
 fn small_config() -> LearnerConfig {
-    let mut config = LearnerConfig::quick();
-    config.network.width_divisor = 16;
-    config.batch_size = 4;
-    config.precision = Precision::Fp32;
+    let config: LearnerConfig = toml::from_str(include_str!("small_learner.toml")).unwrap();
+    config.validate().unwrap();
     config
 }
 
@@ -62,41 +60,6 @@ fn temp_dir(name: &str) -> std::path::PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-#[test]
-fn presets_parse_and_bad_values_are_named() {
-    let paper = LearnerConfig::paper();
-    assert_eq!(
-        (
-            paper.batch_size,
-            paper.learning_rate,
-            paper.gamma,
-            paper.tau,
-            paper.mask_bias,
-            paper.epsilon
-        ),
-        (64, 1e-4, 0.99, 0.005, 100.0, 0.1)
-    );
-    assert_eq!(
-        paper.network,
-        NetworkConfig {
-            critics: 2,
-            width_divisor: 1
-        }
-    );
-    assert!(LearnerConfig::quick().network.width_divisor >= 4);
-    let bad = unload_learner::config::PAPER_TOML.replace("tau = 0.005", "tau = 1.5");
-    let error = format!(
-        "{:#}",
-        LearnerConfig::from_toml_str(&bad, "bad.toml").unwrap_err()
-    );
-    assert!(
-        error.contains("tau") && error.contains("bad.toml"),
-        "{error}"
-    );
-    let unknown = unload_learner::config::PAPER_TOML.replace("tau = 0.005", "tau = 0.005\ntua = 1");
-    assert!(LearnerConfig::from_toml_str(&unknown, "x").is_err());
 }
 
 #[test]

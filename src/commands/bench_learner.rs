@@ -8,8 +8,9 @@ use std::process::Command;
 
 use anyhow::Context;
 use serde_json::{Value, json};
+use unload_actors::training_config::TrainConfig;
 use unload_learner::bench::{BenchSpec, measure};
-use unload_learner::{DeviceChoice, LearnerConfig, Precision};
+use unload_learner::{DeviceChoice, Precision};
 
 /// Arguments.
 #[derive(clap::Args)]
@@ -49,7 +50,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let mut config = LearnerConfig::paper();
+    let mut config = TrainConfig::preset("paper")?.learner;
     config.network.width_divisor = args.width_divisor;
     config.batch_size = args.batch;
     config.precision = match args.precision.as_str() {
