@@ -1,5 +1,8 @@
-//! A cursor over received bytes that reads little-endian numbers: every read checks the
-//! length, so a short or hostile message is an error, never a panic.
+//! Little-endian numbers from received bytes ([`LeReader`], a cursor over a message)
+//! or from a stream too large to hold ([`ReadLe`], a snapshot file): every read checks
+//! the length, so a short or hostile input is an error, never a panic.
+
+use std::io::Read;
 
 use anyhow::{bail, ensure};
 
@@ -82,6 +85,39 @@ impl<'a> LeReader<'a> {
     }
 }
 
+/// Little-endian numbers read from a stream; a short stream is an
+/// [`std::io::ErrorKind::UnexpectedEof`] error.
+pub trait ReadLe: Read {
+    /// The next `N` bytes.
+    fn le_bytes<const N: usize>(&mut self) -> std::io::Result<[u8; N]> {
+        let mut bytes = [0u8; N];
+        self.read_exact(&mut bytes)?;
+        Ok(bytes)
+    }
+
+    /// A little-endian u16.
+    fn le_u16(&mut self) -> std::io::Result<u16> {
+        self.le_bytes().map(u16::from_le_bytes)
+    }
+
+    /// A little-endian u32.
+    fn le_u32(&mut self) -> std::io::Result<u32> {
+        self.le_bytes().map(u32::from_le_bytes)
+    }
+
+    /// A little-endian u64.
+    fn le_u64(&mut self) -> std::io::Result<u64> {
+        self.le_bytes().map(u64::from_le_bytes)
+    }
+
+    /// A little-endian f64.
+    fn le_f64(&mut self) -> std::io::Result<f64> {
+        self.le_bytes().map(f64::from_le_bytes)
+    }
+}
+
+impl<R: Read + ?Sized> ReadLe for R {}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -101,5 +137,15 @@ mod tests {
         );
         assert_eq!(r.rest(), [9]);
         r.finish().unwrap();
+    }
+
+    #[test]
+    fn a_stream_reads_little_endian_and_a_short_one_is_an_eof_error() {
+        let bytes = [1, 0, 2, 0, 0, 0, 9];
+        let mut r = &bytes[..];
+        assert_eq!(r.le_u16().unwrap(), 1);
+        assert_eq!(r.le_u32().unwrap(), 2);
+        let error = r.le_u16().unwrap_err();
+        assert_eq!(error.kind(), std::io::ErrorKind::UnexpectedEof);
     }
 }

@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::config::ReplayParams;
 use crate::cow_chunks::CowChunks;
 use crate::frame_store::{Frame, FrameStore};
+use crate::le_reader::ReadLe;
 use crate::prioritized_replay::{Counters, PrioritizedReplay};
 use crate::priority_tree::PriorityTree;
 use crate::slot::Slot;
@@ -331,11 +332,11 @@ enum BodyError {
 
 fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedReplay, BodyError> {
     let invalid = |m: String| BodyError::Invalid(m);
-    let capacity = get_u64(r)? as usize;
-    let (alpha, beta_start, beta_end) = (get_f64(r)?, get_f64(r)?, get_f64(r)?);
-    let _anneal = get_u64(r)?;
-    let priority_epsilon = get_f64(r)?;
-    let _seed = get_u64(r)?;
+    let capacity = r.le_u64()? as usize;
+    let (alpha, beta_start, beta_end) = (r.le_f64()?, r.le_f64()?, r.le_f64()?);
+    let _anneal = r.le_u64()?;
+    let priority_epsilon = r.le_f64()?;
+    let _seed = r.le_u64()?;
     if capacity != config.capacity {
         return Err(BodyError::Mismatch {
             what: "replay.capacity",
@@ -353,7 +354,7 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
     let _ = (beta_start, beta_end);
     let mut c = [0u64; 8];
     for v in &mut c {
-        *v = get_u64(r)?;
+        *v = r.le_u64()?;
     }
     let counters = Counters {
         inserts: c[0],
@@ -366,27 +367,25 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
         rejected: 0,
     };
     let cursor = c[7] as usize;
-    let mut seed = [0u8; 32];
-    r.read_exact(&mut seed)?;
-    let stream = get_u64(r)?;
-    let mut pos = [0u8; 16];
-    r.read_exact(&mut pos)?;
+    let seed = r.le_bytes::<32>()?;
+    let stream = r.le_u64()?;
+    let position = u128::from_le_bytes(r.le_bytes()?);
     let mut rng = <ChaCha8Rng as rand::SeedableRng>::from_seed(seed);
     rng.set_stream(stream);
-    rng.set_word_pos(u128::from_le_bytes(pos));
+    rng.set_word_pos(position);
 
-    let actors = get_u64(r)?;
+    let actors = r.le_u64()?;
     if actors > u32::MAX as u64 {
         return Err(invalid(format!("{actors} actors")));
     }
     let mut last_next_obs = BTreeMap::new();
     let mut map_frames = Vec::new();
     for _ in 0..actors {
-        let (actor, frame) = (get_u32(r)?, get_u32(r)?);
+        let (actor, frame) = (r.le_u32()?, r.le_u32()?);
         last_next_obs.insert(actor, frame);
         map_frames.push(frame);
     }
-    let len = get_u64(r)? as usize;
+    let len = r.le_u64()? as usize;
     if len > capacity || cursor >= capacity || (len < capacity && cursor != len) {
         return Err(invalid(format!(
             "{len} transitions, cursor {cursor}, capacity {capacity}"
@@ -395,15 +394,15 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
     let mut slots = CowChunks::new();
     let mut tree = PriorityTree::new(capacity);
     for i in 0..len {
-        let (obs, next_obs, generation) = (get_u32(r)?, get_u32(r)?, get_u64(r)?);
+        let (obs, next_obs, generation) = (r.le_u32()?, r.le_u32()?, r.le_u64()?);
         let mut mask = [0u64; MASK_WORDS];
         for w in &mut mask {
-            *w = get_u64(r)?;
+            *w = r.le_u64()?;
         }
-        let (reward, discount) = (f32::from_bits(get_u32(r)?), f32::from_bits(get_u32(r)?));
-        let (action, step) = (get_u16(r)?, get_u16(r)?);
-        let (actor_id, episode_id, weight_version) = (get_u32(r)?, get_u64(r)?, get_u64(r)?);
-        let raw = get_f64(r)?;
+        let (reward, discount) = (f32::from_bits(r.le_u32()?), f32::from_bits(r.le_u32()?));
+        let (action, step) = (r.le_u16()?, r.le_u16()?);
+        let (actor_id, episode_id, weight_version) = (r.le_u32()?, r.le_u64()?, r.le_u64()?);
+        let raw = r.le_f64()?;
         if !(raw.is_finite() && raw >= priority_epsilon) {
             return Err(invalid(format!("priority {raw} of slot {i}")));
         }
@@ -424,7 +423,7 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
             weight_version,
         });
     }
-    let n_frames = get_u64(r)?;
+    let n_frames = r.le_u64()?;
     if n_frames > 2 * capacity as u64 + actors {
         return Err(invalid(format!(
             "{n_frames} frames for capacity {capacity}"
@@ -434,16 +433,16 @@ fn read_body(r: &mut impl Read, config: &ReplayParams) -> Result<PrioritizedRepl
     let mut refs = Vec::with_capacity(n_frames as usize);
     let mut frame: Box<Frame> = Box::new([0; OBS_BYTES]);
     for _ in 0..n_frames {
-        refs.push(get_u32(r)?);
+        refs.push(r.le_u32()?);
         r.read_exact(&mut frame[..])?;
         frames.push(*frame);
     }
-    let n_free = get_u64(r)?;
+    let n_free = r.le_u64()?;
     if n_free > n_frames {
         return Err(invalid(format!("{n_free} free of {n_frames} frames")));
     }
     let free = (0..n_free)
-        .map(|_| get_u32(r))
+        .map(|_| r.le_u32())
         .collect::<Result<Vec<_>, _>>()?;
     // Every reference must point at a frame whose count covers it.
     let mut counted = vec![0u32; n_frames as usize];
@@ -520,26 +519,4 @@ impl<R: Read> Read for CrcReader<'_, R> {
 
 fn put_u64(w: &mut impl Write, v: u64) -> std::io::Result<()> {
     w.write_all(&v.to_le_bytes())
-}
-
-fn get<const N: usize>(r: &mut impl Read) -> std::io::Result<[u8; N]> {
-    let mut b = [0u8; N];
-    r.read_exact(&mut b)?;
-    Ok(b)
-}
-
-fn get_u16(r: &mut impl Read) -> std::io::Result<u16> {
-    get(r).map(u16::from_le_bytes)
-}
-
-fn get_u32(r: &mut impl Read) -> std::io::Result<u32> {
-    get(r).map(u32::from_le_bytes)
-}
-
-fn get_u64(r: &mut impl Read) -> std::io::Result<u64> {
-    get(r).map(u64::from_le_bytes)
-}
-
-fn get_f64(r: &mut impl Read) -> std::io::Result<f64> {
-    get(r).map(f64::from_le_bytes)
 }
