@@ -14,6 +14,14 @@ use crate::weights::{
     stored_view,
 };
 
+impl PolicyWeights {
+    /// Parses [`PolicyWeights::to_bytes`] (or [`PolicyWeights::to_bytes_bf16`]) output
+    /// and validates it.
+    pub fn from_bytes(bytes: &[u8]) -> anyhow::Result<Self> {
+        EncodedWeights::parse(bytes)?.to_policy_weights()
+    }
+}
+
 /// [`PolicyWeights::encode`] output, parsed but not decoded: it borrows the values.
 pub struct EncodedWeights<'a> {
     /// Learner update count when exported.

@@ -7,7 +7,6 @@ use anyhow::{bail, ensure};
 use tch::Tensor;
 
 use crate::config::NetworkConfig;
-use crate::encoded_weights::EncodedWeights;
 use crate::networks::Architecture;
 
 /// One named fp32 tensor. Its values are row-major, except that a 4-d [O, I, H, W]
@@ -225,12 +224,6 @@ impl PolicyWeights {
         assert_eq!(w.at, w.out.len(), "weights encoding length");
         w.hasher.finalize()
     }
-
-    /// Parses [`PolicyWeights::to_bytes`] (or [`PolicyWeights::to_bytes_bf16`]) output
-    /// and validates it.
-    pub fn from_bytes(bytes: &[u8]) -> anyhow::Result<Self> {
-        EncodedWeights::parse(bytes)?.to_policy_weights()
-    }
 }
 
 /// `flat`, values in [`NamedTensor`] order, viewed as a tensor of `shape` (4-d: with
@@ -321,6 +314,7 @@ impl Writer<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::encoded_weights::EncodedWeights;
 
     fn weights() -> PolicyWeights {
         let network = NetworkConfig {
