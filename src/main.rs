@@ -47,26 +47,8 @@ enum Command {
     /// Benchmarks that print one JSON object.
     Bench {
         #[command(subcommand)]
-        target: BenchTarget,
+        target: unload_bench::Target,
     },
-}
-
-#[derive(Subcommand)]
-enum BenchTarget {
-    /// Simulator decisions per second on one core.
-    Sim(commands::bench_sim::Args),
-    /// The simulator driven from Python (unload_gym) against Rust alone; the vector env.
-    Python(commands::bench_python::Args),
-    /// Replay inserts, samples, updates, and iceoryx2 throughput.
-    Replay(commands::bench_replay::Args),
-    /// Learner update and action latency against PyTorch.
-    Learner(commands::bench_learner::Args),
-    /// What bf16 changes in a trained run's TD targets and priorities, against fp32.
-    Precision(commands::bench_precision::Args),
-    /// Actor scaling, send share, weights broadcast and training throughput, with real processes.
-    System(commands::bench_system::Args),
-    /// Remote-actor wire format: encode + decode cost and size per codec.
-    Transport(commands::bench_transport::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -84,15 +66,7 @@ fn main() -> std::process::ExitCode {
         Command::Actor(args) => commands::actor::run(args),
         Command::Learner(args) => commands::learner::run(args),
         Command::Bridge(args) => commands::bridge::run(args),
-        Command::Bench { target } => match target {
-            BenchTarget::Sim(args) => commands::bench_sim::run(args),
-            BenchTarget::Python(args) => commands::bench_python::run(args),
-            BenchTarget::Replay(args) => commands::bench_replay::run(args),
-            BenchTarget::Learner(args) => commands::bench_learner::run(args),
-            BenchTarget::Precision(args) => commands::bench_precision::run(args),
-            BenchTarget::System(args) => commands::bench_system::run(args),
-            BenchTarget::Transport(args) => commands::bench_transport::run(args),
-        },
+        Command::Bench { target } => unload_bench::run(target),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

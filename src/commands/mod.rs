@@ -3,14 +3,6 @@
 
 pub mod ablation;
 pub mod actor;
-pub mod bench_learner;
-pub mod bench_links;
-pub mod bench_precision;
-pub mod bench_python;
-pub mod bench_replay;
-pub mod bench_sim;
-pub mod bench_system;
-pub mod bench_transport;
 pub mod bridge;
 pub mod eval;
 pub mod generalize;

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use unload_replay::transport::ipc::IpcLearner;
 use unload_replay::{Batch, LearnerReplayClient, OBS_BYTES, Shutdown};
 
-use super::replay_actor::{synthetic_identity, synthetic_reward};
+use unload_actors::sample_transitions::{synthetic_identity, synthetic_reward};
 
 /// Arguments of `unload replay-learner`.
 #[derive(clap::Args)]

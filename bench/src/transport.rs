@@ -3,7 +3,7 @@
 //! bytes, encode and decode time, and the transitions per second a 1 and a 10 Gbit/s
 //! link carry (the smaller of what the link and one head core decoding allow). The
 //! baseline is the raw `Transition` (25,128 bytes) in the same run. Then the live
-//! links ([`super::bench_links`]): remote senders over Zenoh through a real bridge
+//! links ([`crate::links`]): remote senders over Zenoh through a real bridge
 //! into a real replay, against iceoryx2 senders, side by side.
 
 use std::time::{Duration, Instant};
@@ -87,7 +87,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let raw = size_of::<Transition>();
-    let links = super::bench_links::measure(ts.clone(), Duration::from_secs(args.seconds))?;
+    let links = crate::links::measure(ts.clone(), Duration::from_secs(args.seconds))?;
     if args.json {
         let mut report = serde_json::json!({
             "transitions": ts.len(),

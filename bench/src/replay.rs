@@ -13,7 +13,7 @@ use unload_replay::{
     Batch, BatchWriter, OBS_BYTES, PrioritizedReplay, ReplayConfig, SampleKey, SampledTransition,
 };
 
-use super::replay_actor::synthetic_transition;
+use unload_actors::sample_transitions::synthetic_transition;
 
 /// Arguments of `unload bench replay`.
 #[derive(clap::Args)]

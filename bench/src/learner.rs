@@ -121,7 +121,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// Runs the PyTorch reference and parses its JSON line; an error says how to set it up.
 fn torch_reference(args: &Args, threads: usize) -> anyhow::Result<Value> {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    // The workspace root, above this crate.
+    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let script = root.join("scripts/bench_learner_torch.py");
     let python = args
         .python

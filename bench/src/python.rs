@@ -4,7 +4,7 @@
 //! of N = 1, 2 and the core count against N separate Python-driven envs; and, as the
 //! machine's own ceiling for N = 2, the scripted episodes on two Rust threads at once.
 
-use super::bench_system::barred;
+use crate::system::barred;
 use anyhow::{Context, Result, ensure};
 use serde_json::{Value, json};
 use std::path::PathBuf;
