@@ -12,8 +12,8 @@ use unload_sim::seeds::held_out;
 use unload_sim::{SceneFamily, UnloadEnv};
 
 use crate::evaluation::{Evaluation, GreedyPolicy, evaluate};
-use crate::report::training_log::{LogRow, TrainingLog};
 use crate::training_config::TrainConfig;
+use unload_report::training_log::{LogRow, TrainingLog};
 
 /// Seeds of the evaluation episodes: fixed per run seed, held out of `family`'s range
 /// and so never a training seed.

@@ -14,10 +14,10 @@ use unload_replay::{Batch, LearnerReplayClient, ReplayProgress, Shutdown};
 use crate::evaluation::Evaluation;
 use crate::evaluator::Evaluator;
 use crate::metrics::LearnerMetrics;
-use crate::report::training_log::LogRow;
 use crate::run_state::RunState;
 use crate::training_config::TrainConfig;
 use crate::weights_source::WeightsPublisher;
+use unload_report::training_log::LogRow;
 
 /// What the run achieved, printed as JSON at the end.
 #[derive(Clone, Debug, Serialize, Deserialize)]

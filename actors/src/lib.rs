@@ -8,7 +8,6 @@
 //! - [`learning_loop::LearnerLoop`]: the one learner loop of every deployment.
 //! - [`processes`]: the actor and learner roles of a multi-process run.
 //! - [`launcher`]: `unload train --actors N`, the supervised multi-process run.
-//! - [`report`]: `metrics.csv` and `curves.png` of a run.
 
 pub mod ablation;
 pub mod actor;
@@ -22,7 +21,6 @@ pub mod metrics;
 pub mod n_step;
 pub mod processes;
 pub mod remote;
-pub mod report;
 pub mod run_lock;
 pub mod run_state;
 pub mod sample_transitions;

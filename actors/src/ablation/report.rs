@@ -9,8 +9,8 @@ use std::path::Path;
 use anyhow::Context;
 
 use super::{RunResult, VARIANTS, Variant};
-use crate::report::charts::{BoxGroup, Chart, Series, save_box_plot, save_line_charts};
-use crate::report::training_log::{LogRow, read_rows};
+use unload_report::charts::{BoxGroup, Chart, Series, save_box_plot, save_line_charts};
+use unload_report::training_log::{LogRow, read_rows};
 
 const HEADER: &str = "mask,reward,seed,env_steps,picks,outside_wi,wall_s";
 /// Points of the curves' common env-step grid.

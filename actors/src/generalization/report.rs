@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::Context;
 
 use super::Cell;
-use crate::report::charts::{BoxGroup, save_box_plot};
+use unload_report::charts::{BoxGroup, save_box_plot};
 
 const HEADER: &str = "policy,train_scene,eval_scene,checkpoint,episodes,picks,picks_min,picks_max,outside_wi,fallen,failures";
 

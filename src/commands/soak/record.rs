@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 use unload_actors::launcher::inspect::Role;
-use unload_actors::report::charts::{Chart, Series, save_line_charts};
+use unload_report::charts::{Chart, Series, save_line_charts};
 
 /// One sample: every process of the faulted run, and the IPC file counts.
 #[derive(Clone, Debug)]
