@@ -215,13 +215,6 @@ pub fn episode_seed(seed: u64, actor: u32, episode: u64) -> u64 {
     unload_sim::seeds::training(z ^ (z >> 31))
 }
 
-// The simulator's camera image and the replay's transition are one observation: a
-// build where they differ does not compile.
-const _: () = assert!(
-    unload_sim::OBS_SIZE == unload_replay::OBS_SIDE
-        && unload_sim::NUM_ACTIONS == unload_replay::NUM_ACTIONS
-);
-
 fn rgb_array(obs: &Observation) -> anyhow::Result<[u8; OBS_BYTES]> {
     obs.rgb.as_slice().try_into().map_err(|_| {
         anyhow::anyhow!(

@@ -6,7 +6,8 @@
 //! - [`python`]: the simulator driven from Python (`unload_gym`) against Rust alone.
 //! - [`replay`]: replay inserts, samples and updates, and iceoryx2 throughput.
 //! - [`learner`]: the learner's update and action latency against PyTorch.
-//! - [`precision`]: what bf16 changes in a trained run, against fp32.
+//! - [`precision`] and [`precision_effect`]: what bf16 changes in a trained run,
+//!   against fp32.
 //! - [`system`]: the whole system with real processes (replay, actors, weights, training).
 //! - [`transport`] and [`links`]: the remote actors' wire format and live Zenoh links.
 
@@ -15,6 +16,7 @@
 pub mod learner;
 pub mod links;
 pub mod precision;
+pub mod precision_effect;
 pub mod python;
 pub mod replay;
 pub mod sim;

@@ -5,8 +5,8 @@ use std::time::Instant;
 use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use unload_replay::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
-use unload_replay::{Batch, WorkspaceMask};
+use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
+use unload_types::{Batch, WorkspaceMask};
 
 use crate::config::LearnerConfig;
 use crate::learning::Learner;

@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail, ensure};
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
-use unload_replay::Fnv1a;
+use unload_types::Fnv1a;
 
 use crate::config::LearnerConfig;
 use crate::learning::Learner;

@@ -5,7 +5,7 @@
 
 use anyhow::{Context, bail, ensure};
 use tch::{Device, Kind, Tensor};
-use unload_replay::LeReader;
+use unload_types::LeReader;
 
 use crate::config::NetworkConfig;
 use crate::device::Layout;

@@ -3,8 +3,8 @@
 
 use anyhow::{Context, bail, ensure};
 use tch::{Kind, Tensor};
-use unload_replay::transition::NUM_ACTIONS;
-use unload_replay::{Batch, mask_bit};
+use unload_types::transition::NUM_ACTIONS;
+use unload_types::{Batch, mask_bit};
 
 use crate::adam::Adam;
 use crate::config::LearnerConfig;

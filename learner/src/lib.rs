@@ -13,7 +13,6 @@ pub mod learning;
 pub mod losses;
 pub mod networks;
 pub mod policy;
-pub mod precision_effect;
 pub mod weights;
 
 pub use adam::Adam;

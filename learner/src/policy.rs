@@ -4,8 +4,8 @@
 use anyhow::{bail, ensure};
 use rand::Rng;
 use tch::{Device, Kind, Tensor};
-use unload_replay::transition::{NUM_ACTIONS, OBS_BYTES};
-use unload_replay::{Transition, WorkspaceMask};
+use unload_types::transition::{NUM_ACTIONS, OBS_BYTES};
+use unload_types::{Transition, WorkspaceMask};
 
 use crate::config::{LearnerConfig, NetworkConfig};
 use crate::device::Runtime;

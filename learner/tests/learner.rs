@@ -8,8 +8,8 @@ use unload_learner::{
     ActorPolicy, Architecture, EncodedWeights, Learner, LearnerConfig, NetworkConfig,
     PolicyWeights, Precision, checkpoint_exists, load_policy_weights, read_meta,
 };
-use unload_replay::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
-use unload_replay::{Batch, Transition, WorkspaceMask};
+use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
+use unload_types::{Batch, Transition, WorkspaceMask};
 
 /// The quick preset's learner on width / 16, batch 4, fp32 (`small_learner.toml`).
 fn small_config() -> LearnerConfig {

@@ -15,12 +15,9 @@
 //! frame indices) + 48 bytes of tree per leaf (rounded up to a power of two): about
 //! 12.9 kB instead of the 25,128 bytes of a [`Transition`].
 
-pub mod batch;
 pub mod config;
 mod cow_chunks;
-mod fnv1a;
 mod frame_store;
-pub mod le_reader;
 pub mod metrics;
 pub mod prioritized_replay;
 mod priority_tree;
@@ -29,13 +26,10 @@ pub mod service;
 pub mod shutdown;
 mod slot;
 pub mod snapshot;
-pub mod transition;
 pub mod transport;
 
-pub use batch::{Batch, SampleKey};
+// The layouts the replay stores and sends, shared with the learner and the simulator.
 pub use config::{RateLimiterConfig, ReplayConfig, ReplayParams, ServiceConfig};
-pub use fnv1a::{Fnv1a, fnv1a};
-pub use le_reader::LeReader;
 pub use metrics::ReplayMetrics;
 pub use prioritized_replay::{
     BatchWriter, Counters, PrioritizedReplay, Rejected, SampledTransition,
@@ -48,6 +42,6 @@ pub use transition::{
     MASK_WORDS, NUM_ACTIONS, OBS_BYTES, OBS_SIDE, Transition, TransitionError, WorkspaceMask,
     mask_bit,
 };
-pub use transport::{
-    LearnerReplayClient, ReplayProgress, SampleRequest, ServerTransport, TransitionSink,
-};
+pub use transport::{LearnerReplayClient, SampleRequest, ServerTransport, TransitionSink};
+pub use unload_types::{Batch, Fnv1a, LeReader, ReplayProgress, SampleKey, fnv1a};
+pub use unload_types::{batch, le_reader, transition};

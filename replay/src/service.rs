@@ -5,13 +5,14 @@ use std::path::PathBuf;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use crate::ReplayProgress;
 use crate::config::{ReplayConfig, ServiceConfig};
 use crate::metrics::ReplayMetrics;
 use crate::prioritized_replay::{Counters, PrioritizedReplay};
 use crate::rate_limiter::RateLimiter;
 use crate::shutdown::Shutdown;
 use crate::snapshot::SnapshotError;
-use crate::transport::{ReplayProgress, SampleRequest, ServerTransport};
+use crate::transport::{SampleRequest, ServerTransport};
 
 /// The longest the loop sleeps between turns: a stop requested by another thread (which
 /// wakes nothing) is seen within this, and so is a peer that never notifies.

@@ -32,7 +32,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Policy>()?;
     m.add_function(wrap_pyfunction!(convert::held_out_seed, m)?)?;
     m.add_function(wrap_pyfunction!(convert::training_seed, m)?)?;
-    m.add("OBS_SIZE", unload_sim::OBS_SIZE)?;
+    m.add("OBS_SIZE", unload_sim::OBS_SIDE)?;
     m.add("NUM_ACTIONS", unload_sim::NUM_ACTIONS)?;
     let camera = unload_sim::camera::CameraConfig::default();
     m.add("MAX_DEPTH", camera.far())?;

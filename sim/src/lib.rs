@@ -25,7 +25,7 @@ pub mod seeds;
 
 pub use config::{EnvConfig, RewardKind, SceneFamily};
 pub use env::{
-    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIZE, Observation, StepInfo, StepResult, StepTimings,
+    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings,
     UnloadEnv, Workspace,
 };
 pub use policy::{Policy, PolicyKind};

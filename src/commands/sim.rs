@@ -7,7 +7,7 @@ use std::time::Instant;
 use unload_sim::episode_recorder::EpisodeRecorder;
 use unload_sim::rollout::run_episode;
 use unload_sim::{
-    Action, EnvConfig, EpisodeSummary, OBS_SIZE, PolicyKind, RewardKind, SceneFamily, StepResult,
+    Action, EnvConfig, EpisodeSummary, OBS_SIDE, PolicyKind, RewardKind, SceneFamily, StepResult,
     UnloadEnv,
 };
 
@@ -162,7 +162,7 @@ fn parse_actions(text: &str) -> Result<Vec<Action>> {
     let values: Vec<Value> = serde_json::from_str(text)
         .context("expected a JSON array of [u, v] pixel pairs, e.g. [[31, 5], [40, 6]]")?;
     let lines = element_lines(text);
-    let max = OBS_SIZE - 1;
+    let max = OBS_SIDE - 1;
     values
         .iter()
         .enumerate()

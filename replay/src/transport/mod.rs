@@ -9,7 +9,7 @@ pub mod ipc;
 use std::time::Duration;
 
 use crate::prioritized_replay::BatchWriter;
-use crate::{Batch, SampleKey, Transition};
+use crate::{Batch, ReplayProgress, SampleKey, Transition};
 
 /// Actor end: delivers transitions to the replay.
 pub trait TransitionSink: Send {
@@ -42,17 +42,6 @@ pub trait LearnerReplayClient: Send {
     /// Sends new priorities (|TD error|) for sampled keys; keys of evicted transitions
     /// are ignored by the replay.
     fn update_priorities(&mut self, keys: &[SampleKey], priorities: &[f32]) -> anyhow::Result<()>;
-}
-
-/// How far the whole system has got, as the replay counts it (lifetime counters,
-/// kept in snapshots): sent to the learner with every batch, so env steps, episodes
-/// and evaluation cadence are system-wide in every deployment.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct ReplayProgress {
-    /// Transitions inserted: environment steps of all actors.
-    pub inserts: u64,
-    /// Episode ends inserted: episodes of all actors.
-    pub episodes: u64,
 }
 
 /// A learner's request for one batch.

@@ -8,7 +8,7 @@ mod workspace;
 
 pub use reachability::{Reach, ReachMap};
 pub use types::{
-    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIZE, Observation, StepInfo, StepResult, StepTimings,
+    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings,
 };
 pub use unload_env::UnloadEnv;
 pub use workspace::Workspace;

@@ -2,7 +2,7 @@
 //! a parcel's front face inside W_I, whether the side pick's whole path can be planned
 //! from where the arm stands, and why not.
 
-use super::{OBS_SIZE, UnloadEnv};
+use super::{OBS_SIDE, UnloadEnv};
 use anyhow::{Context, Result, bail};
 use nalgebra::Point3;
 use std::collections::BTreeMap;
@@ -51,16 +51,16 @@ impl ReachMap {
     /// Writes the map as a PNG, each pixel a 4 x 4 square: green pickable, red not (orange
     /// when a link would go below the floor), grey no verdict.
     pub fn save_png(&self, path: &Path) -> Result<()> {
-        if self.pixels.len() != OBS_SIZE * OBS_SIZE {
+        if self.pixels.len() != OBS_SIDE * OBS_SIDE {
             bail!(
                 "a reachability map has {} pixels, expected {}",
                 self.pixels.len(),
-                OBS_SIZE * OBS_SIZE
+                OBS_SIDE * OBS_SIDE
             );
         }
-        let side = OBS_SIZE as u32 * PNG_SCALE;
+        let side = OBS_SIDE as u32 * PNG_SCALE;
         let image = image::RgbImage::from_fn(side, side, |x, y| {
-            let i = (y / PNG_SCALE) as usize * OBS_SIZE + (x / PNG_SCALE) as usize;
+            let i = (y / PNG_SCALE) as usize * OBS_SIDE + (x / PNG_SCALE) as usize;
             image::Rgb(match &self.pixels[i] {
                 Reach::NotFace => [60, 60, 60],
                 Reach::Pickable => [40, 200, 60],
@@ -82,7 +82,7 @@ impl UnloadEnv {
         else {
             bail!("no episode is running: call reset first");
         };
-        let pixels = (0..OBS_SIZE * OBS_SIZE)
+        let pixels = (0..OBS_SIDE * OBS_SIDE)
             .map(|i| {
                 let p = [0, 1, 2].map(|k| observation.xyz[3 * i + k]);
                 let id = observation.segmentation[i];

@@ -6,10 +6,9 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-/// Side of the square observation (pixels).
-pub const OBS_SIZE: usize = 64;
-/// Number of discrete actions: one per observation pixel.
-pub const NUM_ACTIONS: usize = OBS_SIZE * OBS_SIZE;
+// The observation's side and the action count: one definition for the simulator, the
+// replay and the learner.
+pub use unload_types::{NUM_ACTIONS, OBS_SIDE};
 
 /// What the agent sees before a decision. Pixel index = v * 64 + u (u = column, v = row,
 /// row 0 at the top).
@@ -57,19 +56,19 @@ impl Action {
     /// row beyond 63, which [`crate::UnloadEnv::step`] rejects.
     pub fn from_index(index: usize) -> Self {
         Self {
-            u: (index % OBS_SIZE) as u8,
-            v: (index / OBS_SIZE).min(usize::from(u8::MAX)) as u8,
+            u: (index % OBS_SIDE) as u8,
+            v: (index / OBS_SIDE).min(usize::from(u8::MAX)) as u8,
         }
     }
 
     /// The pixel index v * 64 + u.
     pub fn index(self) -> usize {
-        usize::from(self.v) * OBS_SIZE + usize::from(self.u)
+        usize::from(self.v) * OBS_SIDE + usize::from(self.u)
     }
 
     /// Whether the pixel lies in the 64 x 64 image.
     pub fn is_valid(self) -> bool {
-        usize::from(self.u) < OBS_SIZE && usize::from(self.v) < OBS_SIZE
+        usize::from(self.u) < OBS_SIDE && usize::from(self.v) < OBS_SIDE
     }
 }
 

@@ -1,7 +1,7 @@
 //! [`UnloadEnv`]: reset / step over the physics scene, the arm and the camera.
 
 use super::{
-    Action, EpisodeSummary, OBS_SIZE, Observation, StepInfo, StepResult, StepTimings, Workspace,
+    Action, EpisodeSummary, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings, Workspace,
 };
 use crate::camera::{Camera, Frame, SceneBox};
 use crate::config::EnvConfig;
@@ -88,10 +88,10 @@ impl UnloadEnv {
     pub fn step(&mut self, action: Action) -> Result<StepResult> {
         ensure!(
             action.is_valid(),
-            "action ({}, {}) is outside the {OBS_SIZE} x {OBS_SIZE} image: u and v must be 0..{}",
+            "action ({}, {}) is outside the {OBS_SIDE} x {OBS_SIDE} image: u and v must be 0..{}",
             action.u,
             action.v,
-            OBS_SIZE - 1
+            OBS_SIDE - 1
         );
         if self.done {
             bail!("the episode has ended: call reset before stepping again");

@@ -17,7 +17,7 @@
 //! 4. The action is the face's pixel nearest to its centroid (u, v).
 
 use super::Policy;
-use crate::env::{Action, NUM_ACTIONS, OBS_SIZE, Observation};
+use crate::env::{Action, NUM_ACTIONS, OBS_SIDE, Observation};
 
 /// Largest step along x between neighbouring points of one front face (m).
 const FLAT: f32 = 0.03;
@@ -53,10 +53,10 @@ fn color(observation: &Observation, i: usize) -> [f32; 3] {
 
 /// The right and lower neighbours of pixel `i`.
 fn forward_neighbours(i: usize) -> impl Iterator<Item = usize> {
-    let (u, v) = (i % OBS_SIZE, i / OBS_SIZE);
+    let (u, v) = (i % OBS_SIDE, i / OBS_SIDE);
     [
-        (u + 1 < OBS_SIZE).then_some(i + 1),
-        (v + 1 < OBS_SIZE).then_some(i + OBS_SIZE),
+        (u + 1 < OBS_SIDE).then_some(i + 1),
+        (v + 1 < OBS_SIDE).then_some(i + OBS_SIDE),
     ]
     .into_iter()
     .flatten()
@@ -64,8 +64,8 @@ fn forward_neighbours(i: usize) -> impl Iterator<Item = usize> {
 
 /// The 4-neighbours of pixel `i`.
 fn neighbours(i: usize) -> impl Iterator<Item = usize> {
-    let (u, v) = (i % OBS_SIZE, i / OBS_SIZE);
-    [(u > 0).then(|| i - 1), (v > 0).then(|| i - OBS_SIZE)]
+    let (u, v) = (i % OBS_SIDE, i / OBS_SIDE);
+    [(u > 0).then(|| i - 1), (v > 0).then(|| i - OBS_SIDE)]
         .into_iter()
         .flatten()
         .chain(forward_neighbours(i))

@@ -11,17 +11,17 @@ pub use random::{RandomPolicy, SafeRandomPolicy};
 pub use scripted::ScriptedPolicy;
 
 use crate::config::ScriptedConfig;
-use crate::env::{Action, OBS_SIZE, Observation};
+use crate::env::{Action, OBS_SIDE, Observation};
 use std::str::FromStr;
 
 /// The pixel of a face (pixel indices, at least one) nearest to its centroid raised by
 /// `rows_above` rows: the aim itself when it lies on the face.
 fn aim_at_face(pixels: &[usize], rows_above: f32) -> Action {
     let n = pixels.len() as f32;
-    let u = pixels.iter().map(|&i| (i % OBS_SIZE) as f32).sum::<f32>() / n;
-    let v = pixels.iter().map(|&i| (i / OBS_SIZE) as f32).sum::<f32>() / n - rows_above;
+    let u = pixels.iter().map(|&i| (i % OBS_SIDE) as f32).sum::<f32>() / n;
+    let v = pixels.iter().map(|&i| (i / OBS_SIDE) as f32).sum::<f32>() / n - rows_above;
     let distance = |i: usize| {
-        let (du, dv) = ((i % OBS_SIZE) as f32 - u, (i / OBS_SIZE) as f32 - v);
+        let (du, dv) = ((i % OBS_SIDE) as f32 - u, (i / OBS_SIDE) as f32 - v);
         du * du + dv * dv
     };
     let best = pixels

@@ -34,17 +34,9 @@ use iceoryx2::prelude::*;
 
 use crate::config::ReplayConfig;
 use crate::fnv1a;
-use crate::{MASK_WORDS, OBS_BYTES, SampleKey, Transition, WorkspaceMask};
+use crate::{MASK_WORDS, OBS_BYTES, Transition};
 
 type Svc = ipc_threadsafe::Service;
-
-// SAFETY: plain `repr(C)` data without pointers or references; every bit pattern of
-// the fields is valid.
-unsafe impl ZeroCopySend for Transition {}
-// SAFETY: as above.
-unsafe impl ZeroCopySend for WorkspaceMask {}
-// SAFETY: as above.
-unsafe impl ZeroCopySend for SampleKey {}
 
 /// How peers use the services (2: every sender notifies the receiver's wake event),
 /// part of the fingerprint: a peer of another build that would not wake the replay is

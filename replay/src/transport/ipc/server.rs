@@ -18,9 +18,10 @@ use super::messages::{
     STATUS_OK, STATUS_TOO_LARGE,
 };
 use super::services::{Services, has_subscribers, nap, send_header_only, token};
+use crate::ReplayProgress;
 use crate::config::ReplayConfig;
 use crate::prioritized_replay::{BatchWriter, SampledTransition};
-use crate::transport::{ReplayProgress, SampleRequest, ServerTransport};
+use crate::transport::{SampleRequest, ServerTransport};
 use crate::{OBS_BYTES, SampleKey, Transition};
 
 /// A sender not heard from for this long is forgotten (its counts restart if it

@@ -129,7 +129,7 @@ pub struct TransitionError {
 
 /// The checks of [`Transition::check`] on the fields a stored transition keeps (all
 /// but the initial priority), for what a snapshot holds.
-pub(crate) fn check_stored(
+pub fn check_stored(
     actor_id: u32,
     episode_id: u64,
     step: u16,

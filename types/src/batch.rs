@@ -13,6 +13,17 @@ pub struct SampleKey {
     pub generation: u64,
 }
 
+/// How far the whole system has got, as the replay counts it (lifetime counters,
+/// kept in snapshots): sent to the learner with every batch, so env steps, episodes
+/// and evaluation cadence are system-wide in every deployment.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ReplayProgress {
+    /// Transitions inserted: environment steps of all actors.
+    pub inserts: u64,
+    /// Episode ends inserted: episodes of all actors.
+    pub episodes: u64,
+}
+
 /// `len` transitions laid out field by field (structure of arrays).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Batch {
@@ -30,10 +41,10 @@ pub struct Batch {
     pub discounts: Vec<f32>,
     /// Importance-sampling weights w_i, max-normalised; all ones under uniform sampling.
     pub weights: Vec<f32>,
-    /// Keys for [`crate::PrioritizedReplay::update_priorities`].
+    /// Keys of the sampled transitions, for the replay's priority updates.
     pub keys: Vec<SampleKey>,
     /// The system's progress when the batch was drawn.
-    pub progress: crate::transport::ReplayProgress,
+    pub progress: ReplayProgress,
 }
 
 impl Batch {

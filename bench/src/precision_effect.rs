@@ -7,9 +7,7 @@ use std::path::Path;
 use serde::Serialize;
 use unload_replay::PrioritizedReplay;
 
-use crate::checkpoint::read_meta;
-use crate::config::Precision;
-use crate::learning::Learner;
+use unload_learner::{Learner, Precision, read_meta};
 
 /// Differences between the bf16 and the fp32 passes over the same batches.
 #[derive(Clone, Debug, PartialEq, Serialize)]

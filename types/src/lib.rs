@@ -1,0 +1,35 @@
+//! What the simulator, the replay and the learner share, and nothing of what they do:
+//! the layout of a transition and of a sampled batch, the observation constants, the
+//! little-endian readers every decoder of received bytes uses, and FNV-1a.
+//!
+//! With the `iceoryx2` feature the transition types are zero-copy iceoryx2 payloads.
+
+#![warn(missing_docs)]
+
+pub mod batch;
+pub mod fnv1a;
+pub mod le_reader;
+pub mod transition;
+
+pub use batch::{Batch, ReplayProgress, SampleKey};
+pub use fnv1a::{Fnv1a, fnv1a};
+pub use le_reader::{LeReader, ReadLe};
+pub use transition::{
+    MASK_WORDS, NUM_ACTIONS, OBS_BYTES, OBS_SIDE, Transition, TransitionError, WorkspaceMask,
+    check_stored, mask_bit,
+};
+
+#[cfg(feature = "iceoryx2")]
+mod zero_copy {
+    use iceoryx2::prelude::ZeroCopySend;
+
+    use super::{SampleKey, Transition, WorkspaceMask};
+
+    // SAFETY: plain `repr(C)` data without pointers or references; every bit pattern of
+    // the fields is valid.
+    unsafe impl ZeroCopySend for Transition {}
+    // SAFETY: as above.
+    unsafe impl ZeroCopySend for WorkspaceMask {}
+    // SAFETY: as above.
+    unsafe impl ZeroCopySend for SampleKey {}
+}
