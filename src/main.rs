@@ -72,7 +72,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("error: {error:#}");
-            std::process::ExitCode::from(unload_actors::start_failure::exit_code(&error))
+            std::process::ExitCode::from(unload_deployment::start_failure::exit_code(&error))
         }
     }
 }

@@ -11,9 +11,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use unload_actors::launcher::inspect::{Role, run_processes};
-use unload_actors::launcher::metric_sum;
 use unload_actors::training_config::TrainConfig;
+use unload_deployment::launcher::inspect::{Role, run_processes};
+use unload_deployment::launcher::metric_sum;
 use unload_replay::PrioritizedReplay;
 
 mod common;

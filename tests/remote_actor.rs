@@ -7,9 +7,9 @@
 
 use std::sync::Mutex;
 use std::time::Duration;
-use unload_actors::launcher::inspect::Role;
-use unload_actors::remote::wire::{self, Hello, Refusal, WeightsRequest};
 use unload_actors::training_config::TrainConfig;
+use unload_deployment::launcher::inspect::Role;
+use unload_remote::wire::{self, Hello, Refusal, WeightsRequest};
 use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};
 

@@ -18,13 +18,11 @@ use remote::{
     Hostile, Netns, Proc, assert_no_malformed_message, assert_ran_on, get, isolated, labelled,
     metric, remote_host, run_head, still_running, wait_for,
 };
-use unload_actors::launcher::{metric_sum, metrics_address};
-use unload_actors::remote::learner_wire::{
-    SampleAsk, encode_priorities, encode_publish, encode_sample,
-};
-use unload_actors::remote::wire::Refusal;
 use unload_actors::training_config::TrainConfig;
+use unload_deployment::launcher::{metric_sum, metrics_address};
 use unload_learner::Learner;
+use unload_remote::learner_wire::{SampleAsk, encode_priorities, encode_publish, encode_sample};
+use unload_remote::wire::Refusal;
 use unload_replay::SampleKey;
 use unload_replay::transport::ipc::config_fingerprint;
 

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use unload_actors::launcher::inspect::{Role, ipc_files, run_processes};
+use unload_deployment::launcher::inspect::{Role, ipc_files, run_processes};
 
 /// The pid of the run's learner process, if one lives.
 fn learner_pid(out: &Path) -> Option<u32> {

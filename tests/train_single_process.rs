@@ -2,10 +2,10 @@
 //! writes its metrics and curves, its Q map ranks successful picks above failed ones
 //! (only updates give that), and `--resume` continues from the checkpoint.
 
-use unload_actors::builder::{RunOptions, train_single_process};
 use unload_actors::evaluation::evaluate;
 use unload_actors::evaluator::evaluation_seeds;
 use unload_actors::training_config::TrainConfig;
+use unload_deployment::builder::{RunOptions, train_single_process};
 use unload_learner::Learner;
 use unload_sim::policy::{Policy, RandomPolicy, SafeRandomPolicy};
 use unload_sim::{EnvConfig, UnloadEnv};

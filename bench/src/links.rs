@@ -13,14 +13,14 @@ use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
-use unload_actors::remote::bridge::run_bridge;
-use unload_actors::remote::link::HeadLink;
-use unload_actors::remote::sink::ZenohSink;
-use unload_actors::remote::weights::ZenohWeightsIn;
 use unload_actors::training_config::TrainConfig;
-use unload_actors::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
+use unload_deployment::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use unload_learner::{Learner, PolicyWeights};
+use unload_remote::bridge::run_bridge;
+use unload_remote::link::HeadLink;
+use unload_remote::sink::ZenohSink;
+use unload_remote::weights::ZenohWeightsIn;
 use unload_replay::transport::ipc::{IpcServer, IpcSink, cleanup_stale};
 use unload_replay::{ReplayService, ServerTransport, Shutdown, Transition, TransitionSink};
 

@@ -9,7 +9,7 @@
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use unload_actors::remote::wire::{decode_chunk_body, decode_chunk_header, encode_chunk};
+use unload_remote::wire::{decode_chunk_body, decode_chunk_header, encode_chunk};
 use unload_replay::LeReader;
 use unload_replay::Transition;
 

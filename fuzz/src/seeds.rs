@@ -3,15 +3,15 @@
 
 use anyhow::Context;
 use std::path::Path;
-use unload_actors::remote::learner_wire::{
-    SampleAsk, encode_batch, encode_priorities, encode_publish, encode_sample,
-};
-use unload_actors::remote::wire::{
-    Hello, Refusal, WeightsRequest, encode_chunk, encode_hello, encode_weights_request,
-};
 use unload_actors::sample_transitions;
 use unload_actors::training_config::TrainConfig;
 use unload_learner::Learner;
+use unload_remote::learner_wire::{
+    SampleAsk, encode_batch, encode_priorities, encode_publish, encode_sample,
+};
+use unload_remote::wire::{
+    Hello, Refusal, WeightsRequest, encode_chunk, encode_hello, encode_weights_request,
+};
 use unload_replay::PrioritizedReplay;
 use unload_replay::transport::ipc::config_fingerprint;
 

@@ -1,14 +1,14 @@
 //! The targets themselves.
 
 use std::path::PathBuf;
-use unload_actors::remote::learner_wire::{
-    decode_batch, decode_learner_header, decode_priorities, decode_sample,
-};
-use unload_actors::remote::wire::{
-    Kind, Refusal, decode_chunk_body, decode_chunk_header, decode_hello, decode_weights_request,
-};
 use unload_actors::training_config::TrainConfig;
 use unload_learner::{Architecture, LearnerConfig, PolicyWeights, load_policy_weights, read_meta};
+use unload_remote::learner_wire::{
+    decode_batch, decode_learner_header, decode_priorities, decode_sample,
+};
+use unload_remote::wire::{
+    Kind, Refusal, decode_chunk_body, decode_chunk_header, decode_hello, decode_weights_request,
+};
 use unload_replay::{Batch, LeReader, PrioritizedReplay, ReplayConfig};
 
 /// The replay's `service.max_batch` and `replay.capacity` the Zenoh decoders check against.

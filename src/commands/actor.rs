@@ -6,10 +6,10 @@
 
 use std::path::PathBuf;
 
-use unload_actors::processes::{ActorRole, run_actor_process};
-use unload_actors::remote::actor::run_remote_actor;
-use unload_actors::run_lock::RunLock;
-use unload_actors::start_failure::start_failed;
+use unload_deployment::processes::{ActorRole, run_actor_process};
+use unload_deployment::run_lock::RunLock;
+use unload_deployment::start_failure::start_failed;
+use unload_remote::actor::run_remote_actor;
 
 use super::role::Started;
 

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use unload_actors::remote::bridge::run_bridge;
+use unload_remote::bridge::run_bridge;
 use unload_replay::Shutdown;
 
 /// Arguments of `unload bridge`.

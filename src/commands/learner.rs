@@ -7,10 +7,10 @@
 
 use std::path::PathBuf;
 
-use unload_actors::processes::{LearnerRole, run_learner_process};
-use unload_actors::remote::learner::run_remote_learner;
-use unload_actors::run_lock::RunLock;
-use unload_actors::start_failure::start_failed;
+use unload_deployment::processes::{LearnerRole, run_learner_process};
+use unload_deployment::run_lock::RunLock;
+use unload_deployment::start_failure::start_failed;
+use unload_remote::learner::run_remote_learner;
 
 use super::role::Started;
 

@@ -12,10 +12,10 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// A process killed when the test ends.
-pub use unload_actors::launcher::ChildGuard as Proc;
-use unload_actors::launcher::inspect::{Role, run_processes};
-use unload_actors::launcher::metric_sum;
-use unload_actors::remote::wire::Refusal;
+pub use unload_deployment::launcher::ChildGuard as Proc;
+use unload_deployment::launcher::inspect::{Role, run_processes};
+use unload_deployment::launcher::metric_sum;
+use unload_remote::wire::Refusal;
 use zenoh::Wait;
 
 pub const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
@@ -363,11 +363,9 @@ pub struct Hostile {
 impl Hostile {
     /// Connects to the head on loopback `port`.
     pub fn connect(port: u16) -> Self {
-        let session = unload_actors::remote::connect(
-            &format!("tcp/127.0.0.1:{port}"),
-            Duration::from_secs(60),
-        )
-        .unwrap();
+        let session =
+            unload_remote::connect(&format!("tcp/127.0.0.1:{port}"), Duration::from_secs(60))
+                .unwrap();
         Self { session }
     }
 
@@ -375,7 +373,7 @@ impl Hostile {
     pub fn ask(&self, service: &str, payload: Vec<u8>) -> Result<Vec<u8>, Option<Refusal>> {
         let replies = self
             .session
-            .get(unload_actors::remote::key(service))
+            .get(unload_remote::key(service))
             .payload(payload)
             .timeout(Duration::from_secs(20))
             .wait()

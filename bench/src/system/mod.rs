@@ -28,10 +28,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde_json::{Value, json};
-use unload_actors::launcher::{ChildGuard, metric_sum, metrics_address, scrape};
 use unload_actors::training_config::TrainConfig;
-use unload_actors::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
+use unload_deployment::launcher::{ChildGuard, metric_sum, metrics_address, scrape};
+use unload_deployment::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use unload_learner::{ActorPolicy, EncodedWeights, Learner, LearnerConfig, PolicyWeights};
 use unload_replay::transport::ipc::cleanup_stale;
 use unload_replay::{ReplayConfig, ServiceConfig, Shutdown};

@@ -12,13 +12,13 @@ use unload_replay::transport::ipc::{IpcLearner, IpcSink};
 use unload_replay::{LearnerReplayClient, Shutdown, TransitionSink};
 use unload_sim::UnloadEnv;
 
-use crate::actor::{Actor, ActorProgress, ActorSettings};
 use crate::builder::start_learner;
-use crate::learning_loop::{LearnerLoop, TrainSummary};
 use crate::start_failure::start_failed;
-use crate::training_config::TrainConfig;
 use crate::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
-use crate::weights_source::{WeightsPublisher, WeightsSource};
+use unload_actors::actor::{Actor, ActorProgress, ActorSettings};
+use unload_actors::learning_loop::{LearnerLoop, TrainSummary};
+use unload_actors::training_config::TrainConfig;
+use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
 
 /// What an actor process did (all its incarnations, when it keeps a state file).
 #[derive(Clone, Debug, Serialize, Deserialize)]

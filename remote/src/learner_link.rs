@@ -17,8 +17,8 @@ use super::learner_wire::{
 use super::link::{Answer, HeadLink, Pending};
 use super::sink::process_token;
 use super::wire::Refusal;
-use crate::training_config::TrainConfig;
-use crate::weights_source::WeightsPublisher;
+use unload_actors::training_config::TrainConfig;
+use unload_actors::weights_source::WeightsPublisher;
 
 /// What both ends share: the link, who we are, and how long the head may be silent.
 #[derive(Clone)]

@@ -31,9 +31,9 @@ use super::learner_host::{LEARNER_KEYS, LearnerHost};
 use super::peers::Peers;
 use super::queries::{Queries, serve_queries};
 use super::wire::{Refusal, decode_chunk_header, decode_hello, decode_weights_request};
-use crate::training_config::TrainConfig;
-use crate::weights_ipc::IpcWeightsIn;
-use crate::weights_source::WeightsSource;
+use unload_actors::training_config::TrainConfig;
+use unload_actors::weights_source::WeightsSource;
+use unload_deployment::weights_ipc::IpcWeightsIn;
 
 /// What the bridge did, printed when it stops.
 #[derive(Clone, Debug, Default, Serialize)]
@@ -187,7 +187,7 @@ fn hello(head: &Arc<Head>, query: Query) {
         eprintln!(
             "remote actor {} {}",
             hello.actor_id,
-            crate::launcher::metrics_line(&hello.metrics)
+            unload_deployment::launcher::metrics_line(&hello.metrics)
         );
     }
     let forwarder = Forwarder {

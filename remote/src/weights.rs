@@ -13,8 +13,8 @@ use zenoh::bytes::ZBytes;
 
 use super::link::{Answer, HeadLink};
 use super::wire::{WeightsRequest, encode_weights_request};
-use crate::training_config::TrainConfig;
-use crate::weights_source::WeightsSource;
+use unload_actors::training_config::TrainConfig;
+use unload_actors::weights_source::WeightsSource;
 
 /// A remote actor's [`WeightsSource`].
 pub struct ZenohWeightsIn {

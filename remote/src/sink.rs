@@ -17,7 +17,7 @@ use zenoh::bytes::ZBytes;
 
 use super::link::{Answer, Backoff, HeadLink, Pending};
 use super::wire::{Hello, MAX_CHUNK, Refusal, encode_chunk, encode_hello};
-use crate::training_config::TrainConfig;
+use unload_actors::training_config::TrainConfig;
 
 /// A remote actor's [`TransitionSink`].
 pub struct ZenohSink {
@@ -200,7 +200,7 @@ impl TransitionSink for ZenohSink {
 }
 
 impl Drop for ZenohSink {
-    /// Waits (at most [`DRAIN`]) for the chunks in flight to be answered, so a stopping
+    /// Waits (at most `DRAIN`) for the chunks in flight to be answered, so a stopping
     /// actor delivers what it sent; none is resent.
     fn drop(&mut self) {
         let deadline = Instant::now() + DRAIN;

@@ -27,9 +27,9 @@ use super::learner_wire::{
     LearnerHeader, decode_learner_header, decode_priorities, decode_sample, encode_batch,
 };
 use super::wire::{Kind, Refusal};
-use crate::training_config::TrainConfig;
-use crate::weights_ipc::IpcWeightsOut;
-use crate::weights_source::WeightsPublisher;
+use unload_actors::training_config::TrainConfig;
+use unload_actors::weights_source::WeightsPublisher;
+use unload_deployment::weights_ipc::IpcWeightsOut;
 
 /// The key expression of the learner's services.
 pub const LEARNER_KEYS: &str = "learner/*";

@@ -1,6 +1,6 @@
 //! The remote actor process (`unload actor --zenoh-connect tcp/HEAD:7447`): takes
 //! the run's config from the head, joins it over Zenoh and plays like a local actor
-//! (same [`crate::actor::Actor`]); it never touches shared memory.
+//! (same [`unload_actors::actor::Actor`]); it never touches shared memory.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -10,8 +10,8 @@ use unload_replay::Shutdown;
 use super::link::HeadLink;
 use super::sink::ZenohSink;
 use super::weights::ZenohWeightsIn;
-use crate::processes::{ActorProcessSummary, ActorRole, run_actor_with};
-use crate::training_config::TrainConfig;
+use unload_actors::training_config::TrainConfig;
+use unload_deployment::processes::{ActorProcessSummary, ActorRole, run_actor_with};
 
 /// Joins the head at `endpoint` as `role` and plays until `shutdown`; `metrics` is
 /// the `HOST:PORT` of this process's `/metrics` the head advertises (may be empty).

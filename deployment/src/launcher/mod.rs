@@ -24,17 +24,17 @@ use serde::Serialize;
 use tokio::signal::unix::{SignalKind, signal};
 use tokio::sync::{mpsc, watch};
 
-use crate::evaluation::Evaluation;
-use crate::learning_loop::TrainSummary;
 use crate::processes::{ActorProcessSummary, read_actor_progress};
 use crate::run_lock::RunLock;
-use crate::run_state::RunState;
-use crate::training_config::TrainConfig;
 pub use child_guard::ChildGuard;
 use observe::{Reading, write_targets};
 pub use observe::{metric_sum, scrape};
 use roles::{Event, RoleKind, RoleSpec, log_tail, supervise};
 pub use roles::{metrics_address, metrics_line};
+use unload_actors::evaluation::Evaluation;
+use unload_actors::learning_loop::TrainSummary;
+use unload_actors::run_state::RunState;
+use unload_actors::training_config::TrainConfig;
 
 static RESTARTS: LazyLock<IntCounterVec> = LazyLock::new(|| {
     register_int_counter_vec!(

@@ -11,12 +11,12 @@ use unload_replay::transport::in_process;
 use unload_replay::{ReplayMetrics, ReplayService, Shutdown};
 use unload_sim::UnloadEnv;
 
-use crate::actor::{Actor, ActorProgress, ActorSettings};
-use crate::learning_loop::{LearnerLoop, TrainSummary};
 use crate::run_lock::RunLock;
-use crate::run_state::RunState;
-use crate::training_config::TrainConfig;
-use crate::weights_broadcast::WeightsBroadcast;
+use unload_actors::actor::{Actor, ActorProgress, ActorSettings};
+use unload_actors::learning_loop::{LearnerLoop, TrainSummary};
+use unload_actors::run_state::RunState;
+use unload_actors::training_config::TrainConfig;
+use unload_actors::weights_broadcast::WeightsBroadcast;
 
 /// The replay's metrics in the default registry, registered once per process (a
 /// process may train more than once, e.g. resume in tests).

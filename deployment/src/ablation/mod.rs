@@ -15,9 +15,9 @@ use unload_replay::Shutdown;
 use unload_sim::RewardKind;
 
 use crate::builder::{RunOptions, train_single_process};
-use crate::evaluation::CheckpointPlayer;
 use crate::run_lock::RunLock;
-use crate::training_config::TrainConfig;
+use unload_actors::evaluation::CheckpointPlayer;
+use unload_actors::training_config::TrainConfig;
 
 pub use report::write_report;
 
