@@ -10,7 +10,7 @@
 //! - [`weights_source`]: how the learner's weights reach the actors (the in-process
 //!   [`weights_broadcast`] here; iceoryx2 and Zenoh in `unload-deployment` and
 //!   `unload-remote`).
-//! - [`metrics`]: the actors' Prometheus metrics; [`sample_transitions`]: transitions
+//! - [`metrics`]: the actors' and the learner loop's Prometheus metrics; [`sample_transitions`]: transitions
 //!   for benchmarks, tests and fuzz seeds.
 //!
 //! How the parts run (threads, processes, a supervised launcher) is `unload-deployment`.

@@ -1,4 +1,4 @@
-//! Prometheus metrics of the actors, labelled by actor id.
+//! Prometheus metrics of the actors (labelled by actor id) and of the learner loop.
 
 use std::sync::LazyLock;
 

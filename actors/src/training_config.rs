@@ -381,7 +381,18 @@ mod tests {
             "the paper's ResNet43-8s with K = 2"
         );
         let quick = TrainConfig::preset("quick").unwrap();
-        assert!(quick.learner.network.width_divisor > 1);
+        assert!(quick.learner.network.width_divisor >= 4);
+        // The learner crate's test fixture is this preset's learner, made smaller.
+        let mut small = quick.learner.clone();
+        small.network.width_divisor = 16;
+        small.batch_size = 4;
+        small.precision = unload_learner::Precision::Fp32;
+        let fixture: LearnerConfig =
+            toml::from_str(include_str!("../../learner/tests/small_learner.toml")).unwrap();
+        assert_eq!(
+            fixture, small,
+            "learner/tests/small_learner.toml drifted from quick"
+        );
         // Keys a preset leaves out keep assets/replay.toml's values.
         let defaults = unload_replay::ReplayConfig::default().service;
         assert_eq!(quick.replay.service.snapshot_period_s, 60);

@@ -1,8 +1,9 @@
 //! How the agent runs: as threads of one process ([`builder::train_single_process`]), as
 //! the actor and learner process roles ([`processes`]) over iceoryx2 ([`weights_ipc`]
 //! for the weights), and as a supervised multi-process run ([`launcher`]: `unload train
-//! --actors N`), one run per directory ([`run_lock`]); and the paper's [`ablation`],
-//! which runs the single-process builder per variant.
+//! --actors N`), one run per directory ([`run_lock`]), with the exit code that tells the
+//! launcher a role cannot start ([`start_failure`]); and the paper's [`ablation`], which
+//! runs the single-process builder per variant.
 
 pub mod ablation;
 pub mod builder;

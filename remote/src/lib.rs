@@ -1,5 +1,5 @@
-//! Remote actors over Zenoh: actors on other hosts join a run whose replay, learner
-//! and local actors share one host's iceoryx2 shared memory.
+//! Remote roles over Zenoh: actors (and a learner) on other hosts join a run whose
+//! replay and local roles share one host's iceoryx2 shared memory.
 //!
 //! - [`bridge`]: the head's end (`unload bridge`, started by `unload train
 //!   --zenoh-listen`): serves the run's config and the newest weights, accepts remote

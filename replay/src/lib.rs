@@ -1,6 +1,7 @@
 //! Ape-X prioritized experience replay (Horgan et al. 2018; Schaul et al. 2016).
 //!
-//! Knows the transition layout and nothing of networks or of the simulator.
+//! Knows the transition layout (from unload-types, re-exported here) and nothing of
+//! networks or of the simulator.
 //!
 //! - [`PrioritizedReplay`]: the data structure (FIFO ring, sum/min/max tree, IS
 //!   weights, (slot, generation) keys, snapshots).
@@ -28,7 +29,6 @@ mod slot;
 pub mod snapshot;
 pub mod transport;
 
-// The layouts the replay stores and sends, shared with the learner and the simulator.
 pub use config::{RateLimiterConfig, ReplayConfig, ReplayParams, ServiceConfig};
 pub use metrics::ReplayMetrics;
 pub use prioritized_replay::{
@@ -43,5 +43,7 @@ pub use transition::{
     mask_bit,
 };
 pub use transport::{LearnerReplayClient, SampleRequest, ServerTransport, TransitionSink};
+// The layouts the replay stores and sends, from unload-types (shared with the learner
+// and the simulator).
 pub use unload_types::{Batch, Fnv1a, LeReader, ReplayProgress, SampleKey, fnv1a};
 pub use unload_types::{batch, le_reader, transition};

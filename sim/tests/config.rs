@@ -50,3 +50,24 @@ fn bad_values_are_errors_that_name_the_field() {
     );
     assert!(error.contains("/nonexistent/scene.toml"), "{error}");
 }
+
+#[test]
+fn rewards_and_policies_parse_by_name_and_a_bad_name_lists_the_good_ones() {
+    use unload_sim::{PolicyKind, RewardKind};
+    assert_eq!("binary".parse::<RewardKind>().unwrap(), RewardKind::Binary);
+    assert_eq!(
+        "vertical".parse::<RewardKind>().unwrap(),
+        RewardKind::Vertical
+    );
+    let error = "height".parse::<RewardKind>().unwrap_err().to_string();
+    assert!(
+        error.contains("\"binary\"") && error.contains("\"vertical\""),
+        "{error}"
+    );
+    assert_eq!(
+        "random-safe".parse::<PolicyKind>().unwrap(),
+        PolicyKind::RandomSafe
+    );
+    let error = "greedy".parse::<PolicyKind>().unwrap_err().to_string();
+    assert!(error.contains("random-safe"), "{error}");
+}
