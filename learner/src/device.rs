@@ -99,19 +99,14 @@ impl Runtime {
         Ok(fresh)
     }
 
-    /// The strides of a tensor of `size` in this layout, exactly as libtorch makes them
-    /// (size-1 dimensions included: libtorch reads a layout's strides to choose its
-    /// convolution kernels).
+    /// The strides of a tensor of `size` in this layout.
     fn strides(&self, size: &[i64]) -> Vec<i64> {
-        if let (true, &[_, i, h, w]) = (self.channels_last, size) {
-            let (i, h, w) = (i.max(1), h.max(1), w.max(1));
-            return vec![i * h * w, 1, w * i, i];
-        }
-        let mut strides = vec![1; size.len()];
-        for k in (0..size.len().saturating_sub(1)).rev() {
-            strides[k] = strides[k + 1] * size[k + 1].max(1);
-        }
-        strides
+        let layout = if self.channels_last && size.len() == 4 {
+            Layout::ChannelsLast
+        } else {
+            Layout::RowMajor
+        };
+        layout.strides(size)
     }
 
     /// Observations (`n` HWC u8 images, 64x64x3) as the network input
@@ -164,27 +159,33 @@ pub enum Layout {
 }
 
 impl Layout {
+    /// The strides of a tensor of `size` (4-d for [`Layout::ChannelsLast`]) in this
+    /// layout, exactly as libtorch makes them (size-1 dimensions included: libtorch reads
+    /// a layout's strides to choose its convolution kernels).
+    pub fn strides(self, size: &[i64]) -> Vec<i64> {
+        if let (Self::ChannelsLast, &[_, i, h, w]) = (self, size) {
+            let (i, h, w) = (i.max(1), h.max(1), w.max(1));
+            return vec![i * h * w, 1, w * i, i];
+        }
+        let mut strides = vec![1; size.len()];
+        for k in (0..size.len().saturating_sub(1)).rev() {
+            strides[k] = strides[k + 1] * size[k + 1].max(1);
+        }
+        strides
+    }
+
     /// The layouts `t`'s strides agree with (both, when dimensions of size 1 make them
     /// the same; none for any other strides).
     pub fn of(t: &Tensor) -> Vec<Layout> {
-        let shape: Vec<i64> = t.size();
-        let strides = t.stride();
-        let agrees =
-            |expected: &[i64]| (0..shape.len()).all(|k| shape[k] <= 1 || strides[k] == expected[k]);
-        let mut row_major = vec![1; shape.len()];
-        for k in (0..shape.len().saturating_sub(1)).rev() {
-            row_major[k] = row_major[k + 1] * shape[k + 1];
-        }
-        let mut layouts = Vec::new();
-        if agrees(&row_major) {
-            layouts.push(Layout::RowMajor);
-        }
-        if let &[_, i, h, w] = shape.as_slice()
-            && agrees(&[i * h * w, 1, w * i, i])
-        {
-            layouts.push(Layout::ChannelsLast);
-        }
-        layouts
+        let (shape, strides) = (t.size(), t.stride());
+        let agrees = |layout: Layout| {
+            let expected = layout.strides(&shape);
+            (0..shape.len()).all(|k| shape[k] <= 1 || strides[k] == expected[k])
+        };
+        [Layout::RowMajor, Layout::ChannelsLast]
+            .into_iter()
+            .filter(|&layout| (layout == Layout::RowMajor || shape.len() == 4) && agrees(layout))
+            .collect()
     }
 }
 
