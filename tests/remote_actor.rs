@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 use unload_actors::training_config::TrainConfig;
 use unload_deployment::launcher::inspect::Role;
-use unload_remote::wire::{self, Hello, Refusal, WeightsRequest};
+use unload_remote::wire::{ActorMessage, Chunk, Hello, Refusal, WeightsRequest};
 use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};
 
@@ -90,6 +90,14 @@ fn a_remote_actor_trains_beside_a_local_one_and_rejoins_after_kill_9() {
     assert_no_malformed_message(&dir);
 }
 
+fn hello_bytes(fingerprint: u64, hello: &Hello) -> Vec<u8> {
+    ActorMessage::Hello(hello.clone()).encode(fingerprint)
+}
+
+fn chunk_bytes(fingerprint: u64, token: u64, seq: u64, ts: &[Transition], lz4: bool) -> Vec<u8> {
+    ActorMessage::Chunk(Chunk::pack(token, seq, ts, lz4)).encode(fingerprint)
+}
+
 fn transition(actor_id: u32) -> Transition {
     Transition {
         obs: [7; OBS_BYTES],
@@ -131,32 +139,29 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     };
 
     // A wrong config fingerprint.
-    let answer = peer.ask("hello", wire::encode_hello(fingerprint ^ 1, &hello(1)));
+    let answer = peer.ask("hello", hello_bytes(fingerprint ^ 1, &hello(1)));
     assert_eq!(answer, Err(Some(Refusal::ConfigMismatch)));
     // A real hello, then the same id from another process.
     let ok = wait_for(
         Duration::from_secs(60),
         "the hello of actor 200",
         &dir,
-        || {
-            peer.ask("hello", wire::encode_hello(fingerprint, &hello(1)))
-                .ok()
-        },
+        || peer.ask("hello", hello_bytes(fingerprint, &hello(1))).ok(),
     );
     assert_eq!(ok, 0u64.to_le_bytes());
     assert_eq!(
-        peer.ask("hello", wire::encode_hello(fingerprint, &hello(2))),
+        peer.ask("hello", hello_bytes(fingerprint, &hello(2))),
         Err(Some(Refusal::DuplicateId))
     );
     // A local actor's id.
     let mut local = hello(3);
     local.actor_id = 0;
     assert_eq!(
-        peer.ask("hello", wire::encode_hello(fingerprint, &local)),
+        peer.ask("hello", hello_bytes(fingerprint, &local)),
         Err(Some(Refusal::DuplicateId))
     );
     // Truncated, garbage, and invalid chunks.
-    let chunk = wire::encode_chunk(fingerprint, 1, 0, &[transition(200)], true);
+    let chunk = chunk_bytes(fingerprint, 1, 0, &[transition(200)], true);
     assert_eq!(
         peer.ask("chunk", chunk[..chunk.len() - 10].to_vec()),
         Err(Some(Refusal::Malformed))
@@ -172,18 +177,12 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     let mut bad = transition(200);
     bad.reward = f32::NAN;
     assert_eq!(
-        peer.ask(
-            "chunk",
-            wire::encode_chunk(fingerprint, 1, 0, &[bad], false)
-        ),
+        peer.ask("chunk", chunk_bytes(fingerprint, 1, 0, &[bad], false)),
         Err(Some(Refusal::Malformed))
     );
     let mixed = [transition(200), transition(201)];
     assert_eq!(
-        peer.ask(
-            "chunk",
-            wire::encode_chunk(fingerprint, 1, 0, &mixed, false)
-        ),
+        peer.ask("chunk", chunk_bytes(fingerprint, 1, 0, &mixed, false)),
         Err(Some(Refusal::Malformed))
     );
     // A chunk after a gap (the ones before it never came): refused, so the actor
@@ -191,7 +190,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     assert_eq!(
         peer.ask(
             "chunk",
-            wire::encode_chunk(fingerprint, 1, 1000, &[transition(200)], false)
+            chunk_bytes(fingerprint, 1, 1000, &[transition(200)], false)
         ),
         Err(Some(Refusal::OutOfOrder))
     );
@@ -199,7 +198,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     assert_eq!(
         peer.ask(
             "chunk",
-            wire::encode_chunk(fingerprint, 9, 0, &[transition(200)], false)
+            chunk_bytes(fingerprint, 9, 0, &[transition(200)], false)
         ),
         Err(Some(Refusal::UnknownActor))
     );
@@ -207,13 +206,11 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         peer.ask("weights", vec![1, 2, 3]),
         Err(Some(Refusal::Malformed))
     );
-    let request = wire::encode_weights_request(
-        fingerprint ^ 1,
-        WeightsRequest {
-            have: u64::MAX,
-            fp32: false,
-        },
-    );
+    let request = ActorMessage::WeightsRequest(WeightsRequest {
+        have: u64::MAX,
+        fp32: false,
+    })
+    .encode(fingerprint ^ 1);
     assert_eq!(
         peer.ask("weights", request),
         Err(Some(Refusal::ConfigMismatch))
@@ -243,7 +240,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         &dir,
         || (metric(&dir, "bridge", "bridge_remote_dropped_total")? >= 1.0).then_some(()),
     );
-    let again = peer.ask("hello", wire::encode_hello(fingerprint, &hello(2)));
+    let again = peer.ask("hello", hello_bytes(fingerprint, &hello(2)));
     assert_eq!(again, Ok(0u64.to_le_bytes().to_vec()));
     let said = [
         "differs from the head's",

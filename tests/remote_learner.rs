@@ -21,8 +21,7 @@ use remote::{
 use unload_actors::training_config::TrainConfig;
 use unload_deployment::launcher::{metric_sum, metrics_address};
 use unload_learner::Learner;
-use unload_remote::learner_wire::{SampleAsk, encode_priorities, encode_publish, encode_sample};
-use unload_remote::wire::Refusal;
+use unload_remote::wire::{LearnerMessage, LearnerRequest, Refusal, SampleAsk};
 use unload_replay::SampleKey;
 use unload_replay::transport::ipc::config_fingerprint;
 
@@ -100,6 +99,15 @@ fn a_remote_learner_trains_the_head_and_resumes_after_kill_9() {
     assert!(!head_log.contains("learner crashed"), "{head_log}");
 }
 
+/// The bytes of `message` from learner `token` of a run of fingerprint `fp`.
+fn request(fp: u64, token: u64, message: LearnerMessage<'_>) -> Vec<u8> {
+    LearnerRequest { token, message }.encode(fp)
+}
+
+fn encode_sample(fp: u64, token: u64, ask: SampleAsk) -> Vec<u8> {
+    request(fp, token, LearnerMessage::Sample(ask))
+}
+
 #[test]
 fn hostile_learner_messages_are_refused_counted_and_the_head_runs_on() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -151,13 +159,22 @@ fn hostile_learner_messages_are_refused_counted_and_the_head_runs_on() {
         generation: 0,
     };
     let priorities = |keys: &[SampleKey], values: &[f32]| {
-        peer.ask("learner/priorities", encode_priorities(fp, 1, keys, values))
+        let message = LearnerMessage::Priorities {
+            keys: keys.into(),
+            priorities: values.into(),
+        };
+        peer.ask("learner/priorities", request(fp, 1, message))
     };
     assert_eq!(priorities(&[key(0)], &[f32::NAN]), malformed);
     assert_eq!(priorities(&[key(u32::MAX)], &[1.0]), malformed);
     assert_eq!(priorities(&[key(0)], &[1.0]), Ok(Vec::new()));
     // Weights: garbage, another network, a NaN; then good ones.
-    let publish = |blob: &[u8]| peer.ask("learner/publish", encode_publish(fp, 1, blob));
+    let publish = |blob: &[u8]| {
+        peer.ask(
+            "learner/publish",
+            request(fp, 1, LearnerMessage::Publish(blob)),
+        )
+    };
     assert_eq!(publish(&[1, 2, 3]), malformed);
     let mut other = config.learner.clone();
     other.network.width_divisor *= 2;

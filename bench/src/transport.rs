@@ -9,8 +9,7 @@
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use unload_remote::wire::{decode_chunk_body, decode_chunk_header, encode_chunk};
-use unload_replay::LeReader;
+use unload_remote::wire::{ActorMessage, Chunk};
 use unload_replay::Transition;
 
 /// Arguments of `unload bench transport`.
@@ -49,14 +48,15 @@ fn measure(ts: &[Transition], chunk: usize, lz4: bool, passes: usize) -> anyhow:
         let start = Instant::now();
         let messages: Vec<Vec<u8>> = ts
             .chunks(chunk)
-            .map(|c| encode_chunk(0, 0, 0, c, lz4))
+            .map(|c| ActorMessage::Chunk(Chunk::pack(0, 0, c, lz4)).encode(0))
             .collect();
         encode = encode.min(start.elapsed().as_secs_f64());
         let start = Instant::now();
         for message in &messages {
-            let mut r = LeReader::new(message);
-            let (_, header) = decode_chunk_header(&mut r)?;
-            std::hint::black_box(decode_chunk_body(&mut r, &header)?);
+            let ActorMessage::Chunk(chunk) = ActorMessage::decode(message, 0)? else {
+                anyhow::bail!("a chunk decoded as another message");
+            };
+            std::hint::black_box(chunk.transitions()?);
         }
         decode = decode.min(start.elapsed().as_secs_f64());
         bytes = messages.iter().map(Vec::len).sum();

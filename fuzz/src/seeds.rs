@@ -6,11 +6,9 @@ use std::path::Path;
 use unload_actors::sample_transitions;
 use unload_actors::training_config::TrainConfig;
 use unload_learner::Learner;
-use unload_remote::learner_wire::{
-    SampleAsk, encode_batch, encode_priorities, encode_publish, encode_sample,
-};
 use unload_remote::wire::{
-    Hello, Refusal, WeightsRequest, encode_chunk, encode_hello, encode_weights_request,
+    ActorMessage, Chunk, Hello, LearnerMessage, LearnerRequest, Refusal, SampleAsk, WeightsRequest,
+    encode_batch,
 };
 use unload_replay::PrioritizedReplay;
 use unload_replay::transport::ipc::config_fingerprint;
@@ -29,31 +27,34 @@ pub fn write_all(corpus: &Path) -> anyhow::Result<()> {
     replay.insert_all(&transitions[..6]);
     let batch = replay.sample(BATCH).context("a batch of the seed replay")?;
 
-    let hello = Hello {
-        actor_id: 1,
-        token,
-        next_seq: 0,
-        metrics: "127.0.0.1:9102".into(),
-    };
-    let request = WeightsRequest {
-        have: 3,
-        fp32: false,
-    };
-    write(
-        corpus,
-        "zenoh_actor",
-        "hello",
-        &encode_hello(fingerprint, &hello),
-    )?;
-    write(
-        corpus,
-        "zenoh_actor",
-        "weights-request",
-        &encode_weights_request(fingerprint, request),
-    )?;
-    for (name, lz4) in [("chunk", false), ("chunk-lz4", true)] {
-        let chunk = encode_chunk(fingerprint, token, 0, &transitions[..3], lz4);
-        write(corpus, "zenoh_actor", name, &chunk)?;
+    let actor_messages = [
+        (
+            "hello",
+            ActorMessage::Hello(Hello {
+                actor_id: 1,
+                token,
+                next_seq: 0,
+                metrics: "127.0.0.1:9102".into(),
+            }),
+        ),
+        (
+            "weights-request",
+            ActorMessage::WeightsRequest(WeightsRequest {
+                have: 3,
+                fp32: false,
+            }),
+        ),
+        (
+            "chunk",
+            ActorMessage::Chunk(Chunk::pack(token, 0, &transitions[..3], false)),
+        ),
+        (
+            "chunk-lz4",
+            ActorMessage::Chunk(Chunk::pack(token, 0, &transitions[..3], true)),
+        ),
+    ];
+    for (name, message) in actor_messages {
+        write(corpus, "zenoh_actor", name, &message.encode(fingerprint))?;
     }
     write(
         corpus,
@@ -62,21 +63,29 @@ pub fn write_all(corpus: &Path) -> anyhow::Result<()> {
         &Refusal::Malformed.reply("bad chunk"),
     )?;
 
-    let ask = SampleAsk {
-        batch_size: BATCH as u32,
-        wait_ms: 100,
-    };
-    write(
-        corpus,
-        "zenoh_learner",
-        "sample",
-        &encode_sample(fingerprint, token, ask),
-    )?;
     let priorities = vec![0.5; batch.keys.len()];
-    let update = encode_priorities(fingerprint, token, &batch.keys, &priorities);
-    write(corpus, "zenoh_learner", "priorities", &update)?;
-    let publish = encode_publish(fingerprint, token, &weights.to_bytes_bf16());
-    write(corpus, "zenoh_learner", "publish", &publish)?;
+    let blob = weights.to_bytes_bf16();
+    let learner_requests = [
+        (
+            "sample",
+            LearnerMessage::Sample(SampleAsk {
+                batch_size: BATCH as u32,
+                wait_ms: 100,
+            }),
+        ),
+        (
+            "priorities",
+            LearnerMessage::Priorities {
+                keys: batch.keys[..].into(),
+                priorities: priorities[..].into(),
+            },
+        ),
+        ("publish", LearnerMessage::Publish(&blob)),
+    ];
+    for (name, message) in learner_requests {
+        let request = LearnerRequest { token, message };
+        write(corpus, "zenoh_learner", name, &request.encode(fingerprint))?;
+    }
     for (name, lz4) in [("batch", false), ("batch-lz4", true)] {
         write(corpus, "zenoh_learner", name, &encode_batch(&batch, lz4))?;
     }

@@ -3,13 +3,11 @@
 use std::path::PathBuf;
 use unload_actors::training_config::TrainConfig;
 use unload_learner::{Architecture, LearnerConfig, PolicyWeights, load_policy_weights, read_meta};
-use unload_remote::learner_wire::{
-    decode_batch, decode_learner_header, decode_priorities, decode_sample,
-};
 use unload_remote::wire::{
-    Kind, Refusal, decode_chunk_body, decode_chunk_header, decode_hello, decode_weights_request,
+    ActorMessage, LearnerLimits, LearnerMessage, LearnerRequest, Refusal, decode_batch,
+    published_weights,
 };
-use unload_replay::{Batch, LeReader, PrioritizedReplay, ReplayConfig};
+use unload_replay::{Batch, PrioritizedReplay, ReplayConfig};
 
 /// The replay's `service.max_batch` and `replay.capacity` the Zenoh decoders check against.
 pub(crate) const MAX_BATCH: usize = 64;
@@ -17,37 +15,41 @@ pub(crate) const CAPACITY: usize = 1000;
 /// The batch size a remote learner asks for.
 pub(crate) const BATCH: usize = 4;
 
-/// A message to the bridge from a remote actor: a hello, a weights request or a chunk of
-/// transitions (each decoder tries the input), or the bridge's refusal back.
-pub fn zenoh_actor(data: &[u8]) -> bool {
-    let hello = decode_hello(data).is_ok();
-    let request = decode_weights_request(data).is_ok();
-    let mut r = LeReader::new(data);
-    let chunk = decode_chunk_header(&mut r)
-        .and_then(|(_, chunk)| decode_chunk_body(&mut r, &chunk))
-        .is_ok();
-    let refusal = Refusal::parse(data).0.is_some();
-    hello || request || chunk || refusal
+/// The config fingerprint in a message's header (0 if it is too short), so that the
+/// fuzzer's inputs get past the check of it to their bodies.
+fn fingerprint(data: &[u8]) -> u64 {
+    data.get(8..16)
+        .map_or(0, |b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
 }
 
-/// A remote learner's request to the head (sample, priorities, publish), and the head's
-/// batch answer to the remote learner.
+/// A message to the bridge from a remote actor (a hello, a weights request or a chunk
+/// of transitions, with its transitions), or the bridge's refusal back.
+pub fn zenoh_actor(data: &[u8]) -> bool {
+    let message = match ActorMessage::decode(data, fingerprint(data)) {
+        Ok(ActorMessage::Chunk(chunk)) => chunk.transitions().is_ok(),
+        Ok(_) => true,
+        Err(_) => false,
+    };
+    message || Refusal::parse(data).0.is_some()
+}
+
+/// A remote learner's request to the head (sample, priorities, publish with its
+/// weights), and the head's batch answer to the remote learner.
 pub fn zenoh_learner(data: &[u8]) -> bool {
-    let mut accepted = false;
-    for kind in [Kind::Sample, Kind::Priorities, Kind::Publish] {
-        let mut r = LeReader::new(data);
-        if decode_learner_header(&mut r, kind).is_err() {
-            continue;
-        }
-        accepted |= match kind {
-            Kind::Sample => decode_sample(&mut r, MAX_BATCH).is_ok(),
-            Kind::Priorities => decode_priorities(&mut r, MAX_BATCH, CAPACITY).is_ok(),
-            _ => PolicyWeights::from_bytes(r.rest())
-                .and_then(|w| w.validate())
-                .is_ok(),
-        };
-    }
-    accepted | decode_batch(data, BATCH, &mut Batch::default()).is_ok()
+    let limits = LearnerLimits {
+        fingerprint: fingerprint(data),
+        max_batch: MAX_BATCH,
+        capacity: CAPACITY,
+    };
+    let request = match LearnerRequest::decode(data, &limits) {
+        Ok(LearnerRequest {
+            message: LearnerMessage::Publish(blob),
+            ..
+        }) => published_weights(blob, &tiny_learner().network).is_ok(),
+        Ok(_) => true,
+        Err(_) => false,
+    };
+    request | decode_batch(data, BATCH, &mut Batch::default()).is_ok()
 }
 
 /// The weights payload an actor reads from iceoryx2 or from the head.

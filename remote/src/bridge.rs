@@ -19,7 +19,6 @@ use std::time::Duration;
 
 use serde::Serialize;
 use unload_learner::PolicyWeights;
-use unload_replay::LeReader;
 use unload_replay::Shutdown;
 use unload_replay::transport::ipc::config_fingerprint;
 use zenoh::Wait;
@@ -30,7 +29,7 @@ use super::forwarder::{Forwarder, refuse, reply_ok};
 use super::learner_host::{LEARNER_KEYS, LearnerHost};
 use super::peers::Peers;
 use super::queries::{Queries, serve_queries};
-use super::wire::{Refusal, decode_chunk_header, decode_hello, decode_weights_request};
+use super::wire::{ActorMessage, DecodeError, Refusal};
 use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::WeightsSource;
 use unload_deployment::weights_ipc::IpcWeightsIn;
@@ -152,27 +151,31 @@ fn payload(query: &Query) -> Vec<u8> {
         .unwrap_or_default()
 }
 
-fn check_fingerprint(head: &Head, query: &Query, theirs: u64, who: &str) -> bool {
-    if theirs == head.fingerprint {
-        return true;
-    }
-    let why = format!(
-        "{who}: config fingerprint {theirs:016x} differs from the head's {:016x} (replay, rate limiter, transport sizes or observation layout); a remote actor takes its config from the head, so this is another build or another run",
-        head.fingerprint
-    );
-    refuse(query, Refusal::ConfigMismatch, &why);
-    false
+/// The message of `bytes`, a query to `service`; `None` once the query is refused.
+fn decoded<'a>(
+    head: &Head,
+    query: &Query,
+    service: &str,
+    bytes: &'a [u8],
+) -> Option<ActorMessage<'a>> {
+    let error = match ActorMessage::decode(bytes, head.fingerprint) {
+        Ok(message) if message.service() == service => return Some(message),
+        Ok(message) => DecodeError::Malformed(format!(
+            "a {} message sent to the {service} service",
+            message.service()
+        )),
+        Err(error) => error,
+    };
+    refuse(query, error.refusal(), &format!("{service}: {error}"));
+    None
 }
 
 fn hello(head: &Arc<Head>, query: Query) {
-    let (header, hello) = match decode_hello(&payload(&query)) {
-        Ok(decoded) => decoded,
-        Err(error) => return refuse(&query, Refusal::Malformed, &format!("hello: {error:#}")),
+    let bytes = payload(&query);
+    let Some(ActorMessage::Hello(hello)) = decoded(head, &query, "hello", &bytes) else {
+        return;
     };
     let who = format!("remote actor {}", hello.actor_id);
-    if !check_fingerprint(head, &query, header.fingerprint, &who) {
-        return;
-    }
     let admitted = match head.peers.admit(&hello, query) {
         Ok(admitted) => admitted,
         Err(refused) => {
@@ -192,6 +195,7 @@ fn hello(head: &Arc<Head>, query: Query) {
     }
     let forwarder = Forwarder {
         config: head.config.replay.clone(),
+        fingerprint: head.fingerprint,
         hello,
         peers: head.peers.clone(),
         shutdown: head.shutdown.clone(),
@@ -205,17 +209,15 @@ fn hello(head: &Arc<Head>, query: Query) {
 
 fn chunk(head: &Arc<Head>, query: Query) {
     let bytes = payload(&query);
-    let (header, chunk) = match decode_chunk_header(&mut LeReader::new(&bytes)) {
-        Ok(decoded) => decoded,
-        Err(error) => return refuse(&query, Refusal::Malformed, &format!("chunk: {error:#}")),
-    };
-    let who = format!("remote actor {}", chunk.actor_id);
-    if !check_fingerprint(head, &query, header.fingerprint, &who) {
+    let Some(ActorMessage::Chunk(chunk)) = decoded(head, &query, "chunk", &bytes) else {
         return;
-    }
+    };
+    let chunk = chunk.header;
     if let Err(query) = head.peers.route(chunk.actor_id, chunk.token, query) {
-        let why =
-            format!("{who} is not connected (the head restarted or dropped it): say hello again");
+        let why = format!(
+            "remote actor {} is not connected (the head restarted or dropped it): say hello again",
+            chunk.actor_id
+        );
         refuse(&query, Refusal::UnknownActor, &why);
     }
 }
@@ -266,19 +268,11 @@ struct WeightsCache {
 
 impl WeightsCache {
     fn answer(&mut self, head: &Head, source: &IpcWeightsIn, query: &Query) {
-        let (header, request) = match decode_weights_request(&payload(query)) {
-            Ok(decoded) => decoded,
-            Err(error) => {
-                return refuse(
-                    query,
-                    Refusal::Malformed,
-                    &format!("weights request: {error:#}"),
-                );
-            }
-        };
-        if !check_fingerprint(head, query, header.fingerprint, "a weights request") {
+        let bytes = payload(query);
+        let Some(ActorMessage::WeightsRequest(request)) = decoded(head, query, "weights", &bytes)
+        else {
             return;
-        }
+        };
         let have = self.newest.as_ref().map_or(u64::MAX, |w| w.version);
         match source.newer_than(have) {
             Ok(Some(newer)) => {

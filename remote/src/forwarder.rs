@@ -7,7 +7,6 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use unload_replay::LeReader;
 use unload_replay::Shutdown;
 use unload_replay::transport::ipc::IpcSink;
 use unload_replay::{ReplayConfig, TransitionSink};
@@ -16,7 +15,7 @@ use zenoh::query::Query;
 
 use super::bridge_metrics::{REFUSED, TRANSITIONS, WIRE_BYTES};
 use super::peers::{Admitted, Peers, Work};
-use super::wire::{Hello, Refusal, decode_chunk_body, decode_chunk_header};
+use super::wire::{ActorMessage, DecodeError, Hello, Refusal};
 
 /// Answers `query` with `bytes`.
 pub fn reply_ok(query: &Query, bytes: Vec<u8>) {
@@ -38,6 +37,8 @@ pub fn refuse(query: &Query, refusal: Refusal, why: &str) {
 pub struct Forwarder {
     /// The run's replay config (its service to connect to).
     pub config: ReplayConfig,
+    /// Its fingerprint.
+    pub fingerprint: u64,
     /// The actor's hello.
     pub hello: Hello,
     /// The bridge's table (to note answers and leave it).
@@ -92,17 +93,19 @@ impl Forwarder {
     fn chunk(&self, query: &Query, sink: &mut IpcSink, label: &str) -> bool {
         let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
         WIRE_BYTES.inc_by(bytes.len() as u64);
-        let mut r = LeReader::new(&bytes);
-        let decoded =
-            decode_chunk_header(&mut r).and_then(|(_, c)| Ok((c, decode_chunk_body(&mut r, &c)?)));
+        let decoded = match ActorMessage::decode(&bytes, self.fingerprint) {
+            Ok(ActorMessage::Chunk(chunk)) => chunk.transitions().map(|t| (chunk.header, t)),
+            Ok(other) => Err(DecodeError::Malformed(format!(
+                "a {} message",
+                other.service()
+            ))),
+            Err(error) => Err(error),
+        };
         let (chunk, transitions) = match decoded {
             Ok(decoded) => decoded,
             Err(error) => {
-                refuse(
-                    query,
-                    Refusal::Malformed,
-                    &format!("chunk of remote actor {}: {error:#}", self.hello.actor_id),
-                );
+                let why = format!("chunk of remote actor {}: {error}", self.hello.actor_id);
+                refuse(query, error.refusal(), &why);
                 return true;
             }
         };

@@ -14,19 +14,17 @@
 
 use std::time::{Duration, Instant};
 
-use unload_learner::PolicyWeights;
-use unload_replay::LeReader;
 use unload_replay::transport::ipc::{IpcLearner, config_fingerprint};
-use unload_replay::{Batch, LearnerReplayClient, Shutdown};
+use unload_replay::{Batch, LearnerReplayClient, SampleKey, Shutdown};
 use zenoh::query::Query;
 
 use super::queries::{Queries, serve_queries};
 
 use super::forwarder::{refuse, reply_ok};
-use super::learner_wire::{
-    LearnerHeader, decode_learner_header, decode_priorities, decode_sample, encode_batch,
+use super::wire::{
+    DecodeError, LearnerLimits, LearnerMessage, LearnerRequest, Refusal, SampleAsk, encode_batch,
+    published_weights,
 };
-use super::wire::{Kind, Refusal};
 use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::WeightsPublisher;
 use unload_deployment::weights_ipc::IpcWeightsOut;
@@ -43,7 +41,7 @@ struct Slot {
 /// The bridge's learner end.
 pub struct LearnerHost {
     config: TrainConfig,
-    fingerprint: u64,
+    limits: LearnerLimits,
     shutdown: Shutdown,
     wait: Duration,
     timeout: Duration,
@@ -58,7 +56,11 @@ impl LearnerHost {
     /// The host of the run of `config`; waits up to `wait` for the replay.
     pub fn new(config: TrainConfig, shutdown: Shutdown, wait: Duration) -> anyhow::Result<Self> {
         Ok(Self {
-            fingerprint: config_fingerprint(&config.replay),
+            limits: LearnerLimits {
+                fingerprint: config_fingerprint(&config.replay),
+                max_batch: config.replay.service.max_batch,
+                capacity: config.replay.replay.capacity,
+            },
             weights: IpcWeightsOut::open(&config.replay.service)?,
             timeout: Duration::from_secs(config.remote.actor_timeout_s),
             config,
@@ -86,30 +88,28 @@ impl LearnerHost {
             .payload()
             .map(|p| p.to_bytes().into_owned())
             .unwrap_or_default();
-        let kind = match query.key_expr().as_str().rsplit('/').next() {
-            Some("sample") => Kind::Sample,
-            Some("priorities") => Kind::Priorities,
-            Some("publish") => Kind::Publish,
-            other => {
-                let why = format!("learner service {other:?} does not exist");
+        let service = query.key_expr().as_str().rsplit('/').next().unwrap_or("");
+        let request = match LearnerRequest::decode(&bytes, &self.limits) {
+            Ok(request) if request.message.service() == service => request,
+            Ok(request) => {
+                let why = format!(
+                    "remote learner: a {} request sent to learner/{service}",
+                    request.message.service()
+                );
                 return refuse(query, Refusal::Malformed, &why);
             }
-        };
-        let mut r = LeReader::new(&bytes);
-        let head = match decode_learner_header(&mut r, kind) {
-            Ok(head) => head,
             Err(error) => {
-                let why = format!("remote learner {kind:?}: {error:#}");
-                return refuse(query, Refusal::Malformed, &why);
+                let why = format!("remote learner: learner/{service}: {error}");
+                return refuse(query, error.refusal(), &why);
             }
         };
-        if let Err((refusal, why)) = self.admit(head) {
+        if let Err((refusal, why)) = self.admit(request.token) {
             return refuse(query, refusal, &why);
         }
-        let answered = match kind {
-            Kind::Sample => self.sample(&mut r),
-            Kind::Priorities => self.priorities(&mut r),
-            _ => self.publish(r.rest()),
+        let answered = match request.message {
+            LearnerMessage::Sample(ask) => self.sample(ask),
+            LearnerMessage::Priorities { keys, priorities } => self.priorities(&keys, &priorities),
+            LearnerMessage::Publish(blob) => self.publish(blob),
         };
         match answered {
             Ok(bytes) => reply_ok(query, bytes),
@@ -117,17 +117,10 @@ impl LearnerHost {
         }
     }
 
-    /// Checks the fingerprint and that `head`'s learner holds (or may take) the slot.
-    fn admit(&mut self, head: LearnerHeader) -> Result<(), (Refusal, String)> {
-        if head.header.fingerprint != self.fingerprint {
-            let why = format!(
-                "remote learner: config fingerprint {:016x} differs from the head's {:016x}; a remote learner takes its config from the head, so this is another build or another run",
-                head.header.fingerprint, self.fingerprint
-            );
-            return Err((Refusal::ConfigMismatch, why));
-        }
+    /// Checks that the learner of `token` holds (or may take) the slot.
+    fn admit(&mut self, token: u64) -> Result<(), (Refusal, String)> {
         match &mut self.slot {
-            Some(slot) if slot.token == head.token => {
+            Some(slot) if slot.token == token => {
                 slot.last_seen = Instant::now();
                 return Ok(());
             }
@@ -142,9 +135,9 @@ impl LearnerHost {
             Some(_) => eprintln!("bridge: the remote learner went silent; a new one takes over"),
             None => {}
         }
-        eprintln!("bridge: remote learner {:016x} connected", head.token);
+        eprintln!("bridge: remote learner {token:016x} connected");
         self.slot = Some(Slot {
-            token: head.token,
+            token,
             last_seen: Instant::now(),
         });
         Ok(())
@@ -161,10 +154,7 @@ impl LearnerHost {
         Ok(self.client.as_mut().expect("connected above"))
     }
 
-    fn sample(&mut self, r: &mut LeReader<'_>) -> Result<Vec<u8>, (Refusal, String)> {
-        let max_batch = self.config.replay.service.max_batch;
-        let ask =
-            decode_sample(r, max_batch).map_err(|e| (Refusal::Malformed, format!("{e:#}")))?;
+    fn sample(&mut self, ask: SampleAsk) -> Result<Vec<u8>, (Refusal, String)> {
         let mut batch = std::mem::take(&mut self.batch);
         let sampled = self.client()?.sample_into(
             ask.batch_size as usize,
@@ -184,30 +174,20 @@ impl LearnerHost {
         answer
     }
 
-    fn priorities(&mut self, r: &mut LeReader<'_>) -> Result<Vec<u8>, (Refusal, String)> {
-        let replay = &self.config.replay;
-        let (keys, priorities) =
-            decode_priorities(r, replay.service.max_batch, replay.replay.capacity)
-                .map_err(|e| (Refusal::Malformed, format!("{e:#}")))?;
+    fn priorities(
+        &mut self,
+        keys: &[SampleKey],
+        priorities: &[f32],
+    ) -> Result<Vec<u8>, (Refusal, String)> {
         self.client()?
-            .update_priorities(&keys, &priorities)
+            .update_priorities(keys, priorities)
             .map_err(|e| (Refusal::ReplayUnavailable, format!("{e:#}")))?;
         Ok(Vec::new())
     }
 
-    fn publish(&mut self, bytes: &[u8]) -> Result<Vec<u8>, (Refusal, String)> {
-        let weights = PolicyWeights::from_bytes(bytes)
-            .and_then(|w| {
-                let network = self.config.learner.network;
-                anyhow::ensure!(
-                    w.network == network,
-                    "weights of network {:?}, the run's is {network:?}",
-                    w.network
-                );
-                w.validate()?;
-                Ok(w)
-            })
-            .map_err(|e| (Refusal::Malformed, format!("weights: {e:#}")))?;
+    fn publish(&mut self, blob: &[u8]) -> Result<Vec<u8>, (Refusal, String)> {
+        let weights = published_weights(blob, &self.config.learner.network)
+            .map_err(|e: DecodeError| (e.refusal(), format!("weights: {e}")))?;
         self.weights
             .publish(weights)
             .map_err(|e| (Refusal::ReplayUnavailable, format!("{e:#}")))?;

@@ -11,12 +11,9 @@ use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{Batch, LearnerReplayClient, SampleKey};
 use zenoh::bytes::ZBytes;
 
-use super::learner_wire::{
-    MAX_WAIT_MS, SampleAsk, decode_batch, encode_priorities, encode_publish, encode_sample,
-};
 use super::link::{Answer, HeadLink, Pending};
 use super::sink::process_token;
-use super::wire::Refusal;
+use super::wire::{LearnerMessage, LearnerRequest, MAX_WAIT_MS, Refusal, SampleAsk, decode_batch};
 use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::WeightsPublisher;
 
@@ -43,23 +40,25 @@ impl LearnerLink {
         }
     }
 
-    /// Sends `payload` to `learner/{service}` until answered: `Ok(bytes)`; a refusal
-    /// other than a busy slot or a replay restart is an error, and so is silence or a
-    /// busy slot for longer than the wait.
-    fn request(
-        &self,
-        service: &str,
-        payload: Vec<u8>,
-        timeout: Duration,
-    ) -> anyhow::Result<Vec<u8>> {
+    /// `message` as this learner's request, and the bridge service it goes to.
+    fn encode(&self, message: LearnerMessage<'_>) -> (String, Vec<u8>) {
+        let service = format!("learner/{}", message.service());
+        let request = LearnerRequest {
+            token: self.token,
+            message,
+        };
+        (service, request.encode(self.fingerprint))
+    }
+
+    /// Sends `message` until answered: `Ok(bytes)`; a refusal other than a busy slot
+    /// or a replay restart is an error, and so is silence or a busy slot for longer
+    /// than the wait.
+    fn request(&self, message: LearnerMessage<'_>, timeout: Duration) -> anyhow::Result<Vec<u8>> {
+        let (service, payload) = self.encode(message);
         let payload = ZBytes::from(payload);
         let started = Instant::now();
         loop {
-            let why = match self.link.request(
-                &format!("learner/{service}"),
-                payload.clone(),
-                timeout,
-            ) {
+            let why = match self.link.request(&service, payload.clone(), timeout) {
                 Answer::Ok(bytes) => return Ok(bytes),
                 Answer::Refused(
                     Some(r @ (Refusal::LearnerTaken | Refusal::ReplayUnavailable)),
@@ -72,7 +71,7 @@ impl LearnerLink {
                     refusal.map_or("unknown", Refusal::label)
                 ),
                 Answer::Silent => format!(
-                    "no answer to learner/{service} from {} (is the head started with --remote-learner?)",
+                    "no answer to {service} from {} (is the head started with --remote-learner?)",
                     self.link.endpoint
                 ),
             };
@@ -102,16 +101,18 @@ impl ZenohLearner {
         Self { link, next: None }
     }
 
-    fn ask(&self, batch_size: usize, timeout: Duration) -> anyhow::Result<(Vec<u8>, Duration)> {
+    /// The sample request for `batch_size` within `timeout`, and how long to wait for
+    /// its answer.
+    fn ask(
+        &self,
+        batch_size: usize,
+        timeout: Duration,
+    ) -> anyhow::Result<(LearnerMessage<'static>, Duration)> {
         let ask = SampleAsk {
             batch_size: u32::try_from(batch_size)?,
             wait_ms: (timeout.as_millis() as u32).min(MAX_WAIT_MS),
         };
-        let link = &self.link;
-        Ok((
-            encode_sample(link.fingerprint, link.token, ask),
-            link.timeout + timeout,
-        ))
+        Ok((LearnerMessage::Sample(ask), self.link.timeout + timeout))
     }
 }
 
@@ -134,27 +135,29 @@ impl LearnerReplayClient for ZenohLearner {
             Some(bytes) => bytes,
             None => {
                 let (message, wait) = self.ask(batch_size, timeout)?;
-                self.link.request("sample", message, wait)?
+                self.link.request(message, wait)?
             }
         };
         if bytes.is_empty() {
             return Ok(false);
         }
-        decode_batch(&bytes, batch_size, out).map_err(|e| e.context("a batch from the head"))?;
+        decode_batch(&bytes, batch_size, out)
+            .map_err(|e| anyhow::anyhow!("a batch from the head: {e}"))?;
         let (message, wait) = self.ask(batch_size, timeout)?;
+        let (service, message) = self.link.encode(message);
         self.next = Some((
             batch_size,
-            self.link
-                .link
-                .ask("learner/sample", ZBytes::from(message), wait),
+            self.link.link.ask(&service, ZBytes::from(message), wait),
         ));
         Ok(true)
     }
 
     fn update_priorities(&mut self, keys: &[SampleKey], priorities: &[f32]) -> anyhow::Result<()> {
-        let link = &self.link;
-        let message = encode_priorities(link.fingerprint, link.token, keys, priorities);
-        link.request("priorities", message, link.timeout)?;
+        let message = LearnerMessage::Priorities {
+            keys: keys.into(),
+            priorities: priorities.into(),
+        };
+        self.link.request(message, self.link.timeout)?;
         Ok(())
     }
 }
@@ -175,12 +178,8 @@ impl WeightsPublisher for ZenohWeightsOut {
         } else {
             weights.to_bytes_bf16()
         };
-        let link = &self.link;
-        link.request(
-            "publish",
-            encode_publish(link.fingerprint, link.token, &blob),
-            link.timeout,
-        )?;
+        self.link
+            .request(LearnerMessage::Publish(&blob), self.link.timeout)?;
         Ok(())
     }
 }

@@ -9,9 +9,9 @@
 //! - [`sink`] and [`weights`]: a remote actor's ends (transitions out, weights in);
 //! - [`actor`]: the remote actor process (`unload actor --zenoh-connect`);
 //! - [`learner`]: the remote learner process (`unload learner --zenoh-connect`), its
-//!   ends ([`learner_link`]), the bridge's end ([`learner_host`]) and their messages
-//!   ([`learner_wire`]);
-//! - [`wire`]: the messages, all validated by their receiver.
+//!   ends ([`learner_link`]) and the bridge's end ([`learner_host`]);
+//! - [`wire`]: the messages of both protocols, each decoded and checked by its
+//!   receiver.
 //!
 //! Every exchange is a Zenoh query to the head (key expressions under [`PREFIX`]), so
 //! a remote actor is throttled by the replay's rate limiter like a local one, and an
@@ -24,7 +24,6 @@ mod forwarder;
 pub mod learner;
 pub mod learner_host;
 pub mod learner_link;
-pub mod learner_wire;
 pub mod link;
 mod peers;
 mod queries;

@@ -16,7 +16,7 @@ use unload_replay::{Shutdown, Transition, TransitionSink};
 use zenoh::bytes::ZBytes;
 
 use super::link::{Answer, Backoff, HeadLink, Pending};
-use super::wire::{Hello, MAX_CHUNK, Refusal, encode_chunk, encode_hello};
+use super::wire::{ActorMessage, Chunk, Hello, MAX_CHUNK, Refusal};
 use unload_actors::training_config::TrainConfig;
 
 /// A remote actor's [`TransitionSink`].
@@ -97,13 +97,17 @@ impl ZenohSink {
             ..self.hello.clone()
         };
         loop {
-            let message = ZBytes::from(encode_hello(self.fingerprint, &hello));
-            let why = match self.link.request("hello", message, self.request_timeout) {
+            let message = ActorMessage::Hello(hello.clone());
+            let bytes = ZBytes::from(message.encode(self.fingerprint));
+            let why = match self
+                .link
+                .request(message.service(), bytes, self.request_timeout)
+            {
                 Answer::Ok(_) => {
                     eprintln!("actor {id}: joined the head at {}", self.link.endpoint);
                     return Ok(());
                 }
-                Answer::Refused(Some(Refusal::ConfigMismatch), why) => {
+                Answer::Refused(Some(refusal), why) if refusal.is_fatal() => {
                     anyhow::bail!("the head refused actor {id}: {why}")
                 }
                 Answer::Refused(_, why) => format!("the head refused actor {id}: {why}"),
@@ -175,13 +179,9 @@ impl TransitionSink for ZenohSink {
     fn send(&mut self, transitions: &[Transition]) -> anyhow::Result<()> {
         for chunk in transitions.chunks(self.chunk) {
             let seq = self.hello.next_seq;
-            let message = ZBytes::from(encode_chunk(
-                self.fingerprint,
-                self.hello.token,
-                seq,
-                chunk,
-                self.lz4,
-            ));
+            let chunk_message =
+                ActorMessage::Chunk(Chunk::pack(self.hello.token, seq, chunk, self.lz4));
+            let message = ZBytes::from(chunk_message.encode(self.fingerprint));
             let answer = self
                 .link
                 .ask("chunk", message.clone(), self.request_timeout);

@@ -12,7 +12,7 @@ use unload_replay::transport::ipc::config_fingerprint;
 use zenoh::bytes::ZBytes;
 
 use super::link::{Answer, HeadLink};
-use super::wire::{WeightsRequest, encode_weights_request};
+use super::wire::{ActorMessage, WeightsRequest};
 use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::WeightsSource;
 
@@ -56,17 +56,12 @@ impl WeightsSource for ZenohWeightsIn {
             return Ok(None);
         }
         self.last_request.set(Some(call));
-        let request = encode_weights_request(
-            self.fingerprint,
-            WeightsRequest {
-                have,
-                fp32: self.fp32,
-            },
-        );
-        match self
-            .link
-            .request("weights", ZBytes::from(request), self.timeout)
-        {
+        let request = ActorMessage::WeightsRequest(WeightsRequest {
+            have,
+            fp32: self.fp32,
+        });
+        let bytes = ZBytes::from(request.encode(self.fingerprint));
+        match self.link.request(request.service(), bytes, self.timeout) {
             Answer::Ok(bytes) if bytes.is_empty() => Ok(None),
             Answer::Ok(bytes) => {
                 let weights = PolicyWeights::from_bytes(&bytes).context("weights from the head")?;

@@ -181,7 +181,8 @@ impl PrioritizedReplay {
         if &header[..8] != MAGIC {
             return Err(SnapshotError::NotASnapshot { path: p() });
         }
-        let version = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
+        let mut fields = &header[8..];
+        let version = fields.le_u32().map_err(io)?;
         if version != SNAPSHOT_VERSION {
             return Err(SnapshotError::WrongVersion {
                 path: p(),
@@ -189,7 +190,7 @@ impl PrioritizedReplay {
                 expected: SNAPSHOT_VERSION,
             });
         }
-        let body = u64::from_le_bytes(header[12..20].try_into().expect("8 bytes"));
+        let body = fields.le_u64().map_err(io)?;
         let expected = HEADER_BYTES.saturating_add(body).saturating_add(4);
         if actual < expected {
             return Err(SnapshotError::Truncated {
@@ -214,10 +215,9 @@ impl PrioritizedReplay {
         // Hash whatever the parser did not read, so the checksum verdict comes first.
         std::io::copy(&mut crc, &mut std::io::sink()).map_err(io)?;
         let sum = crc.hasher.finalize();
-        let mut stored = [0u8; 4];
-        r.read_exact(&mut stored).map_err(io)?;
+        let stored = r.le_u32().map_err(io)?;
         let corrupt = |reason: String| SnapshotError::Corrupt { path: p(), reason };
-        if u32::from_le_bytes(stored) != sum {
+        if stored != sum {
             return Err(corrupt("checksum mismatch".into()));
         }
         match parsed {

@@ -7,6 +7,7 @@ use std::io::Read;
 use anyhow::{bail, ensure};
 
 /// Reads `bytes` front to back.
+#[derive(Debug)]
 pub struct LeReader<'a> {
     bytes: &'a [u8],
     at: usize,
@@ -38,7 +39,8 @@ impl<'a> LeReader<'a> {
         Ok(slice)
     }
 
-    fn array<const N: usize>(&mut self) -> anyhow::Result<[u8; N]> {
+    /// The next `N` bytes, as an array.
+    pub fn array<const N: usize>(&mut self) -> anyhow::Result<[u8; N]> {
         Ok(self.take(N)?.try_into().expect("take returns N bytes"))
     }
 

@@ -119,7 +119,13 @@ impl Proc {
         let stderr = proc.child.stderr.take().context("stderr")?;
         let stdout = proc.child.stdout.take().context("stdout")?;
         std::thread::Builder::new()
-            .spawn(move || copy_stderr(stderr, file, &sender))
+            .spawn(move || {
+                copy_stderr(stderr, &mut { file }, |endpoint| {
+                    if let Announced::Own(addr) = endpoint {
+                        let _ = sender.send(addr.to_string());
+                    }
+                })
+            })
             .context("cannot start a thread")?;
         proc.last_line = Some(
             std::thread::Builder::new()
@@ -221,27 +227,4 @@ impl Proc {
         let line = reader.join().unwrap_or_default();
         Ok((!line.is_empty()).then_some(line))
     }
-}
-
-/// Copies a child's stderr into `log`, sending the address of its metrics line.
-fn copy_stderr(stderr: impl Read, mut log: File, metrics: &mpsc::Sender<String>) {
-    for line in BufReader::new(stderr).lines() {
-        let Ok(line) = line else { return };
-        if let Some(addr) = metrics_address(&line) {
-            let _ = metrics.send(addr.to_string());
-        }
-        let _ = writeln!(log, "{line}");
-    }
-}
-
-/// The last non-empty line of a child's stdout.
-fn last_line(stdout: impl Read) -> String {
-    let mut last = String::new();
-    for line in BufReader::new(stdout).lines() {
-        let Ok(line) = line else { break };
-        if !line.trim().is_empty() {
-            last = line;
-        }
-    }
-    last
 }

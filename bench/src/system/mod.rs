@@ -17,7 +17,6 @@
 
 use std::fmt::Display;
 use std::fs::File;
-use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -30,7 +29,8 @@ use anyhow::Context;
 use serde_json::{Value, json};
 use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
-use unload_deployment::launcher::{ChildGuard, metric_sum, metrics_address, scrape};
+use unload_deployment::launcher::child_output::{Announced, copy_stderr, last_line};
+use unload_deployment::launcher::{ChildGuard, metric_sum, scrape};
 use unload_deployment::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use unload_learner::{ActorPolicy, EncodedWeights, Learner, LearnerConfig, PolicyWeights};
 use unload_replay::transport::ipc::cleanup_stale;

@@ -8,6 +8,7 @@
 //! then the replay (snapshot).
 
 mod child_guard;
+pub mod child_output;
 pub mod inspect;
 mod observe;
 mod roles;
@@ -27,10 +28,10 @@ use tokio::sync::{mpsc, watch};
 use crate::processes::{ActorProcessSummary, read_actor_progress};
 use crate::run_lock::RunLock;
 pub use child_guard::ChildGuard;
+pub use child_output::{metrics_address, metrics_line};
 use observe::{Reading, write_targets};
 pub use observe::{metric_sum, scrape};
 use roles::{Event, RoleKind, RoleSpec, log_tail, supervise};
-pub use roles::{metrics_address, metrics_line};
 use unload_actors::evaluation::Evaluation;
 use unload_actors::learning_loop::TrainSummary;
 use unload_actors::run_state::RunState;

@@ -5,10 +5,12 @@ use std::path::{Path, PathBuf};
 use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
 
-use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use std::io::PipeReader;
+
 use tokio::process::{Child, Command};
 use tokio::sync::{mpsc, watch};
 
+use super::child_output::{Announced, copy_stderr, last_line};
 use crate::start_failure::EXIT_START_FAILED;
 
 /// Which role a process plays.
@@ -85,14 +87,18 @@ pub struct RoleSpec {
 }
 
 impl RoleSpec {
-    fn spawn(&self) -> std::io::Result<Child> {
+    /// Starts the role: the process, and the read ends of its stdout and stderr
+    /// (blocking pipes, read on threads by [`last_line`] and [`copy_stderr`]).
+    fn spawn(&self) -> std::io::Result<(Child, PipeReader, PipeReader)> {
+        let (stdout, stdout_end) = std::io::pipe()?;
+        let (stderr, stderr_end) = std::io::pipe()?;
         let mut command = Command::new(&self.binary);
         command
             .args(&self.args)
             .env(crate::run_lock::RUN_TOKEN_ENV, &self.run_token)
             .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
+            .stdout(stdout_end)
+            .stderr(stderr_end)
             .kill_on_drop(true)
             // Its own process group: a terminal's Ctrl-C reaches only the launcher,
             // which stops the roles in order.
@@ -107,7 +113,8 @@ impl RoleSpec {
                 Ok(())
             });
         }
-        command.spawn()
+        // The write ends close here with `command`: the pipes end with the child.
+        Ok((command.spawn()?, stdout, stderr))
     }
 }
 
@@ -126,8 +133,8 @@ pub async fn supervise(
             let _ = events.send(Event::Stopped(spec.kind, String::new(), None));
             return;
         }
-        let mut child = match spec.spawn() {
-            Ok(child) => child,
+        let (mut child, stdout, stderr) = match spec.spawn() {
+            Ok(started) => started,
             Err(e) => {
                 let _ = events.send(Event::Crashed(spec.kind, format!("cannot start: {e}")));
                 if sleep_or_stop(backoff, &mut stop).await {
@@ -138,13 +145,29 @@ pub async fn supervise(
             }
         };
         let started = tokio::time::Instant::now();
-        let last_line = tokio::spawn(last_stdout_line(child.stdout.take()));
-        let log = tokio::spawn(copy_stderr(
-            child.stderr.take(),
-            spec.log.clone(),
-            spec.kind,
-            events.clone(),
-        ));
+        let summary = tokio::task::spawn_blocking(move || last_line(stdout));
+        let log = tokio::task::spawn_blocking({
+            let (path, kind, events) = (spec.log.clone(), spec.kind, events.clone());
+            move || {
+                let report = |endpoint: Announced<'_>| {
+                    let event = match endpoint {
+                        Announced::Own(addr) => Event::Metrics(kind, addr.to_string()),
+                        Announced::RemoteActor(id, addr) => {
+                            Event::Metrics(RoleKind::RemoteActor(id), addr.to_string())
+                        }
+                    };
+                    let _ = events.send(event);
+                };
+                let file = std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&path);
+                match file {
+                    Ok(mut file) => copy_stderr(stderr, &mut file, report),
+                    Err(_) => copy_stderr(stderr, &mut std::io::sink(), report),
+                }
+            }
+        });
         let asked = tokio::select! {
             _ = child.wait() => false,
             _ = stopped(&mut stop) => true,
@@ -154,7 +177,7 @@ pub async fn supervise(
         } else {
             child.wait().await
         };
-        let line = last_line.await.unwrap_or_default();
+        let line = summary.await.unwrap_or_default();
         let _ = log.await;
         if status
             .as_ref()
@@ -238,73 +261,6 @@ fn describe(status: &std::io::Result<ExitStatus>) -> Option<String> {
         }),
         Err(e) => Some(format!("cannot be waited for: {e}")),
     }
-}
-
-async fn last_stdout_line(stdout: Option<tokio::process::ChildStdout>) -> String {
-    let Some(stdout) = stdout else {
-        return String::new();
-    };
-    let mut lines = BufReader::new(stdout).lines();
-    let mut last = String::new();
-    while let Ok(Some(line)) = lines.next_line().await {
-        if !line.trim().is_empty() {
-            last = line;
-        }
-    }
-    last
-}
-
-/// Appends the role's stderr to its log file, reporting its metrics address.
-async fn copy_stderr(
-    stderr: Option<tokio::process::ChildStderr>,
-    log: PathBuf,
-    kind: RoleKind,
-    events: mpsc::UnboundedSender<Event>,
-) {
-    let Some(stderr) = stderr else { return };
-    let mut file = open_log(&log).await;
-    let mut lines = BufReader::new(stderr).lines();
-    while let Ok(Some(line)) = lines.next_line().await {
-        if let Some(addr) = metrics_address(&line) {
-            let _ = events.send(Event::Metrics(kind, addr.to_string()));
-        } else if let Some((id, addr)) = remote_metrics_address(&line) {
-            let _ = events.send(Event::Metrics(RoleKind::RemoteActor(id), addr.to_string()));
-        }
-        if let Some(file) = file.as_mut() {
-            let _ = file.write_all(format!("{line}\n").as_bytes()).await;
-        }
-    }
-    if let Some(mut file) = file {
-        let _ = file.flush().await;
-    }
-}
-
-async fn open_log(path: &Path) -> Option<tokio::fs::File> {
-    tokio::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .await
-        .ok()
-}
-
-/// The line a role prints to stderr once it serves its metrics on `addr`; the
-/// launcher (and tests) read the address back with [`metrics_address`].
-pub fn metrics_line(addr: impl std::fmt::Display) -> String {
-    format!("metrics on http://{addr}/metrics")
-}
-
-/// The `HOST:PORT` of a [`metrics_line`].
-pub fn metrics_address(line: &str) -> Option<&str> {
-    line.strip_prefix("metrics on http://")?
-        .strip_suffix("/metrics")
-}
-
-/// The actor id and `HOST:PORT` of a bridge's `remote actor ID metrics on
-/// http://HOST:PORT/metrics` line.
-fn remote_metrics_address(line: &str) -> Option<(u32, &str)> {
-    let (id, rest) = line.strip_prefix("remote actor ")?.split_once(' ')?;
-    Some((id.parse().ok()?, metrics_address(rest)?))
 }
 
 /// The last `lines` lines of a role's log, for an error message.

@@ -1,0 +1,153 @@
+//! Why the head refused a message: a [`Refusal`] code in the first byte of its error
+//! reply, then a text. A message that does not decode gives a [`DecodeError`]; each of
+//! its variants is one refusal.
+
+use std::fmt;
+
+/// Why the bridge refused a message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Refusal {
+    /// The sender's config fingerprint differs from the head's (fatal for the sender).
+    ConfigMismatch = 1,
+    /// Another live remote actor has this id (retry after the head's actor timeout).
+    DuplicateId = 2,
+    /// The message could not be parsed or holds invalid values.
+    Malformed = 3,
+    /// The bridge does not know this actor (it restarted or dropped it): say hello again.
+    UnknownActor = 4,
+    /// The bridge could not reach the replay service.
+    ReplayUnavailable = 5,
+    /// Another live remote learner is connected (one at a time).
+    LearnerTaken = 6,
+    /// A chunk came after a gap (a chunk before it was lost on the way): say hello
+    /// again and resend from the first chunk not answered.
+    OutOfOrder = 7,
+    /// The sender speaks another wire version: another build (fatal for the sender).
+    VersionMismatch = 8,
+}
+
+impl Refusal {
+    const ALL: [Self; 8] = [
+        Self::ConfigMismatch,
+        Self::DuplicateId,
+        Self::Malformed,
+        Self::UnknownActor,
+        Self::ReplayUnavailable,
+        Self::LearnerTaken,
+        Self::OutOfOrder,
+        Self::VersionMismatch,
+    ];
+
+    /// The `reason` label of `bridge_refused_total`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::ConfigMismatch => "config_mismatch",
+            Self::DuplicateId => "duplicate_id",
+            Self::Malformed => "malformed",
+            Self::UnknownActor => "unknown_actor",
+            Self::ReplayUnavailable => "replay_unavailable",
+            Self::LearnerTaken => "learner_taken",
+            Self::OutOfOrder => "out_of_order",
+            Self::VersionMismatch => "version_mismatch",
+        }
+    }
+
+    /// Whether the sender cannot mend it by trying again (another build or run).
+    pub fn is_fatal(self) -> bool {
+        matches!(self, Self::ConfigMismatch | Self::VersionMismatch)
+    }
+
+    /// Error reply bytes: this code, then `why`.
+    pub fn reply(self, why: &str) -> Vec<u8> {
+        let mut out = vec![self as u8];
+        out.extend_from_slice(why.as_bytes());
+        out
+    }
+
+    /// Parses an error reply into its refusal (None if unknown) and text.
+    pub fn parse(bytes: &[u8]) -> (Option<Self>, String) {
+        let code = bytes.first().copied().unwrap_or(0);
+        let text = String::from_utf8_lossy(bytes.get(1..).unwrap_or_default()).into_owned();
+        let refusal = Self::ALL.into_iter().find(|r| *r as u8 == code);
+        (refusal, text)
+    }
+}
+
+/// Why a received message was not taken.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum DecodeError {
+    /// Not a valid message: truncated, trailing bytes, a bad value (the text says
+    /// which). [`Refusal::Malformed`].
+    Malformed(String),
+    /// A message of another run or build: its config fingerprint is not the
+    /// receiver's. [`Refusal::ConfigMismatch`].
+    ConfigMismatch {
+        /// The sender's fingerprint.
+        theirs: u64,
+        /// The receiver's.
+        ours: u64,
+    },
+    /// A message of another build's wire format. [`Refusal::VersionMismatch`].
+    VersionMismatch {
+        /// The sender's wire version.
+        theirs: u16,
+    },
+}
+
+impl DecodeError {
+    /// The refusal its sender gets.
+    pub fn refusal(&self) -> Refusal {
+        match self {
+            Self::Malformed(_) => Refusal::Malformed,
+            Self::ConfigMismatch { .. } => Refusal::ConfigMismatch,
+            Self::VersionMismatch { .. } => Refusal::VersionMismatch,
+        }
+    }
+}
+
+impl fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Malformed(why) => f.write_str(why),
+            Self::ConfigMismatch { theirs, ours } => write!(
+                f,
+                "config fingerprint {theirs:016x} differs from the head's {ours:016x} (replay, rate limiter, transport sizes or observation layout); a remote role takes its config from the head, so this is another build or another run"
+            ),
+            Self::VersionMismatch { theirs } => write!(
+                f,
+                "wire version {theirs}, this build speaks {}: run one build on the head and every remote role",
+                super::WIRE_VERSION
+            ),
+        }
+    }
+}
+
+impl std::error::Error for DecodeError {}
+
+/// A short read, trailing bytes or a value the shared reader or a payload decoder
+/// rejected.
+impl From<anyhow::Error> for DecodeError {
+    fn from(error: anyhow::Error) -> Self {
+        Self::Malformed(format!("{error:#}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_refusal_parses_back_and_labels_differ() {
+        let mut labels = std::collections::HashSet::new();
+        for refusal in Refusal::ALL {
+            assert_eq!(
+                Refusal::parse(&refusal.reply("why")),
+                (Some(refusal), "why".to_string())
+            );
+            assert!(labels.insert(refusal.label()));
+        }
+        assert_eq!(Refusal::parse(&[0, b'x']).0, None);
+        assert_eq!(Refusal::parse(&[]).0, None);
+    }
+}
