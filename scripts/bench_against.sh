@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # Runs the benchmarks of two builds in the same session, alternated (base, this, base,
 # this) so that both see the same machine: `unload bench sim`, `replay`, `learner`
-# (the quick preset's network, width / 8), `transport` twice each and `system` once
-# each (its phases measure tens of seconds each already). Writes one JSON object per
-# run, one per line, {"bench", "build", "round", "result"}, to OUT.
-# Usage: scripts/bench_against.sh BASE_EXE [OUT]   (OUT default runs/bench-against.jsonl)
+# (the quick preset's network, width / 8) and `transport` ROUNDS times each (default 3,
+# about 3 minutes a round on 2 cores), then `system` once each unless SYSTEM=0 (its
+# phases measure for tens of seconds already; about 9 minutes each). Appends one JSON
+# object per run, one per line, {"bench", "build", "round", "result"}, to OUT;
+# scripts/bench_against_table.py OUT prints the figures side by side.
+# Usage: [ROUNDS=N] [SYSTEM=0] scripts/bench_against.sh BASE_EXE [OUT]
+#        (OUT default runs/bench-against.jsonl)
 # BASE_EXE: another build's `unload` (e.g. of the previous commit, built in its own
 # target dir); this build's is target/release/unload (`cargo build --release` first).
 set -euo pipefail
@@ -16,8 +19,8 @@ this=target/release/unload
 [ -x "$base" ] || { echo "bench_against: $base is not an executable" >&2; exit 1; }
 [ -x "$this" ] || { echo "bench_against: build this one first: cargo build --release" >&2; exit 1; }
 python=.venv/bin/python
+rounds=${ROUNDS:-3}
 mkdir -p "$(dirname "$out")"
-: > "$out"
 
 run() { # bench round build exe args...
   local bench=$1 round=$2 build=$3 exe=$4
@@ -29,7 +32,7 @@ run() { # bench round build exe args...
     "$bench" "$build" "$round" "$result" >> "$out"
 }
 
-for round in 1 2; do
+for round in $(seq "$rounds"); do
   for build in base this; do
     exe=$this
     [ "$build" = base ] && exe=$base
@@ -39,9 +42,11 @@ for round in 1 2; do
     run transport "$round" "$build" "$exe" --seconds 5
   done
 done
-for build in base this; do
-  exe=$this
-  [ "$build" = base ] && exe=$base
-  run system 1 "$build" "$exe" --seconds 15
-done
+if [ "${SYSTEM:-1}" != 0 ]; then
+  for build in base this; do
+    exe=$this
+    [ "$build" = base ] && exe=$base
+    run system 1 "$build" "$exe" --seconds 15
+  done
+fi
 echo "bench_against: wrote $out" >&2
