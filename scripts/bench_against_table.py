@@ -1,10 +1,11 @@
 """The headline figures of scripts/bench_against.sh's runs, base against this build.
 
-Usage: python3 scripts/bench_against_table.py [runs/bench-against.jsonl]
+Usage: python3 scripts/bench_against_table.py [FILE ...]   (default runs/bench-against.jsonl)
 Prints a markdown table: each figure's median per build (and its number of runs), the
 ratio of the medians (this / base), the base build's own spread (its lowest and highest run over
 its median: a ratio inside it is within the machine's noise) and whether higher or
-lower is better.
+lower is better. A figure one build lacks is listed as missing; the spread of a single
+run is "-".
 """
 
 import json
@@ -47,10 +48,11 @@ FIGURES = [
 def lookup(result, path):
     value = result
     for part in path.split("."):
-        if part.startswith("rows["):
+        if part.startswith("rows[") and isinstance(value, dict):
             wanted = dict(kv.split("=") for kv in part[5:-1].split(","))
+            rows = value.get("rows", [])
             value = next(
-                r for r in value["rows"] if all(str(r[k]) == v for k, v in wanted.items())
+                (r for r in rows if all(str(r.get(k)) == v for k, v in wanted.items())), None
             )
         elif isinstance(value, dict) and part in value:
             value = value[part]
@@ -60,8 +62,8 @@ def lookup(result, path):
 
 
 def main():
-    path = sys.argv[1] if len(sys.argv) > 1 else "runs/bench-against.jsonl"
-    runs = [json.loads(line) for line in open(path) if line.strip()]
+    paths = sys.argv[1:] or ["runs/bench-against.jsonl"]
+    runs = [json.loads(line) for path in paths for line in open(path) if line.strip()]
     print("| bench | figure | base, median (runs) | this, median (runs) | this / base | base's own spread | better |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for bench, label, key, better in FIGURES:
@@ -75,12 +77,16 @@ def main():
             ]
             for build in ("base", "this")
         }
+        if not any(r["bench"] == bench for r in runs):
+            continue
         if not values["base"] or not values["this"]:
+            print(f"| {bench} | {label} | missing in {'base' if not values['base'] else 'this'} | | | | {better} |")
             continue
         base = statistics.median(values["base"])
         ratio, spread = "-", "-"
         if base:
             ratio = f"{statistics.median(values['this']) / base:.2f}"
+        if base and len(values["base"]) > 1:
             spread = f"{min(values['base']) / base:.2f} - {max(values['base']) / base:.2f}"
         shown = {b: f"{statistics.median(vs):.4g} ({len(vs)})" for b, vs in values.items()}
         row = [bench, label, shown["base"], shown["this"], ratio, spread, better]

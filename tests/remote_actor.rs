@@ -141,6 +141,13 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     // A wrong config fingerprint.
     let answer = peer.ask("hello", hello_bytes(fingerprint ^ 1, &hello(1)));
     assert_eq!(answer, Err(Some(Refusal::ConfigMismatch)));
+    // Another build's wire version (bytes 4..6 of the header).
+    let mut other_build = hello_bytes(fingerprint, &hello(1));
+    other_build[4..6].copy_from_slice(&2u16.to_le_bytes());
+    assert_eq!(
+        peer.ask("hello", other_build),
+        Err(Some(Refusal::VersionMismatch))
+    );
     // A real hello, then the same id from another process.
     let ok = wait_for(
         Duration::from_secs(60),
@@ -227,6 +234,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         &dir,
         || {
             (refused("config_mismatch") >= 2.0
+                && refused("version_mismatch") >= 1.0
                 && refused("duplicate_id") >= 2.0
                 && refused("malformed") >= 6.0
                 && refused("unknown_actor") >= 1.0)

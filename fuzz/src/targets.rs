@@ -1,8 +1,11 @@
 //! The targets themselves.
 
 use std::path::PathBuf;
+use std::sync::OnceLock;
 use unload_actors::training_config::TrainConfig;
-use unload_learner::{Architecture, LearnerConfig, PolicyWeights, load_policy_weights, read_meta};
+use unload_learner::{
+    Architecture, LearnerConfig, NetworkConfig, PolicyWeights, load_policy_weights, read_meta,
+};
 use unload_remote::wire::{
     ActorMessage, LearnerLimits, LearnerMessage, LearnerRequest, Refusal, decode_batch,
     published_weights,
@@ -45,7 +48,11 @@ pub fn zenoh_learner(data: &[u8]) -> bool {
         Ok(LearnerRequest {
             message: LearnerMessage::Publish(blob),
             ..
-        }) => published_weights(blob, &tiny_learner().network).is_ok(),
+        }) => {
+            static NETWORK: OnceLock<NetworkConfig> = OnceLock::new();
+            let network = NETWORK.get_or_init(|| tiny_learner().network);
+            published_weights(blob, network).is_ok()
+        }
         Ok(_) => true,
         Err(_) => false,
     };

@@ -182,9 +182,11 @@ impl TransitionSink for ZenohSink {
             let chunk_message =
                 ActorMessage::Chunk(Chunk::pack(self.hello.token, seq, chunk, self.lz4));
             let message = ZBytes::from(chunk_message.encode(self.fingerprint));
-            let answer = self
-                .link
-                .ask("chunk", message.clone(), self.request_timeout);
+            let answer = self.link.ask(
+                chunk_message.service(),
+                message.clone(),
+                self.request_timeout,
+            );
             self.in_flight.push_back(InFlight {
                 seq,
                 message,

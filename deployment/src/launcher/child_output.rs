@@ -38,28 +38,46 @@ pub fn announced(line: &str) -> Option<Announced<'_>> {
     ))
 }
 
+/// Calls `each` with every line of `pipe` (bytes that are not UTF-8 replaced) until the
+/// child closes it. Reading goes on to the end whatever a line holds: a child whose
+/// pipe closed early would die of EPIPE at its next print.
+fn for_each_line(pipe: impl Read, mut each: impl FnMut(&str)) {
+    let mut reader = BufReader::new(pipe);
+    let mut line = Vec::new();
+    loop {
+        line.clear();
+        match reader.read_until(b'\n', &mut line) {
+            Ok(0) => return,
+            Ok(_) => {
+                let text = String::from_utf8_lossy(&line);
+                each(text.trim_end_matches(['\n', '\r']));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(_) => return,
+        }
+    }
+}
+
 /// Copies `stderr` to `log` line by line until the child closes it, calling `on` with
 /// each endpoint a line announces.
 pub fn copy_stderr(stderr: impl Read, log: &mut impl Write, mut on: impl FnMut(Announced<'_>)) {
-    for line in BufReader::new(stderr).lines() {
-        let Ok(line) = line else { break };
-        if let Some(endpoint) = announced(&line) {
+    for_each_line(stderr, |line| {
+        if let Some(endpoint) = announced(line) {
             on(endpoint);
         }
         let _ = writeln!(log, "{line}");
-    }
+    });
     let _ = log.flush();
 }
 
 /// The last non-empty line of `stdout`, read until the child closes it.
 pub fn last_line(stdout: impl Read) -> String {
     let mut last = String::new();
-    for line in BufReader::new(stdout).lines() {
-        let Ok(line) = line else { break };
+    for_each_line(stdout, |line| {
         if !line.trim().is_empty() {
-            last = line;
+            last = line.to_string();
         }
-    }
+    });
     last
 }
 
@@ -85,6 +103,16 @@ mod tests {
                 "RemoteActor(7, \"10.0.0.5:9102\")"
             ]
         );
+    }
+
+    #[test]
+    fn a_line_that_is_not_utf8_does_not_end_the_reading() {
+        let stderr = b"bad \xff byte\nmetrics on http://127.0.0.1:1/metrics\n";
+        let (mut log, mut seen) = (Vec::new(), 0);
+        copy_stderr(&stderr[..], &mut log, |_| seen += 1);
+        assert_eq!(seen, 1);
+        assert_eq!(String::from_utf8(log).unwrap().lines().count(), 2);
+        assert_eq!(last_line(&b"\xff\nlast\n"[..]), "last");
     }
 
     #[test]

@@ -15,9 +15,9 @@ use super::{DecodeError, Kind, flag, lz4_unpack, open, start};
 /// Most transitions in one chunk message.
 pub const MAX_CHUNK: usize = 1024;
 /// Most bytes of an advertised metrics address.
-pub const MAX_ADDRESS: usize = 256;
+const MAX_ADDRESS: usize = 256;
 /// Bytes of one packed transition with both frames.
-pub const PACKED_BYTES: usize = 1 + 2 * OBS_BYTES + MASK_WORDS * 8 + 4 * 3 + 2 * 2 + 4 + 8 * 2;
+const PACKED_BYTES: usize = 1 + 2 * OBS_BYTES + MASK_WORDS * 8 + 4 * 3 + 2 * 2 + 4 + 8 * 2;
 /// Bytes of a chunk's header fields and body length.
 const CHUNK_HEADER_BYTES: usize = 4 + 8 + 8 + 4 + 1 + 4;
 
@@ -130,10 +130,12 @@ impl<'a> ActorMessage<'a> {
                 let (actor_id, token, next_seq) = (r.u32()?, r.u64()?, r.u64()?);
                 let len = usize::from(r.u16()?);
                 if len > MAX_ADDRESS {
-                    return Err(malformed(format!("metrics address of {len} bytes")));
+                    return Err(DecodeError::Malformed(format!(
+                        "metrics address of {len} bytes"
+                    )));
                 }
                 let metrics = std::str::from_utf8(r.take(len)?)
-                    .map_err(|_| malformed("metrics address is not UTF-8".into()))?
+                    .map_err(|_| DecodeError::Malformed("metrics address is not UTF-8".into()))?
                     .to_string();
                 Self::Hello(Hello {
                     actor_id,
@@ -145,7 +147,7 @@ impl<'a> ActorMessage<'a> {
             Kind::Chunk => {
                 let (actor_id, token, seq, count) = (r.u32()?, r.u64()?, r.u64()?, r.u32()?);
                 if count == 0 || count as usize > MAX_CHUNK {
-                    return Err(malformed(format!(
+                    return Err(DecodeError::Malformed(format!(
                         "chunk of {count} transitions (1..={MAX_CHUNK})"
                     )));
                 }
@@ -166,7 +168,7 @@ impl<'a> ActorMessage<'a> {
                 fp32: flag(&mut r, "weights precision flag (1: fp32)")?,
             }),
             other => {
-                return Err(malformed(format!(
+                return Err(DecodeError::Malformed(format!(
                     "a {other:?} message is a remote learner's, not an actor's"
                 )));
             }
@@ -225,23 +227,20 @@ impl Chunk<'_> {
         let transitions = unpack(packed, h.count as usize)?;
         for t in &transitions {
             if t.actor_id != h.actor_id {
-                return Err(malformed(format!(
+                return Err(DecodeError::Malformed(format!(
                     "chunk of actor {} holds a transition of actor {}",
                     h.actor_id, t.actor_id
                 )));
             }
-            t.check().map_err(|e| malformed(e.to_string()))?;
+            t.check()
+                .map_err(|e| DecodeError::Malformed(e.to_string()))?;
         }
         Ok(transitions)
     }
 }
 
-fn malformed(why: String) -> DecodeError {
-    DecodeError::Malformed(why)
-}
-
 /// Packs transitions, omitting an `obs` equal to the previous `next_obs`.
-pub fn pack(transitions: &[Transition]) -> Vec<u8> {
+fn pack(transitions: &[Transition]) -> Vec<u8> {
     let mut out = Vec::with_capacity(transitions.len() * PACKED_BYTES);
     let mut previous: Option<&Transition> = None;
     for t in transitions {
@@ -268,7 +267,7 @@ pub fn pack(transitions: &[Transition]) -> Vec<u8> {
 }
 
 /// Unpacks exactly `count` transitions from `bytes` (values not yet checked).
-pub fn unpack(bytes: &[u8], count: usize) -> Result<Vec<Transition>, DecodeError> {
+fn unpack(bytes: &[u8], count: usize) -> Result<Vec<Transition>, DecodeError> {
     let mut r = LeReader::new(bytes);
     let mut out: Vec<Transition> = Vec::with_capacity(count);
     for i in 0..count {
@@ -276,12 +275,14 @@ pub fn unpack(bytes: &[u8], count: usize) -> Result<Vec<Transition>, DecodeError
             0 => r.array()?,
             1 => {
                 let previous = out.last().ok_or_else(|| {
-                    malformed("the first transition of a chunk cannot share its obs".into())
+                    DecodeError::Malformed(
+                        "the first transition of a chunk cannot share its obs".into(),
+                    )
                 })?;
                 previous.next_obs
             }
             other => {
-                return Err(malformed(format!(
+                return Err(DecodeError::Malformed(format!(
                     "transition {i}: flag {other}, expected 0 or 1"
                 )));
             }

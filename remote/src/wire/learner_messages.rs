@@ -238,11 +238,12 @@ pub fn encode_batch(batch: &Batch, lz4: bool) -> Vec<u8> {
 /// Decodes a batch answer into `out` (its buffers reused): exactly `batch_size`
 /// transitions, valid actions, finite rewards, discounts and weights.
 pub fn decode_batch(bytes: &[u8], batch_size: usize, out: &mut Batch) -> Result<(), DecodeError> {
-    let malformed = DecodeError::Malformed;
     let mut r = LeReader::new(bytes);
     let n = r.u32()? as usize;
     if n != batch_size {
-        return Err(malformed(format!("a batch of {n}, asked for {batch_size}")));
+        return Err(DecodeError::Malformed(format!(
+            "a batch of {n}, asked for {batch_size}"
+        )));
     }
     out.progress = ReplayProgress {
         inserts: r.u64()?,
@@ -261,7 +262,7 @@ pub fn decode_batch(bytes: &[u8], batch_size: usize, out: &mut Batch) -> Result<
         body
     };
     if body.len() != limit {
-        return Err(malformed(format!(
+        return Err(DecodeError::Malformed(format!(
             "batch body of {} bytes, {n} transitions take {limit}",
             body.len()
         )));
@@ -279,7 +280,9 @@ pub fn decode_batch(bytes: &[u8], batch_size: usize, out: &mut Batch) -> Result<
     for i in 0..n {
         let action = r.u16()?;
         if usize::from(action) >= NUM_ACTIONS {
-            return Err(malformed(format!("transition {i}: action {action}")));
+            return Err(DecodeError::Malformed(format!(
+                "transition {i}: action {action}"
+            )));
         }
         out.actions.push(action);
     }
@@ -292,7 +295,9 @@ pub fn decode_batch(bytes: &[u8], batch_size: usize, out: &mut Batch) -> Result<
         for i in 0..n {
             let v = r.f32()?;
             if !v.is_finite() {
-                return Err(malformed(format!("transition {i}: {name} {v}")));
+                return Err(DecodeError::Malformed(format!(
+                    "transition {i}: {name} {v}"
+                )));
             }
             values.push(v);
         }

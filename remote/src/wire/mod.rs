@@ -7,7 +7,7 @@
 //! - [`LearnerRequest`]: a remote learner's sample, priorities or publish request, and
 //!   [`encode_batch`] and [`decode_batch`], the head's batch back.
 //!
-//! Every message starts with the same 16-byte header (magic, wire version, [`Kind`],
+//! Every message starts with the same 16-byte header (magic, wire version, its kind,
 //! the sender's config fingerprint), all integers little-endian, read with the one
 //! [`LeReader`] of every protocol.
 
@@ -15,10 +15,7 @@ mod actor_messages;
 mod learner_messages;
 mod refusal;
 
-pub use actor_messages::{
-    ActorMessage, Chunk, ChunkHeader, Hello, MAX_ADDRESS, MAX_CHUNK, PACKED_BYTES, WeightsRequest,
-    pack, unpack,
-};
+pub use actor_messages::{ActorMessage, Chunk, ChunkHeader, Hello, MAX_CHUNK, WeightsRequest};
 pub use learner_messages::{
     LearnerLimits, LearnerMessage, LearnerRequest, MAX_WAIT_MS, SampleAsk, decode_batch,
     encode_batch, published_weights,
@@ -28,16 +25,16 @@ pub use refusal::{DecodeError, Refusal};
 use unload_replay::LeReader;
 
 /// First bytes of every message.
-pub const MAGIC: [u8; 4] = *b"UNLZ";
+const MAGIC: [u8; 4] = *b"UNLZ";
 /// Wire format version; a peer with another is refused.
 pub const WIRE_VERSION: u16 = 1;
 /// Bytes of the header.
-pub const HEADER_BYTES: usize = 16;
+const HEADER_BYTES: usize = 16;
 
 /// What a message is: the header's kind field.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u16)]
-pub enum Kind {
+enum Kind {
     /// [`ActorMessage::Hello`].
     Hello = 1,
     /// [`ActorMessage::Chunk`].
@@ -148,8 +145,14 @@ mod tests {
             open(&other_build, 7).unwrap_err(),
             DecodeError::VersionMismatch { theirs: 9 }
         );
+        // Kind::ALL holds every kind from 1 up.
+        for code in 1..=Kind::ALL.len() as u16 {
+            let mut message = good.clone();
+            message[6..8].copy_from_slice(&code.to_le_bytes());
+            assert_eq!(open(&message, 7).unwrap().0 as u16, code);
+        }
         let mut no_kind = good.clone();
-        no_kind[6] = 99;
+        no_kind[6] = Kind::ALL.len() as u8 + 1;
         assert_eq!(open(&no_kind, 7).unwrap_err().refusal(), Refusal::Malformed);
         for cut in 0..good.len() {
             assert!(open(&good[..cut], 7).is_err(), "cut at {cut}");

@@ -147,7 +147,27 @@ mod tests {
             );
             assert!(labels.insert(refusal.label()));
         }
-        assert_eq!(Refusal::parse(&[0, b'x']).0, None);
+        // ALL holds every code from 1 up.
+        for code in 1..=Refusal::ALL.len() as u8 {
+            assert!(Refusal::parse(&[code]).0.is_some(), "code {code}");
+        }
+        for code in [0, Refusal::ALL.len() as u8 + 1] {
+            assert_eq!(Refusal::parse(&[code, b'x']).0, None);
+        }
         assert_eq!(Refusal::parse(&[]).0, None);
+        for (error, refusal) in [
+            (DecodeError::Malformed("x".into()), Refusal::Malformed),
+            (
+                DecodeError::ConfigMismatch { theirs: 1, ours: 2 },
+                Refusal::ConfigMismatch,
+            ),
+            (
+                DecodeError::VersionMismatch { theirs: 2 },
+                Refusal::VersionMismatch,
+            ),
+        ] {
+            assert_eq!(error.refusal(), refusal);
+            assert_eq!(refusal.is_fatal(), refusal != Refusal::Malformed);
+        }
     }
 }
