@@ -10,7 +10,8 @@ use std::borrow::Cow;
 
 use unload_replay::{LeReader, MASK_WORDS, OBS_BYTES, Transition, WorkspaceMask};
 
-use super::{DecodeError, Kind, flag, lz4_unpack, open, start};
+use super::envelope::{Kind, flag, lz4_unpack, open, start};
+use super::refusal::DecodeError;
 
 /// Most transitions in one chunk message.
 pub const MAX_CHUNK: usize = 1024;
@@ -312,8 +313,8 @@ fn unpack(bytes: &[u8], count: usize) -> Result<Vec<Transition>, DecodeError> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::refusal::Refusal;
     use super::*;
-    use crate::wire::Refusal;
 
     fn episode(n: usize) -> Vec<Transition> {
         let frame = |k: usize| {

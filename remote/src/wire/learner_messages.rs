@@ -10,7 +10,8 @@ use unload_replay::{
     Batch, LeReader, MASK_WORDS, NUM_ACTIONS, OBS_BYTES, ReplayProgress, SampleKey,
 };
 
-use super::{DecodeError, Kind, flag, lz4_unpack, open, start};
+use super::envelope::{Kind, flag, lz4_unpack, open, start};
+use super::refusal::DecodeError;
 
 /// Most milliseconds a sample request may ask the bridge to wait.
 pub const MAX_WAIT_MS: u32 = 5_000;
@@ -430,7 +431,11 @@ mod tests {
         ];
         for bytes in bad {
             let error = LearnerRequest::decode(&bytes, &LIMITS).unwrap_err();
-            assert_eq!(error.refusal(), crate::wire::Refusal::Malformed, "{error}");
+            assert_eq!(
+                error.refusal(),
+                super::super::refusal::Refusal::Malformed,
+                "{error}"
+            );
         }
         let good = ask(8, 10);
         for cut in 0..good.len() {

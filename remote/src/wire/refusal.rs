@@ -92,6 +92,8 @@ pub enum DecodeError {
     VersionMismatch {
         /// The sender's wire version.
         theirs: u16,
+        /// The receiver's.
+        ours: u16,
     },
 }
 
@@ -114,10 +116,9 @@ impl fmt::Display for DecodeError {
                 f,
                 "config fingerprint {theirs:016x} differs from the head's {ours:016x} (replay, rate limiter, transport sizes or observation layout); a remote role takes its config from the head, so this is another build or another run"
             ),
-            Self::VersionMismatch { theirs } => write!(
+            Self::VersionMismatch { theirs, ours } => write!(
                 f,
-                "wire version {theirs}, this build speaks {}: run one build on the head and every remote role",
-                super::WIRE_VERSION
+                "wire version {theirs}, this build speaks {ours}: run one build on the head and every remote role"
             ),
         }
     }
@@ -162,7 +163,7 @@ mod tests {
                 Refusal::ConfigMismatch,
             ),
             (
-                DecodeError::VersionMismatch { theirs: 2 },
+                DecodeError::VersionMismatch { theirs: 2, ours: 1 },
                 Refusal::VersionMismatch,
             ),
         ] {
