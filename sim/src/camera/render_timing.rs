@@ -37,6 +37,5 @@ fn median_ms(repeats: usize, mut run: impl FnMut()) -> f64 {
             start.elapsed().as_secs_f64() * 1e3
         })
         .collect();
-    times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+    crate::bench::median(&mut times)
 }
