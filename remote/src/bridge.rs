@@ -208,11 +208,15 @@ fn hello(head: &Arc<Head>, query: Query) {
 }
 
 fn chunk(head: &Arc<Head>, query: Query) {
-    let bytes = payload(&query);
-    let Some(ActorMessage::Chunk(chunk)) = decoded(head, &query, "chunk", &bytes) else {
-        return;
+    // Only the header is read here, where the payload lies; the actor's forwarder
+    // decodes the transitions.
+    let chunk = {
+        let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
+        match decoded(head, &query, "chunk", &bytes) {
+            Some(ActorMessage::Chunk(chunk)) => chunk.header,
+            _ => return,
+        }
     };
-    let chunk = chunk.header;
     if let Err(query) = head.peers.route(chunk.actor_id, chunk.token, query) {
         let why = format!(
             "remote actor {} is not connected (the head restarted or dropped it): say hello again",

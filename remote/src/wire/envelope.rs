@@ -17,17 +17,17 @@ const HEADER_BYTES: usize = 16;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u16)]
 pub(super) enum Kind {
-    /// [`ActorMessage::Hello`].
+    /// [`ActorMessage::Hello`](super::ActorMessage::Hello).
     Hello = 1,
-    /// [`ActorMessage::Chunk`].
+    /// [`ActorMessage::Chunk`](super::ActorMessage::Chunk).
     Chunk = 2,
-    /// [`ActorMessage::WeightsRequest`].
+    /// [`ActorMessage::WeightsRequest`](super::ActorMessage::WeightsRequest).
     Weights = 3,
-    /// [`LearnerMessage::Sample`].
+    /// [`LearnerMessage::Sample`](super::LearnerMessage::Sample).
     Sample = 4,
-    /// [`LearnerMessage::Priorities`].
+    /// [`LearnerMessage::Priorities`](super::LearnerMessage::Priorities).
     Priorities = 5,
-    /// [`LearnerMessage::Publish`].
+    /// [`LearnerMessage::Publish`](super::LearnerMessage::Publish).
     Publish = 6,
 }
 
