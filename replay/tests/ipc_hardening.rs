@@ -15,7 +15,8 @@ use unload_replay::transport::ipc::messages::{
     BatchHeader, BatchItem, RequestMsg, STATUS_TOO_LARGE,
 };
 use unload_replay::transport::ipc::{
-    IpcLearner, IpcServer, IpcSink, IpcWeightsPublisher, IpcWeightsSubscriber, config_fingerprint,
+    IpcLearner, IpcNamespace, IpcServer, IpcSink, IpcWeightsPublisher, IpcWeightsSubscriber,
+    config_fingerprint,
 };
 use unload_replay::{
     Batch, LearnerReplayClient, OBS_BYTES, PrioritizedReplay, ReplayConfig, ReplayMetrics,
@@ -125,6 +126,7 @@ impl Drop for Served {
 /// check would send) until it is answered; returns the answer's status.
 fn raw_request(config: &ReplayConfig, batch_size: u64) -> u64 {
     let node = NodeBuilder::new()
+        .config(&IpcNamespace::of(&config.service).iceoryx2_config().unwrap())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc_threadsafe::Service>()
         .unwrap();

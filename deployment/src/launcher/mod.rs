@@ -5,7 +5,7 @@
 //! crashes per `launcher.restart_window_s`), prints a status line, lists every
 //! role's metrics endpoint in `DIR/prometheus-targets.json`, and on SIGINT/SIGTERM
 //! (or when the learner is done) stops the actors, then the learner (checkpoint),
-//! then the replay (snapshot).
+//! then the replay (snapshot), and removes the run's iceoryx2 files.
 
 mod child_guard;
 pub mod child_output;
@@ -36,6 +36,7 @@ use unload_actors::evaluation::Evaluation;
 use unload_actors::learning_loop::TrainSummary;
 use unload_actors::run_state::RunState;
 use unload_actors::training_config::TrainConfig;
+use unload_replay::transport::ipc::{IpcNamespace, cleanup_stale};
 
 static RESTARTS: LazyLock<IntCounterVec> = LazyLock::new(|| {
     register_int_counter_vec!(
@@ -149,14 +150,20 @@ pub fn launch(config: TrainConfig, mut options: LaunchOptions) -> anyhow::Result
     let config_path = options.out.join("config.toml");
     std::fs::write(&config_path, config.to_toml()?)
         .with_context(|| format!("cannot write {}", config_path.display()))?;
-    if let Err(e) = unload_replay::transport::ipc::cleanup_stale(&config.replay) {
+    let replay = config.replay.clone();
+    if let Err(e) = cleanup_stale(&replay) {
         eprintln!("launcher: warning: cannot clean up stale shared memory: {e:#}");
     }
-    tokio::runtime::Builder::new_current_thread()
+    let summary = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("cannot start the launcher's runtime")?
-        .block_on(Supervisor::new(config, config_path, options, lock.token().into()).run())
+        .block_on(Supervisor::new(config, config_path, options, lock.token().into()).run());
+    // Every role has stopped, and the run lock keeps the service name to this run.
+    if let Err(e) = IpcNamespace::of(&replay.service).remove() {
+        eprintln!("launcher: warning: cannot remove the run's shared memory: {e:#}");
+    }
+    summary
 }
 
 /// The state of one launched run.
@@ -296,6 +303,8 @@ impl Supervisor {
         let (stop_replay, replay_stop) = watch::channel(false);
         let (stop_learner, learner_stop) = watch::channel(false);
         let (stop_actors, actors_stop) = watch::channel(false);
+        let mut interrupt = signal(SignalKind::interrupt())?;
+        let mut terminate = signal(SignalKind::terminate())?;
         let mut tasks = vec![self.start(RoleKind::Replay, &replay_stop)];
         let learner: Vec<RoleKind> = (!self.options.remote_learner)
             .then_some(RoleKind::Learner)
@@ -326,8 +335,6 @@ impl Supervisor {
             self.options.actors,
             self.options.out.join("logs").display()
         );
-        let mut interrupt = signal(SignalKind::interrupt())?;
-        let mut terminate = signal(SignalKind::terminate())?;
         let mut status =
             tokio::time::interval(Duration::from_secs(self.config.launcher.status_every_s));
         status.tick().await;

@@ -5,7 +5,9 @@
 //! - [`IpcLearner`]: the learner's end; re-sends its request after a replay restart;
 //! - [`IpcServer`]: the replay service's end; refuses peers with another config;
 //! - [`IpcWeightsPublisher`] / [`IpcWeightsSubscriber`]: the newest weights, versioned;
-//! - `services`: the services under the prefix `service.name`, all with explicit limits.
+//! - [`IpcNamespace`]: the files of one `service.name`, removable as a whole;
+//! - `services`: the services under the prefix `service.name`, all with explicit limits;
+//! - `dead_nodes`: the cleanup of killed peers' nodes, those iceoryx2 misses included.
 //!
 //! Handling of iceoryx2 0.10's traps: every sender waits at most `send_retry_ms` on a
 //! full receiver, then cleans up dead nodes and retries only if the receiver still
@@ -18,14 +20,17 @@
 //! fingerprint, lengths, checksums, values) is checked, the rest (the layout of a
 //! `repr(C)` payload) is trusted.
 
+mod dead_nodes;
 mod learner;
 pub mod messages;
+mod namespace;
 mod server;
 mod services;
 mod sink;
 mod weights;
 
 pub use learner::IpcLearner;
+pub use namespace::IpcNamespace;
 pub use server::IpcServer;
 pub use sink::IpcSink;
 pub use weights::{IpcWeightsPublisher, IpcWeightsSubscriber};

@@ -22,10 +22,10 @@ use iceoryx2::service::port_factory::event::PortFactory as Event;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSub;
 use iceoryx2::service::port_factory::publisher::PortFactoryPublisher;
 
-use super::Svc;
 use super::messages::{
     Ack, BatchHeader, BatchItem, ChunkHeader, PriorityUpdate, RequestMsg, WeightsHeader,
 };
+use super::{IpcNamespace, Svc};
 use crate::Transition;
 use crate::config::ServiceConfig;
 
@@ -223,11 +223,13 @@ impl Services {
         static QUIET: std::sync::Once = std::sync::Once::new();
         QUIET.call_once(|| set_log_level_from_env_or(LogLevel::Error));
         let node = NodeBuilder::new()
+            .config(&IpcNamespace::of(config).iceoryx2_config()?)
             // Signals are the process's business (see `crate::Shutdown`): iceoryx2's
             // own handling swallows SIGTERM after the first wait.
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .context("cannot create an iceoryx2 node (is /dev/shm writable?)")?;
+        super::dead_nodes::cleanup_dead_nodes(&node);
         let actors = config.max_actors + SPARE;
         let lossy = |publishers, subscribers, buffer| Limits {
             safe_overflow: true,
@@ -326,7 +328,7 @@ impl Services {
     }
 
     pub fn cleanup_dead_nodes(&self) {
-        self.node.try_cleanup_dead_nodes();
+        super::dead_nodes::cleanup_dead_nodes(&self.node);
         self.last_cleanup.set(Instant::now());
     }
 

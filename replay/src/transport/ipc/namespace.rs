@@ -1,0 +1,99 @@
+//! Each service name's own corner of iceoryx2: a root directory and a /dev/shm prefix
+//! derived from `service.name`, so every process of one replay finds the others and
+//! what the replay's processes leave can be removed as a whole once none lives.
+//! iceoryx2 0.10 leaves a few files of a process killed while it creates them
+//! (a node, an event), which no cleanup of dead nodes finds.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use iceoryx2::prelude::*;
+
+use crate::config::ServiceConfig;
+use crate::fnv1a;
+
+/// Where iceoryx2 keeps the shared memory of every node and service.
+const SHARED_MEMORY: &str = "/dev/shm";
+
+/// The iceoryx2 files of one `service.name`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct IpcNamespace {
+    root: PathBuf,
+    prefix: String,
+}
+
+impl IpcNamespace {
+    /// The namespace of `config.name`, inside iceoryx2's configured root and prefix.
+    pub fn of(config: &ServiceConfig) -> Self {
+        let global = &Config::global_config().global;
+        let tag = format!("unload-{:016x}", fnv1a(config.name.as_bytes()));
+        Self {
+            root: Path::new(&global.root_path().to_string()).join(&tag),
+            prefix: format!("{}{tag}_", global.prefix),
+        }
+    }
+
+    /// The directory of its nodes and service descriptions.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The start of the name of each of its files, in /dev/shm and under its root.
+    pub fn file_prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    /// The iceoryx2 config whose nodes live in this namespace.
+    pub fn iceoryx2_config(&self) -> anyhow::Result<Config> {
+        let mut config = Config::global_config().clone();
+        let root = format!("{}/", self.root.display());
+        let path = iceoryx2::prelude::Path::new(root.as_bytes())
+            .map_err(|e| anyhow::anyhow!("bad iceoryx2 root {root:?}: {e:?}"))?;
+        config.global.set_root_path(&path);
+        config.global.prefix = FileName::new(self.prefix.as_bytes())
+            .map_err(|e| anyhow::anyhow!("bad iceoryx2 prefix {:?}: {e:?}", self.prefix))?;
+        // Dead nodes are cleaned up by `dead_nodes` alone, which first removes what
+        // iceoryx2 cannot see: a process whose own try failed could not try again.
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        config.global.service.cleanup_dead_nodes_on_open = false;
+        Ok(config)
+    }
+
+    /// Removes every file of the namespace; returns how many. Only for when no process
+    /// of this service name lives: its shared memory goes with them.
+    pub fn remove(&self) -> anyhow::Result<usize> {
+        let mut removed = count_files(&self.root);
+        if self.root.exists() {
+            std::fs::remove_dir_all(&self.root)
+                .with_context(|| format!("cannot remove {}", self.root.display()))?;
+        }
+        let entries = std::fs::read_dir(SHARED_MEMORY)
+            .with_context(|| format!("cannot list {SHARED_MEMORY}"))?;
+        for entry in entries.flatten() {
+            if entry
+                .file_name()
+                .to_string_lossy()
+                .starts_with(&self.prefix)
+            {
+                std::fs::remove_file(entry.path())
+                    .with_context(|| format!("cannot remove {}", entry.path().display()))?;
+                removed += 1;
+            }
+        }
+        Ok(removed)
+    }
+}
+
+/// The files under `directory`, at any depth.
+fn count_files(directory: &Path) -> usize {
+    std::fs::read_dir(directory)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|entry| match entry.file_type() {
+            Ok(kind) if kind.is_dir() => count_files(&entry.path()),
+            _ => 1,
+        })
+        .sum()
+}

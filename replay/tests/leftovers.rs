@@ -1,0 +1,154 @@
+//! What a replay process killed with -9 leaves in shared memory, and its removal. The
+//! killed process is this test binary run again as a child, which binds a real
+//! replay service and waits to be killed.
+//!
+//! Each replay's files lie in the namespace of its `service.name`, which the launcher
+//! removes after a run. And while a run goes on, the cleanup of dead nodes also
+//! removes the node of a process killed while it created a service tag: iceoryx2 0.10
+//! alone leaves that one for good.
+
+use std::collections::BTreeSet;
+use std::io::{BufRead, BufReader};
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+
+use iceoryx2::prelude::*;
+use unload_replay::ReplayConfig;
+use unload_replay::transport::ipc::{IpcNamespace, IpcServer, cleanup_stale};
+
+/// The tests compare the files of all of shared memory: one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// Set in the child: the service name it binds before it waits to be killed.
+const CHILD_SERVICE: &str = "UNLOAD_LEFTOVERS_CHILD_SERVICE";
+
+fn config(name: &str) -> ReplayConfig {
+    ReplayConfig::from_toml_str(&format!(
+        "[service]\nname = \"{name}\"\nsnapshot_path = \"\"\nmax_actors = 2\n"
+    ))
+    .unwrap()
+}
+
+fn name(test: &str) -> String {
+    format!("unload-test/leftovers-{}-{test}", std::process::id())
+}
+
+/// Every file in /dev/shm and under iceoryx2's root.
+fn ipc_files() -> BTreeSet<PathBuf> {
+    fn collect(dir: &Path, out: &mut BTreeSet<PathBuf>) {
+        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            match entry.file_type() {
+                Ok(kind) if kind.is_dir() => collect(&entry.path(), out),
+                _ => drop(out.insert(entry.path())),
+            }
+        }
+    }
+    let mut files = BTreeSet::new();
+    collect(Path::new("/dev/shm"), &mut files);
+    let root = Config::global_config().global.root_path().to_string();
+    collect(Path::new(&root), &mut files);
+    files
+}
+
+/// The child's part: binds the replay service, says so, waits.
+#[test]
+fn child_binds_a_replay_and_waits_to_be_killed() {
+    let Ok(name) = std::env::var(CHILD_SERVICE) else {
+        return;
+    };
+    let _server = IpcServer::bind(&config(&name)).unwrap();
+    println!("\nbound");
+    std::thread::park();
+}
+
+/// Runs the child on `name` until it has bound its replay, then kills it with -9.
+fn kill_a_replay_of(name: &str) {
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "child_binds_a_replay_and_waits_to_be_killed"])
+        .args(["--nocapture", "--test-threads", "1"])
+        .env(CHILD_SERVICE, name)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    while line.trim() != "bound" {
+        line.clear();
+        assert!(lines.read_line(&mut line).unwrap() > 0, "the child ended");
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
+#[test]
+fn a_killed_replay_leaves_files_only_in_its_namespace_and_their_removal_takes_them_all() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    set_log_level(LogLevel::Error);
+    let (killed, alive) = (name("killed"), name("alive"));
+    let other = IpcServer::bind(&config(&alive)).unwrap();
+    let before = ipc_files();
+    kill_a_replay_of(&killed);
+    let left: BTreeSet<PathBuf> = ipc_files().difference(&before).cloned().collect();
+    assert!(!left.is_empty(), "a replay killed with -9 left no file");
+
+    let namespace = IpcNamespace::of(&config(&killed).service);
+    let shm = Path::new("/dev/shm");
+    let outside: Vec<_> = left
+        .iter()
+        .filter(|path| {
+            let in_shm = path.parent() == Some(shm)
+                && path
+                    .file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .starts_with(namespace.file_prefix());
+            !in_shm && !path.starts_with(namespace.root())
+        })
+        .collect();
+    assert!(outside.is_empty(), "outside {namespace:?}: {outside:?}");
+
+    assert_eq!(namespace.remove().unwrap(), left.len());
+    assert_eq!(
+        ipc_files(),
+        before,
+        "the removal took more or less than the killed replay's files"
+    );
+    drop(other);
+    IpcNamespace::of(&config(&alive).service).remove().unwrap();
+}
+
+#[test]
+fn a_dead_node_with_an_unfinished_service_tag_is_cleaned_up() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    set_log_level(LogLevel::Error);
+    let name = name("unfinished-tag");
+    kill_a_replay_of(&name);
+    let namespace = IpcNamespace::of(&config(&name).service);
+    let iceoryx2 = namespace.iceoryx2_config().unwrap();
+    let nodes = PathBuf::from(iceoryx2.global.node_dir().to_string());
+    let node_dirs = || -> Vec<PathBuf> {
+        let entries = std::fs::read_dir(&nodes).unwrap().flatten();
+        entries.map(|e| e.path()).filter(|p| p.is_dir()).collect()
+    };
+    let dead = node_dirs().pop().expect("the killed replay's node");
+    // Where a kill during the creation of a service tag leaves it: empty, read-write.
+    let tag = dead.join(format!(
+        "{}{:040x}.service_tag",
+        namespace.file_prefix(),
+        0xdead
+    ));
+    std::fs::write(&tag, b"").unwrap();
+    std::fs::set_permissions(&tag, std::fs::Permissions::from_mode(0o600)).unwrap();
+
+    cleanup_stale(&config(&name)).unwrap();
+    assert_eq!(node_dirs(), Vec::<PathBuf>::new(), "dead nodes are left");
+    let monitors: Vec<_> = std::fs::read_dir(&nodes)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    assert_eq!(monitors, Vec::<PathBuf>::new(), "node monitors are left");
+    namespace.remove().unwrap();
+}
