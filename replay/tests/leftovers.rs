@@ -4,8 +4,8 @@
 //!
 //! Each replay's files lie in the namespace of its `service.name`, which the launcher
 //! removes after a run. And while a run goes on, the cleanup of dead nodes also
-//! removes the node of a process killed while it created a service tag: iceoryx2 0.10
-//! alone leaves that one for good.
+//! removes the node of a process killed while it created a service tag (iceoryx2 0.10
+//! alone leaves that one for good), and leaves a live node's tag in the making alone.
 
 use std::collections::BTreeSet;
 use std::io::{BufRead, BufReader};
@@ -120,7 +120,7 @@ fn a_killed_replay_leaves_files_only_in_its_namespace_and_their_removal_takes_th
 }
 
 #[test]
-fn a_dead_node_with_an_unfinished_service_tag_is_cleaned_up() {
+fn a_dead_node_with_an_unfinished_service_tag_is_cleaned_up_and_a_live_one_is_left_alone() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     set_log_level(LogLevel::Error);
     let name = name("unfinished-tag");
@@ -132,23 +132,54 @@ fn a_dead_node_with_an_unfinished_service_tag_is_cleaned_up() {
         let entries = std::fs::read_dir(&nodes).unwrap().flatten();
         entries.map(|e| e.path()).filter(|p| p.is_dir()).collect()
     };
-    let dead = node_dirs().pop().expect("the killed replay's node");
-    // Where a kill during the creation of a service tag leaves it: empty, read-write.
-    let tag = dead.join(format!(
-        "{}{:040x}.service_tag",
-        namespace.file_prefix(),
-        0xdead
-    ));
-    std::fs::write(&tag, b"").unwrap();
-    std::fs::set_permissions(&tag, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let dead = match &node_dirs()[..] {
+        [dead] => dead.clone(),
+        dirs => panic!("the killed replay had one node, not {dirs:?}"),
+    };
+    let unfinished_tag = |node: &Path| {
+        // Where a kill during the creation of a service tag leaves it: empty, read-write.
+        let tag = node.join(format!(
+            "{}{:040x}.service_tag",
+            namespace.file_prefix(),
+            0xdead
+        ));
+        std::fs::write(&tag, b"").unwrap();
+        std::fs::set_permissions(&tag, std::fs::Permissions::from_mode(0o600)).unwrap();
+        tag
+    };
+    unfinished_tag(&dead);
 
-    cleanup_stale(&config(&name)).unwrap();
-    assert_eq!(node_dirs(), Vec::<PathBuf>::new(), "dead nodes are left");
-    let monitors: Vec<_> = std::fs::read_dir(&nodes)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
+    // A new replay on the name cleans up as it starts, and the dead node goes.
+    let live = IpcServer::bind(&config(&name)).unwrap();
+    let monitors = || -> Vec<PathBuf> {
+        let entries = std::fs::read_dir(&nodes)
+            .unwrap()
+            .flatten()
+            .map(|e| e.path());
+        entries.filter(|p| p.is_file()).collect()
+    };
+    let dead_id = dead.file_name().unwrap().to_string_lossy().into_owned();
+    let dead_monitors: Vec<_> = monitors()
+        .into_iter()
+        .filter(|p| p.to_string_lossy().contains(&dead_id))
         .collect();
-    assert_eq!(monitors, Vec::<PathBuf>::new(), "node monitors are left");
+    assert_eq!(
+        dead_monitors,
+        Vec::<PathBuf>::new(),
+        "the dead node's monitor is left"
+    );
+    let live_node = match &node_dirs()[..] {
+        [live_node] if *live_node != dead => live_node.clone(),
+        dirs => panic!("not only the new replay's node: {dirs:?}"),
+    };
+
+    // A live node's tag in the making is left to it.
+    let live_tag = unfinished_tag(&live_node);
+    cleanup_stale(&config(&name)).unwrap();
+    assert!(
+        live_tag.exists(),
+        "a live node's tag in the making was removed"
+    );
+    drop(live);
     namespace.remove().unwrap();
 }

@@ -10,6 +10,7 @@
 
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
@@ -19,16 +20,17 @@ use super::Svc;
 /// The mode of a static storage of iceoryx2 0.10 while it is being created.
 const UNFINISHED_MODE: u32 = 0o600;
 
-/// Removes the resources of every dead node that this process may remove.
-pub(super) fn cleanup_dead_nodes(node: &Node<Svc>) {
+/// Removes the resources of every dead node that this process may remove, waiting up
+/// to `wait` for a node another process is cleaning up.
+pub(super) fn cleanup_dead_nodes(node: &Node<Svc>, wait: Duration) {
     let root = PathBuf::from(node.config().global.node_dir().to_string());
     let _ = Node::<Svc>::list(node.config(), |state| {
         if let NodeState::Dead(dead) = state {
             remove_unfinished_files(&root.join(dead.id().value().to_string()));
+            let _ = dead.blocking_remove_stale_resources(wait);
         }
         CallbackProgression::Continue
     });
-    node.try_cleanup_dead_nodes();
 }
 
 /// Removes the unfinished storages in the directory of a dead node.

@@ -26,7 +26,9 @@ impl IpcNamespace {
     /// The namespace of `config.name`, inside iceoryx2's configured root and prefix.
     pub fn of(config: &ServiceConfig) -> Self {
         let global = &Config::global_config().global;
-        let tag = format!("unload-{:016x}", fnv1a(config.name.as_bytes()));
+        // Short: an event's socket path (root, prefix, an id of up to 39 digits) must
+        // stay within the 108 bytes of a Unix socket address.
+        let tag = format!("u{:012x}", fnv1a(config.name.as_bytes()) >> 16);
         Self {
             root: Path::new(&global.root_path().to_string()).join(&tag),
             prefix: format!("{}{tag}_", global.prefix),
@@ -71,14 +73,21 @@ impl IpcNamespace {
         let entries = std::fs::read_dir(SHARED_MEMORY)
             .with_context(|| format!("cannot list {SHARED_MEMORY}"))?;
         for entry in entries.flatten() {
-            if entry
+            if !entry
                 .file_name()
                 .to_string_lossy()
                 .starts_with(&self.prefix)
             {
-                std::fs::remove_file(entry.path())
-                    .with_context(|| format!("cannot remove {}", entry.path().display()))?;
-                removed += 1;
+                continue;
+            }
+            match std::fs::remove_file(entry.path()) {
+                Ok(()) => removed += 1,
+                // Gone since the listing: what removing it was for.
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => {
+                    return Err(e)
+                        .with_context(|| format!("cannot remove {}", entry.path().display()));
+                }
             }
         }
         Ok(removed)

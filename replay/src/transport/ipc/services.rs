@@ -229,7 +229,8 @@ impl Services {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .context("cannot create an iceoryx2 node (is /dev/shm writable?)")?;
-        super::dead_nodes::cleanup_dead_nodes(&node);
+        // What iceoryx2 did on creation: a restarted peer finds the old one's slots free.
+        super::dead_nodes::cleanup_dead_nodes(&node, node.config().global.creation_timeout);
         let actors = config.max_actors + SPARE;
         let lossy = |publishers, subscribers, buffer| Limits {
             safe_overflow: true,
@@ -328,7 +329,7 @@ impl Services {
     }
 
     pub fn cleanup_dead_nodes(&self) {
-        super::dead_nodes::cleanup_dead_nodes(&self.node);
+        super::dead_nodes::cleanup_dead_nodes(&self.node, Duration::ZERO);
         self.last_cleanup.set(Instant::now());
     }
 
