@@ -13,6 +13,7 @@ use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::Mutex;
+use std::time::Duration;
 
 use iceoryx2::prelude::*;
 use unload_replay::ReplayConfig;
@@ -182,4 +183,53 @@ fn a_dead_node_with_an_unfinished_service_tag_is_cleaned_up_and_a_live_one_is_le
     );
     drop(live);
     namespace.remove().unwrap();
+}
+
+#[test]
+fn a_namespace_without_a_live_node_left_alone_for_a_minute_is_removed_and_a_live_one_is_not() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    set_log_level(LogLevel::Error);
+    let (killed, alive, cleaner) = (name("abandoned"), name("in-use"), name("cleaner"));
+    let just_killed = name("just-killed");
+    kill_a_replay_of(&killed);
+    kill_a_replay_of(&just_killed);
+    let live = IpcServer::bind(&config(&alive)).unwrap();
+    let long_ago = std::time::SystemTime::now() - IpcNamespace::LEFT_ALONE - Duration::from_secs(1);
+    let age = |name: &str| {
+        let namespace = IpcNamespace::of(&config(name).service);
+        let nodes = namespace
+            .iceoryx2_config()
+            .unwrap()
+            .global
+            .node_dir()
+            .to_string();
+        let directory = std::fs::File::open(nodes).unwrap();
+        directory.set_modified(long_ago).unwrap();
+        namespace
+    };
+    let (abandoned, in_use) = (age(&killed), age(&alive));
+
+    cleanup_stale(&config(&cleaner)).unwrap();
+    assert!(
+        !abandoned.root().exists(),
+        "the abandoned namespace is left"
+    );
+    let prefix = abandoned.file_prefix().to_owned();
+    let in_shm: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .collect();
+    assert!(in_shm.is_empty(), "its shared memory is left: {in_shm:?}");
+    assert!(in_use.root().exists(), "a namespace in use was removed");
+    let fresh = IpcNamespace::of(&config(&just_killed).service);
+    assert!(
+        fresh.root().exists(),
+        "a namespace changed within the minute was removed"
+    );
+
+    drop(live);
+    for namespace in [in_use, fresh, IpcNamespace::of(&config(&cleaner).service)] {
+        namespace.remove().unwrap();
+    }
 }

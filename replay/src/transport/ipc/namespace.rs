@@ -5,10 +5,12 @@
 //! (a node, an event), which no cleanup of dead nodes finds.
 
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use anyhow::Context;
 use iceoryx2::prelude::*;
 
+use super::Svc;
 use crate::config::ServiceConfig;
 use crate::fnv1a;
 
@@ -23,16 +25,60 @@ pub struct IpcNamespace {
 }
 
 impl IpcNamespace {
+    /// How long a namespace without a live node must have been left alone before it
+    /// counts as abandoned.
+    pub const LEFT_ALONE: Duration = Duration::from_secs(60);
+
     /// The namespace of `config.name`, inside iceoryx2's configured root and prefix.
     pub fn of(config: &ServiceConfig) -> Self {
-        let global = &Config::global_config().global;
         // Short: an event's socket path (root, prefix, an id of up to 39 digits) must
         // stay within the 108 bytes of a Unix socket address.
-        let tag = format!("u{:012x}", fnv1a(config.name.as_bytes()) >> 16);
+        Self::tagged(&format!("u{:012x}", fnv1a(config.name.as_bytes()) >> 16))
+    }
+
+    fn tagged(tag: &str) -> Self {
+        let global = &Config::global_config().global;
         Self {
-            root: Path::new(&global.root_path().to_string()).join(&tag),
+            root: iceoryx2_root().join(tag),
             prefix: format!("{}{tag}_", global.prefix),
         }
+    }
+
+    /// Every namespace without a live node whose nodes nothing changed for
+    /// [`Self::LEFT_ALONE`]: what the killed processes of ended runs, tests and benches left.
+    pub fn abandoned() -> Vec<Self> {
+        let entries = std::fs::read_dir(iceoryx2_root())
+            .into_iter()
+            .flatten()
+            .flatten();
+        entries
+            .filter_map(|entry| {
+                let tag = entry.file_name().to_string_lossy().into_owned();
+                let ours = tag.len() == 13
+                    && tag.starts_with('u')
+                    && tag[1..].bytes().all(|b| b.is_ascii_hexdigit());
+                ours.then(|| Self::tagged(&tag))
+            })
+            .filter(Self::is_abandoned)
+            .collect()
+    }
+
+    fn is_abandoned(&self) -> bool {
+        let Ok(config) = self.iceoryx2_config() else {
+            return false;
+        };
+        // A process starting here writes in its node directory first.
+        let nodes = PathBuf::from(config.global.node_dir().to_string());
+        let changed = std::fs::metadata(&nodes).or_else(|_| std::fs::metadata(&self.root));
+        let quiet = changed
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t.elapsed().is_ok_and(|age| age >= Self::LEFT_ALONE));
+        let mut live = false;
+        let listed = Node::<Svc>::list(&config, |state| {
+            live |= !matches!(state, NodeState::Dead(_));
+            CallbackProgression::Continue
+        });
+        quiet && listed.is_ok() && !live
     }
 
     /// The directory of its nodes and service descriptions.
@@ -92,6 +138,11 @@ impl IpcNamespace {
         }
         Ok(removed)
     }
+}
+
+/// iceoryx2's configured root directory.
+fn iceoryx2_root() -> PathBuf {
+    PathBuf::from(Config::global_config().global.root_path().to_string())
 }
 
 /// The files under `directory`, at any depth.
