@@ -69,7 +69,8 @@ pub fn config_fingerprint(config: &ReplayConfig) -> u64 {
 /// Removes what killed processes left of `config`'s services in shared memory, so a
 /// new run starts cleanly, and every other namespace abandoned by killed processes.
 pub fn cleanup_stale(config: &ReplayConfig) -> anyhow::Result<()> {
-    services::Services::open(&config.service)?.cleanup_dead_nodes();
+    // Opening cleans up the dead nodes of the namespace.
+    services::Services::open(&config.service)?;
     let ours = IpcNamespace::of(&config.service);
     for namespace in IpcNamespace::abandoned() {
         if namespace != ours {

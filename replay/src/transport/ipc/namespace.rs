@@ -36,6 +36,13 @@ impl IpcNamespace {
         Self::tagged(&format!("u{:012x}", fnv1a(config.name.as_bytes()) >> 16))
     }
 
+    /// Whether `name` is a tag [`Self::of`] makes: `u` and 12 hex digits.
+    fn is_tag(name: &str) -> bool {
+        name.len() == 13
+            && name.starts_with('u')
+            && name[1..].bytes().all(|b| b.is_ascii_hexdigit())
+    }
+
     fn tagged(tag: &str) -> Self {
         let global = &Config::global_config().global;
         Self {
@@ -53,11 +60,9 @@ impl IpcNamespace {
             .flatten();
         entries
             .filter_map(|entry| {
-                let tag = entry.file_name().to_string_lossy().into_owned();
-                let ours = tag.len() == 13
-                    && tag.starts_with('u')
-                    && tag[1..].bytes().all(|b| b.is_ascii_hexdigit());
-                ours.then(|| Self::tagged(&tag))
+                let name = entry.file_name();
+                let tag = name.to_string_lossy();
+                Self::is_tag(&tag).then(|| Self::tagged(&tag))
             })
             .filter(Self::is_abandoned)
             .collect()

@@ -76,7 +76,6 @@ impl IpcServer {
     pub fn bind(config: &ReplayConfig) -> anyhow::Result<Self> {
         let service = &config.service;
         let services = Services::open(service)?;
-        services.cleanup_dead_nodes();
         anyhow::ensure!(
             !has_subscribers(&services.control),
             "another replay service is already serving {}: stop it, or give this one another service.name (--name)",
