@@ -71,3 +71,40 @@ fn rewards_and_policies_parse_by_name_and_a_bad_name_lists_the_good_ones() {
     let error = "greedy".parse::<PolicyKind>().unwrap_err().to_string();
     assert!(error.contains("random-safe"), "{error}");
 }
+
+#[test]
+fn bad_pads_are_errors_that_name_the_key_and_the_fix() {
+    let pad = ROBOT.find("[tool.pad]").unwrap();
+    let (head, tail) = ROBOT.split_at(pad);
+    for (from, to, expected) in [
+        ("size = [0.24, 0.24]", "size = [0.2, 0.24]", "does not fit"),
+        ("\nvacuum = 60.0\n", "\nvacuum = 0.0\n", "tool.pad.vacuum"),
+        (
+            "\nvacuum = 60.0\n",
+            "\nvacuum = -20.0\n",
+            "pressure difference",
+        ),
+        ("\nvacuum = 60.0\n", "\nvacuum = 120.0\n", "atmosphere"),
+        ("cups = [\n", "cups = [\n    [0.0, 0.0],\n", "overlap"),
+        (
+            "safety_factor = 2.0",
+            "safety_factor = 0.5",
+            "tool.pad.safety_factor",
+        ),
+        ("seal = \"rim\"", "seal = \"glue\"", "seal"),
+    ] {
+        assert!(tail.contains(from), "{from}");
+        let bad = format!("{head}{}", tail.replacen(from, to, 1));
+        let error = format!("{:#}", RobotConfig::from_toml_str(&bad).unwrap_err());
+        assert!(error.contains(expected), "{to}: {error}");
+    }
+    let bad = format!(
+        "{head}{}",
+        tail.replacen("cups = [\n", "cups = [\n    [0.5, 0.0],\n", 1)
+    );
+    let error = format!("{:#}", RobotConfig::from_toml_str(&bad).unwrap_err());
+    assert!(
+        error.contains("tool.pad.cups[0]") && error.contains("enlarge tool.pad.size"),
+        "{error}"
+    );
+}

@@ -72,7 +72,7 @@ fn the_direct_path_drags_the_neighbouring_columns_along() {
 }
 
 fn default_suction() -> f32 {
-    EnvConfig::default().robot.tool.suction_force
+    EnvConfig::default().robot.tool.cup.cup_force()
 }
 
 #[test]
@@ -80,7 +80,8 @@ fn a_grip_weaker_than_the_parcels_weight_drops_it_and_fails_the_pick() {
     // 0.5 kg weighs 4.9 N; 5 N of suction with friction 0.5 holds 2.5 N along the face.
     for (suction, holds) in [(5.0, false), (default_suction(), true)] {
         let mut config = EnvConfig::default();
-        config.robot.tool.suction_force = suction;
+        let cup = &mut config.robot.tool.cup;
+        cup.rated_force *= suction / cup.cup_force();
         let mut env = UnloadEnv::new(config).unwrap();
         env.reset(3);
         let scene = env.scene().unwrap();

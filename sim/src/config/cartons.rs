@@ -36,6 +36,12 @@ impl SceneFamily {
             Self::Blend => "blend",
         }
     }
+
+    /// Whether the family is unloaded with the paper's single cup (`[tool.cup]`); the
+    /// others use the array pad (`[tool.pad]`).
+    pub fn uses_paper_cup(self) -> bool {
+        self == Self::Paper
+    }
 }
 
 impl FromStr for SceneFamily {

@@ -9,16 +9,18 @@ mod episode;
 mod robot;
 mod scene;
 mod toml_file;
+mod tool;
 
 pub use cartons::{CartonConfig, SceneFamily, orientations};
 pub use episode::{ColumnOrder, EpisodeConfig, RewardKind, ScriptedConfig, WorkspaceConfig};
 pub use robot::{
     Axis, BaseConfig, ControllerConfig, IkConfig, JOINTS, JointConfig, PlannerConfig, PostPickPath,
-    RobotConfig, ToolConfig,
+    RobotConfig,
 };
 pub use scene::{
     FloorConfig, MESSY_LOWEST_TOP, ParcelConfig, PhysicsConfig, SceneConfig, WallConfig, WallRegion,
 };
+pub use tool::{PadConfig, Seal, ToolConfig};
 
 use crate::camera::CameraConfig;
 use anyhow::{Result, bail};

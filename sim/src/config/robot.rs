@@ -1,5 +1,6 @@
 //! Robot config: the KR70 chain, limits, tool, controller, IK and planner (`assets/robot.toml`).
 
+use super::ToolConfig;
 use super::toml_file::toml_config;
 use super::{finite, non_negative, positive};
 use anyhow::{Result, bail, ensure};
@@ -50,28 +51,6 @@ pub struct BaseConfig {
     pub radius: f32,
     /// Height of the base cylinder (m).
     pub height: f32,
-}
-
-/// The suction tool on the flange.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ToolConfig {
-    /// Cup tip distance beyond the flange along the tool axis (flange +x).
-    pub offset: f64,
-    /// Cup radius (m).
-    pub cup_radius: f32,
-    /// How far the contact sensor reaches beyond the cup tip (m).
-    pub sensor_depth: f32,
-    /// Largest pull the vacuum holds along the cup axis (N): a heavier load along the
-    /// axis tears the parcel off.
-    pub suction_force: f32,
-    /// Friction coefficient of the cup on the parcel's face: the largest load along the
-    /// face (a side pick's weight) is suction_force times this.
-    pub suction_friction: f32,
-    /// Natural frequency of the cup's elastic hold (Hz): how stiffly the parcel follows.
-    pub grip_frequency: f32,
-    /// The suction is lost once the parcel is this far from where the cup holds it (m).
-    pub grip_slip: f32,
 }
 
 /// PD joint controller and trajectory timing.
@@ -223,13 +202,7 @@ impl RobotConfig {
         finite("home", &self.home)?;
         positive("base.radius", self.base.radius.into())?;
         positive("base.height", self.base.height.into())?;
-        positive("tool.offset", self.tool.offset)?;
-        positive("tool.cup_radius", self.tool.cup_radius.into())?;
-        positive("tool.sensor_depth", self.tool.sensor_depth.into())?;
-        positive("tool.suction_force", self.tool.suction_force.into())?;
-        positive("tool.suction_friction", self.tool.suction_friction.into())?;
-        positive("tool.grip_frequency", self.tool.grip_frequency.into())?;
-        positive("tool.grip_slip", self.tool.grip_slip.into())?;
+        self.tool.validate()?;
         let c = &self.controller;
         positive("controller.kp", c.kp)?;
         positive("controller.kd", c.kd)?;

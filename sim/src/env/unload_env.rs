@@ -62,7 +62,7 @@ impl UnloadEnv {
             &self.config.scene,
             &layout,
             self.robot.geometry(),
-            Grip::new(&self.config.robot.tool),
+            Grip::new(&self.config.robot.tool, layout.family),
             (base.radius, base.height),
             &self.robot.poses(),
         );

@@ -45,7 +45,7 @@ impl Chain {
                 lower: j.lower,
                 upper: j.upper,
                 radius: f64::from(if i == JOINTS - 1 {
-                    config.tool.cup_radius
+                    config.tool.body_radius
                 } else {
                     j.radius
                 }),

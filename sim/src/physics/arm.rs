@@ -32,7 +32,7 @@ impl ArmGeometry {
     /// Link capsules span each link from its joint to the next joint; the flange link's
     /// capsule is the cup, from the flange to the tip.
     pub fn new(chain: &Chain, config: &RobotConfig) -> Self {
-        let cup = config.tool.cup_radius;
+        let cup = config.tool.body_radius;
         let capsules = std::array::from_fn(|i| {
             let radius = config.joints[i].radius;
             if i == JOINTS - 1 {

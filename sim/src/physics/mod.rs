@@ -10,7 +10,7 @@ mod scene;
 
 pub use aabb::Aabb;
 pub use arm::{ArmGeometry, ArmPoses};
-pub use grip::Grip;
+pub use grip::{Grip, Hold};
 pub use layout::{ParcelSpawn, SceneLayout};
 pub use scene::{Parcel, PhysicsScene};
 

@@ -1,7 +1,7 @@
 //! The rapier world of one episode and the operations the planner and the episode need.
 
 use super::held_filter::HeldFilter;
-use super::{Aabb, ArmGeometry, ArmPoses, Grip, SceneLayout};
+use super::{Aabb, ArmGeometry, ArmPoses, Grip, Hold, SceneLayout};
 use crate::camera::{Look, SceneBox};
 use crate::config::{JOINTS, SceneConfig};
 use rapier3d::math::{Pose, Rot3, Vector};
@@ -24,12 +24,14 @@ pub struct Parcel {
     handle: RigidBodyHandle,
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Held {
     id: u32,
     /// Parcel pose in the tool frame.
     offset: Pose,
     joint: ImpulseJointHandle,
+    /// The cups that sealed.
+    hold: Hold,
 }
 
 /// Floor, robot base, parcels and the kinematic arm links in one rapier world.
@@ -184,7 +186,7 @@ impl PhysicsScene {
         if let Some(i) = self.find(id) {
             let parcel = self.parcels.remove(i);
             self.world.remove_body(parcel.handle);
-            if self.held.is_some_and(|h| h.id == id) {
+            if self.held.as_ref().is_some_and(|h| h.id == id) {
                 self.held = None;
                 self.held_filter.held = None;
             }
@@ -228,7 +230,7 @@ impl PhysicsScene {
 
     /// Parcels not held by the gripper.
     fn free_parcels(&self) -> impl Iterator<Item = &Parcel> {
-        let held = self.held.map(|h| h.id);
+        let held = self.held.as_ref().map(|h| h.id);
         self.parcels.iter().filter(move |p| Some(p.id) != held)
     }
 
@@ -269,7 +271,7 @@ impl PhysicsScene {
 
     /// The held parcel's id.
     pub fn held(&self) -> Option<u32> {
-        self.held.map(|h| h.id)
+        self.held.as_ref().map(|h| h.id)
     }
 
     /// Box around the held parcel when the tool is at `tool`.
@@ -280,34 +282,52 @@ impl PhysicsScene {
 
     /// Pose and shape of the held parcel when the tool is at `tool`.
     pub fn held_shape(&self, tool: &Pose) -> Option<(Pose, Cuboid)> {
-        let held = self.held?;
+        let held = self.held.as_ref()?;
         let parcel = &self.parcels[self.find(held.id)?];
         Some((*tool * held.offset, Cuboid::new(parcel.half)))
     }
 
     /// Pose of the held parcel when the tool is at `tool`.
     pub fn held_pose(&self, tool: &Pose) -> Option<Pose> {
-        self.held.map(|h| *tool * h.offset)
+        self.held.as_ref().map(|h| *tool * h.offset)
     }
 
-    /// Suction on: the parcel `id` is held by the cup of the arm at `arm` through the
-    /// force-limited grip joint; it stays a dynamic body.
-    pub fn attach(&mut self, id: u32, arm: &ArmPoses) {
-        let Some(i) = self.find(id) else { return };
+    /// Suction on: the cups of the tool at `arm` that seal on parcel `id` hold it through
+    /// the force-limited grip joint; it stays a dynamic body. Returns the cups that
+    /// sealed; with none the parcel is not held.
+    pub fn attach(&mut self, id: u32, arm: &ArmPoses) -> Hold {
+        let Some(i) = self.find(id) else {
+            return Hold::default();
+        };
         if !self.arm_synced {
             self.teleport_arm(arm);
         }
         let handle = self.parcels[i].handle;
         let parcel = *self.world.bodies[handle].position();
+        let hold = self.grip.seal(&arm.tool, &parcel, self.parcels[i].half);
+        if hold.is_empty() {
+            return hold;
+        }
         let cup = self.arm[JOINTS - 1];
         let frame = arm.links[JOINTS - 1].inverse() * parcel;
-        let joint = self
-            .world
-            .impulse_joints
-            .insert(cup, handle, self.grip.joint(frame), true);
+        let joint =
+            self.world
+                .impulse_joints
+                .insert(cup, handle, self.grip.joint(&hold, frame), true);
         self.set_free(handle, false);
         let offset = arm.tool.inverse() * parcel;
-        self.held = Some(Held { id, offset, joint });
+        self.held = Some(Held {
+            id,
+            offset,
+            joint,
+            hold: hold.clone(),
+        });
+        hold
+    }
+
+    /// The cups holding the held parcel.
+    pub fn hold(&self) -> Option<&Hold> {
+        self.held.as_ref().map(|h| &h.hold)
     }
 
     /// Suction off: the held parcel becomes a free body again.
@@ -332,15 +352,27 @@ impl PhysicsScene {
     /// Whether the held parcel still sits where the cup at `tool` holds it (within the
     /// grip's slip); once it does not, the suction is lost and the parcel is let go.
     fn check_grip(&mut self, tool: &Pose) {
-        let Some(held) = self.held else { return };
+        let Some(held) = &self.held else { return };
         let Some(i) = self.find(held.id) else { return };
         let now = self.world.bodies[self.parcels[i].handle]
             .position()
             .translation;
         let target = (*tool * held.offset).translation;
-        if now.distance(target) > self.grip.slip {
+        if now.distance(target) > self.grip.slip || self.weight_load(tool) > 1.0 {
             self.release();
         }
+    }
+
+    /// How much of the hold the held parcel's weight uses with the tool at `tool` (see
+    /// [`Hold::load`]); 0 with nothing held.
+    fn weight_load(&self, tool: &Pose) -> f32 {
+        let Some(held) = &self.held else { return 0.0 };
+        let Some(i) = self.find(held.id) else {
+            return 0.0;
+        };
+        let body = &self.world.bodies[self.parcels[i].handle];
+        let weight = tool.rotation.inverse() * (self.world.gravity * body.mass());
+        held.hold.load(weight, held.offset.translation)
     }
 
     /// Arm links become kinematic: they may move and push parcels.
@@ -363,11 +395,12 @@ impl PhysicsScene {
         for (handle, pose) in self.arm.iter().zip(&poses.links) {
             self.world.bodies[*handle].set_position(*pose, false);
         }
-        if let Some(held) = self.held
+        if let Some(held) = &self.held
             && let Some(i) = self.find(held.id)
         {
+            let pose = poses.tool * held.offset;
             let body = &mut self.world.bodies[self.parcels[i].handle];
-            body.set_position(poses.tool * held.offset, false);
+            body.set_position(pose, false);
             body.set_linvel(Vector::ZERO, false);
             body.set_angvel(Vector::ZERO, false);
         }
@@ -376,18 +409,10 @@ impl PhysicsScene {
 
     /// Marks that the arm moved on to `poses` without the world being told (no physics
     /// was needed). The held parcel's weight still counts against the grip: it is let go
-    /// when the static load pulls it off the cup (along the cup axis) or along the cup's
-    /// face harder than the grip holds.
+    /// when its static load exceeds what the sealed cups hold.
     pub fn arm_moved_unseen(&mut self, poses: &ArmPoses) {
         self.arm_synced = false;
-        let Some(held) = self.held else { return };
-        let Some(i) = self.find(held.id) else { return };
-        let body = &self.world.bodies[self.parcels[i].handle];
-        let weight = self.world.gravity * body.mass();
-        let axis = poses.tool.rotation * Vector::X;
-        let pull_off = weight.dot(axis).max(0.0);
-        let shear = (weight - axis * weight.dot(axis)).length();
-        if pull_off > self.grip.normal || shear > self.grip.shear {
+        if self.weight_load(&poses.tool) > 1.0 {
             self.teleport_arm(poses);
             self.release();
         }
@@ -400,7 +425,7 @@ impl PhysicsScene {
         if !self.arm_synced {
             self.teleport_arm(from);
             // The held parcel moves on with the cup, as it did while nothing was simulated.
-            if let Some(held) = self.held
+            if let Some(held) = &self.held
                 && let Some(i) = self.find(held.id)
             {
                 let (a, b) = (from.tool * held.offset, to.tool * held.offset);

@@ -55,7 +55,7 @@ impl Robot {
             if i == JOINTS - 1 {
                 // The cup and a held parcel, whose farthest corner lies within its diagonal
                 // of the cup tip.
-                config.tool.offset + scene.largest_diagonal() + f64::from(config.tool.cup_radius)
+                config.tool.offset + scene.largest_diagonal() + f64::from(config.tool.body_radius)
             } else {
                 chain.child_offset(i).norm() + f64::from(config.joints[i].radius)
             }

@@ -25,6 +25,10 @@ pub enum PickFailure {
     /// The approach went its whole length without the cup touching anything.
     #[error("the approach touched nothing")]
     NoContact,
+    /// The tool touched a parcel, but no cup's lip lay on its face within the cups'
+    /// tilt and stroke.
+    #[error("the approach touched a parcel but no cup sealed on it")]
+    NoSeal,
     /// The load pulled the parcel out of the cup (the suction force was exceeded).
     #[error("{stage}: the parcel was lost from the cup")]
     Dropped {
@@ -46,6 +50,7 @@ impl PickFailure {
                 error: MotionError::Timeout(_),
             } => format!("{stage}: timed out"),
             Self::NoContact => "approach: touched nothing".to_string(),
+            Self::NoSeal => "approach: no cup sealed".to_string(),
             Self::Dropped { stage } => format!("{stage}: lost from the cup"),
         }
     }
@@ -244,7 +249,9 @@ impl Robot {
         let MotionEnd::Contact(id) = end else {
             return Err(PickFailure::NoContact);
         };
-        scene.attach(id, &self.poses());
+        if scene.attach(id, &self.poses()).is_empty() {
+            return Err(PickFailure::NoSeal);
+        }
         self.grasped = Some(id);
 
         let lift = Vector3::new(0.0, 0.0, plan.lift);

@@ -46,7 +46,7 @@ pub fn robot_and_scene(config: &EnvConfig, seed: u64) -> (Robot, PhysicsScene, S
         &config.scene,
         &layout,
         robot.geometry(),
-        Grip::new(&config.robot.tool),
+        Grip::new(&config.robot.tool, layout.family),
         (base.radius, base.height),
         &robot.poses(),
     );
