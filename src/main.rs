@@ -18,6 +18,8 @@ struct Cli {
 enum Command {
     /// Run simulator episodes of any scene family with a built-in or recorded policy.
     Sim(commands::sim::Args),
+    /// Count how each family's initial scenes settle over many held-out seeds (JSON).
+    Scenes(commands::scenes::Args),
     /// Run the central prioritized replay service (iceoryx2).
     Replay(commands::replay::Args),
     /// Synthetic actor process publishing transitions to a replay service (tests, bench).
@@ -55,6 +57,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Sim(args) => commands::sim::run(args),
+        Command::Scenes(args) => commands::scenes::run(args),
         Command::Replay(args) => commands::replay::run(args),
         Command::ReplayActor(args) => commands::replay_actor::run(args),
         Command::ReplayLearner(args) => commands::replay_learner::run(args),

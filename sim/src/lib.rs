@@ -11,6 +11,7 @@
 
 pub mod bench;
 pub mod camera;
+pub mod census;
 pub mod config;
 pub mod control;
 pub mod env;

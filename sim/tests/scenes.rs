@@ -259,11 +259,11 @@ fn bad_families_and_catalogues_are_errors_that_name_the_key() {
 
 #[test]
 fn generated_scenes_settle_where_they_were_placed() {
-    // A mixed wall stands: few cartons move far. A messy heap slumps, but nothing is
-    // thrown clear of it.
+    // A mixed wall stands and a messy heap slumps a little: few cartons move far, and
+    // none is thrown clear of it.
     for (family, share, reach) in [
         (SceneFamily::Mixed, 0.1, 0.3),
-        (SceneFamily::Messy, 1.0, 1.0),
+        (SceneFamily::Messy, 0.1, 1.0),
     ] {
         let config = EnvConfig::default().with_scene(family);
         let front = config.scene.region().front;
@@ -288,4 +288,34 @@ fn generated_scenes_settle_where_they_were_placed() {
             "{family:?}: {fell} of {all} cartons fell more than 0.3 m while settling"
         );
     }
+}
+
+#[test]
+fn no_initial_scene_loses_more_than_a_tenth_of_its_cartons_and_redraws_come_from_the_seed() {
+    use unload_sim::env::MAX_SETTLE_LOSS;
+    for family in [SceneFamily::Mixed, SceneFamily::Messy] {
+        let census =
+            unload_sim::census::census(&EnvConfig::default(), family, 100, |_| {}).unwrap();
+        assert_eq!(census.over_bar, 0, "{census:?}");
+        assert!(census.worst_share <= MAX_SETTLE_LOSS, "{census:?}");
+    }
+    // Held-out mixed seeds 0..100 redraw a few scenes; a redrawn one is the same each time.
+    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Mixed)).unwrap();
+    let redrawn = (0..100)
+        .map(|i| unload_sim::seeds::held_out(SceneFamily::Mixed, i))
+        .find(|&seed| {
+            env.reset(seed);
+            env.summary().generator_retries > 0
+        })
+        .expect("some held-out mixed scene is redrawn");
+    // (Observations hold NaN points off the scene: compare the scenes' boxes.)
+    let boxes = |env: &UnloadEnv| format!("{:?}", env.scene().unwrap().scene_boxes());
+    env.reset(redrawn);
+    let (summary, first) = (env.summary().clone(), boxes(&env));
+    env.reset(redrawn);
+    assert_eq!(env.summary(), &summary);
+    assert!(
+        boxes(&env) == first,
+        "seed {redrawn}: the redrawn scene differs"
+    );
 }

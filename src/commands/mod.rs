@@ -11,6 +11,7 @@ pub mod replay;
 pub mod replay_actor;
 pub mod replay_learner;
 pub mod role;
+pub mod scenes;
 pub mod sim;
 pub mod soak;
 pub mod train;

@@ -10,5 +10,5 @@ pub use reachability::{Reach, ReachMap};
 pub use types::{
     Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings,
 };
-pub use unload_env::UnloadEnv;
+pub use unload_env::{GENERATOR_ATTEMPTS, MAX_SETTLE_LOSS, UnloadEnv};
 pub use workspace::Workspace;

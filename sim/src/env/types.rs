@@ -130,6 +130,12 @@ pub struct EpisodeSummary {
     pub family: SceneFamily,
     /// Parcels in the initial scene: the horizon T and the denominator of the rates.
     pub parcels: usize,
+    /// Cartons the generator placed, before the scene settled.
+    pub generated: usize,
+    /// Cartons that left W_I while the initial scene settled.
+    pub settle_lost: usize,
+    /// Scenes drawn again because the one before lost too many cartons while settling.
+    pub generator_retries: usize,
     /// Successful picks.
     pub picks: usize,
     /// Decisions whose pick point lay outside W_I.

@@ -14,6 +14,11 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::math::Vector;
 use std::time::Instant;
 
+/// The largest share of a generated scene's cartons that may leave W_I while it settles.
+pub const MAX_SETTLE_LOSS: f32 = 0.1;
+/// How often a scene is drawn before the one that lost the fewest is kept.
+pub const GENERATOR_ATTEMPTS: u64 = 8;
+
 /// The robotic unloading task as an episodic environment. The same config, seed and
 /// actions give bit-identical observations, rewards and metrics.
 pub struct UnloadEnv {
@@ -53,10 +58,51 @@ impl UnloadEnv {
     /// Starts an episode: a fresh scene of the configured family from this seed, settled
     /// (parcels that came to rest outside W_I removed), the arm at the out-of-camera
     /// waypoint. The episode's horizon T is the number of parcels left.
+    ///
+    /// A generated scene that loses more than [`MAX_SETTLE_LOSS`] of its cartons while
+    /// settling is drawn again, from the next ChaCha stream of the same seed (at most
+    /// [`GENERATOR_ATTEMPTS`] draws; then the draw that lost the fewest), so the episode
+    /// still comes from the seed alone.
     pub fn reset(&mut self, seed: u64) -> Observation {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let layout = SceneLayout::generate(&self.config.scene, &mut rng);
         self.robot.reset();
+        let start = Instant::now();
+        let mut best: Option<(PhysicsScene, SceneLayout, usize)> = None;
+        let mut retries = 0;
+        for attempt in 0..GENERATOR_ATTEMPTS {
+            retries = attempt as usize;
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            rng.set_stream(attempt);
+            let (scene, layout, lost) = self.settled_scene(&mut rng);
+            let stands = lost as f32 <= MAX_SETTLE_LOSS * layout.parcels.len() as f32;
+            if best.as_ref().is_none_or(|(_, _, fewest)| lost < *fewest) {
+                best = Some((scene, layout, lost));
+            }
+            if stands {
+                break;
+            }
+        }
+        self.timings.physics += start.elapsed();
+        let (scene, layout, lost) = best.expect("at least one attempt");
+        let parcels = scene.parcels().len();
+        self.scene = Some(scene);
+        self.t = 0;
+        self.done = parcels == 0;
+        self.summary = EpisodeSummary {
+            seed,
+            family: layout.family,
+            parcels,
+            generated: layout.parcels.len(),
+            settle_lost: lost,
+            generator_retries: retries,
+            ..EpisodeSummary::default()
+        };
+        self.render()
+    }
+
+    /// One draw of the configured family from `rng`, settled, with the parcels that came
+    /// to rest outside W_I removed (their number the third value).
+    fn settled_scene(&self, rng: &mut ChaCha8Rng) -> (PhysicsScene, SceneLayout, usize) {
+        let layout = SceneLayout::generate(&self.config.scene, rng);
         let base = &self.config.robot.base;
         let mut scene = PhysicsScene::new(
             &self.config.scene,
@@ -66,21 +112,9 @@ impl UnloadEnv {
             (base.radius, base.height),
             &self.robot.poses(),
         );
-        let start = Instant::now();
         scene.settle();
-        remove_outside(&mut scene, &self.workspace);
-        self.timings.physics += start.elapsed();
-        let parcels = scene.parcels().len();
-        self.scene = Some(scene);
-        self.t = 0;
-        self.done = parcels == 0;
-        self.summary = EpisodeSummary {
-            seed,
-            family: layout.family,
-            parcels,
-            ..EpisodeSummary::default()
-        };
-        self.render()
+        let lost = remove_outside(&mut scene, &self.workspace);
+        (scene, layout, lost)
     }
 
     /// Takes one decision; an error (not a panic) for a pixel outside the image, a step

@@ -19,6 +19,21 @@ const CANDIDATES: usize = 32;
 const MISSES: usize = 200;
 /// How far below its resting height the support under a carton's centre may lie (m).
 const LEAN: f32 = 0.02;
+/// The middle part of a carton's footprint (a fraction of each half extent) that must
+/// lie on what carries it.
+const SUPPORT: f32 = 0.5;
+
+/// Whether the middle of a footprint centred at `at` (half extents `half`) lies on
+/// something within [`LEAN`] of `rest`: at its centre and at the corners and edge
+/// midpoints of its middle [`SUPPORT`] (a centre alone carries towers that topple).
+fn supported(tops: &Heightmap, at: [f32; 2], half: [f32; 2], rest: f32) -> bool {
+    [-1.0f32, 0.0, 1.0].iter().all(|&i| {
+        [-1.0f32, 0.0, 1.0].iter().all(|&j| {
+            let point = [at[0] + i * SUPPORT * half[0], at[1] + j * SUPPORT * half[1]];
+            tops.height_at(point) >= rest - LEAN
+        })
+    })
+}
 
 pub(super) fn heap(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
     let region = scene.region();
@@ -60,7 +75,7 @@ pub(super) fn heap(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
                 ];
                 (at, field.rest(field.cells(at, half)))
             })
-            .filter(|&(at, rest)| rest + 2.0 * extent.z <= top && tops.height_at(at) >= rest - LEAN)
+            .filter(|&(at, rest)| rest + 2.0 * extent.z <= top && supported(&tops, at, half, rest))
             .min_by(|a, b| a.1.total_cmp(&b.1));
         let Some((at, rest)) = landing else {
             misses += 1;

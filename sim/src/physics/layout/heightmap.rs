@@ -1,6 +1,11 @@
 //! A height field over a rectangle of the floor, in square cells: how high the cartons
 //! placed so far reach, for stacking the next one on top.
 
+/// Trap: a footprint placed at a cell boundary computes its edge a rounding error past
+/// it, and would otherwise touch the neighbouring cell (a one-cell gap then reads as
+/// resting on the neighbour's edge).
+const EDGE_TOLERANCE: f32 = 1e-4;
+
 /// Heights over `[x0, x0 + nx * cell) x [y0, y0 + ny * cell)`.
 pub(super) struct Heightmap {
     origin: [f32; 2],
@@ -37,12 +42,14 @@ impl Heightmap {
     }
 
     /// The cells a footprint centred at (x, y) with half extents (ex, ey) touches (those
-    /// it covers in part included).
+    /// it covers in part included; an edge within [`EDGE_TOLERANCE`] of a cell boundary
+    /// touches no cell beyond it).
     pub(super) fn cells(&self, [x, y]: [f32; 2], [ex, ey]: [f32; 2]) -> Cells {
         let cell = self.cell;
+        let tolerance = EDGE_TOLERANCE / cell;
         let span = |c: f32, e: f32, o: f32, n: usize| {
-            let a = (((c - e - o) / cell).floor().max(0.0) as usize).min(n - 1);
-            let b = (((c + e - o) / cell).ceil().max(0.0) as usize).clamp(a + 1, n);
+            let a = (((c - e - o) / cell + tolerance).floor().max(0.0) as usize).min(n - 1);
+            let b = (((c + e - o) / cell - tolerance).ceil().max(0.0) as usize).clamp(a + 1, n);
             [a, b]
         };
         Cells {
