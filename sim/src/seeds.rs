@@ -2,8 +2,8 @@
 //!
 //! A seed with bit 63 clear is a training seed ([`training`] clears it); a seed with bit
 //! 63 set is held out. The held-out seeds of each scene family have their own range,
-//! the family's index in bits 56..63: `held_out(family, i)` is
-//! `2^63 + family_index * 2^56 + i`.
+//! the family's stable [`SceneFamily::seed_id`] in bits 56..63: `held_out(family, i)` is
+//! `2^63 + seed_id * 2^56 + i`.
 
 use crate::config::SceneFamily;
 
@@ -19,11 +19,7 @@ pub fn training(bits: u64) -> u64 {
 
 /// The `i`-th held-out evaluation seed of `family` (`i` taken modulo 2^56).
 pub fn held_out(family: SceneFamily, i: u64) -> u64 {
-    let index = SceneFamily::ALL
-        .iter()
-        .position(|&f| f == family)
-        .expect("ALL lists every family") as u64;
-    HELD_OUT | (index * RANGE) | (i % RANGE)
+    HELD_OUT | (family.seed_id() * RANGE) | (i % RANGE)
 }
 
 /// Whether `seed` is a held-out evaluation seed.
@@ -49,5 +45,18 @@ mod tests {
         all.dedup();
         // Index RANGE wraps to 0, so each family has 3 distinct seeds of the 4.
         assert_eq!(all.len(), 3 * SceneFamily::ALL.len());
+    }
+
+    #[test]
+    fn held_out_seeds_keep_their_published_values() {
+        for (family, first) in [
+            (SceneFamily::Paper, 0x8000_0000_0000_0000),
+            (SceneFamily::Mixed, 0x8100_0000_0000_0000),
+            (SceneFamily::Messy, 0x8200_0000_0000_0000),
+            (SceneFamily::Blend, 0x8300_0000_0000_0000),
+        ] {
+            assert_eq!(held_out(family, 0), first, "{family:?}");
+            assert_eq!(held_out(family, 7), first + 7, "{family:?}");
+        }
     }
 }

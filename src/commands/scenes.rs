@@ -19,7 +19,7 @@ pub struct Args {
 /// Runs `unload scenes`: one JSON line per family on stdout, progress on stderr.
 pub fn run(args: Args) -> Result<()> {
     let families = if args.scene.is_empty() {
-        vec![SceneFamily::Paper, SceneFamily::Mixed, SceneFamily::Messy]
+        SceneFamily::blended().collect()
     } else {
         args.scene
     };

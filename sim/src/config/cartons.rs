@@ -24,8 +24,25 @@ pub enum SceneFamily {
 }
 
 impl SceneFamily {
-    /// Every family, in the order of their held-out seed ranges.
+    /// Every family.
     pub const ALL: [Self; 4] = [Self::Paper, Self::Mixed, Self::Messy, Self::Blend];
+
+    /// The families a `blend` episode draws from, in the order of its draw.
+    pub fn blended() -> impl Iterator<Item = Self> {
+        Self::ALL.into_iter().filter(|f| *f != Self::Blend)
+    }
+
+    /// The family's stable id: its held-out seed range ([`crate::seeds::held_out`]). A
+    /// new family takes a new id; an id is never reused or changed, so that evaluation
+    /// seeds stay comparable across versions.
+    pub fn seed_id(self) -> u64 {
+        match self {
+            Self::Paper => 0,
+            Self::Mixed => 1,
+            Self::Messy => 2,
+            Self::Blend => 3,
+        }
+    }
 
     /// The name in configs and on the command line.
     pub fn name(self) -> &'static str {
@@ -50,7 +67,13 @@ impl FromStr for SceneFamily {
     fn from_str(s: &str) -> Result<Self> {
         match Self::ALL.into_iter().find(|f| f.name() == s) {
             Some(family) => Ok(family),
-            None => bail!("unknown scene family {s:?}: use paper, mixed, messy or blend"),
+            None => {
+                let names: Vec<&str> = Self::ALL.iter().map(|f| f.name()).collect();
+                bail!(
+                    "unknown scene family {s:?}: use one of {}",
+                    names.join(", ")
+                )
+            }
         }
     }
 }

@@ -63,7 +63,8 @@ impl SceneLayout {
     pub fn generate(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Self {
         let family = match scene.family {
             SceneFamily::Blend => {
-                [SceneFamily::Paper, SceneFamily::Mixed, SceneFamily::Messy][rng.random_range(0..3)]
+                let blended: Vec<SceneFamily> = SceneFamily::blended().collect();
+                blended[rng.random_range(0..blended.len())]
             }
             family => family,
         };
