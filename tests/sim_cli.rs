@@ -1,4 +1,5 @@
-//! `unload sim` and `unload bench sim` from the command line: output and bad input.
+//! `unload sim`, `unload scenes` and `unload bench sim` from the command line: output and
+//! bad input.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -305,4 +306,25 @@ fn every_role_refuses_an_unknown_scene_family_at_config_load() {
             "{args:?}: {stderr}"
         );
     }
+}
+
+#[test]
+fn scenes_prints_one_census_per_family_and_refuses_unknown_ones() {
+    let output = unload(&["scenes", "--scene", "paper,mixed", "--seeds", "3"]);
+    assert_success(&output);
+    let lines = json_lines(&output);
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    for (line, family) in lines.iter().zip(["paper", "mixed"]) {
+        assert_keys(
+            line,
+            &["generated", "lost", "worst_share", "over_bar", "retry_rate"],
+        );
+        assert_eq!(line["family"], family, "{line}");
+        assert_eq!(line["seeds"], 3, "{line}");
+    }
+    assert_eq!(lines[0]["generated"], 3 * 42, "{}", lines[0]);
+    let output = unload(&["scenes", "--scene", "tidy"]);
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("paper, mixed, messy, blend"), "{stderr}");
 }
