@@ -19,7 +19,8 @@ pub fn run_episode(
         return Ok(env.summary().clone());
     }
     loop {
-        let result = env.step(policy.act(&observation))?;
+        let action = policy.act_in(env, &observation);
+        let result = env.step(action)?;
         observe(env, Some(&result))?;
         if result.done {
             return Ok(env.summary().clone());

@@ -21,6 +21,7 @@ pub const GENERATOR_ATTEMPTS: u64 = 8;
 
 /// The robotic unloading task as an episodic environment. The same config, seed and
 /// actions give bit-identical observations, rewards and metrics.
+#[derive(Clone)]
 pub struct UnloadEnv {
     config: EnvConfig,
     camera: Camera,

@@ -52,6 +52,43 @@ pub struct PhysicsScene {
     steps: u64,
 }
 
+impl Clone for PhysicsScene {
+    /// A copy to try actions on (the search oracle's): the same bodies, colliders, joints,
+    /// contacts and islands, with fresh pipelines (workspaces that hold no state between
+    /// steps).
+    fn clone(&self) -> Self {
+        let w = &self.world;
+        let world = PhysicsWorld {
+            gravity: w.gravity,
+            integration_parameters: w.integration_parameters,
+            physics_pipeline: PhysicsPipeline::new(),
+            collision_pipeline: CollisionPipeline::new(),
+            islands: w.islands.clone(),
+            broad_phase: w.broad_phase.clone(),
+            narrow_phase: w.narrow_phase.clone(),
+            bodies: w.bodies.clone(),
+            colliders: w.colliders.clone(),
+            impulse_joints: w.impulse_joints.clone(),
+            multibody_joints: w.multibody_joints.clone(),
+            soft_bodies: w.soft_bodies.clone(),
+            ccd_solver: CCDSolver::new(),
+        };
+        Self {
+            world,
+            parcels: self.parcels.clone(),
+            arm: self.arm,
+            arm_colliders: self.arm_colliders,
+            arm_synced: self.arm_synced,
+            held: self.held.clone(),
+            held_filter: self.held_filter,
+            grip: self.grip.clone(),
+            soft_ccd: self.soft_ccd,
+            settle_timeout: self.settle_timeout,
+            steps: self.steps,
+        }
+    }
+}
+
 impl PhysicsScene {
     /// Builds the world: floor, robot base, the parcels of `layout`, the arm at `arm` (at
     /// rest).

@@ -1,17 +1,19 @@
 //! Policies for tests and baselines: the scripted policy (privileged: it reads the
-//! ground-truth segmentation), the heuristic that sees only the observation, and two
-//! random ones.
+//! ground-truth segmentation), the search oracle (privileged: it tries picks on copies of
+//! the simulator), the heuristic that sees only the observation, and two random ones.
 
 mod heuristic;
+mod oracle;
 mod random;
 mod scripted;
 
 pub use heuristic::HeuristicPolicy;
+pub use oracle::{OracleCost, SearchOracle};
 pub use random::{RandomPolicy, SafeRandomPolicy};
 pub use scripted::ScriptedPolicy;
 
 use crate::config::ScriptedConfig;
-use crate::env::{Action, OBS_SIDE, Observation};
+use crate::env::{Action, OBS_SIDE, Observation, UnloadEnv};
 use std::str::FromStr;
 
 /// The pixel of a face (pixel indices, at least one) nearest to its centroid raised by
@@ -36,6 +38,14 @@ fn aim_at_face(pixels: &[usize], rows_above: f32) -> Action {
 pub trait Policy {
     /// The action to take in `observation`.
     fn act(&mut self, observation: &Observation) -> Action;
+
+    /// The action to take in `observation` of `env`'s running episode: what
+    /// [`crate::rollout::run_episode`] asks. Only a policy that searches the simulator
+    /// (the oracle) looks at `env`.
+    fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
+        let _ = env;
+        self.act(observation)
+    }
 }
 
 /// The built-in policies by name.
@@ -45,6 +55,9 @@ pub enum PolicyKind {
     Scripted,
     /// `heuristic`: [`HeuristicPolicy`] (the observation only).
     Heuristic,
+    /// `oracle`: [`SearchOracle`] (privileged; searches only where it is given the
+    /// simulator, through [`Policy::act_in`]).
+    Oracle,
     /// `random`: [`RandomPolicy`].
     Random,
     /// `random-safe`: [`SafeRandomPolicy`].
@@ -52,11 +65,21 @@ pub enum PolicyKind {
 }
 
 impl PolicyKind {
+    /// Every built-in policy.
+    pub const ALL: [Self; 5] = [
+        Self::Scripted,
+        Self::Heuristic,
+        Self::Oracle,
+        Self::Random,
+        Self::RandomSafe,
+    ];
+
     /// A policy of this kind; the random ones draw from `seed`.
     pub fn build(self, seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy + Send> {
         match self {
             Self::Scripted => Box::new(ScriptedPolicy::new(scripted.clone())),
             Self::Heuristic => Box::new(HeuristicPolicy),
+            Self::Oracle => Box::new(SearchOracle::new(scripted.clone())),
             Self::Random => Box::new(RandomPolicy::new(seed)),
             Self::RandomSafe => Box::new(SafeRandomPolicy::new(seed)),
         }
@@ -67,6 +90,7 @@ impl PolicyKind {
         match self {
             Self::Scripted => "scripted",
             Self::Heuristic => "heuristic",
+            Self::Oracle => "oracle",
             Self::Random => "random",
             Self::RandomSafe => "random-safe",
         }
@@ -77,14 +101,12 @@ impl FromStr for PolicyKind {
     type Err = anyhow::Error;
 
     fn from_str(s: &str) -> anyhow::Result<Self> {
-        match s {
-            "scripted" => Ok(Self::Scripted),
-            "heuristic" => Ok(Self::Heuristic),
-            "random" => Ok(Self::Random),
-            "random-safe" => Ok(Self::RandomSafe),
-            other => anyhow::bail!(
-                "unknown policy {other:?}: use scripted, heuristic, random or random-safe"
-            ),
+        match Self::ALL.into_iter().find(|k| k.name() == s) {
+            Some(kind) => Ok(kind),
+            None => {
+                let names: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
+                anyhow::bail!("unknown policy {s:?}: use one of {}", names.join(", "))
+            }
         }
     }
 }
