@@ -260,8 +260,8 @@ fn generalize_writes_the_baselines_table_and_plot() {
     assert_success(&output);
     let cells = &json_lines(&output)[0];
     let cells = cells.as_array().unwrap();
-    // Three baselines on each of the two families, no checkpoint.
-    assert_eq!(cells.len(), 6, "{cells:?}");
+    // Four baselines on each of the two families, no checkpoint.
+    assert_eq!(cells.len(), 8, "{cells:?}");
     let scripted_paper = cells
         .iter()
         .find(|c| c["policy"] == "scripted (privileged)" && c["eval_scene"] == "paper")
@@ -272,7 +272,20 @@ fn generalize_writes_the_baselines_table_and_plot() {
         "{scripted_paper}"
     );
     let csv = std::fs::read_to_string(dir.join("generalization.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 7, "{csv}");
+    assert_eq!(csv.lines().count(), 9, "{csv}");
+    // The oracle clears both walls of this seed: the ceiling sits at or above every row.
+    for c in cells {
+        let oracle = cells
+            .iter()
+            .find(|o| {
+                o["policy"] == "oracle (privileged search)" && o["eval_scene"] == c["eval_scene"]
+            })
+            .unwrap();
+        assert!(
+            oracle["picks"].as_f64() >= c["picks"].as_f64(),
+            "{oracle} below {c}"
+        );
+    }
     assert!(
         csv.lines()
             .nth(1)

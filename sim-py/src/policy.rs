@@ -48,6 +48,13 @@ impl Policy {
         let kind: PolicyKind = kind
             .parse()
             .map_err(|e: anyhow::Error| PyValueError::new_err(e.to_string()))?;
+        if kind == PolicyKind::Oracle {
+            return Err(PyValueError::new_err(
+                "the oracle searches copies of the simulator, which the Python package does \
+                 not hand to a policy: run it with `unload sim --policy oracle` or `unload \
+                 generalize`",
+            ));
+        }
         Ok(Self {
             kind,
             seed,

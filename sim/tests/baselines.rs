@@ -34,3 +34,52 @@ fn the_heuristic_clears_most_of_the_paper_wall_and_picks_on_mixed_walls() {
         }
     }
 }
+
+#[test]
+fn the_oracle_searches_copies_of_the_scene_deterministically_and_picks_where_scripted_fails() {
+    use unload_sim::policy::{ScriptedPolicy, SearchOracle};
+    // Held-out mixed seed 0: the oracle's first decisions all pick, twice the same way.
+    let family = SceneFamily::Mixed;
+    let config = EnvConfig::default().with_scene(family);
+    let seed = unload_sim::seeds::held_out(family, 0);
+    let mut env = UnloadEnv::new(config.clone()).unwrap();
+    let play = |env: &mut UnloadEnv, decisions: usize| {
+        let mut oracle = SearchOracle::new(config.episode.scripted.clone());
+        let mut observation = env.reset(seed);
+        let mut actions = Vec::new();
+        for _ in 0..decisions {
+            let action = oracle.act_in(env, &observation);
+            let result = env.step(action).unwrap();
+            assert!(result.info.success, "{action:?}: {:?}", result.info);
+            actions.push(action);
+            observation = result.observation;
+        }
+        (actions, oracle.cost())
+    };
+    let (actions, cost) = play(&mut env, 4);
+    assert_eq!(play(&mut env, 4).0, actions);
+    assert_eq!(cost.decisions, 4);
+    assert!(cost.tried >= 4 * 10, "{cost:?}");
+    // Where the scripted policy's first pick fails, the oracle's succeeds.
+    let mut scripted = ScriptedPolicy::new(config.episode.scripted.clone());
+    let fails = (0..40)
+        .map(|i| unload_sim::seeds::held_out(SceneFamily::Messy, i))
+        .find(|&seed| {
+            let mut env =
+                UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Messy)).unwrap();
+            let observation = env.reset(seed);
+            let failed = !env.step(scripted.act(&observation)).unwrap().info.success;
+            let mut oracle = SearchOracle::new(config.episode.scripted.clone());
+            let observation = env.reset(seed);
+            failed
+                && env
+                    .step(oracle.act_in(&env, &observation))
+                    .unwrap()
+                    .info
+                    .success
+        });
+    assert!(
+        fails.is_some(),
+        "no messy heap where only the oracle's first pick succeeds"
+    );
+}

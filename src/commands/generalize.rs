@@ -1,5 +1,6 @@
-//! `unload generalize`: checkpoints and the baselines (scripted, privileged; the
-//! observation-only heuristic; random in W_I) on held-out seeds of each scene family,
+//! `unload generalize`: checkpoints and the baselines (scripted, privileged; the search
+//! oracle, privileged; the observation-only heuristic; random in W_I) on held-out seeds
+//! of each scene family,
 //! as `generalization.{csv,json,png}`.
 
 use std::path::PathBuf;

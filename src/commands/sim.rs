@@ -15,9 +15,10 @@ use unload_sim::{
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Policy choosing the pixels: scripted (the top parcel, middle of its front face;
-    /// privileged: it reads the ground-truth segmentation), heuristic (the centre of the
-    /// highest front face seen in the observation), random, or random-safe (a random
-    /// pixel inside the workspace W_I).
+    /// privileged: it reads the ground-truth segmentation), oracle (tries three points on
+    /// every visible face on copies of the simulator and keeps the best pick; privileged),
+    /// heuristic (the centre of the highest front face seen in the observation), random,
+    /// or random-safe (a random pixel inside the workspace W_I).
     #[arg(long, default_value = "scripted")]
     pub policy: PolicyKind,
     /// Number of episodes; episode e uses seed S + e (for the wall and the policy).

@@ -32,7 +32,8 @@ pub struct GeneralizationPlan {
 /// One contender on one evaluation family.
 #[derive(Clone, Debug, Serialize)]
 pub struct Cell {
-    /// `scripted (privileged)`, `heuristic`, `random in W_I` or `learned`.
+    /// `scripted (privileged)`, `oracle (privileged search)`, `heuristic`, `random in W_I`
+    /// or `learned`.
     pub policy: String,
     /// The checkpoint it was loaded from (learned only).
     pub checkpoint: Option<PathBuf>,
@@ -89,6 +90,7 @@ pub fn run_generalization(
         let mut env = UnloadEnv::new(config.clone())?;
         let baselines = [
             ("scripted (privileged)", PolicyKind::Scripted),
+            ("oracle (privileged search)", PolicyKind::Oracle),
             ("heuristic", PolicyKind::Heuristic),
             ("random in W_I", PolicyKind::RandomSafe),
         ];

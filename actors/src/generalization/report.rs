@@ -76,6 +76,7 @@ fn quoted(text: &str) -> String {
 fn short(policy: &str) -> &str {
     match policy {
         "scripted (privileged)" => "scripted*",
+        "oracle (privileged search)" => "oracle*",
         "random in W_I" => "random",
         other => other,
     }
@@ -84,6 +85,7 @@ fn short(policy: &str) -> &str {
 fn color(policy: &str) -> [u8; 3] {
     match policy {
         "scripted (privileged)" => [120, 120, 120],
+        "oracle (privileged search)" => [40, 150, 70],
         "heuristic" => [230, 140, 20],
         "random in W_I" => [180, 40, 40],
         _ => [30, 90, 200],
