@@ -52,3 +52,35 @@ fn every_front_face_pixel_of_the_initial_wall_is_pickable_but_the_named_holes() 
         assert_eq!((image.width(), image.height()), (256, 256));
     }
 }
+
+#[test]
+fn the_map_shows_where_on_a_face_the_pad_seals_and_the_paper_cup_seals_anywhere() {
+    use unload_sim::{EnvConfig, SceneFamily, UnloadEnv};
+    let mut env = common::env();
+    env.reset(0);
+    let map = env.reach_map().unwrap();
+    let (_, pickable, _) = map.counts();
+    assert_eq!(map.cups, 1);
+    assert_eq!(map.sealing(), (pickable, pickable));
+
+    let family = SceneFamily::Mixed;
+    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(family)).unwrap();
+    env.reset(unload_sim::seeds::held_out(family, 0));
+    let map = env.reach_map().unwrap();
+    let (_, pickable, _) = map.counts();
+    let (sealing, all_cups) = map.sealing();
+    assert_eq!(map.cups, 16);
+    // Aimed at a face's middle every cup seals; near its edges and corners only a few.
+    let few = map
+        .pixels
+        .iter()
+        .zip(&map.sealed)
+        .filter(|(r, n)| **r == Reach::Pickable && (1..=4).contains(*n))
+        .count();
+    assert!(sealing <= pickable, "{sealing} of {pickable}");
+    assert!(
+        0 < all_cups && all_cups < sealing,
+        "{all_cups} of {sealing}"
+    );
+    assert!(few > 0, "no pickable pixel seals 1-4 cups");
+}

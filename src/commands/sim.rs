@@ -38,8 +38,9 @@ pub struct Args {
     #[arg(long, value_name = "DIR")]
     pub save_frames: Option<PathBuf>,
     /// Write the reachability map of each episode's initial wall as
-    /// DIR/reach_seed{S}.png (green pickable, red not, orange: a link below the floor)
-    /// and print its counts, instead of running the episodes.
+    /// DIR/reach_seed{S}.png (pickable from yellow, one cup seals, to green, all do;
+    /// purple: no cup seals; red not pickable, orange: a link below the floor) and print
+    /// its counts, instead of running the episodes.
     #[arg(long, value_name = "DIR", conflicts_with = "actions")]
     pub reach_map: Option<PathBuf>,
     /// Reward of a successful pick: binary (R_b = 1) or vertical (R_v = 1 + 2 z_pick);
@@ -106,12 +107,18 @@ fn reach_maps(env: &mut UnloadEnv, dir: &std::path::Path, args: &Args) -> Result
         let map = env.reach_map()?;
         map.save_png(&dir.join(format!("reach_seed{seed}.png")))?;
         let (faces, pickable, reasons) = map.counts();
+        let (sealing, all_cups) = map.sealing();
         if args.json {
             let line = json!({"seed": seed, "face_pixels": faces, "pickable": pickable,
-                              "unpickable": reasons});
+                              "sealing": sealing, "all_cups_sealing": all_cups,
+                              "cups": map.cups, "unpickable": reasons});
             println!("{line}");
         } else {
-            println!("seed {seed}: {pickable} of {faces} front-face pixels pickable");
+            println!(
+                "seed {seed}: {pickable} of {faces} front-face pixels pickable; at {sealing} \
+                 of them a cup seals, at {all_cups} all {} do",
+                map.cups
+            );
             for (why, n) in reasons {
                 println!("  {n:4}  {why}");
             }

@@ -51,6 +51,9 @@ pub struct Cell {
     pub fallen: f32,
     /// Failed picks in W_I by reason, summed over the episodes.
     pub failures: BTreeMap<String, usize>,
+    /// Cycle time as cartons picked per hour of simulated time (arm motion and
+    /// settling; the policy's own compute not counted).
+    pub cases_per_hour: f32,
 }
 
 impl Cell {
@@ -71,6 +74,15 @@ impl Cell {
                 / n,
             fallen: summaries.iter().map(|s| s.fallen as f32).sum::<f32>() / n,
             failures: EpisodeSummary::failures_of(summaries),
+            cases_per_hour: {
+                let picks: usize = summaries.iter().map(|s| s.picks).sum();
+                let seconds: f32 = summaries.iter().map(|s| s.sim_seconds).sum();
+                if seconds > 0.0 {
+                    picks as f32 * 3600.0 / seconds
+                } else {
+                    0.0
+                }
+            },
         }
     }
 }

@@ -9,7 +9,7 @@ use anyhow::Context;
 use super::Cell;
 use unload_report::charts::{BoxGroup, save_box_plot};
 
-const HEADER: &str = "policy,train_scene,eval_scene,checkpoint,episodes,picks,picks_min,picks_max,outside_wi,fallen,failures";
+const HEADER: &str = "policy,train_scene,eval_scene,checkpoint,episodes,picks,picks_min,picks_max,outside_wi,fallen,cases_per_hour,failures";
 
 /// Writes `generalization.{csv,json,png}` into `out`.
 pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
@@ -21,7 +21,7 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
         let checkpoint = c.checkpoint.as_ref().map(|p| p.display().to_string());
         writeln!(
             csv,
-            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.2},{}",
+            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.2},{:.0},{}",
             quoted(&c.policy),
             c.train_scene.map_or("", |f| f.name()),
             c.eval_scene.name(),
@@ -32,6 +32,7 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
             extreme(f32::max, 0.0),
             c.outside_wi,
             c.fallen,
+            c.cases_per_hour,
             quoted(&failures.join("; "))
         )?;
     }

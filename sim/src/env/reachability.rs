@@ -1,10 +1,12 @@
 //! The reachability map: for every pixel of the current observation whose point lies on
 //! a parcel's front face inside W_I, whether the side pick's whole path can be planned
-//! from where the arm stands, and why not.
+//! from where the arm stands, and why not; and how many of the tool's cups would seal
+//! on the face with the tool aimed there.
 
 use super::{OBS_SIDE, UnloadEnv};
 use anyhow::{Context, Result, bail};
 use nalgebra::Point3;
+use rapier3d::math::{Pose, Vector};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -30,6 +32,11 @@ pub enum Reach {
 pub struct ReachMap {
     /// The verdicts.
     pub pixels: Vec<Reach>,
+    /// Cups of the episode's tool that seal with a front pick aimed at each pixel (0 off
+    /// the faces).
+    pub sealed: Vec<usize>,
+    /// Cups of the tool.
+    pub cups: usize,
 }
 
 impl ReachMap {
@@ -48,8 +55,23 @@ impl ReachMap {
         (faces, pickable, reasons)
     }
 
-    /// Writes the map as a PNG, each pixel a 4 x 4 square: green pickable, red not (orange
-    /// when a link would go below the floor), grey no verdict.
+    /// Pickable pixels where at least one cup seals, and where every cup does.
+    pub fn sealing(&self) -> (usize, usize) {
+        let pickable = || {
+            self.pixels
+                .iter()
+                .zip(&self.sealed)
+                .filter(|(r, _)| **r == Reach::Pickable)
+        };
+        (
+            pickable().filter(|(_, n)| **n > 0).count(),
+            pickable().filter(|(_, n)| **n == self.cups).count(),
+        )
+    }
+
+    /// Writes the map as a PNG, each pixel a 4 x 4 square: pickable from yellow (one cup
+    /// seals) to green (all do), purple where the path plans but no cup seals; red not
+    /// pickable (orange when a link would go below the floor), grey no verdict.
     pub fn save_png(&self, path: &Path) -> Result<()> {
         if self.pixels.len() != OBS_SIDE * OBS_SIDE {
             bail!(
@@ -61,9 +83,11 @@ impl ReachMap {
         let side = OBS_SIDE as u32 * PNG_SCALE;
         let image = image::RgbImage::from_fn(side, side, |x, y| {
             let i = (y / PNG_SCALE) as usize * OBS_SIDE + (x / PNG_SCALE) as usize;
+            let share = self.sealed[i] as f32 / self.cups.max(1) as f32;
             image::Rgb(match &self.pixels[i] {
                 Reach::NotFace => [60, 60, 60],
-                Reach::Pickable => [40, 200, 60],
+                Reach::Pickable if self.sealed[i] == 0 => [150, 60, 200],
+                Reach::Pickable => [(230.0 * (1.0 - share) + 40.0) as u8, 200, 40],
                 Reach::Unreachable(why) if why.contains("below the floor") => [240, 150, 30],
                 Reach::Unreachable(_) => [220, 40, 40],
             })
@@ -82,6 +106,17 @@ impl UnloadEnv {
         else {
             bail!("no episode is running: call reset first");
         };
+        let point = |i: usize| [0, 1, 2].map(|k| observation.xyz[3 * i + k]);
+        let sealed = (0..OBS_SIDE * OBS_SIDE)
+            .map(|i| {
+                let id = observation.segmentation[i];
+                let tool = Pose::from_translation(Vector::from(point(i)));
+                u32::try_from(id)
+                    .ok()
+                    .and_then(|id| scene.seal_preview(id, &tool))
+                    .map_or(0, |hold| hold.cups.len())
+            })
+            .collect();
         let pixels = (0..OBS_SIDE * OBS_SIDE)
             .map(|i| {
                 let p = [0, 1, 2].map(|k| observation.xyz[3 * i + k]);
@@ -102,6 +137,10 @@ impl UnloadEnv {
                 }
             })
             .collect();
-        Ok(ReachMap { pixels })
+        Ok(ReachMap {
+            pixels,
+            sealed,
+            cups: scene.grip().cups(),
+        })
     }
 }

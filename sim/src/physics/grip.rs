@@ -52,6 +52,11 @@ impl Grip {
         }
     }
 
+    /// How many cups the tool has.
+    pub fn cups(&self) -> usize {
+        self.pad.cups.len()
+    }
+
     /// The cups that seal when the tool at `tool` presses on the box of half extents
     /// `half` at `parcel`: each cup whose lip lies on the face the tool axis points into,
     /// within the cups' tilt and stroke (every cup, for [`Seal::Contact`]).

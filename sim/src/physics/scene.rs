@@ -362,6 +362,19 @@ impl PhysicsScene {
         hold
     }
 
+    /// The cups that would seal on parcel `id` as it lies now, the tool at `tool` (a
+    /// preview: nothing moves); None for a parcel not in the scene.
+    pub fn seal_preview(&self, id: u32, tool: &Pose) -> Option<Hold> {
+        let parcel = &self.parcels[self.find(id)?];
+        let pose = self.world.bodies[parcel.handle].position();
+        Some(self.grip.seal(tool, pose, parcel.half))
+    }
+
+    /// The episode's tool.
+    pub fn grip(&self) -> &Grip {
+        &self.grip
+    }
+
     /// The cups holding the held parcel.
     pub fn hold(&self) -> Option<&Hold> {
         self.held.as_ref().map(|h| &h.hold)
