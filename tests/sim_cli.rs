@@ -341,3 +341,40 @@ fn scenes_prints_one_census_per_family_and_refuses_unknown_ones() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("paper, mixed, messy, blend"), "{stderr}");
 }
+
+#[test]
+fn endless_huge_and_long_lined_configs_are_refused_with_a_short_error() {
+    let out = std::env::temp_dir().join(format!("unload-huge-config-{}", std::process::id()));
+    let out = out.to_str().unwrap();
+    // Under the size bound, but one bad line of 500 KB: the error quotes a bounded part.
+    let long_line = temp_file("long-line.toml", &format!("x = \"{}", "a".repeat(500_000)));
+    let huge = temp_file("huge.toml", &"# padding\n".repeat(200_000));
+    for (config, expected) in [
+        ("/dev/zero", "larger than 1024 KiB"),
+        (huge.to_str().unwrap(), "larger than 1024 KiB"),
+        (long_line.to_str().unwrap(), "more characters not shown"),
+    ] {
+        for args in [
+            vec!["train", "--config", config, "--out", out],
+            vec!["replay", "--config", config],
+        ] {
+            let output = unload(&args);
+            assert!(!output.status.success(), "{args:?}");
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            assert!(
+                stderr.len() < 10_000,
+                "{args:?}: {} bytes of stderr",
+                stderr.len()
+            );
+            assert!(stderr.contains(expected), "{args:?}: {stderr}");
+        }
+    }
+}
+
+#[test]
+fn eval_of_no_episodes_is_refused_before_the_checkpoint_is_opened() {
+    let output = unload(&["eval", "--checkpoint", "/nonexistent", "--episodes", "0"]);
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("--episodes must be at least 1"), "{stderr}");
+}

@@ -243,8 +243,7 @@ impl TrainConfig {
 
     /// Reads and validates a config file.
     pub fn from_path(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read config {}", path.display()))?;
+        let text = unload_types::config_text::read_config_text(path, "config")?;
         Self::from_toml(&text).with_context(|| format!("bad config {}", path.display()))
     }
 
@@ -257,7 +256,10 @@ impl TrainConfig {
     /// preset NAME and replaces the keys it gives (tables merge key by key).
     /// A key the reader refuses is named with its line in `text`.
     pub fn from_toml(text: &str) -> anyhow::Result<Self> {
-        let table = resolve_extends(toml::from_str(text)?, 0)?;
+        let table = toml::from_str(text).map_err(|e: toml::de::Error| {
+            anyhow::anyhow!(unload_types::config_text::bounded(&e.to_string()))
+        })?;
+        let table = resolve_extends(table, 0)?;
         let config: Self = toml::Value::Table(table).try_into().map_err(|e| {
             let error = anyhow::Error::from(e);
             match toml_location::locate(text, &format!("{error:#}")) {

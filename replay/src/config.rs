@@ -126,9 +126,12 @@ impl ReplayConfig {
     /// Parses `text` as overrides of the embedded defaults and validates the result.
     pub fn from_toml_str(text: &str) -> anyhow::Result<Self> {
         let mut merged: toml::Table = DEFAULT_TOML.parse()?;
-        let mut overrides: toml::Table = text
-            .parse()
-            .map_err(|e| anyhow::anyhow!("replay config is not valid TOML: {e}"))?;
+        let mut overrides: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            anyhow::anyhow!(
+                "replay config is not valid TOML: {}",
+                unload_types::config_text::bounded(&e.to_string())
+            )
+        })?;
         if let Some(toml::Value::Table(service)) = overrides.get_mut("service") {
             for (key, why) in RETIRED_SERVICE_KEYS {
                 if service.remove(*key).is_some() {
@@ -146,8 +149,7 @@ impl ReplayConfig {
 
     /// Reads and parses a config file.
     pub fn load(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| anyhow::anyhow!("cannot read replay config {}: {e}", path.display()))?;
+        let text = unload_types::config_text::read_config_text(path, "replay config")?;
         Self::from_toml_str(&text).map_err(|e| anyhow::anyhow!("{}: {e:#}", path.display()))
     }
 
@@ -158,6 +160,14 @@ impl ReplayConfig {
     pub fn validate(&self) -> anyhow::Result<()> {
         self.replay.validate()?;
         self.rate_limiter.validate(self.service.max_batch)?;
+        anyhow::ensure!(
+            self.rate_limiter.min_size <= self.replay.capacity,
+            "rate_limiter.min_size ({}) is above replay.capacity ({}): the replay never holds \
+             that many transitions, so the learner would never start; lower min_size or \
+             raise capacity",
+            self.rate_limiter.min_size,
+            self.replay.capacity
+        );
         self.service.validate()
     }
 }
@@ -410,6 +420,17 @@ mod tests {
         let per = config.replay.memory_bytes() / config.replay.capacity as u64;
         assert!((12_800..13_000).contains(&per), "{per}");
         config.service.check_shared_memory_against(1 << 30).unwrap();
+    }
+
+    #[test]
+    fn a_min_size_above_the_capacity_is_refused() {
+        let err = refused(
+            "[replay]\ncapacity = 100\n[rate_limiter]\nmin_size = 101\n",
+            "rate_limiter.min_size",
+        );
+        assert!(err.contains("replay.capacity (100)"), "{err}");
+        ReplayConfig::from_toml_str("[replay]\ncapacity = 100\n[rate_limiter]\nmin_size = 100\n")
+            .unwrap();
     }
 
     #[test]

@@ -7,7 +7,6 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::Context;
 use unload_remote::bridge::run_bridge;
 use unload_replay::Shutdown;
 
@@ -34,8 +33,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let shutdown = Shutdown::on_signals()?;
     crate::metrics_server::serve_if_asked(args.metrics_addr)?;
-    let text = std::fs::read_to_string(&args.config)
-        .with_context(|| format!("cannot read {}", args.config.display()))?;
+    let text = unload_types::config_text::read_config_text(&args.config, "config")?;
     let wait = unload_actors::training_config::TrainConfig::from_toml(&text)?
         .launcher
         .connect_timeout_s;

@@ -36,6 +36,10 @@ pub struct Args {
 
 /// Plays the episodes and prints their summaries.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.episodes >= 1,
+        "--episodes must be at least 1: a mean over no episodes says nothing"
+    );
     let mut player = CheckpointPlayer::open(&args.checkpoint, args.scene)?;
     let (updates, env_steps) = (player.updates, player.state.env_steps);
     let family = args.scene.unwrap_or(player.state.env.scene);

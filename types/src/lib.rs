@@ -1,12 +1,14 @@
 //! What the simulator, the replay and the learner share, and nothing of what they do:
 //! the layout of a transition and of a sampled batch, the observation constants, the
-//! little-endian readers every decoder of received bytes uses, and FNV-1a.
+//! little-endian readers every decoder of received bytes uses, FNV-1a, and the bounded
+//! reading of config files.
 //!
 //! With the `iceoryx2` feature the transition types are zero-copy iceoryx2 payloads.
 
 #![warn(missing_docs)]
 
 pub mod batch;
+pub mod config_text;
 pub mod fnv1a;
 pub mod le_reader;
 pub mod transition;

@@ -122,16 +122,19 @@ impl CameraConfig {
 
     /// Parses and validates a camera config in the format of `assets/camera.toml`.
     pub fn from_toml_str(text: &str) -> Result<Self> {
-        let values: CameraValues = toml::from_str(text)
-            .context("camera config is not valid TOML of the assets/camera.toml format")?;
+        let values: CameraValues = toml::from_str(text).map_err(|e| {
+            anyhow::anyhow!(
+                "camera config is not valid TOML of the assets/camera.toml format: {}",
+                unload_types::config_text::bounded(&e.to_string())
+            )
+        })?;
         values.validate()?;
         Ok(Self { values })
     }
 
     /// Reads, parses and validates a camera config file.
     pub fn from_path(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read camera config {}", path.display()))?;
+        let text = unload_types::config_text::read_config_text(path, "camera config")?;
         Self::from_toml_str(&text).with_context(|| format!("in camera config {}", path.display()))
     }
 }

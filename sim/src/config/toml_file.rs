@@ -10,8 +10,12 @@ pub(super) fn parse_valid<T: DeserializeOwned>(
     source: &str,
     validate: impl FnOnce(&T) -> Result<()>,
 ) -> Result<T> {
-    let config: T =
-        toml::from_str(text).with_context(|| format!("{source} is not a valid config file"))?;
+    let config: T = toml::from_str(text).map_err(|e| {
+        anyhow::anyhow!(
+            "{source} is not a valid config file: {}",
+            unload_types::config_text::bounded(&e.to_string())
+        )
+    })?;
     validate(&config)?;
     Ok(config)
 }
@@ -23,8 +27,7 @@ pub(super) fn load_valid<T: DeserializeOwned>(
     validate: impl FnOnce(&T) -> Result<()>,
 ) -> Result<T> {
     let shown = path.display();
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read config file {shown}"))?;
+    let text = unload_types::config_text::read_config_text(path, "config file")?;
     parse_valid(&text, &shown.to_string(), |config| {
         validate(config).with_context(|| format!("in {shown}"))
     })
