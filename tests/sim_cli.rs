@@ -294,6 +294,16 @@ fn generalize_writes_the_baselines_table_and_plot() {
         "{csv}"
     );
     assert!(dir.join("generalization.png").is_file());
+    // One episode: its IQM is its rate, and so is every resample.
+    assert_eq!(
+        scripted_paper["iqm"].as_f64(),
+        Some(1.0),
+        "{scripted_paper}"
+    );
+    assert_eq!(scripted_paper["iqm_ci"], serde_json::json!([1.0, 1.0]));
+    // The scripted paper episode picks all 42 cubes in about 575 s of simulated time.
+    let cases = scripted_paper["cases_per_hour"].as_f64().unwrap();
+    assert!((250.0..270.0).contains(&cases), "{scripted_paper}");
 }
 
 #[test]

@@ -41,11 +41,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .train_scene
             .map(|f| format!(" (trained on {})", f.name()));
         eprintln!(
-            "{}{} on {}: picks {:.3}, outside W_I {:.3}, fallen {:.1}/episode",
+            "{}{} on {}: picks {:.3}, IQM {:.3} [{:.3}, {:.3}], outside W_I {:.3}, fallen \
+             {:.1}/episode",
             cell.policy,
             trained.unwrap_or_default(),
             cell.eval_scene.name(),
             cell.picks,
+            cell.iqm,
+            cell.iqm_ci[0],
+            cell.iqm_ci[1],
             cell.outside_wi,
             cell.fallen
         );

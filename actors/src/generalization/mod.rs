@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use serde::Serialize;
+use unload_report::stats;
 use unload_sim::rollout::run_episode;
 use unload_sim::seeds::held_out;
 use unload_sim::{EnvConfig, EpisodeSummary, PolicyKind, SceneFamily, UnloadEnv};
@@ -29,6 +30,9 @@ pub struct GeneralizationPlan {
     pub first_seed: u64,
 }
 
+/// The bootstrap's seed: the intervals repeat from run to run.
+const CI_SEED: u64 = 0;
+
 /// One contender on one evaluation family.
 #[derive(Clone, Debug, Serialize)]
 pub struct Cell {
@@ -45,6 +49,10 @@ pub struct Cell {
     pub pick_rates: Vec<f32>,
     /// Mean of `pick_rates`.
     pub picks: f32,
+    /// Interquartile mean of `pick_rates`.
+    pub iqm: f32,
+    /// Its 95 % bootstrap confidence interval over the episodes.
+    pub iqm_ci: [f32; 2],
     /// Mean picks attempted outside W_I per initial parcel.
     pub outside_wi: f32,
     /// Mean parcels removed for leaving W_I per episode.
@@ -60,7 +68,12 @@ impl Cell {
     fn of(policy: &str, eval_scene: SceneFamily, summaries: &[EpisodeSummary]) -> Self {
         let n = summaries.len().max(1) as f32;
         let pick_rates: Vec<f32> = summaries.iter().map(|s| s.pick_rate).collect();
+        let rates: Vec<f64> = pick_rates.iter().map(|&r| f64::from(r)).collect();
+        let (low, high) =
+            stats::stratified_bootstrap_ci(std::slice::from_ref(&rates), stats::iqm, 0.95, CI_SEED);
         Self {
+            iqm: stats::iqm(&rates) as f32,
+            iqm_ci: [low as f32, high as f32],
             policy: policy.to_string(),
             checkpoint: None,
             train_scene: None,

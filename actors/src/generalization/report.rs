@@ -9,7 +9,7 @@ use anyhow::Context;
 use super::Cell;
 use unload_report::charts::{BoxGroup, save_box_plot};
 
-const HEADER: &str = "policy,train_scene,eval_scene,checkpoint,episodes,picks,picks_min,picks_max,outside_wi,fallen,cases_per_hour,failures";
+const HEADER: &str = "policy,train_scene,eval_scene,checkpoint,episodes,picks,picks_min,picks_max,iqm,iqm_low,iqm_high,outside_wi,fallen,cases_per_hour,failures";
 
 /// Writes `generalization.{csv,json,png}` into `out`.
 pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
@@ -21,7 +21,7 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
         let checkpoint = c.checkpoint.as_ref().map(|p| p.display().to_string());
         writeln!(
             csv,
-            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.2},{:.0},{}",
+            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.2},{:.0},{}",
             quoted(&c.policy),
             c.train_scene.map_or("", |f| f.name()),
             c.eval_scene.name(),
@@ -30,6 +30,9 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
             c.picks,
             extreme(f32::min, f32::INFINITY),
             extreme(f32::max, 0.0),
+            c.iqm,
+            c.iqm_ci[0],
+            c.iqm_ci[1],
             c.outside_wi,
             c.fallen,
             c.cases_per_hour,
