@@ -359,6 +359,11 @@ fn endless_huge_and_long_lined_configs_are_refused_with_a_short_error() {
     // Under the size bound, but one bad line of 500 KB: the error quotes a bounded part.
     let long_line = temp_file("long-line.toml", &format!("x = \"{}", "a".repeat(500_000)));
     let huge = temp_file("huge.toml", &"# padding\n".repeat(200_000));
+    // Valid TOML whose 500 KB value the reader refuses, quoting it.
+    let long_value = temp_file(
+        "long-value.toml",
+        &format!("[env]\nscene = \"{}\"\n", "a".repeat(500_000)),
+    );
     for (config, expected) in [
         ("/dev/zero", "larger than 1024 KiB"),
         (huge.to_str().unwrap(), "larger than 1024 KiB"),
@@ -379,6 +384,17 @@ fn endless_huge_and_long_lined_configs_are_refused_with_a_short_error() {
             assert!(stderr.contains(expected), "{args:?}: {stderr}");
         }
     }
+    let output = unload(&[
+        "train",
+        "--config",
+        long_value.to_str().unwrap(),
+        "--out",
+        out,
+    ]);
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.len() < 10_000, "{} bytes of stderr", stderr.len());
+    assert!(stderr.contains("more characters not shown"), "{stderr}");
 }
 
 #[test]

@@ -205,7 +205,8 @@ fn preset_text(name: &str) -> anyhow::Result<&'static str> {
         "mixed" => MIXED_PRESET,
         "blend" => BLEND_PRESET,
         other => anyhow::bail!(
-            "unknown preset {other:?}: use paper, quick, mixed or blend, or pass --config FILE"
+            "unknown preset {:?}: use paper, quick, mixed or blend, or pass --config FILE",
+            unload_types::config_text::bounded(other)
         ),
     })
 }
@@ -261,10 +262,13 @@ impl TrainConfig {
         })?;
         let table = resolve_extends(table, 0)?;
         let config: Self = toml::Value::Table(table).try_into().map_err(|e| {
-            let error = anyhow::Error::from(e);
-            match toml_location::locate(text, &format!("{error:#}")) {
-                Some((line, key)) => error.context(format!("line {line}, {key}")),
-                None => error,
+            let message = unload_types::config_text::bounded(&format!("{e}"));
+            match toml_location::locate(text, &message) {
+                Some((line, key)) => anyhow::anyhow!(
+                    "line {line}, {}: {message}",
+                    unload_types::config_text::bounded(&key)
+                ),
+                None => anyhow::anyhow!(message),
             }
         })?;
         config.validate()?;

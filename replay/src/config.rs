@@ -141,7 +141,10 @@ impl ReplayConfig {
         }
         merge_toml(&mut merged, overrides);
         let config: Self = toml::Value::Table(merged).try_into().map_err(|e| {
-            anyhow::anyhow!("replay config: {e} (see assets/replay.toml for the keys)")
+            anyhow::anyhow!(
+                "replay config: {} (see assets/replay.toml for the keys)",
+                unload_types::config_text::bounded(&e.to_string())
+            )
         })?;
         config.validate()?;
         Ok(config)

@@ -83,3 +83,30 @@ fn the_oracle_searches_copies_of_the_scene_deterministically_and_picks_where_scr
         "no messy heap where only the oracle's first pick succeeds"
     );
 }
+
+#[test]
+fn a_copy_of_the_simulator_steps_exactly_as_the_original() {
+    use unload_sim::policy::ScriptedPolicy;
+    let family = SceneFamily::Mixed;
+    let config = EnvConfig::default().with_scene(family);
+    let mut env = UnloadEnv::new(config.clone()).unwrap();
+    let mut observation = env.reset(unload_sim::seeds::held_out(family, 3));
+    let mut policy = ScriptedPolicy::new(config.episode.scripted.clone());
+    let boxes = |env: &UnloadEnv| format!("{:?}", env.scene().unwrap().scene_boxes());
+    for _ in 0..4 {
+        let action = policy.act(&observation);
+        let mut copy = env.clone();
+        let tried = copy.step(action).unwrap();
+        let result = env.step(action).unwrap();
+        assert!(result.info.success, "{:?}", result.info);
+        assert_eq!(format!("{:?}", tried.info), format!("{:?}", result.info));
+        assert!(
+            boxes(&copy) == boxes(&env),
+            "{action:?}: the copy's scene differs"
+        );
+        if result.done {
+            break;
+        }
+        observation = result.observation;
+    }
+}

@@ -108,8 +108,9 @@ impl PadConfig {
         positive(&format!("{key}.friction"), self.friction.into())?;
         ensure!(
             self.max_tilt.is_finite()
-                && (0.0..std::f32::consts::FRAC_PI_2).contains(&self.max_tilt),
-            "{key}.max_tilt must be an angle in 0..pi/2 rad, got {}",
+                && (0.0..std::f32::consts::FRAC_PI_4).contains(&self.max_tilt),
+            "{key}.max_tilt must be an angle in 0..pi/4 rad (beyond, the face the tool axis \
+             enters is no longer the one pressed), got {}",
             self.max_tilt
         );
         positive(&format!("{key}.stroke"), self.stroke.into())?;

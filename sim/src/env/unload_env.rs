@@ -62,28 +62,29 @@ impl UnloadEnv {
     ///
     /// A generated scene that loses more than [`MAX_SETTLE_LOSS`] of its cartons while
     /// settling is drawn again, from the next ChaCha stream of the same seed (at most
-    /// [`GENERATOR_ATTEMPTS`] draws; then the draw that lost the fewest), so the episode
+    /// [`GENERATOR_ATTEMPTS`] draws; then the draw that lost the smallest share), so the episode
     /// still comes from the seed alone.
     pub fn reset(&mut self, seed: u64) -> Observation {
         self.robot.reset();
         let start = Instant::now();
-        let mut best: Option<(PhysicsScene, SceneLayout, usize)> = None;
+        let mut best: Option<(PhysicsScene, SceneLayout, usize, f32)> = None;
         let mut retries = 0;
         for attempt in 0..GENERATOR_ATTEMPTS {
             retries = attempt as usize;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(attempt);
             let (scene, layout, lost) = self.settled_scene(&mut rng);
-            let stands = lost as f32 <= MAX_SETTLE_LOSS * layout.parcels.len() as f32;
-            if best.as_ref().is_none_or(|(_, _, fewest)| lost < *fewest) {
-                best = Some((scene, layout, lost));
+            let share = lost as f32 / layout.parcels.len().max(1) as f32;
+            let stands = share <= MAX_SETTLE_LOSS;
+            if best.as_ref().is_none_or(|(_, _, _, least)| share < *least) {
+                best = Some((scene, layout, lost, share));
             }
             if stands {
                 break;
             }
         }
         self.timings.physics += start.elapsed();
-        let (scene, layout, lost) = best.expect("at least one attempt");
+        let (scene, layout, lost, _) = best.expect("at least one attempt");
         let parcels = scene.parcels().len();
         self.scene = Some(scene);
         self.t = 0;

@@ -147,6 +147,22 @@ impl Hold {
         self.cup_force * self.cups.len() as f32
     }
 
+    /// The largest peeling moment (N m) about the line along `moment`'s in-plane part
+    /// that the sealed cups resist. Turning the parcel that way lifts its face off the
+    /// pad where `u . p` is large (u = x cross the moment's direction): it pivots on the
+    /// lip of the cup with the smallest `u . p`, and each cup pulls with its lever from
+    /// there.
+    fn peel_capacity(&self, moment: Vector) -> f32 {
+        let peel = moment.y.hypot(moment.z);
+        if peel == 0.0 {
+            return f32::INFINITY;
+        }
+        let u = Vector::new(0.0, -moment.z, moment.y) / peel;
+        let levers: Vec<f32> = self.cups.iter().map(|[y, z]| u.y * y + u.z * z).collect();
+        let pivot = levers.iter().copied().fold(f32::INFINITY, f32::min) - self.cup_radius;
+        levers.iter().map(|l| self.cup_force * (l - pivot)).sum()
+    }
+
     /// How much of the hold a static load uses: `force` (N) acting at `at` (m), both in
     /// the tool frame (axis x, pad plane y z, origin at the pad's centre). Above 1 the
     /// parcel is lost.
@@ -165,25 +181,7 @@ impl Hold {
         let peel = moment.y.hypot(moment.z);
         let twist = moment.x.abs();
         let total = self.total_force();
-        let peel_capacity = if peel > 0.0 {
-            // Turning about the line along `moment` lifts the cups on one side of it
-            // off a pivot at the far rim of the other: each cup pulls with its lever.
-            let u = Vector::new(0.0, -moment.z, moment.y) / peel;
-            let levers: Vec<f32> = self.cups.iter().map(|[y, z]| u.y * y + u.z * z).collect();
-            let about = |sign: f32| {
-                let pivot = levers
-                    .iter()
-                    .map(|l| sign * l)
-                    .fold(f32::INFINITY, f32::min);
-                levers
-                    .iter()
-                    .map(|l| self.cup_force * (sign * l - pivot + self.cup_radius))
-                    .sum::<f32>()
-            };
-            about(1.0).min(about(-1.0))
-        } else {
-            f32::INFINITY
-        };
+        let peel_capacity = self.peel_capacity(moment);
         let twist_capacity: f32 = self
             .cups
             .iter()
@@ -263,6 +261,28 @@ mod tests {
         assert!(load > 1.0, "deep carton loaded {load}");
         let (_, load) = front_pick_of(4.0, SceneFamily::Mixed, size, 0.0, 0.0);
         assert!(load < 1.0, "4 kg loaded {load}");
+    }
+
+    #[test]
+    fn the_peel_pivots_on_the_lip_the_moment_presses_into_the_face() {
+        // Two cups high, one low; a carton tipping forward (moment along +y) lifts the
+        // high ones off a pivot under the low one.
+        let hold = Hold {
+            cups: vec![[-0.03, 0.09], [0.03, 0.09], [0.0, 0.03]],
+            cup_force: 10.0,
+            friction: 0.5,
+            cup_radius: 0.025,
+        };
+        let forward = hold.peel_capacity(Vector::new(0.0, 1.0, 0.0));
+        assert!(
+            (forward - 10.0 * (0.085 + 0.085 + 0.025)).abs() < 1e-4,
+            "{forward}"
+        );
+        let backward = hold.peel_capacity(Vector::new(0.0, -1.0, 0.0));
+        assert!(
+            (backward - 10.0 * (0.025 + 0.025 + 0.085)).abs() < 1e-4,
+            "{backward}"
+        );
     }
 
     #[test]
