@@ -71,7 +71,7 @@ mod tests {
     fn the_interval_holds_the_estimate_narrows_with_more_runs_and_repeats_by_seed() {
         let few: Vec<f64> = (0..5).map(|i| f64::from(i) / 4.0).collect();
         let many: Vec<f64> = (0..80).map(|i| f64::from(i % 5) / 4.0).collect();
-        let (lo, hi) = stratified_bootstrap_ci(&[few.clone()], iqm, 0.95, 1);
+        let (lo, hi) = stratified_bootstrap_ci(std::slice::from_ref(&few), iqm, 0.95, 1);
         assert!(lo <= iqm(&few) && iqm(&few) <= hi, "{lo} {hi}");
         assert!(lo < hi, "{lo} {hi}");
         let (lo_many, hi_many) = stratified_bootstrap_ci(&[many], iqm, 0.95, 1);
@@ -80,7 +80,7 @@ mod tests {
             "{lo_many}..{hi_many} vs {lo}..{hi}"
         );
         assert_eq!(
-            stratified_bootstrap_ci(&[few.clone()], iqm, 0.95, 1),
+            stratified_bootstrap_ci(std::slice::from_ref(&few), iqm, 0.95, 1),
             (lo, hi)
         );
         // Strata are resampled apart: a constant stratum stays constant.
