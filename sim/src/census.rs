@@ -51,7 +51,7 @@ pub fn census(
         let s = env.summary();
         c.generated += s.generated;
         c.lost += s.settle_lost;
-        let share = s.settle_lost as f32 / s.generated.max(1) as f32;
+        let share = s.settle_loss_share();
         if share > c.worst_share {
             (c.worst_share, c.worst_seed) = (share, i as u64);
         }

@@ -166,6 +166,11 @@ pub struct EpisodeSummary {
 }
 
 impl EpisodeSummary {
+    /// The share of the generated cartons that left W_I while the scene settled.
+    pub fn settle_loss_share(&self) -> f32 {
+        settle_loss_share(self.settle_lost, self.generated)
+    }
+
     /// The failed picks of `summaries` by reason, summed.
     pub fn failures_of(summaries: &[Self]) -> BTreeMap<String, usize> {
         let mut failures = BTreeMap::new();
@@ -187,4 +192,9 @@ pub struct StepTimings {
     pub render: Duration,
     /// Inverse kinematics.
     pub ik: Duration,
+}
+
+/// `lost` of `generated` cartons as a share (0 for an empty scene).
+pub(crate) fn settle_loss_share(lost: usize, generated: usize) -> f32 {
+    lost as f32 / generated.max(1) as f32
 }

@@ -74,7 +74,7 @@ impl UnloadEnv {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(attempt);
             let (scene, layout, lost) = self.settled_scene(&mut rng);
-            let share = lost as f32 / layout.parcels.len().max(1) as f32;
+            let share = super::types::settle_loss_share(lost, layout.parcels.len());
             let stands = share <= MAX_SETTLE_LOSS;
             if best.as_ref().is_none_or(|(_, _, _, least)| share < *least) {
                 best = Some((scene, layout, lost, share));

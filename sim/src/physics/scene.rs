@@ -375,11 +375,6 @@ impl PhysicsScene {
         &self.grip
     }
 
-    /// The cups holding the held parcel.
-    pub fn hold(&self) -> Option<&Hold> {
-        self.held.as_ref().map(|h| &h.hold)
-    }
-
     /// Suction off: the held parcel becomes a free body again.
     pub fn release(&mut self) -> Option<u32> {
         let held = self.held.take()?;

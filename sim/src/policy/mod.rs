@@ -14,7 +14,30 @@ pub use scripted::ScriptedPolicy;
 
 use crate::config::ScriptedConfig;
 use crate::env::{Action, OBS_SIDE, Observation, UnloadEnv};
+use std::collections::BTreeMap;
 use std::str::FromStr;
+
+/// The visible front face of every parcel in `observation`, by parcel id: the pixels of
+/// the parcel that `keep` admits whose point lies within `tolerance` of the nearest
+/// (smallest x) of them. Privileged: it reads the segmentation.
+fn front_faces(
+    observation: &Observation,
+    tolerance: f32,
+    keep: impl Fn(usize) -> bool,
+) -> BTreeMap<i32, Vec<usize>> {
+    let x = |i: usize| observation.xyz[3 * i];
+    let mut parcels: BTreeMap<i32, Vec<usize>> = BTreeMap::new();
+    for (i, &id) in observation.segmentation.iter().enumerate() {
+        if id >= 0 && keep(i) {
+            parcels.entry(id).or_default().push(i);
+        }
+    }
+    for pixels in parcels.values_mut() {
+        let front = pixels.iter().map(|&i| x(i)).fold(f32::INFINITY, f32::min);
+        pixels.retain(|&i| x(i) <= front + tolerance);
+    }
+    parcels
+}
 
 /// The pixel of a face (pixel indices, at least one) nearest to its centroid raised by
 /// `rows_above` rows: the aim itself when it lies on the face.

@@ -10,10 +10,9 @@
 //! much as a decision of the real episode, and with ~100 candidates a second pick of
 //! lookahead would cost ~100 times more, out of reach on a CPU.
 
-use super::{Policy, ScriptedPolicy, aim_at_face};
+use super::{Policy, ScriptedPolicy, aim_at_face, front_faces};
 use crate::config::ScriptedConfig;
 use crate::env::{Action, OBS_SIDE, Observation, UnloadEnv};
-use std::collections::BTreeMap;
 use std::time::Instant;
 
 /// Candidate points tried per visible face.
@@ -65,23 +64,11 @@ impl SearchOracle {
 
     /// The candidate actions of `observation`, ordered by parcel id, then bottom to top.
     pub fn candidates(&self, observation: &Observation) -> Vec<Action> {
-        let xyz = |i: usize| &observation.xyz[3 * i..3 * i + 3];
-        let mut faces: BTreeMap<i32, Vec<usize>> = BTreeMap::new();
-        for (i, &id) in observation.segmentation.iter().enumerate() {
-            if id >= 0 && observation.workspace_mask[i] {
-                faces.entry(id).or_default().push(i);
-            }
-        }
+        let faces = front_faces(observation, self.face_tolerance, |i| {
+            observation.workspace_mask[i]
+        });
         let mut actions = Vec::new();
-        for pixels in faces.into_values() {
-            let front = pixels
-                .iter()
-                .map(|&i| xyz(i)[0])
-                .fold(f32::INFINITY, f32::min);
-            let mut face: Vec<usize> = pixels
-                .into_iter()
-                .filter(|&i| xyz(i)[0] <= front + self.face_tolerance)
-                .collect();
+        for mut face in faces.into_values() {
             // Bottom (largest row) to top.
             face.sort_by_key(|&i| std::cmp::Reverse(i / OBS_SIDE));
             for third in face.chunks(face.len().div_ceil(POINTS).max(1)) {

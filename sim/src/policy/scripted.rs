@@ -4,7 +4,6 @@
 use super::Policy;
 use crate::config::{ColumnOrder, ScriptedConfig};
 use crate::env::{Action, Observation};
-use std::collections::BTreeMap;
 
 /// The spec's scripted heuristic, read off the observation's segmentation and point map.
 #[derive(Debug, Clone)]
@@ -32,20 +31,9 @@ impl ScriptedPolicy {
     /// The front faces of the parcels seen in `observation`, ordered by id.
     fn faces(&self, observation: &Observation) -> Vec<Face> {
         let xyz = |i: usize| &observation.xyz[3 * i..3 * i + 3];
-        let mut pixels: BTreeMap<i32, Vec<usize>> = BTreeMap::new();
-        for (i, &id) in observation.segmentation.iter().enumerate() {
-            if id >= 0 {
-                pixels.entry(id).or_default().push(i);
-            }
-        }
-        pixels
+        super::front_faces(observation, self.config.face_tolerance, |_| true)
             .into_iter()
-            .map(|(id, all)| {
-                let front = all.iter().map(|&i| xyz(i)[0]).fold(f32::INFINITY, f32::min);
-                let pixels: Vec<usize> = all
-                    .into_iter()
-                    .filter(|&i| xyz(i)[0] <= front + self.config.face_tolerance)
-                    .collect();
+            .map(|(id, pixels)| {
                 let top = pixels
                     .iter()
                     .map(|&i| xyz(i)[2])
