@@ -4,8 +4,7 @@
 //! roles killed with -9, SIGTERM to the launcher, and the same first episode as
 //! single-process mode. The tests run one at a time (each is a whole system).
 
-use std::io::{Read, Write};
-use std::net::TcpStream;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
@@ -41,13 +40,6 @@ fn train_on_run(dir: &Path, args: &[&str]) -> std::process::Output {
         .current_dir(dir)
         .output()
         .unwrap()
-}
-
-fn fresh_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("unload-launcher-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 /// A launched `unload train`; killed (with every role) if the test fails first.
@@ -133,29 +125,7 @@ impl Launch {
 
     /// Every endpoint of prometheus-targets.json: (role, address).
     fn targets(&self) -> Vec<(String, String)> {
-        let Ok(bytes) = std::fs::read(self.out.join("prometheus-targets.json")) else {
-            return Vec::new();
-        };
-        let groups: serde_json::Value = serde_json::from_slice(&bytes).unwrap_or_default();
-        groups
-            .as_array()
-            .map(|groups| {
-                groups
-                    .iter()
-                    .map(|g| {
-                        let role = g["labels"]["role"].as_str().unwrap_or_default();
-                        let role = match g["labels"]["actor"].as_str() {
-                            Some(id) => format!("{role}-{id}"),
-                            None => role.to_string(),
-                        };
-                        (
-                            role,
-                            g["targets"][0].as_str().unwrap_or_default().to_string(),
-                        )
-                    })
-                    .collect()
-            })
-            .unwrap_or_default()
+        common::targets(&self.out)
     }
 
     fn address(&self, role: &str) -> Option<String> {
@@ -167,7 +137,7 @@ impl Launch {
 
     /// A metric of `role` (summed over label sets), if it answers.
     fn metric(&self, role: &str, name: &str) -> Option<f64> {
-        let body = get(&self.address(role)?, "/metrics").ok()?;
+        let body = common::http_get(&self.address(role)?, "/metrics").ok()?;
         metric_sum(&body, name)
     }
 }
@@ -207,37 +177,14 @@ fn kill9(pid: u32) {
     );
 }
 
-fn get(addr: &str, path: &str) -> std::io::Result<String> {
-    let mut stream = TcpStream::connect(addr)?;
-    stream.set_read_timeout(Some(Duration::from_secs(5)))?;
-    write!(stream, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n")?;
-    let mut response = String::new();
-    stream.read_to_string(&mut response)?;
-    Ok(response
-        .split_once("\r\n\r\n")
-        .map_or(String::new(), |(_, body)| body.to_string()))
-}
-
-/// Polls `ready` until it returns `Some` or `limit` passes (then panics with `what`).
-fn wait_for<T>(limit: Duration, what: &str, mut ready: impl FnMut() -> Option<T>) -> T {
-    let deadline = Instant::now() + limit;
-    loop {
-        if let Some(value) = ready() {
-            return value;
-        }
-        assert!(Instant::now() < deadline, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
 #[test]
 fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = fresh_dir("scraped");
+    let dir = common::fresh_dir("launcher-scraped");
     write_config(&dir, |_| {});
     let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "200"]);
     let roles = ["launcher", "replay", "learner", "actor-0", "actor-1"];
-    let targets = wait_for(Duration::from_secs(120), "every role's endpoint", || {
+    let targets = common::wait_for(Duration::from_secs(120), "every role's endpoint", || {
         let targets = run.targets();
         roles
             .iter()
@@ -245,7 +192,8 @@ fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
             .then_some(targets)
     });
     for (role, addr) in &targets {
-        let body = get(addr, "/metrics").unwrap_or_else(|e| panic!("{role} at {addr}: {e}"));
+        let body =
+            common::http_get(addr, "/metrics").unwrap_or_else(|e| panic!("{role} at {addr}: {e}"));
         if role == "launcher" {
             // Every started role's restart counter is there from the start, at 0.
             for started in ["replay", "learner", "actor"] {
@@ -301,11 +249,11 @@ fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
         .stderr(Stdio::null())
         .spawn()
         .expect("prometheus (Debian's prometheus package; scripts/setup.sh installs it)");
-    let up = wait_for(
+    let up = common::wait_for(
         Duration::from_secs(60),
         "Prometheus: up == 1 for every role",
         || {
-            let body = get(&prometheus_addr, "/api/v1/query?query=up").ok()?;
+            let body = common::http_get(&prometheus_addr, "/api/v1/query?query=up").ok()?;
             let answer: serde_json::Value = serde_json::from_str(&body).ok()?;
             let results = answer["data"]["result"].as_array()?.clone();
             let up = |r: &str| {
@@ -359,36 +307,36 @@ fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
 #[test]
 fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = fresh_dir("killed");
+    let dir = common::fresh_dir("launcher-killed");
     write_config(&dir, |c| c.replay.service.snapshot_period_s = 2);
     let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "400"]);
     let minute = Duration::from_secs(180);
     let restarts = |run: &Launch, role: &str| {
-        let body = get(&run.address("launcher")?, "/metrics").ok()?;
+        let body = common::http_get(&run.address("launcher")?, "/metrics").ok()?;
         let line = body
             .lines()
             .find(|l| l.starts_with(&format!("launcher_restarts_total{{role=\"{role}\"}}")))?;
         line.rsplit(' ').next()?.parse::<f64>().ok()
     };
 
-    wait_for(minute, "60 transitions in the replay", || {
+    common::wait_for(minute, "60 transitions in the replay", || {
         (run.metric("replay", "replay_inserts_total")? >= 60.0).then_some(())
     });
     kill9(role_pid(&run.out, Role::Actor(0)));
-    wait_for(minute, "the actor's restart", || {
+    common::wait_for(minute, "the actor's restart", || {
         (restarts(&run, "actor")? >= 1.0).then_some(())
     });
 
-    let before = wait_for(minute, "25 learner updates", || {
+    let before = common::wait_for(minute, "25 learner updates", || {
         let updates = run.metric("learner", "learner_updates_total")?;
         (updates >= 25.0).then_some(updates)
     });
     kill9(role_pid(&run.out, Role::Learner));
-    wait_for(minute, "the learner's restart", || {
+    common::wait_for(minute, "the learner's restart", || {
         (restarts(&run, "learner")? >= 1.0).then_some(())
     });
     let log = run.out.join("logs/learner.log");
-    let resumed: f64 = wait_for(minute, "the learner resuming", || {
+    let resumed: f64 = common::wait_for(minute, "the learner resuming", || {
         let text = std::fs::read_to_string(&log).ok()?;
         let line = text
             .lines()
@@ -402,11 +350,11 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
 
     let inserted = run.metric("replay", "replay_inserts_total").unwrap();
     kill9(role_pid(&run.out, Role::Replay));
-    wait_for(minute, "the replay's restart", || {
+    common::wait_for(minute, "the replay's restart", || {
         (restarts(&run, "replay")? >= 1.0).then_some(())
     });
     let log = run.out.join("logs/replay.log");
-    let restored: f64 = wait_for(minute, "the replay restoring its snapshot", || {
+    let restored: f64 = common::wait_for(minute, "the replay restoring its snapshot", || {
         let text = std::fs::read_to_string(&log).ok()?;
         let starts: Vec<&str> = text
             .lines()
@@ -455,10 +403,10 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
 #[test]
 fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = fresh_dir("sigterm");
+    let dir = common::fresh_dir("launcher-sigterm");
     write_config(&dir, |_| {});
     let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "100000"]);
-    wait_for(Duration::from_secs(180), "3 learner updates", || {
+    common::wait_for(Duration::from_secs(180), "3 learner updates", || {
         (run.metric("learner", "learner_updates_total")? >= 3.0).then_some(())
     });
     assert_eq!(
@@ -557,11 +505,11 @@ fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
 fn a_failed_final_snapshot_fails_the_run_a_restarting_learner_keeps_its_progress_and_a_corrupt_checkpoint_stops_it_at_once()
  {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = fresh_dir("failed-snapshot");
+    let dir = common::fresh_dir("launcher-failed-snapshot");
     write_config(&dir, |_| {});
     let mut run = Launch::start(&dir, "run", &["--actors", "1", "--steps", "100000"]);
     let checkpoint = run.out.join("checkpoint/checkpoint.json");
-    wait_for(Duration::from_secs(180), "the first checkpoint", || {
+    common::wait_for(Duration::from_secs(180), "the first checkpoint", || {
         checkpoint.is_file().then_some(())
     });
     // A directory where the snapshot goes: its final write cannot replace it.
@@ -570,10 +518,11 @@ fn a_failed_final_snapshot_fails_the_run_a_restarting_learner_keeps_its_progress
     std::fs::create_dir_all(snapshot.join("in-the-way")).unwrap();
     // The learner is killed and the run stopped while it restarts: the summary still
     // has the checkpoint's progress.
-    let checkpointed = wait_for(Duration::from_secs(10), "the checkpoint's updates", || {
-        let text = std::fs::read_to_string(&checkpoint).ok()?;
-        serde_json::from_str::<serde_json::Value>(&text).ok()?["updates"].as_u64()
-    });
+    let checkpointed =
+        common::wait_for(Duration::from_secs(10), "the checkpoint's updates", || {
+            let text = std::fs::read_to_string(&checkpoint).ok()?;
+            serde_json::from_str::<serde_json::Value>(&text).ok()?["updates"].as_u64()
+        });
     kill9(role_pid(&run.out, Role::Learner));
     run.signal("-TERM");
     let (status, summary) = run.exit(Duration::from_secs(120));
@@ -623,7 +572,7 @@ fn a_failed_final_snapshot_fails_the_run_a_restarting_learner_keeps_its_progress
 #[test]
 fn one_actor_plays_the_same_first_episode_in_both_modes() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = fresh_dir("same-episode");
+    let dir = common::fresh_dir("launcher-same-episode");
     // The whole first episode (at most 42 decisions) in the random phase.
     let config = write_config(&dir, |c| c.schedule.random_steps = 60);
     let single = Command::new(UNLOAD)

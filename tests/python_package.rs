@@ -1,10 +1,12 @@
 //! The Python package `unload_gym` (sim-py/), installed into `.venv` by
-//! `scripts/setup_python.sh`: its unittest suite (Gymnasium's and Stable-Baselines3's
-//! checkers included), observations byte for byte against `unload sim`, and the wheel in
-//! a fresh venv with only numpy and Gymnasium.
+//! `scripts/setup_python.sh`: its unittest suite (Gymnasium's checker included; in the
+//! slow tier, Stable-Baselines3's checker and a short DQN run), observations byte for byte
+//! against `unload sim`, and the wheel in a fresh venv with only numpy and Gymnasium.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+mod common;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -35,22 +37,15 @@ fn assert_success(what: &str, output: &Output) {
     );
 }
 
-fn fresh_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("unload-python-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-#[test]
-fn the_python_test_suite_passes() {
+/// Runs the unittest suite in `dir` (under sim-py/) and checks that it passed whole.
+fn run_suite(dir: &str) {
     let output = Command::new(python())
         .args(["-m", "unittest", "discover", "-v", "-s"])
-        .arg(root().join("sim-py/tests"))
+        .arg(root().join("sim-py").join(dir))
         .env("OMP_NUM_THREADS", "1")
         .output()
         .unwrap();
-    assert_success("python -m unittest (sim-py/tests)", &output);
+    assert_success(&format!("python -m unittest (sim-py/{dir})"), &output);
     let report = String::from_utf8_lossy(&output.stderr);
     assert!(report.contains("OK"), "{report}");
     assert!(
@@ -59,10 +54,21 @@ fn the_python_test_suite_passes() {
     );
 }
 
+#[test]
+fn the_python_test_suite_passes() {
+    run_suite("tests");
+}
+
+#[test]
+#[ignore = "slow tier (scripts/test.sh --slow): Stable-Baselines3 imports torch and its CUDA libraries"]
+fn stable_baselines3_checks_and_trains_on_the_env() {
+    run_suite("tests_slow");
+}
+
 /// Every observation of an episode from Python equals the PNG `unload sim` saved for it.
 #[test]
 fn reset_and_step_from_python_give_the_observations_of_unload_sim_byte_for_byte() {
-    let dir = fresh_dir("frames");
+    let dir = common::fresh_dir("python-frames");
     let seed = "13";
     let sim = Command::new(env!("CARGO_BIN_EXE_unload"))
         .args([
@@ -132,7 +138,7 @@ fn the_wheel_installs_into_a_fresh_venv_with_only_numpy_and_gymnasium() {
         1,
         "one unload_gym wheel in target/wheels: {wheels:?}"
     );
-    let dir = fresh_dir("venv");
+    let dir = common::fresh_dir("python-venv");
     let venv = dir.join("venv");
     let base = python_base();
     assert_success(

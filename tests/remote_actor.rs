@@ -14,8 +14,7 @@ use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};
 
 mod common;
-#[path = "common/remote.rs"]
-mod remote;
+use common::remote;
 
 use remote::*;
 

@@ -11,12 +11,11 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 mod common;
-#[path = "common/remote.rs"]
-mod remote;
+use common::remote;
 
 use remote::{
-    Hostile, Netns, Proc, assert_no_malformed_message, assert_ran_on, get, isolated, labelled,
-    metric, remote_host, run_head, still_running, wait_for,
+    Hostile, Netns, Proc, assert_no_malformed_message, assert_ran_on, isolated, labelled, metric,
+    remote_host, run_head, still_running, wait_for,
 };
 use unload_actors::training_config::TrainConfig;
 use unload_deployment::launcher::{metric_sum, metrics_address};
@@ -41,7 +40,10 @@ fn start_learner(dir: &Path, netns: Option<&Netns>, head: &str, port: u16) -> Pr
 fn updates(dir: &Path) -> Option<f64> {
     let log = std::fs::read_to_string(dir.join("learner.stderr")).ok()?;
     let addr = log.lines().rev().find_map(metrics_address)?;
-    metric_sum(&get(addr)?, "learner_updates_total")
+    metric_sum(
+        &common::http_get(addr, "/metrics").ok()?,
+        "learner_updates_total",
+    )
 }
 
 #[test]

@@ -14,8 +14,7 @@ use unload_deployment::launcher::{ChildGuard, metric_sum};
 use unload_replay::{PrioritizedReplay, ReplayConfig};
 
 mod common;
-#[path = "common/remote.rs"]
-mod remote;
+use common::remote;
 
 const EXE: &str = env!("CARGO_BIN_EXE_unload");
 
@@ -144,7 +143,7 @@ fn actors_service_and_learner_survive_a_killed_actor() {
 
     // Killed once it has delivered some transitions.
     let victims_inserts = || {
-        let body = remote::get(&metrics)?;
+        let body = common::http_get(&metrics, "/metrics").ok()?;
         metric_sum(&body, "replay_actor_inserts_total{actor=\"1\"}").filter(|&n| n >= 8.0)
     };
     remote::wait_for(limit, "actor 1's first inserts", &dir.0, victims_inserts);

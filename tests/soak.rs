@@ -5,6 +5,7 @@
 use std::process::Command;
 
 #[test]
+#[ignore = "slow tier (scripts/test.sh --slow): a 3-minute soak"]
 fn a_three_minute_soak_survives_its_kills_and_passes_its_checks() {
     let out = std::env::temp_dir().join(format!("unload-soak-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);

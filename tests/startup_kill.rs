@@ -1,12 +1,28 @@
-//! A learner killed with -9 at moments of its start-up (before, while and after it joins
-//! iceoryx2) is restarted each time, the run completes, and it leaves no file in
-//! /dev/shm or /tmp/iceoryx2. Its own test binary: the IPC-file check is global.
+//! A learner killed with -9 at moments of its start-up (before it opens anything, once
+//! its metrics endpoint is up, once it is built and opens its iceoryx2 node, and once the
+//! replay has served it) is restarted each time, the run completes, and it leaves no
+//! file in /dev/shm or /tmp/iceoryx2. Its own test binary: the IPC-file check is global.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use unload_deployment::launcher::inspect::{Role, ipc_files, run_processes};
+
+mod common;
+
+/// A moment of a learner's start-up, each seen in what the run shows.
+#[derive(Clone, Copy, Debug)]
+enum Moment {
+    /// Its process exists.
+    Spawned,
+    /// Its log says where its metrics are served.
+    MetricsUp,
+    /// Its log says it is built (resumed or started); it opens iceoryx2 next.
+    Built,
+    /// The replay has sent it a batch.
+    Served,
+}
 
 /// The pid of the run's learner process, if one lives.
 fn learner_pid(out: &Path) -> Option<u32> {
@@ -15,8 +31,27 @@ fn learner_pid(out: &Path) -> Option<u32> {
         .find_map(|(role, pid)| (role == Role::Learner).then_some(pid))
 }
 
+/// How many lines of the learner's log (every incarnation's) contain `needle`.
+fn log_lines(out: &Path, needle: &str) -> usize {
+    let log = std::fs::read_to_string(out.join("logs/learner.log")).unwrap_or_default();
+    log.lines().filter(|l| l.contains(needle)).count()
+}
+
+/// What the run shows of `moment`, as a count that grows when it happens.
+fn reading(out: &Path, moment: Moment) -> f64 {
+    match moment {
+        Moment::Spawned => 0.0,
+        Moment::MetricsUp => log_lines(out, "metrics on http://") as f64,
+        Moment::Built => {
+            (log_lines(out, "learner: started") + log_lines(out, "learner: resumed")) as f64
+        }
+        Moment::Served => common::metric(out, "replay", "replay_batches_total").unwrap_or(0.0),
+    }
+}
+
 #[test]
 fn a_learner_killed_during_start_up_is_restarted_and_leaves_no_ipc_file() {
+    use Moment::*;
     let before = ipc_files();
     let out = std::env::temp_dir().join(format!("unload-startup-kill-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
@@ -31,18 +66,26 @@ fn a_learner_killed_during_start_up_is_restarted_and_leaves_no_ipc_file() {
         .spawn()
         .unwrap();
     let mut killed = None;
-    // How long after its start each incarnation dies: from before it opens its
-    // iceoryx2 node to after it has connected.
-    for after_ms in [100, 200, 300, 500, 800, 1200] {
+    let moments = [Spawned, MetricsUp, Built, Served, Built, Served];
+    for moment in moments {
         let deadline = Instant::now() + Duration::from_secs(120);
+        // The launcher starts the next learner only once the last one's log is written
+        // whole, so what the log shows from here on is this incarnation's.
         let pid = loop {
             match learner_pid(&out) {
                 Some(pid) if Some(pid) != killed => break pid,
                 _ if Instant::now() > deadline => panic!("no new learner within 120 s"),
-                _ => std::thread::sleep(Duration::from_millis(5)),
+                _ => std::thread::sleep(Duration::from_millis(1)),
             }
         };
-        std::thread::sleep(Duration::from_millis(after_ms));
+        let start = reading(&out, moment);
+        while !matches!(moment, Spawned) && reading(&out, moment) <= start {
+            assert!(
+                Instant::now() < deadline,
+                "learner {pid} never reached {moment:?}"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
         let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
         killed = Some(pid);
     }
@@ -52,7 +95,7 @@ fn a_learner_killed_during_start_up_is_restarted_and_leaves_no_ipc_file() {
     let summary: serde_json::Value =
         serde_json::from_str(stdout.lines().last().unwrap_or_default()).unwrap();
     assert_eq!(summary["complete"], true, "{summary}");
-    assert_eq!(summary["restarts"]["learner"], 6, "{summary}");
+    assert_eq!(summary["restarts"]["learner"], moments.len(), "{summary}");
     let left: Vec<String> = ipc_files().difference(&before).cloned().collect();
     assert!(left.is_empty(), "left behind: {left:?}");
     std::fs::remove_dir_all(&out).unwrap();

@@ -1,12 +1,13 @@
 //! A test-sized single-process training run on the real simulator: it completes,
-//! writes its metrics and curves, its Q map ranks successful picks above failed ones
-//! (only updates give that), and `--resume` continues from the checkpoint.
+//! writes its metrics and curves, and `--resume` continues from the checkpoint; in the
+//! slow tier, its Q map ranks successful picks above failed ones (only updates give that).
 
 use unload_actors::evaluation::evaluate;
 use unload_actors::evaluator::evaluation_seeds;
 use unload_actors::training_config::TrainConfig;
 use unload_deployment::builder::{RunOptions, train_single_process};
 use unload_learner::Learner;
+use unload_learner::learning_loop::TrainSummary;
 use unload_sim::policy::{Policy, RandomPolicy, SafeRandomPolicy};
 use unload_sim::{EnvConfig, UnloadEnv};
 
@@ -92,26 +93,26 @@ fn test_config(env_steps: u64) -> TrainConfig {
     config
 }
 
-#[test]
-fn short_run_learns_something_writes_metrics_and_resumes() {
-    let out = std::env::temp_dir().join(format!("unload-train-test-{}", std::process::id()));
+/// A test-sized run from seed 3 into a fresh directory named for `test`.
+fn first_run(test: &str) -> (TrainSummary, RunOptions) {
+    let out = std::env::temp_dir().join(format!("unload-{test}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let options = RunOptions {
-        out: out.clone(),
+        out,
         resume: None,
         seed: 3,
         shutdown: unload_replay::Shutdown::new(),
     };
-
     let first = train_single_process(test_config(100), options.clone()).expect("training runs");
     assert!(first.env_steps >= 100 && first.updates > 0, "{first:?}");
-    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
-    assert!(
-        csv.lines().count() >= 2,
-        "metrics.csv has a header and rows:\n{csv}"
-    );
-    assert!(image::open(out.join("curves.png")).is_ok());
+    (first, options)
+}
 
+#[test]
+#[ignore = "slow tier (scripts/test.sh --slow): a learning-quality threshold"]
+fn a_short_run_ranks_successful_picks_above_failed_ones() {
+    let (first, options) = first_run("train-learns");
+    let out = options.out.clone();
     let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
     let random = evaluate(
         &mut env,
@@ -143,6 +144,19 @@ fn short_run_learns_something_writes_metrics_and_resumes() {
          trained, {auc_untrained:.3} untrained",
         probes.len()
     );
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn short_run_writes_metrics_and_resumes() {
+    let (first, options) = first_run("train-test");
+    let out = options.out.clone();
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert!(
+        csv.lines().count() >= 2,
+        "metrics.csv has a header and rows:\n{csv}"
+    );
+    assert!(image::open(out.join("curves.png")).is_ok());
 
     // A fresh run into the same directory is refused; --resume continues the counters.
     assert!(train_single_process(test_config(100), options.clone()).is_err());
@@ -316,7 +330,7 @@ fn a_shutdown_mid_run_stops_cleanly_with_a_checkpoint() {
     let run = std::thread::spawn(move || train_single_process(test_config(1_000_000), options));
     // The first evaluation writes the checkpoint; stop the run after it.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
-    while !unload_learner::checkpoint_exists(&out.join("checkpoint")) {
+    while !unload_networks::checkpoint_exists(&out.join("checkpoint")) {
         assert!(
             std::time::Instant::now() < deadline,
             "no checkpoint within 300 s"

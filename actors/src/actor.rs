@@ -3,10 +3,10 @@
 
 use std::time::Instant;
 
+use crate::policy::ActorPolicy;
 use anyhow::Context;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use unload_learner::ActorPolicy;
 use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, PolicyKind, UnloadEnv};
 

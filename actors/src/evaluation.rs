@@ -2,7 +2,8 @@
 
 use std::path::Path;
 
-use unload_learner::{ActorPolicy, PolicyWeights, load_policy_weights, read_meta};
+use crate::policy::ActorPolicy;
+use unload_networks::{PolicyWeights, load_policy_weights, read_meta};
 use unload_replay::WorkspaceMask;
 use unload_sim::rollout::run_episode;
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, SceneFamily, StepResult, UnloadEnv};

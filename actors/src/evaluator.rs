@@ -5,8 +5,9 @@
 use std::path::Path;
 use std::thread::JoinHandle;
 
+use crate::policy::ActorPolicy;
 use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
-use unload_learner::{ActorPolicy, PolicyWeights};
+use unload_networks::PolicyWeights;
 use unload_sim::policy::SafeRandomPolicy;
 use unload_sim::seeds::held_out;
 use unload_sim::{SceneFamily, UnloadEnv};

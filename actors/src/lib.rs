@@ -2,15 +2,17 @@
 //!
 //! - [`actor::Actor`]: simulator + exploration policy -> transitions with initial
 //!   priorities (n-step returns: [`n_step`]), to any [`unload_replay::TransitionSink`].
-//! - [`learning_loop::LearnerLoop`]: the one learner loop of every deployment, with its
-//!   [`evaluator`] thread and the run's [`run_state`].
+//! - [`policy::ActorPolicy`]: the target critics for batch-1 inference, the paper's
+//!   exploration policy, greedy masked evaluation, and Ape-X initial priorities.
+//! - [`evaluator`]: the greedy evaluation thread the learner loop (`unload-learner`)
+//!   feeds; [`run_state`]: what a run has done, saved with each checkpoint.
 //! - [`evaluation`]: greedy (or baseline) episodes on fixed seeds;
 //!   [`generalization`]: checkpoints against the baselines, train x eval scene family.
 //! - [`training_config::TrainConfig`]: everything one run needs, from a preset.
 //! - [`weights_source`]: how the learner's weights reach the actors (the in-process
 //!   [`weights_broadcast`] here; iceoryx2 and Zenoh in `unload-deployment` and
 //!   `unload-remote`).
-//! - [`metrics`]: the actors' and the learner loop's Prometheus metrics; [`sample_transitions`]: transitions
+//! - [`metrics`]: the actors' Prometheus metrics; [`sample_transitions`]: transitions
 //!   for benchmarks, tests and fuzz seeds.
 //!
 //! How the parts run (threads, processes, a supervised launcher) is `unload-deployment`.
@@ -19,9 +21,9 @@ pub mod actor;
 pub mod evaluation;
 pub mod evaluator;
 pub mod generalization;
-pub mod learning_loop;
 pub mod metrics;
 pub mod n_step;
+pub mod policy;
 pub mod run_state;
 pub mod sample_transitions;
 pub mod toml_location;

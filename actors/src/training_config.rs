@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::{Context, ensure};
 use serde::{Deserialize, Serialize};
-use unload_learner::LearnerConfig;
+use unload_networks::LearnerConfig;
 use unload_replay::ReplayConfig;
 use unload_replay::config::merge_toml;
 use unload_sim::{EnvConfig, RewardKind, SceneFamily};
@@ -392,7 +392,7 @@ mod tests {
         let mut small = quick.learner.clone();
         small.network.width_divisor = 16;
         small.batch_size = 4;
-        small.precision = unload_learner::Precision::Fp32;
+        small.precision = unload_networks::Precision::Fp32;
         let fixture: LearnerConfig =
             toml::from_str(include_str!("../../learner/tests/small_learner.toml")).unwrap();
         assert_eq!(

@@ -4,7 +4,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use unload_learner::PolicyWeights;
+use unload_networks::PolicyWeights;
 
 use crate::weights_source::{WeightsPublisher, WeightsSource};
 

@@ -4,7 +4,8 @@
 
 use std::sync::Arc;
 
-use unload_learner::{ActorPolicy, PolicyWeights};
+use crate::policy::ActorPolicy;
+use unload_networks::PolicyWeights;
 
 /// A place that holds the newest published weights, seen from an actor.
 pub trait WeightsSource {

@@ -10,7 +10,7 @@ use anyhow::Context;
 use serde_json::{Value, json};
 use unload_actors::training_config::TrainConfig;
 use unload_learner::bench::{BenchSpec, measure};
-use unload_learner::{DeviceChoice, Precision};
+use unload_networks::{DeviceChoice, Precision};
 
 /// Arguments.
 #[derive(clap::Args)]

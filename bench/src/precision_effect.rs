@@ -7,7 +7,8 @@ use std::path::Path;
 use serde::Serialize;
 use unload_replay::PrioritizedReplay;
 
-use unload_learner::{Learner, Precision, read_meta};
+use unload_learner::Learner;
+use unload_networks::{Precision, read_meta};
 
 /// Differences between the bf16 and the fp32 passes over the same batches.
 #[derive(Clone, Debug, PartialEq, Serialize)]

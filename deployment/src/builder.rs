@@ -6,17 +6,19 @@ use std::path::{Path, PathBuf};
 use std::sync::{LazyLock, Mutex};
 
 use anyhow::{Context, bail};
-use unload_learner::{ActorPolicy, Learner, checkpoint_exists};
+use unload_actors::policy::ActorPolicy;
+use unload_learner::Learner;
+use unload_networks::checkpoint_exists;
 use unload_replay::transport::in_process;
 use unload_replay::{ReplayMetrics, ReplayService, Shutdown};
 use unload_sim::UnloadEnv;
 
 use crate::run_lock::RunLock;
 use unload_actors::actor::{Actor, ActorProgress, ActorSettings};
-use unload_actors::learning_loop::{LearnerLoop, TrainSummary};
 use unload_actors::run_state::RunState;
 use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_broadcast::WeightsBroadcast;
+use unload_learner::learning_loop::{LearnerLoop, TrainSummary};
 
 /// The replay's metrics in the default registry, registered once per process (a
 /// process may train more than once, e.g. resume in tests).

@@ -7,7 +7,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use unload_learner::{ActorPolicy, checkpoint_exists};
+use unload_actors::policy::ActorPolicy;
+use unload_networks::checkpoint_exists;
 use unload_replay::transport::ipc::{IpcLearner, IpcSink};
 use unload_replay::{LearnerReplayClient, Shutdown, TransitionSink};
 use unload_sim::UnloadEnv;
@@ -16,9 +17,9 @@ use crate::builder::start_learner;
 use crate::start_failure::start_failed;
 use crate::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use unload_actors::actor::{Actor, ActorProgress, ActorSettings};
-use unload_actors::learning_loop::{LearnerLoop, TrainSummary};
 use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
+use unload_learner::learning_loop::{LearnerLoop, TrainSummary};
 
 /// What an actor process did (all its incarnations, when it keeps a state file).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -77,7 +78,7 @@ pub fn run_actor_process(
     shutdown: &Shutdown,
     wait: Duration,
 ) -> anyhow::Result<ActorProcessSummary> {
-    unload_learner::device::set_cpu_threads(1);
+    unload_networks::device::set_cpu_threads(1);
     let sink = IpcSink::connect(&config.replay, shutdown.clone(), wait)?;
     let weights = IpcWeightsIn::open(&config.replay.service)?;
     run_actor_with(config, role, shutdown, wait, sink, weights)
@@ -129,7 +130,7 @@ fn play(
     settings: ActorSettings,
     sink: impl TransitionSink,
     weights: impl WeightsSource,
-    first: &unload_learner::PolicyWeights,
+    first: &unload_networks::PolicyWeights,
     role: &ActorRole,
     shutdown: &Shutdown,
 ) -> anyhow::Result<ActorProcessSummary> {

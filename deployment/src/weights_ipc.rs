@@ -5,7 +5,8 @@
 use std::sync::Arc;
 
 use anyhow::Context;
-use unload_learner::{ActorPolicy, EncodedWeights, PolicyWeights, WireFormat};
+use unload_actors::policy::ActorPolicy;
+use unload_networks::{EncodedWeights, PolicyWeights, WireFormat};
 use unload_replay::ServiceConfig;
 use unload_replay::transport::ipc::{IpcWeightsPublisher, IpcWeightsSubscriber};
 
@@ -82,7 +83,8 @@ fn parse(version: u64, bytes: &[u8]) -> anyhow::Result<EncodedWeights<'_>> {
 mod tests {
     use std::time::{Duration, Instant};
 
-    use unload_learner::{Learner, Precision};
+    use unload_learner::Learner;
+    use unload_networks::Precision;
 
     use super::*;
 

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::sync::OnceLock;
 use unload_actors::training_config::TrainConfig;
-use unload_learner::{
+use unload_networks::{
     Architecture, LearnerConfig, NetworkConfig, PolicyWeights, load_policy_weights, read_meta,
 };
 use unload_remote::wire::{

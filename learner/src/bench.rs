@@ -8,9 +8,10 @@ use rand_chacha::ChaCha8Rng;
 use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
 use unload_types::{Batch, WorkspaceMask};
 
-use crate::config::LearnerConfig;
+use unload_actors::policy::ActorPolicy;
+use unload_networks::LearnerConfig;
+
 use crate::learning::Learner;
-use crate::policy::ActorPolicy;
 
 /// What to time.
 #[derive(Clone, Debug)]

@@ -6,12 +6,11 @@ use tch::{Kind, Tensor};
 use unload_types::transition::NUM_ACTIONS;
 use unload_types::{Batch, mask_bit};
 
+use unload_networks::device::to_vec;
+use unload_networks::losses::{self, Loss};
+use unload_networks::{Architecture, LearnerConfig, PolicyWeights, Runtime};
+
 use crate::adam::Adam;
-use crate::config::LearnerConfig;
-use crate::device::Runtime;
-use crate::losses;
-use crate::networks::Architecture;
-use crate::weights::PolicyWeights;
 
 /// What one update did.
 #[derive(Clone, Debug, PartialEq)]
@@ -41,6 +40,8 @@ pub struct Learner {
     pub(crate) target: Vec<Tensor>,
     pub(crate) adam: Adam,
     pub(crate) updates: u64,
+    /// TD targets, loss and priorities ([`losses::of`] unless [`Learner::with_loss`]).
+    pub(crate) loss: Box<dyn Loss>,
 }
 
 /// A batch on the device, in the compute kind.
@@ -97,6 +98,7 @@ impl Learner {
             adam.v = place(&v)?;
         }
         Ok(Self {
+            loss: losses::of(&config),
             config,
             arch,
             runtime,
@@ -105,6 +107,12 @@ impl Learner {
             adam,
             updates,
         })
+    }
+
+    /// This learner with `loss` in place of the config's.
+    pub fn with_loss(mut self, loss: Box<dyn Loss>) -> Self {
+        self.loss = loss;
+        self
     }
 
     /// The configuration.
@@ -148,7 +156,7 @@ impl Learner {
     /// state and the update counter as they were.
     pub fn update(&mut self, batch: &Batch) -> anyhow::Result<UpdateStats> {
         let (t, y, q) = self.td_pass(batch)?;
-        let loss = losses::critic_loss(&q, &y, &t.weights)?;
+        let loss = self.loss.loss(&q, &y, &t.weights)?;
         let loss_value = loss.f_double_value(&[])?;
         if !loss_value.is_finite() {
             bail!(
@@ -181,7 +189,7 @@ impl Learner {
             mean_q: q_min.f_mean(Kind::Float)?.f_double_value(&[])? as f32,
             mean_target: y.f_mean(Kind::Float)?.f_double_value(&[])? as f32,
             grad_norm: grad_norm as f32,
-            priorities: to_vec(&losses::priorities(&q, &y)?)?,
+            priorities: to_vec(&self.loss.priorities(&q, &y)?)?,
         })
     }
 
@@ -189,7 +197,7 @@ impl Learner {
     pub fn loss(&self, batch: &Batch) -> anyhow::Result<f32> {
         let _guard = tch::no_grad_guard();
         let (t, y, q) = self.td_pass(batch)?;
-        Ok(losses::critic_loss(&q, &y, &t.weights)?.f_double_value(&[])? as f32)
+        Ok(self.loss.loss(&q, &y, &t.weights)?.f_double_value(&[])? as f32)
     }
 
     /// The TD targets y and the priorities |y - min_k Q_k(s, a)| the next update would
@@ -197,7 +205,7 @@ impl Learner {
     pub fn targets_and_priorities(&self, batch: &Batch) -> anyhow::Result<(Vec<f32>, Vec<f32>)> {
         let _guard = tch::no_grad_guard();
         let (_, y, q) = self.td_pass(batch)?;
-        Ok((to_vec(&y)?, to_vec(&losses::priorities(&q, &y)?)?))
+        Ok((to_vec(&y)?, to_vec(&self.loss.priorities(&q, &y)?)?))
     }
 
     /// The batch on the device, its TD targets y (no gradient) and the online critics'
@@ -235,13 +243,8 @@ impl Learner {
     fn targets(&self, t: &BatchTensors) -> anyhow::Result<Tensor> {
         let _guard = tch::no_grad_guard();
         let next = self.maps(&self.target, &t.next_obs)?;
-        losses::td_targets(
-            &next,
-            &t.rewards,
-            &t.discounts,
-            t.next_bias.as_ref(),
-            self.config.gamma as f64,
-        )
+        self.loss
+            .targets(&next, &t.rewards, &t.discounts, t.next_bias.as_ref())
     }
 
     fn grad_norm(&self) -> anyhow::Result<f64> {
@@ -287,16 +290,8 @@ impl Learner {
         };
         let actions: Vec<i64> = batch.actions.iter().map(|&a| a as i64).collect();
         let next_bias = if self.config.uses_masked_target() {
-            let b = self.config.mask_bias;
-            let bias: Vec<f32> = (0..n * NUM_ACTIONS)
-                .map(|i| {
-                    if mask_bit(&batch.next_mask, i) {
-                        b
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
+            let bias =
+                losses::mask_bias(n, self.config.mask_bias, |i| mask_bit(&batch.next_mask, i));
             Some(floats(&bias)?.f_view([n as i64, NUM_ACTIONS as i64])?)
         } else {
             None
@@ -314,16 +309,4 @@ impl Learner {
             next_bias,
         })
     }
-}
-
-/// A 1-d tensor's values as fp32 on the host.
-pub(crate) fn to_vec(t: &Tensor) -> anyhow::Result<Vec<f32>> {
-    let t = t
-        .f_to_device(tch::Device::Cpu)?
-        .f_to_kind(Kind::Float)?
-        .f_contiguous()?;
-    let mut out = vec![0f32; t.numel()];
-    let n = out.len();
-    t.f_copy_data(&mut out, n)?;
-    Ok(out)
 }

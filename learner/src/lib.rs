@@ -1,26 +1,14 @@
-//! Deep Q-learning from pixels on libtorch (tch): the ResNet43-8s critics
-//! ([`Architecture`]), the clipped double-Q loss ([`losses`]), the update step
-//! ([`Learner`]), the actors' policy ([`ActorPolicy`]) with its transport-neutral
-//! weights ([`PolicyWeights`]), and checkpoints.
+//! The learner: the update step of the clipped double-Q critics ([`Learner`], Adam, its
+//! checkpoint) and the one learner loop of every deployment ([`learning_loop`]: sample,
+//! update, send priorities, publish weights, evaluate, checkpoint) and its Prometheus
+//! [`metrics`]; [`bench`] times its hot paths.
 
 mod adam;
 pub mod bench;
-pub mod checkpoint;
-pub mod config;
-pub mod device;
-pub mod encoded_weights;
+mod checkpoint;
 pub mod learning;
-pub mod losses;
-pub mod networks;
-pub mod policy;
-pub mod weights;
+pub mod learning_loop;
+pub mod metrics;
 
 pub use adam::Adam;
-pub use checkpoint::{CheckpointMeta, checkpoint_exists, load_policy_weights, read_meta};
-pub use config::{DeviceChoice, LearnerConfig, NetworkConfig, Precision};
-pub use device::Runtime;
-pub use encoded_weights::EncodedWeights;
 pub use learning::{Learner, UpdateStats};
-pub use networks::{Architecture, ParamSpec};
-pub use policy::ActorPolicy;
-pub use weights::{NamedTensor, PolicyWeights, WireFormat};

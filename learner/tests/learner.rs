@@ -4,9 +4,12 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tch::Tensor;
-use unload_learner::{
-    ActorPolicy, Architecture, EncodedWeights, Learner, LearnerConfig, NetworkConfig,
-    PolicyWeights, Precision, checkpoint_exists, load_policy_weights, read_meta,
+use unload_actors::policy::ActorPolicy;
+use unload_learner::Learner;
+use unload_networks::losses::{ClippedDoubleQ, Loss};
+use unload_networks::{
+    Architecture, EncodedWeights, LearnerConfig, NetworkConfig, PolicyWeights, Precision,
+    checkpoint_exists, load_policy_weights, read_meta,
 };
 use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
 use unload_types::{Batch, Transition, WorkspaceMask};
@@ -663,7 +666,7 @@ fn nan_loss_is_an_error_and_leaves_the_state() {
 #[test]
 fn cuda_runs_where_libtorch_sees_a_gpu_and_is_a_clear_error_elsewhere() {
     let mut config = small_config();
-    config.device = unload_learner::DeviceChoice::Cuda;
+    config.device = unload_networks::DeviceChoice::Cuda;
     let result = Learner::new(config);
     if tch::Cuda::is_available() {
         result.expect("libtorch sees a GPU: the learner must start on it");
@@ -671,4 +674,44 @@ fn cuda_runs_where_libtorch_sees_a_gpu_and_is_a_clear_error_elsewhere() {
     }
     let error = format!("{:#}", result.err().unwrap());
     assert!(error.contains("cuda") && error.contains("cpu"), "{error}");
+}
+
+/// A test-only loss: the paper's, with every priority 7.
+#[derive(Debug)]
+struct PrioritySeven(ClippedDoubleQ);
+
+impl Loss for PrioritySeven {
+    fn targets(
+        &self,
+        next_maps: &[Tensor],
+        rewards: &Tensor,
+        discounts: &Tensor,
+        next_bias: Option<&Tensor>,
+    ) -> anyhow::Result<Tensor> {
+        self.0.targets(next_maps, rewards, discounts, next_bias)
+    }
+
+    fn loss(&self, q_taken: &[Tensor], y: &Tensor, weights: &Tensor) -> anyhow::Result<Tensor> {
+        self.0.loss(q_taken, y, weights)
+    }
+
+    fn priorities(&self, _q_taken: &[Tensor], y: &Tensor) -> anyhow::Result<Tensor> {
+        Ok(y.ones_like() * 7.0)
+    }
+}
+
+#[test]
+fn a_loss_given_to_the_learner_and_the_policy_sets_both_their_priorities() {
+    let config = small_config();
+    let seven = || Box::new(PrioritySeven(ClippedDoubleQ { gamma: 0.5 }));
+    let mut learner = Learner::new(config.clone()).unwrap().with_loss(seven());
+    let mut policy = ActorPolicy::new(&config, &learner.policy_weights().unwrap())
+        .unwrap()
+        .with_loss(seven());
+    let b = batch(6, 40);
+    for i in 0..b.len() {
+        assert_eq!(policy.initial_priority(&transition_of(&b, i)), 7.0);
+    }
+    assert!(policy.take_error().is_none());
+    assert_eq!(learner.update(&b).unwrap().priorities, [7.0; 6]);
 }

@@ -23,7 +23,7 @@ pub fn run_remote_actor(
     shutdown: &Shutdown,
     wait: Duration,
 ) -> anyhow::Result<ActorProcessSummary> {
-    unload_learner::device::set_cpu_threads(1);
+    unload_networks::device::set_cpu_threads(1);
     let link = Arc::new(HeadLink::connect(endpoint, wait)?);
     let config = TrainConfig::from_toml(&link.fetch_config(wait, shutdown)?)
         .map_err(|e| e.context("the head's config"))?;

@@ -18,7 +18,7 @@ use std::thread;
 use std::time::Duration;
 
 use serde::Serialize;
-use unload_learner::PolicyWeights;
+use unload_networks::PolicyWeights;
 use unload_replay::Shutdown;
 use unload_replay::transport::ipc::config_fingerprint;
 use zenoh::Wait;

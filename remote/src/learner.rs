@@ -1,6 +1,6 @@
 //! The remote learner process (`unload learner --zenoh-connect tcp/HEAD:7447`, e.g.
 //! on a GPU node): takes the run's config from the head, trains with the same
-//! [`unload_actors::learning_loop::LearnerLoop`] as a local learner over the head's replay
+//! [`unload_learner::learning_loop::LearnerLoop`] as a local learner over the head's replay
 //! (through the bridge), publishes its weights to the head, and keeps its own
 //! checkpoints, metrics and evaluations in its `--out`.
 
@@ -11,9 +11,9 @@ use unload_replay::Shutdown;
 
 use super::learner_link::{LearnerLink, ZenohLearner, ZenohWeightsOut};
 use super::link::HeadLink;
-use unload_actors::learning_loop::TrainSummary;
 use unload_actors::training_config::TrainConfig;
 use unload_deployment::processes::{LearnerRole, run_learner_with};
+use unload_learner::learning_loop::TrainSummary;
 
 /// Trains as `role` from the replay of the head at `endpoint` until the system has
 /// taken the schedule's env steps or `shutdown`; see [`run_learner_with`]. Waits up

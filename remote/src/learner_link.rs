@@ -6,7 +6,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use unload_learner::PolicyWeights;
+use unload_networks::PolicyWeights;
 use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{Batch, LearnerReplayClient, SampleKey};
 use zenoh::bytes::ZBytes;

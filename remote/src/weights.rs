@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
-use unload_learner::PolicyWeights;
+use unload_networks::PolicyWeights;
 use unload_replay::transport::ipc::config_fingerprint;
 use zenoh::bytes::ZBytes;
 

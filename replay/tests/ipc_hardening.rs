@@ -335,12 +335,13 @@ fn actor_and_learner_survive_a_replay_restart() {
     assert!(!learner.sample_into(4, POLL, &mut batch).unwrap());
     assert_eq!(first.stop().len(), 8);
 
-    // The new replay binds a while after the actor found the old one gone (the delay
-    // only orders the two).
+    // The new replay binds once the actor has found the old one gone.
     let restart = {
-        let config = config.clone();
+        let (config, waits) = (config.clone(), sink.replay_waits());
         std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_millis(200));
+            wait_until("the actor waiting for the replay", || {
+                waits.load(Ordering::SeqCst) >= 1
+            });
             Served::start(&config)
         })
     };

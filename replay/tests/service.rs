@@ -62,6 +62,7 @@ fn rate_limiter_blocks_and_releases_both_sides() {
     let inserts = metrics.inserts.clone();
     let insert_waits = metrics.rate_limiter_waits.with_label_values(&["insert"]);
     let sample_waits = metrics.rate_limiter_waits.with_label_values(&["sample"]);
+    let timed_out_sleeps = metrics.sleeps.with_label_values(&["timeout"]);
     let (mut server, mut connector) = in_process::channel(1);
     let shutdown = Shutdown::new();
     let service = {
@@ -105,14 +106,16 @@ fn rate_limiter_blocks_and_releases_both_sides() {
             }
         })
     };
-    // The service counts a wait when the limiter holds inserts back; its insert
-    // counter is reported every millisecond and then holds the final number.
+    // The service counts a wait when the limiter holds inserts back. A sleep that
+    // times out ends at the next upkeep, which reports the insert counter: two of them
+    // after the wait, it holds every insert the limiter let in, extra ones included.
     let blocked = |expected: u64, waits: u64| {
         wait_until(&format!("inserts wait near {expected}"), || {
             insert_waits.get() > waits
         });
-        wait_until(&format!("{expected} inserts reported"), || {
-            inserts.get() >= expected
+        let sleeps = timed_out_sleeps.get();
+        wait_until("two upkeeps after the wait", || {
+            timed_out_sleeps.get() >= sleeps + 2
         });
         assert_eq!(
             inserts.get(),
@@ -159,7 +162,8 @@ fn ipc_round_trip_between_threads() {
             (replay, server)
         })
     };
-    let timeout = Duration::from_secs(10);
+    // A deadline against a hang, not a throughput budget (`unload bench replay` times it).
+    let timeout = Duration::from_secs(120);
     let actors: Vec<_> = (0..2u32)
         .map(|actor| {
             let config = config.clone();

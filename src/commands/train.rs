@@ -91,7 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let summary = if args.single_process {
         crate::metrics_server::serve_if_asked(args.metrics_addr)?;
         let existing = args.out.join("checkpoint");
-        let resume = if args.resume_if_present && unload_learner::checkpoint_exists(&existing) {
+        let resume = if args.resume_if_present && unload_networks::checkpoint_exists(&existing) {
             Some(existing)
         } else {
             args.resume

@@ -5,11 +5,9 @@
 //! a part of it.
 #![allow(dead_code)]
 
-use std::io::{Read, Write};
-use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// A process killed when the test ends.
 pub use unload_deployment::launcher::ChildGuard as Proc;
@@ -22,19 +20,12 @@ pub const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
 
 /// The launcher tests' small config, with short remote timeouts.
 pub fn write_config(dir: &Path) {
-    let config = crate::common::small_quick_config(|c| {
+    let config = super::small_quick_config(|c| {
         c.remote.weights_every_steps = 10;
         c.remote.actor_timeout_s = 3;
         c.remote.request_timeout_s = 20;
     });
     std::fs::write(dir.join("train.toml"), config).unwrap();
-}
-
-pub fn fresh_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("unload-remote-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::canonicalize(dir).unwrap()
 }
 
 pub fn free_port(host: &str) -> u16 {
@@ -138,7 +129,7 @@ pub fn run_head(
     netns: Option<&Netns>,
     extra: &[&str],
 ) -> (PathBuf, &'static str, u16, Proc) {
-    let dir = fresh_dir(name);
+    let dir = super::fresh_dir(&format!("remote-{name}"));
     write_config(&dir);
     let host = if netns.is_some() {
         HEAD_IP
@@ -239,40 +230,15 @@ pub fn isolated(dir: &Path, netns: Option<&Netns>, name: &str, args: &str) -> Pr
     Proc(command.spawn().unwrap())
 }
 
-pub fn get(addr: &str) -> Option<String> {
-    let mut stream = TcpStream::connect(addr).ok()?;
-    stream.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
-    write!(stream, "GET /metrics HTTP/1.0\r\nHost: {addr}\r\n\r\n").ok()?;
-    let mut response = String::new();
-    stream.read_to_string(&mut response).ok()?;
-    response
-        .split_once("\r\n\r\n")
-        .map(|(_, body)| body.to_string())
-}
-
-/// The address of `role` (e.g. `replay`, `remote-actor-100`) in the run's targets.
-pub fn target(dir: &Path, role: &str) -> Option<String> {
-    let bytes = std::fs::read(dir.join("run/prometheus-targets.json")).ok()?;
-    let groups: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
-    groups.as_array()?.iter().find_map(|g| {
-        let name = match g["labels"]["actor"].as_str() {
-            Some(id) => format!("{}-{id}", g["labels"]["role"].as_str()?),
-            None => g["labels"]["role"].as_str()?.to_string(),
-        };
-        (name == role).then(|| g["targets"][0].as_str().map(str::to_string))?
-    })
-}
-
-/// Metric `name` with exactly `labels` (e.g. `{actor="100"}`) of `role`.
+/// Metric `name` of `role` in the head's run (`dir/run`), summed over its label sets.
 pub fn metric(dir: &Path, role: &str, name: &str) -> Option<f64> {
-    let body = get(&target(dir, role)?)?;
-    metric_sum(&body, name)
+    super::metric(&dir.join("run"), role, name)
 }
 
 /// The bridge answers its /metrics and has refused no message as malformed.
 pub fn assert_no_malformed_message(dir: &Path) {
-    let body = target(dir, "bridge")
-        .and_then(|addr| get(&addr))
+    let body = super::target(&dir.join("run"), "bridge")
+        .and_then(|addr| super::http_get(&addr, "/metrics").ok())
         .expect("the bridge's /metrics does not answer");
     assert!(
         metric_sum(&body, "bridge_remote_actors").is_some(),
@@ -288,38 +254,29 @@ pub fn assert_no_malformed_message(dir: &Path) {
 }
 
 pub fn labelled(dir: &Path, role: &str, series: &str) -> Option<f64> {
-    let body = get(&target(dir, role)?)?;
+    let body = super::http_get(&super::target(&dir.join("run"), role)?, "/metrics").ok()?;
     body.lines()
         .find_map(|l| l.strip_prefix(series)?.trim().parse().ok())
 }
 
-pub fn wait_for<T>(
-    limit: Duration,
-    what: &str,
-    dir: &Path,
-    mut ready: impl FnMut() -> Option<T>,
-) -> T {
-    let deadline = Instant::now() + limit;
-    loop {
-        if let Some(value) = ready() {
-            return value;
+pub fn wait_for<T>(limit: Duration, what: &str, dir: &Path, ready: impl FnMut() -> Option<T>) -> T {
+    super::wait_for_or_show(limit, what, || logs(dir), ready)
+}
+
+/// The test's own logs in `dir` and the bridge's.
+fn logs(dir: &Path) -> String {
+    let mut logs = String::new();
+    let files = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path());
+    for path in files.chain([dir.join("run/logs/bridge.log")]) {
+        if path
+            .extension()
+            .is_some_and(|e| e == "stderr" || e == "log")
+        {
+            let text = std::fs::read_to_string(&path).unwrap_or_default();
+            logs += &format!("--- {}\n{text}\n", path.display());
         }
-        if Instant::now() > deadline {
-            let mut logs = String::new();
-            let files = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path());
-            for path in files.chain([dir.join("run/logs/bridge.log")]) {
-                if path
-                    .extension()
-                    .is_some_and(|e| e == "stderr" || e == "log")
-                {
-                    let text = std::fs::read_to_string(&path).unwrap_or_default();
-                    logs += &format!("--- {}\n{text}\n", path.display());
-                }
-            }
-            panic!("timed out waiting for {what}\n{logs}");
-        }
-        std::thread::sleep(Duration::from_millis(200));
     }
+    logs
 }
 
 /// Asserts that the head in `dir` runs on with no role restarted, and that the

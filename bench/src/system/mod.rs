@@ -27,12 +27,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde_json::{Value, json};
+use unload_actors::policy::ActorPolicy;
 use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
 use unload_deployment::launcher::child_output::{Announced, copy_stderr, last_line};
 use unload_deployment::launcher::{ChildGuard, metric_sum, scrape};
 use unload_deployment::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
-use unload_learner::{ActorPolicy, EncodedWeights, Learner, LearnerConfig, PolicyWeights};
+use unload_learner::Learner;
+use unload_networks::{EncodedWeights, LearnerConfig, PolicyWeights};
 use unload_replay::transport::ipc::cleanup_stale;
 use unload_replay::{ReplayConfig, ServiceConfig, Shutdown};
 use unload_sim::bench::{bench_scripted, median};

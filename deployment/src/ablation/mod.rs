@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use serde::{Deserialize, Serialize};
-use unload_learner::checkpoint_exists;
+use unload_networks::checkpoint_exists;
 use unload_replay::Shutdown;
 use unload_sim::RewardKind;
 

@@ -33,9 +33,9 @@ use observe::{Reading, write_targets};
 pub use observe::{metric_sum, scrape};
 use roles::{Event, RoleKind, RoleSpec, log_tail, supervise};
 use unload_actors::evaluation::Evaluation;
-use unload_actors::learning_loop::TrainSummary;
 use unload_actors::run_state::RunState;
 use unload_actors::training_config::TrainConfig;
+use unload_learner::learning_loop::TrainSummary;
 use unload_replay::transport::ipc::{IpcNamespace, cleanup_stale};
 
 static RESTARTS: LazyLock<IntCounterVec> = LazyLock::new(|| {
@@ -140,7 +140,7 @@ pub fn launch(config: TrainConfig, mut options: LaunchOptions) -> anyhow::Result
     options.out = std::fs::canonicalize(&options.out)?;
     let lock = RunLock::acquire(&options.out)?;
     let config = resolve_config(config, &options)?;
-    let used = unload_learner::checkpoint_exists(&options.out.join("checkpoint"))
+    let used = unload_networks::checkpoint_exists(&options.out.join("checkpoint"))
         || config.replay.service.snapshot_path.exists();
     anyhow::ensure!(
         !used || options.resume_if_present,
@@ -535,7 +535,7 @@ impl Supervisor {
     /// (a SIGTERM during its start-up).
     fn progress_in_checkpoint(&self) -> TrainSummary {
         let checkpoint = self.options.out.join("checkpoint");
-        let meta = unload_learner::read_meta(&checkpoint).ok();
+        let meta = unload_networks::read_meta(&checkpoint).ok();
         let state = meta
             .as_ref()
             .and_then(|m| RunState::from_checkpoint(m.extra.clone(), &checkpoint).ok());

@@ -5,7 +5,7 @@
 
 use std::borrow::Cow;
 
-use unload_learner::{NetworkConfig, PolicyWeights};
+use unload_networks::{NetworkConfig, PolicyWeights};
 use unload_replay::{
     Batch, LeReader, MASK_WORDS, NUM_ACTIONS, OBS_BYTES, ReplayProgress, SampleKey,
 };

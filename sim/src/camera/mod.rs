@@ -12,7 +12,6 @@ mod frame;
 mod look;
 mod pinhole;
 mod ray_box;
-mod render_timing;
 mod renderer;
 mod scene_box;
 #[cfg(test)]
@@ -21,6 +20,5 @@ mod tests;
 pub use camera_config::CameraConfig;
 pub use frame::Frame;
 pub use look::{Look, Patch};
-pub use render_timing::RenderTiming;
 pub use renderer::Camera;
 pub use scene_box::SceneBox;

@@ -307,14 +307,6 @@ fn config_rejects_bad_values_with_clear_errors() {
     assert!(message.contains("/nonexistent/camera.toml"), "{message}");
 }
 
-#[test]
-fn render_timing_reports_times() {
-    let cam = camera();
-    let timing = cam.time_renders(&wall(), 3);
-    eprintln!("camera render times, 42 parcels: {timing:?}");
-    assert!(timing.observation_ms > 0.0 && timing.full_ms > 0.0);
-}
-
 /// Convex hull (counter-clockwise in image coordinates) of `points`.
 fn hull(mut points: Vec<(f32, f32)>) -> Vec<(f32, f32)> {
     points.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));

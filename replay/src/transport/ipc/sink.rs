@@ -1,6 +1,8 @@
 //! Actor end: publishes transitions to the replay service, and reconnects (same
 //! sequence numbering) when the service restarts.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::publisher::Publisher;
@@ -29,6 +31,8 @@ pub struct IpcSink {
     timeout: Duration,
     shutdown: Shutdown,
     reconnects: u64,
+    /// Times it found the replay gone and began to wait for it.
+    replay_waits: Arc<AtomicU64>,
 }
 
 impl IpcSink {
@@ -86,6 +90,7 @@ impl IpcSink {
             timeout,
             shutdown,
             reconnects: 0,
+            replay_waits: Arc::default(),
         };
         sink.handshake()?;
         Ok(sink)
@@ -162,6 +167,7 @@ impl IpcSink {
     /// starts counting at our current sequence number).
     fn reconnect(&mut self) -> anyhow::Result<()> {
         let deadline = Instant::now() + self.timeout;
+        self.replay_waits.fetch_add(1, Ordering::SeqCst);
         eprintln!(
             "actor sink: the replay service {} is gone; waiting up to {:?} for it to come back",
             self.services.config.name, self.timeout
@@ -204,6 +210,12 @@ impl IpcSink {
     /// Times this sink reconnected to a restarted service.
     pub fn reconnects(&self) -> u64 {
         self.reconnects
+    }
+
+    /// The count of times this sink found its replay gone and began to wait for it,
+    /// which another thread can watch.
+    pub fn replay_waits(&self) -> Arc<AtomicU64> {
+        self.replay_waits.clone()
     }
 }
 

@@ -1,7 +1,7 @@
 //! A weights payload read where it lies (a shared-memory sample, a file's bytes): the
 //! header and every tensor's name and shape are checked against the network first, then
 //! the values are decoded once, straight into what the caller keeps (plain data or the
-//! tensors an [`crate::ActorPolicy`] acts with).
+//! tensors an actor's policy acts with).
 
 use anyhow::{Context, bail, ensure};
 use tch::{Device, Kind, Tensor};

@@ -8,16 +8,16 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use unload_learner::Learner;
+use unload_actors::evaluation::Evaluation;
+use unload_actors::evaluator::Evaluator;
+use unload_actors::run_state::RunState;
+use unload_actors::training_config::TrainConfig;
+use unload_actors::weights_source::WeightsPublisher;
 use unload_replay::{Batch, LearnerReplayClient, ReplayProgress, Shutdown};
-
-use crate::evaluation::Evaluation;
-use crate::evaluator::Evaluator;
-use crate::metrics::LearnerMetrics;
-use crate::run_state::RunState;
-use crate::training_config::TrainConfig;
-use crate::weights_source::WeightsPublisher;
 use unload_report::training_log::LogRow;
+
+use crate::Learner;
+use crate::metrics::LearnerMetrics;
 
 /// What the run achieved, printed as JSON at the end.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -266,3 +266,15 @@ fn bf16_conv_runs(device: Device) -> anyhow::Result<()> {
 pub fn set_cpu_threads(threads: usize) {
     tch::set_num_threads(threads.max(1) as i32);
 }
+
+/// A 1-d tensor's values as fp32 on the host.
+pub fn to_vec(t: &Tensor) -> anyhow::Result<Vec<f32>> {
+    let t = t
+        .f_to_device(tch::Device::Cpu)?
+        .f_to_kind(Kind::Float)?
+        .f_contiguous()?;
+    let mut out = vec![0f32; t.numel()];
+    let n = out.len();
+    t.f_copy_data(&mut out, n)?;
+    Ok(out)
+}

@@ -7,13 +7,11 @@ use tch::{Device, Kind, Tensor};
 use unload_types::transition::{NUM_ACTIONS, OBS_BYTES};
 use unload_types::{Transition, WorkspaceMask};
 
-use crate::config::{LearnerConfig, NetworkConfig};
-use crate::device::Runtime;
-use crate::encoded_weights::EncodedWeights;
-use crate::learning::to_vec;
-use crate::losses;
-use crate::networks::Architecture;
-use crate::weights::PolicyWeights;
+use unload_networks::device::to_vec;
+use unload_networks::losses::{self, Loss};
+use unload_networks::{
+    Architecture, EncodedWeights, LearnerConfig, NetworkConfig, PolicyWeights, Runtime,
+};
 
 /// Acts with min_k Qbar_k(s, .) from the last weights it was given. Q-values of the
 /// last n + 1 images are cached (n = `n_step`), so acting in s, then computing the
@@ -34,7 +32,8 @@ pub struct ActorPolicy {
     mask_bias: f32,
     /// [`LearnerConfig::uses_masked_target`].
     masked_target: bool,
-    gamma: f32,
+    /// The learner's TD target and priority rule, for the initial priorities.
+    loss: Box<dyn Loss>,
     cache: Vec<(Box<[u8]>, Vec<f32>)>,
     cache_states: usize,
     error: Option<anyhow::Error>,
@@ -54,7 +53,7 @@ impl ActorPolicy {
             mask: config.mask,
             mask_bias: config.mask_bias,
             masked_target: config.uses_masked_target(),
-            gamma: config.gamma,
+            loss: losses::of(config),
             cache: Vec::new(),
             cache_states: config.n_step + 1,
             error: None,
@@ -155,6 +154,12 @@ impl ActorPolicy {
         Ok(q)
     }
 
+    /// This policy with `loss` (the learner's) in place of the config's.
+    pub fn with_loss(mut self, loss: Box<dyn Loss>) -> Self {
+        self.loss = loss;
+        self
+    }
+
     /// The last forward failure, if any, taken out. [`ActorPolicy::explore`],
     /// [`ActorPolicy::greedy`] and [`ActorPolicy::initial_priority`] cannot return
     /// errors; on a failed forward (a wrong image size or a libtorch error) they act
@@ -233,8 +238,8 @@ impl ActorPolicy {
         argmax(&self.masked(q, mask)) as u16
     }
 
-    /// Ape-X initial priority of a transition with this policy's target critics:
-    /// |r + gamma * discount * V(s') - min_k Qbar_k(s, a)|. Q(s) comes from the cache
+    /// Ape-X initial priority of a transition: the loss's priority with this policy's target
+    /// critics in place of the online ones ([`Loss::priorities`]). Q(s) comes from the cache
     /// (the policy just acted in s); Q(s') is computed only when bootstrapping
     /// (discount != 0) and is then cached for the next action.
     pub fn initial_priority(&mut self, transition: &Transition) -> f32 {
@@ -245,15 +250,13 @@ impl ActorPolicy {
             } else {
                 None
             };
-            Ok::<_, anyhow::Error>(
-                self.priority_from(
-                    &q,
-                    transition.action,
-                    transition.reward,
-                    transition.discount,
-                    next.as_deref()
-                        .map(|q_next| (q_next, &transition.next_mask)),
-                ),
+            self.priority_from(
+                &q,
+                transition.action,
+                transition.reward,
+                transition.discount,
+                next.as_deref()
+                    .map(|q_next| (q_next, &transition.next_mask)),
             )
         })();
         result.unwrap_or_else(|error| {
@@ -262,11 +265,9 @@ impl ActorPolicy {
         })
     }
 
-    /// |r + gamma * discount * V(s') - q(a)| from Q-values already at hand: `q` at s,
-    /// `next` = (Q-values, mask) at s' (`None` at episode end). V(s') is the learner's
-    /// target: q' at the masked greedy action with the masked target on, else max q'.
-    /// This is the slice twin of [`losses::td_targets`] and [`losses::priorities`];
-    /// the test `actor_initial_priority_equals_the_learner_priority` keeps them equal.
+    /// The loss's priority of one transition from Q-values already at hand: `q` at s,
+    /// `next` = (Q-values, mask) at s' (`None` at episode end: no bootstrap), through the
+    /// learner's own [`Loss`] on a batch of one.
     pub fn priority_from(
         &self,
         q: &[f32],
@@ -274,32 +275,36 @@ impl ActorPolicy {
         reward: f32,
         discount: f32,
         next: Option<(&[f32], &WorkspaceMask)>,
-    ) -> f32 {
-        let bootstrap = match next {
+    ) -> anyhow::Result<f32> {
+        let (q_next, discount, bias) = match next {
             Some((q_next, mask)) if discount != 0.0 => {
-                let best = if self.masked_target {
-                    self.greedy_from(q_next, mask) as usize
-                } else {
-                    argmax(q_next)
-                };
-                self.gamma * discount * q_next[best]
+                let bias = self
+                    .masked_target
+                    .then(|| losses::mask_bias(1, self.mask_bias, |i| mask.contains(i)));
+                (q_next.to_vec(), discount, bias)
             }
-            _ => 0.0,
+            _ => (vec![0.0; NUM_ACTIONS], 0.0, None),
         };
-        (reward + bootstrap - q[action as usize]).abs()
+        ensure!(
+            q.len() == NUM_ACTIONS && q_next.len() == NUM_ACTIONS,
+            "Q-values of {} and {} actions, expected {NUM_ACTIONS}",
+            q.len(),
+            q_next.len()
+        );
+        let map = |v: &[f32]| Ok::<_, anyhow::Error>(Tensor::f_from_slice(v)?.f_view([1, -1])?);
+        let y = self.loss.targets(
+            &[map(&q_next)?],
+            &Tensor::f_from_slice(&[reward])?,
+            &Tensor::f_from_slice(&[discount])?,
+            bias.as_deref().map(map).transpose()?.as_ref(),
+        )?;
+        let q_taken = Tensor::f_from_slice(&[q[action as usize]])?;
+        Ok(self.loss.priorities(&[q_taken], &y)?.f_double_value(&[0])? as f32)
     }
 
     fn masked(&self, q: &[f32], mask: &WorkspaceMask) -> Vec<f32> {
-        q.iter()
-            .enumerate()
-            .map(|(i, &v)| {
-                if self.mask && mask.contains(i) {
-                    v + self.mask_bias
-                } else {
-                    v
-                }
-            })
-            .collect()
+        let bias = losses::mask_bias(1, self.mask_bias, |i| self.mask && mask.contains(i));
+        q.iter().zip(bias).map(|(v, b)| v + b).collect()
     }
 }
 
