@@ -75,7 +75,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("error: {error:#}");
-            std::process::ExitCode::from(unload_deployment::start_failure::exit_code(&error))
+            std::process::ExitCode::from(unload_launcher::start_failure::exit_code(&error))
         }
     }
 }

@@ -66,7 +66,7 @@ pub fn spawn(addr: SocketAddr) -> anyhow::Result<SocketAddr> {
 pub fn serve_if_asked(addr: Option<SocketAddr>) -> anyhow::Result<Option<SocketAddr>> {
     let Some(addr) = addr else { return Ok(None) };
     let bound = spawn(addr)?;
-    eprintln!("{}", unload_deployment::launcher::metrics_line(bound));
+    eprintln!("{}", unload_launcher::supervisor::metrics_line(bound));
     Ok(Some(bound))
 }
 

@@ -10,9 +10,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::launcher::inspect::{Role, run_processes};
-use unload_deployment::launcher::metric_sum;
+use unload_launcher::supervisor::inspect::{Role, run_processes};
+use unload_launcher::supervisor::metric_sum;
+use unload_launcher::training_config::TrainConfig;
 use unload_replay::PrioritizedReplay;
 
 mod common;

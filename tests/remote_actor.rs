@@ -7,8 +7,8 @@
 
 use std::sync::Mutex;
 use std::time::Duration;
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::launcher::inspect::Role;
+use unload_launcher::supervisor::inspect::Role;
+use unload_launcher::training_config::TrainConfig;
 use unload_remote::wire::{ActorMessage, Chunk, Hello, Refusal, WeightsRequest};
 use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};

@@ -17,8 +17,8 @@ use remote::{
     Hostile, Netns, Proc, assert_no_malformed_message, assert_ran_on, isolated, labelled, metric,
     remote_host, run_head, still_running, wait_for,
 };
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::launcher::{metric_sum, metrics_address};
+use unload_launcher::supervisor::{metric_sum, metrics_address};
+use unload_launcher::training_config::TrainConfig;
 use unload_learner::Learner;
 use unload_remote::wire::{LearnerMessage, LearnerRequest, Refusal, SampleAsk};
 use unload_replay::SampleKey;

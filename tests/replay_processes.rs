@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use unload_deployment::launcher::{ChildGuard, metric_sum};
+use unload_launcher::supervisor::{ChildGuard, metric_sum};
 use unload_replay::{PrioritizedReplay, ReplayConfig};
 
 mod common;

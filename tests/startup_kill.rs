@@ -7,7 +7,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use unload_deployment::launcher::inspect::{Role, ipc_files, run_processes};
+use unload_launcher::supervisor::inspect::{Role, ipc_files, run_processes};
 
 mod common;
 

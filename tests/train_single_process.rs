@@ -4,8 +4,8 @@
 
 use unload_actors::evaluation::evaluate;
 use unload_actors::evaluator::evaluation_seeds;
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::builder::{RunOptions, train_single_process};
+use unload_launcher::builder::{RunOptions, train_single_process};
+use unload_launcher::training_config::TrainConfig;
 use unload_learner::Learner;
 use unload_learner::learning_loop::TrainSummary;
 use unload_sim::policy::{Policy, RandomPolicy, SafeRandomPolicy};

@@ -12,7 +12,7 @@ use unload_sim::{Action, EpisodeSummary, Observation, Policy, PolicyKind, Unload
 
 use crate::metrics::ActorMetrics;
 use crate::n_step::NStepWindow;
-use crate::training_config::TrainConfig;
+use crate::settings::AgentConfig;
 use crate::weights_source::WeightsSource;
 
 /// How an actor behaves; everything else comes from the policy and the simulator.
@@ -25,7 +25,7 @@ pub struct ActorSettings {
     pub seed: u64,
     /// Uniformly random actions (among in-workspace pixels when the mask is on) for this
     /// actor's first this many environment steps: its share of the paper's first 500
-    /// ([`crate::training_config::Schedule::random_steps_of`]).
+    /// ([`crate::settings::Schedule::random_steps_of`]).
     pub random_steps: u64,
     /// Whether the uniform phase draws only in-workspace pixels (the safety mask on).
     pub mask: bool,
@@ -41,7 +41,7 @@ pub struct ActorSettings {
 
 impl ActorSettings {
     /// The settings of actor `id` of a run of `config`, seeded with `seed`.
-    pub fn of(config: &TrainConfig, id: u32, seed: u64, resume: ActorProgress) -> Self {
+    pub fn of(config: AgentConfig<'_>, id: u32, seed: u64, resume: ActorProgress) -> Self {
         Self {
             id,
             seed,

@@ -13,7 +13,7 @@ use unload_sim::seeds::held_out;
 use unload_sim::{SceneFamily, UnloadEnv};
 
 use crate::evaluation::{Evaluation, GreedyPolicy, evaluate};
-use crate::training_config::TrainConfig;
+use crate::settings::AgentConfig;
 use unload_report::training_log::{LogRow, TrainingLog};
 
 /// Seeds of the evaluation episodes: fixed per run seed, held out of `family`'s range
@@ -50,7 +50,7 @@ pub struct Evaluator {
 impl Evaluator {
     /// Opens `out/metrics.csv`, plays the baseline and starts the thread.
     pub fn spawn(
-        config: &TrainConfig,
+        config: AgentConfig<'_>,
         first: &PolicyWeights,
         seed: u64,
         out: &Path,
@@ -58,7 +58,7 @@ impl Evaluator {
         let mut env = UnloadEnv::new(config.env.env_config())?;
         let seeds = evaluation_seeds(config.env.scene, seed, config.schedule.eval_episodes);
         let baseline = evaluate(&mut env, &seeds, &mut SafeRandomPolicy::new(seed))?;
-        let policy = ActorPolicy::new(&config.learner, first)?;
+        let policy = ActorPolicy::new(config.learner, first)?;
         let log = TrainingLog::open(out)?;
         let (requests, inbox) = bounded::<Request>(1);
         let (outbox, results) = bounded(1);

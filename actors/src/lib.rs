@@ -8,14 +8,15 @@
 //!   feeds; [`run_state`]: what a run has done, saved with each checkpoint.
 //! - [`evaluation`]: greedy (or baseline) episodes on fixed seeds;
 //!   [`generalization`]: checkpoints against the baselines, train x eval scene family.
-//! - [`training_config::TrainConfig`]: everything one run needs, from a preset.
+//! - [`settings`]: what acting, evaluating and learning read of a run's config (the
+//!   whole config, from a preset, is `unload-launcher`'s `TrainConfig`).
 //! - [`weights_source`]: how the learner's weights reach the actors (the in-process
-//!   [`weights_broadcast`] here; iceoryx2 and Zenoh in `unload-deployment` and
+//!   [`weights_broadcast`] here; iceoryx2 and Zenoh in `unload-launcher` and
 //!   `unload-remote`).
 //! - [`metrics`]: the actors' Prometheus metrics; [`sample_transitions`]: transitions
 //!   for benchmarks, tests and fuzz seeds.
 //!
-//! How the parts run (threads, processes, a supervised launcher) is `unload-deployment`.
+//! How the parts run (threads, processes, a supervised launcher) is `unload-launcher`.
 
 pub mod actor;
 pub mod evaluation;
@@ -26,7 +27,6 @@ pub mod n_step;
 pub mod policy;
 pub mod run_state;
 pub mod sample_transitions;
-pub mod toml_location;
-pub mod training_config;
+pub mod settings;
 pub mod weights_broadcast;
 pub mod weights_source;

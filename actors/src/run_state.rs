@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
-use crate::training_config::{EnvSettings, Schedule, TrainConfig};
+use crate::settings::{AgentConfig, EnvSettings, Schedule};
 
 /// Run state stored in the checkpoint next to the learner's own.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -27,7 +27,7 @@ pub struct RunState {
 
 impl RunState {
     /// The state of a run that has not started.
-    pub fn fresh(config: &TrainConfig, seed: u64) -> Self {
+    pub fn fresh(config: AgentConfig<'_>, seed: u64) -> Self {
         Self {
             env_steps: 0,
             episodes: 0,

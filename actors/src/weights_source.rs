@@ -1,6 +1,6 @@
 //! How the learner's acting weights (encoder + target decoders) reach the actors:
 //! in-process ([`crate::weights_broadcast::WeightsBroadcast`]) or over iceoryx2
-//! shared memory (`unload_deployment::weights_ipc`) or Zenoh (`unload_remote`).
+//! shared memory (`unload_launcher::weights_ipc`) or Zenoh (`unload_remote`).
 
 use std::sync::Arc;
 

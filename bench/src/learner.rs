@@ -8,7 +8,7 @@ use std::process::Command;
 
 use anyhow::Context;
 use serde_json::{Value, json};
-use unload_actors::training_config::TrainConfig;
+use unload_launcher::training_config::TrainConfig;
 use unload_learner::bench::{BenchSpec, measure};
 use unload_networks::{DeviceChoice, Precision};
 

@@ -13,9 +13,9 @@ use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
-use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
-use unload_deployment::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
+use unload_launcher::training_config::TrainConfig;
+use unload_launcher::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use unload_learner::Learner;
 use unload_networks::PolicyWeights;
 use unload_remote::bridge::run_bridge;

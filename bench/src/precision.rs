@@ -10,7 +10,7 @@ use anyhow::Context;
 use unload_actors::evaluation::{Agreement, CheckpointPlayer, Evaluation};
 use unload_actors::evaluator::evaluation_seeds;
 use unload_actors::policy::ActorPolicy;
-use unload_actors::training_config::TrainConfig;
+use unload_launcher::training_config::TrainConfig;
 use unload_networks::{PolicyWeights, WireFormat, load_policy_weights};
 use unload_replay::PrioritizedReplay;
 

@@ -8,7 +8,7 @@ use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use anyhow::Context;
-use unload_deployment::launcher::ChildGuard;
+use unload_launcher::supervisor::ChildGuard;
 use unload_replay::{
     Batch, BatchWriter, OBS_BYTES, PrioritizedReplay, ReplayConfig, SampleKey, SampledTransition,
 };

@@ -4,7 +4,7 @@
 use anyhow::Context;
 use std::path::Path;
 use unload_actors::sample_transitions;
-use unload_actors::training_config::TrainConfig;
+use unload_launcher::training_config::TrainConfig;
 use unload_learner::Learner;
 use unload_remote::wire::{
     ActorMessage, Chunk, Hello, LearnerMessage, LearnerRequest, Refusal, SampleAsk, WeightsRequest,

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
-use unload_actors::training_config::TrainConfig;
+use unload_launcher::training_config::TrainConfig;
 use unload_networks::{
     Architecture, LearnerConfig, NetworkConfig, PolicyWeights, load_policy_weights, read_meta,
 };

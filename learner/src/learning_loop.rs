@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use unload_actors::evaluation::Evaluation;
 use unload_actors::evaluator::Evaluator;
 use unload_actors::run_state::RunState;
-use unload_actors::training_config::TrainConfig;
+use unload_actors::settings::AgentConfig;
 use unload_actors::weights_source::WeightsPublisher;
 use unload_replay::{Batch, LearnerReplayClient, ReplayProgress, Shutdown};
 use unload_report::training_log::LogRow;
@@ -57,7 +57,7 @@ struct AchievedRatio {
 }
 
 impl AchievedRatio {
-    fn new(config: &TrainConfig) -> Self {
+    fn new(config: AgentConfig<'_>) -> Self {
         Self {
             random_steps: config.schedule.random_steps,
             batch_size: config.learner.batch_size as u64,
@@ -82,7 +82,7 @@ impl AchievedRatio {
 /// The learner loop of one run.
 pub struct LearnerLoop<'a, C: LearnerReplayClient, P: WeightsPublisher> {
     /// The run's config.
-    pub config: &'a TrainConfig,
+    pub config: AgentConfig<'a>,
     /// Where batches come from and priorities go.
     pub client: &'a mut C,
     /// Where the acting weights go.

@@ -1,5 +1,5 @@
 //! Typed learner hyperparameters: the `[learner]` table of a training preset
-//! (`assets/train/*.toml`), which `unload_actors::training_config::TrainConfig` reads and validates.
+//! (`assets/train/*.toml`), which `unload_launcher::training_config::TrainConfig` reads and validates.
 
 use anyhow::bail;
 use serde::{Deserialize, Serialize};

@@ -10,8 +10,8 @@ use unload_replay::Shutdown;
 use super::link::HeadLink;
 use super::sink::ZenohSink;
 use super::weights::ZenohWeightsIn;
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::processes::{ActorProcessSummary, ActorRole, run_actor_with};
+use unload_launcher::processes::{ActorProcessSummary, ActorRole, run_actor_with};
+use unload_launcher::training_config::TrainConfig;
 
 /// Joins the head at `endpoint` as `role` and plays until `shutdown`; `metrics` is
 /// the `HOST:PORT` of this process's `/metrics` the head advertises (may be empty).

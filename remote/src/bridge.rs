@@ -30,9 +30,9 @@ use super::learner_host::{LEARNER_KEYS, LearnerHost};
 use super::peers::Peers;
 use super::queries::{Queries, serve_queries};
 use super::wire::{ActorMessage, DecodeError, Refusal};
-use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::WeightsSource;
-use unload_deployment::weights_ipc::IpcWeightsIn;
+use unload_launcher::training_config::TrainConfig;
+use unload_launcher::weights_ipc::IpcWeightsIn;
 
 /// What the bridge did, printed when it stops.
 #[derive(Clone, Debug, Default, Serialize)]
@@ -190,7 +190,7 @@ fn hello(head: &Arc<Head>, query: Query) {
         eprintln!(
             "remote actor {} {}",
             hello.actor_id,
-            unload_deployment::launcher::metrics_line(&hello.metrics)
+            unload_launcher::supervisor::metrics_line(&hello.metrics)
         );
     }
     let forwarder = Forwarder {

@@ -11,8 +11,8 @@ use unload_replay::Shutdown;
 
 use super::learner_link::{LearnerLink, ZenohLearner, ZenohWeightsOut};
 use super::link::HeadLink;
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::processes::{LearnerRole, run_learner_with};
+use unload_launcher::processes::{LearnerRole, run_learner_with};
+use unload_launcher::training_config::TrainConfig;
 use unload_learner::learning_loop::TrainSummary;
 
 /// Trains as `role` from the replay of the head at `endpoint` until the system has

@@ -25,9 +25,9 @@ use super::wire::{
     DecodeError, LearnerLimits, LearnerMessage, LearnerRequest, Refusal, SampleAsk, encode_batch,
     published_weights,
 };
-use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::WeightsPublisher;
-use unload_deployment::weights_ipc::IpcWeightsOut;
+use unload_launcher::training_config::TrainConfig;
+use unload_launcher::weights_ipc::IpcWeightsOut;
 
 /// The key expression of the learner's services.
 pub const LEARNER_KEYS: &str = "learner/*";

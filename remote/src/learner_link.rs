@@ -14,8 +14,8 @@ use zenoh::bytes::ZBytes;
 use super::link::{Answer, HeadLink, Pending};
 use super::sink::process_token;
 use super::wire::{LearnerMessage, LearnerRequest, MAX_WAIT_MS, Refusal, SampleAsk, decode_batch};
-use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::WeightsPublisher;
+use unload_launcher::training_config::TrainConfig;
 
 /// What both ends share: the link, who we are, and how long the head may be silent.
 #[derive(Clone)]

@@ -17,7 +17,7 @@ use zenoh::bytes::ZBytes;
 
 use super::link::{Answer, Backoff, HeadLink, Pending};
 use super::wire::{ActorMessage, Chunk, Hello, MAX_CHUNK, Refusal};
-use unload_actors::training_config::TrainConfig;
+use unload_launcher::training_config::TrainConfig;
 
 /// A remote actor's [`TransitionSink`].
 pub struct ZenohSink {

@@ -13,8 +13,8 @@ use zenoh::bytes::ZBytes;
 
 use super::link::{Answer, HeadLink};
 use super::wire::{ActorMessage, WeightsRequest};
-use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::WeightsSource;
+use unload_launcher::training_config::TrainConfig;
 
 /// A remote actor's [`WeightsSource`].
 pub struct ZenohWeightsIn {

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use unload_deployment::ablation::{AblationPlan, run_ablation};
+use unload_launcher::ablation::{AblationPlan, run_ablation};
 
 use super::train::ConfigArgs;
 

@@ -6,9 +6,9 @@
 
 use std::path::PathBuf;
 
-use unload_deployment::processes::{ActorRole, run_actor_process};
-use unload_deployment::run_lock::RunLock;
-use unload_deployment::start_failure::start_failed;
+use unload_launcher::processes::{ActorRole, run_actor_process};
+use unload_launcher::run_lock::RunLock;
+use unload_launcher::start_failure::start_failed;
 use unload_remote::actor::run_remote_actor;
 
 use super::role::Started;

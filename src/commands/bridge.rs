@@ -34,7 +34,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let shutdown = Shutdown::on_signals()?;
     crate::metrics_server::serve_if_asked(args.metrics_addr)?;
     let text = unload_types::config_text::read_config_text(&args.config, "config")?;
-    let wait = unload_actors::training_config::TrainConfig::from_toml(&text)?
+    let wait = unload_launcher::training_config::TrainConfig::from_toml(&text)?
         .launcher
         .connect_timeout_s;
     let summary = run_bridge(

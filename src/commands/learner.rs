@@ -7,9 +7,9 @@
 
 use std::path::PathBuf;
 
-use unload_deployment::processes::{LearnerRole, run_learner_process};
-use unload_deployment::run_lock::RunLock;
-use unload_deployment::start_failure::start_failed;
+use unload_launcher::processes::{LearnerRole, run_learner_process};
+use unload_launcher::run_lock::RunLock;
+use unload_launcher::start_failure::start_failed;
 use unload_remote::learner::run_remote_learner;
 
 use super::role::Started;

@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::run_lock::RunLock;
-use unload_deployment::start_failure::start_failed;
+use unload_launcher::run_lock::RunLock;
+use unload_launcher::start_failure::start_failed;
+use unload_launcher::training_config::TrainConfig;
 use unload_replay::transport::ipc::IpcServer;
 use unload_replay::{ReplayConfig, ReplayMetrics, ReplayService, ServerTransport, Shutdown};
 

@@ -4,8 +4,8 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::start_failure::start_failed;
+use unload_launcher::start_failure::start_failed;
+use unload_launcher::training_config::TrainConfig;
 use unload_replay::Shutdown;
 
 /// Arguments every process role takes.

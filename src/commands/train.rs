@@ -6,9 +6,9 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use unload_actors::training_config::{MAX_ACTORS, TrainConfig};
-use unload_deployment::builder::{RunOptions, train_single_process};
-use unload_deployment::launcher::{LaunchOptions, launch};
+use unload_launcher::builder::{RunOptions, train_single_process};
+use unload_launcher::supervisor::{LaunchOptions, launch};
+use unload_launcher::training_config::{MAX_ACTORS, TrainConfig};
 
 /// Arguments of `unload train`.
 #[derive(clap::Args)]
@@ -115,7 +115,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .metrics_addr
             .unwrap_or_else(|| SocketAddr::from(([127, 0, 0, 1], 0)));
         let bound = crate::metrics_server::spawn(metrics)?;
-        eprintln!("{}", unload_deployment::launcher::metrics_line(bound));
+        eprintln!("{}", unload_launcher::supervisor::metrics_line(bound));
         let launched = launch(
             config.clone(),
             LaunchOptions {

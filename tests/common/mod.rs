@@ -9,8 +9,8 @@ use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::launcher::metric_sum;
+use unload_launcher::supervisor::metric_sum;
+use unload_launcher::training_config::TrainConfig;
 
 /// The quick preset shrunk so a whole multi-process run takes seconds: width / 8,
 /// batch 8 (one batch per env step), a small replay warm-up and random phase, short

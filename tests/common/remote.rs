@@ -10,9 +10,9 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 /// A process killed when the test ends.
-pub use unload_deployment::launcher::ChildGuard as Proc;
-use unload_deployment::launcher::inspect::{Role, run_processes};
-use unload_deployment::launcher::metric_sum;
+pub use unload_launcher::supervisor::ChildGuard as Proc;
+use unload_launcher::supervisor::inspect::{Role, run_processes};
+use unload_launcher::supervisor::metric_sum;
 use unload_remote::wire::Refusal;
 use zenoh::Wait;
 

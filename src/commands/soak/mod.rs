@@ -27,8 +27,8 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use unload_actors::evaluation::CheckpointPlayer;
-use unload_actors::training_config::TrainConfig;
-use unload_deployment::launcher::inspect::{Role, ipc_files, run_processes};
+use unload_launcher::supervisor::inspect::{Role, ipc_files, run_processes};
+use unload_launcher::training_config::TrainConfig;
 use unload_sim::SceneFamily;
 use unload_sim::seeds::held_out;
 

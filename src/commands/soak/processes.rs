@@ -1,7 +1,7 @@
 //! What the soak samples of each process of a run: resident memory, open
 //! descriptors, threads; and how it signals them.
 
-use unload_deployment::launcher::inspect::Role;
+use unload_launcher::supervisor::inspect::Role;
 
 /// One process at one moment.
 #[derive(Clone, Debug)]

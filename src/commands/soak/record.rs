@@ -5,7 +5,7 @@ use super::processes::ProcessSample;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
-use unload_deployment::launcher::inspect::Role;
+use unload_launcher::supervisor::inspect::Role;
 use unload_report::charts::{Chart, Series, save_line_charts};
 
 /// One sample: every process of the faulted run, and the IPC file counts.

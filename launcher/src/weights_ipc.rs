@@ -105,7 +105,7 @@ mod tests {
     fn an_actor_loads_weights_in_place_and_refuses_a_payload_that_arrived_corrupt() {
         let mut service = unload_replay::ReplayConfig::default().service;
         service.name = format!("unload-test/weights-ipc-{}", std::process::id());
-        let mut config = unload_actors::training_config::TrainConfig::preset("quick")
+        let mut config = crate::training_config::TrainConfig::preset("quick")
             .unwrap()
             .learner;
         config.network.width_divisor = 16;

@@ -15,9 +15,9 @@ use unload_sim::UnloadEnv;
 
 use crate::builder::start_learner;
 use crate::start_failure::start_failed;
+use crate::training_config::TrainConfig;
 use crate::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
 use unload_actors::actor::{Actor, ActorProgress, ActorSettings};
-use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
 use unload_learner::learning_loop::{LearnerLoop, TrainSummary};
 
@@ -121,7 +121,7 @@ pub fn run_actor_with(
         );
         std::thread::sleep(Duration::from_millis(20));
     };
-    let settings = ActorSettings::of(config, role.id, role.seed, resume);
+    let settings = ActorSettings::of(config.agent(), role.id, role.seed, resume);
     play(config, settings, sink, weights, &first, role, shutdown)
 }
 
@@ -239,7 +239,7 @@ pub fn run_learner_with<C: LearnerReplayClient, P: WeightsPublisher>(
     );
     let (mut client, mut weights) = connect()?;
     LearnerLoop {
-        config,
+        config: config.agent(),
         client: &mut client,
         weights: &mut weights,
         out,

@@ -27,6 +27,7 @@ use tokio::sync::{mpsc, watch};
 
 use crate::processes::{ActorProcessSummary, read_actor_progress};
 use crate::run_lock::RunLock;
+use crate::training_config::TrainConfig;
 pub use child_guard::ChildGuard;
 pub use child_output::{metrics_address, metrics_line};
 use observe::{Reading, write_targets};
@@ -34,7 +35,6 @@ pub use observe::{metric_sum, scrape};
 use roles::{Event, RoleKind, RoleSpec, log_tail, supervise};
 use unload_actors::evaluation::Evaluation;
 use unload_actors::run_state::RunState;
-use unload_actors::training_config::TrainConfig;
 use unload_learner::learning_loop::TrainSummary;
 use unload_replay::transport::ipc::{IpcNamespace, cleanup_stale};
 

@@ -14,9 +14,9 @@ use unload_replay::{ReplayMetrics, ReplayService, Shutdown};
 use unload_sim::UnloadEnv;
 
 use crate::run_lock::RunLock;
+use crate::training_config::TrainConfig;
 use unload_actors::actor::{Actor, ActorProgress, ActorSettings};
 use unload_actors::run_state::RunState;
-use unload_actors::training_config::TrainConfig;
 use unload_actors::weights_broadcast::WeightsBroadcast;
 use unload_learner::learning_loop::{LearnerLoop, TrainSummary};
 
@@ -65,7 +65,7 @@ pub fn start_learner(
             }
             Ok((
                 Learner::new(config.learner.clone())?,
-                RunState::fresh(config, seed),
+                RunState::fresh(config.agent(), seed),
             ))
         }
     }
@@ -112,7 +112,7 @@ pub fn train_single_process(
                 env_steps: state.env_steps / u64::from(config.schedule.actors),
             };
             let settings = ActorSettings::of(
-                &config,
+                config.agent(),
                 id,
                 options.seed.wrapping_add(state.episodes),
                 resume,
@@ -156,7 +156,7 @@ pub fn train_single_process(
         drop(connector);
 
         let learning = LearnerLoop {
-            config: &config,
+            config: config.agent(),
             client: &mut client,
             weights: &mut weights,
             out,

@@ -16,8 +16,8 @@ use unload_sim::RewardKind;
 
 use crate::builder::{RunOptions, train_single_process};
 use crate::run_lock::RunLock;
+use crate::training_config::TrainConfig;
 use unload_actors::evaluation::CheckpointPlayer;
-use unload_actors::training_config::TrainConfig;
 
 pub use report::write_report;
 

@@ -6,10 +6,10 @@ use std::path::Path;
 
 use anyhow::{Context, ensure};
 use serde::{Deserialize, Serialize};
+use unload_actors::settings::{AgentConfig, EnvSettings, Exploration, Schedule};
 use unload_networks::LearnerConfig;
 use unload_replay::ReplayConfig;
 use unload_replay::config::merge_toml;
-use unload_sim::{EnvConfig, RewardKind, SceneFamily};
 
 /// The most actors one run may have (each actor process has its own replay publisher).
 pub const MAX_ACTORS: u32 = 64;
@@ -114,89 +114,6 @@ impl Default for LauncherConfig {
     }
 }
 
-/// Task settings chosen per run.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EnvSettings {
-    /// R_b (binary) or R_v (vertical, lambda * z bonus).
-    pub reward: RewardKind,
-    /// The scene family the actors train on and the evaluator evaluates on.
-    #[serde(default)]
-    pub scene: SceneFamily,
-}
-
-impl EnvSettings {
-    /// The simulator config of these settings (the embedded assets otherwise).
-    pub fn env_config(&self) -> EnvConfig {
-        EnvConfig::default()
-            .with_reward(self.reward)
-            .with_scene(self.scene)
-    }
-}
-
-/// The training schedule, in environment steps (decisions) and updates.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Schedule {
-    /// Environment steps to train for (the paper: 1e5).
-    pub env_steps: u64,
-    /// Uniformly random actions for the first this many steps (the paper: 500).
-    pub random_steps: u64,
-    /// Evaluate after every this many actor episodes (the paper: 10).
-    pub eval_every_episodes: u64,
-    /// Greedy episodes per evaluation (the paper: 3).
-    pub eval_episodes: usize,
-    /// Actors: threads in single-process mode, processes in multi-process mode
-    /// (`--actors` overrides). The random phase is split between them.
-    pub actors: u32,
-    /// Publish the target weights to the actors after every this many updates.
-    pub publish_every_updates: u64,
-    /// Transitions per message from an actor to the replay.
-    pub send_batch: usize,
-    /// The learner writes its checkpoint every this many updates (and after every
-    /// evaluation): the most updates a learner crash can lose.
-    #[serde(default = "default_checkpoint_every")]
-    pub checkpoint_every_updates: u64,
-    /// Learner updates per environment step (the replay ratio in batches): the replay's
-    /// `rate_limiter.samples_per_insert` must equal this times `learner.batch_size`, so
-    /// a changed batch cannot silently change how often each transition is replayed.
-    #[serde(default = "default_updates_per_env_step")]
-    pub updates_per_env_step: f64,
-    /// Exploration of each actor: `fixed` = every actor uses `learner.epsilon` (the
-    /// paper); `apex` = actor i of N uses 0.4^(1 + 7 i / (N - 1)) (Ape-X: from 0.4 down
-    /// to 0.4^8), a single actor `learner.epsilon`.
-    #[serde(default)]
-    pub exploration: Exploration,
-}
-
-/// How the actors' exploration rates are set.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Exploration {
-    /// `learner.epsilon` for every actor.
-    #[default]
-    Fixed,
-    /// Ape-X's per-actor epsilons.
-    Apex,
-}
-
-fn default_checkpoint_every() -> u64 {
-    500
-}
-
-fn default_updates_per_env_step() -> f64 {
-    1.0
-}
-
-impl Schedule {
-    /// The uniformly random steps actor `id` of `actors` takes: `random_steps` split
-    /// as evenly as possible, so the whole system takes `random_steps`.
-    pub fn random_steps_of(&self, id: u32) -> u64 {
-        let n = u64::from(self.actors.max(1));
-        self.random_steps / n + u64::from(u64::from(id) % n < self.random_steps % n)
-    }
-}
-
 /// The text of a built-in preset.
 fn preset_text(name: &str) -> anyhow::Result<&'static str> {
     Ok(match name {
@@ -237,6 +154,15 @@ fn replay_overrides<'de, D: serde::Deserializer<'de>>(
 }
 
 impl TrainConfig {
+    /// What acting, evaluating and learning read of this config.
+    pub fn agent(&self) -> AgentConfig<'_> {
+        AgentConfig {
+            learner: &self.learner,
+            env: &self.env,
+            schedule: &self.schedule,
+        }
+    }
+
     /// A built-in preset by name: `paper`, `quick`, `mixed` or `blend`.
     pub fn preset(name: &str) -> anyhow::Result<Self> {
         Self::from_toml(preset_text(name)?).with_context(|| format!("built-in preset {name}"))
@@ -364,6 +290,7 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use unload_sim::SceneFamily;
 
     #[test]
     fn both_presets_parse_and_validate() {

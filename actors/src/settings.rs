@@ -1,0 +1,101 @@
+//! What the actors, the evaluator and the learner loop read of a run's config: the
+//! agent's settings ([`LearnerConfig`]), the task ([`EnvSettings`]) and the schedule
+//! ([`Schedule`]), seen together as an [`AgentConfig`].
+
+use serde::{Deserialize, Serialize};
+use unload_networks::LearnerConfig;
+use unload_sim::{EnvConfig, RewardKind, SceneFamily};
+
+/// The parts of a run's config that acting, evaluating and learning depend on.
+#[derive(Clone, Copy, Debug)]
+pub struct AgentConfig<'a> {
+    /// Network, loss, optimiser and exploration.
+    pub learner: &'a LearnerConfig,
+    /// The task.
+    pub env: &'a EnvSettings,
+    /// How long to train and when to evaluate.
+    pub schedule: &'a Schedule,
+}
+
+/// Task settings chosen per run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvSettings {
+    /// R_b (binary) or R_v (vertical, lambda * z bonus).
+    pub reward: RewardKind,
+    /// The scene family the actors train on and the evaluator evaluates on.
+    #[serde(default)]
+    pub scene: SceneFamily,
+}
+
+impl EnvSettings {
+    /// The simulator config of these settings (the embedded assets otherwise).
+    pub fn env_config(&self) -> EnvConfig {
+        EnvConfig::default()
+            .with_reward(self.reward)
+            .with_scene(self.scene)
+    }
+}
+
+/// The training schedule, in environment steps (decisions) and updates.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Schedule {
+    /// Environment steps to train for (the paper: 1e5).
+    pub env_steps: u64,
+    /// Uniformly random actions for the first this many steps (the paper: 500).
+    pub random_steps: u64,
+    /// Evaluate after every this many actor episodes (the paper: 10).
+    pub eval_every_episodes: u64,
+    /// Greedy episodes per evaluation (the paper: 3).
+    pub eval_episodes: usize,
+    /// Actors: threads in single-process mode, processes in multi-process mode
+    /// (`--actors` overrides). The random phase is split between them.
+    pub actors: u32,
+    /// Publish the target weights to the actors after every this many updates.
+    pub publish_every_updates: u64,
+    /// Transitions per message from an actor to the replay.
+    pub send_batch: usize,
+    /// The learner writes its checkpoint every this many updates (and after every
+    /// evaluation): the most updates a learner crash can lose.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every_updates: u64,
+    /// Learner updates per environment step (the replay ratio in batches): the replay's
+    /// `rate_limiter.samples_per_insert` must equal this times `learner.batch_size`, so
+    /// a changed batch cannot silently change how often each transition is replayed.
+    #[serde(default = "default_updates_per_env_step")]
+    pub updates_per_env_step: f64,
+    /// Exploration of each actor: `fixed` = every actor uses `learner.epsilon` (the
+    /// paper); `apex` = actor i of N uses 0.4^(1 + 7 i / (N - 1)) (Ape-X: from 0.4 down
+    /// to 0.4^8), a single actor `learner.epsilon`.
+    #[serde(default)]
+    pub exploration: Exploration,
+}
+
+/// How the actors' exploration rates are set.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Exploration {
+    /// `learner.epsilon` for every actor.
+    #[default]
+    Fixed,
+    /// Ape-X's per-actor epsilons.
+    Apex,
+}
+
+fn default_checkpoint_every() -> u64 {
+    500
+}
+
+fn default_updates_per_env_step() -> f64 {
+    1.0
+}
+
+impl Schedule {
+    /// The uniformly random steps actor `id` of `actors` takes: `random_steps` split
+    /// as evenly as possible, so the whole system takes `random_steps`.
+    pub fn random_steps_of(&self, id: u32) -> u64 {
+        let n = u64::from(self.actors.max(1));
+        self.random_steps / n + u64::from(u64::from(id) % n < self.random_steps % n)
+    }
+}
