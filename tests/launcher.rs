@@ -10,7 +10,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use unload_launcher::supervisor::inspect::{Role, run_processes};
+use unload_launcher::supervisor::RoleKind;
+use unload_launcher::supervisor::inspect::run_processes;
 use unload_launcher::supervisor::metric_sum;
 use unload_launcher::training_config::TrainConfig;
 use unload_replay::PrioritizedReplay;
@@ -160,7 +161,7 @@ fn pids_running_in(out: &Path) -> Vec<u32> {
 }
 
 /// The pid of the run's `role`.
-fn role_pid(out: &Path, role: Role) -> u32 {
+fn role_pid(out: &Path, role: RoleKind) -> u32 {
     run_processes(out)
         .into_iter()
         .find_map(|(r, pid)| (r == role).then_some(pid))
@@ -322,7 +323,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     common::wait_for(minute, "60 transitions in the replay", || {
         (run.metric("replay", "replay_inserts_total")? >= 60.0).then_some(())
     });
-    kill9(role_pid(&run.out, Role::Actor(0)));
+    kill9(role_pid(&run.out, RoleKind::Actor(0)));
     common::wait_for(minute, "the actor's restart", || {
         (restarts(&run, "actor")? >= 1.0).then_some(())
     });
@@ -331,7 +332,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
         let updates = run.metric("learner", "learner_updates_total")?;
         (updates >= 25.0).then_some(updates)
     });
-    kill9(role_pid(&run.out, Role::Learner));
+    kill9(role_pid(&run.out, RoleKind::Learner));
     common::wait_for(minute, "the learner's restart", || {
         (restarts(&run, "learner")? >= 1.0).then_some(())
     });
@@ -349,7 +350,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     );
 
     let inserted = run.metric("replay", "replay_inserts_total").unwrap();
-    kill9(role_pid(&run.out, Role::Replay));
+    kill9(role_pid(&run.out, RoleKind::Replay));
     common::wait_for(minute, "the replay's restart", || {
         (restarts(&run, "replay")? >= 1.0).then_some(())
     });
@@ -523,7 +524,7 @@ fn a_failed_final_snapshot_fails_the_run_a_restarting_learner_keeps_its_progress
             let text = std::fs::read_to_string(&checkpoint).ok()?;
             serde_json::from_str::<serde_json::Value>(&text).ok()?["updates"].as_u64()
         });
-    kill9(role_pid(&run.out, Role::Learner));
+    kill9(role_pid(&run.out, RoleKind::Learner));
     run.signal("-TERM");
     let (status, summary) = run.exit(Duration::from_secs(120));
     assert!(!status.success(), "{summary}");
@@ -573,7 +574,7 @@ fn a_failed_final_snapshot_fails_the_run_a_restarting_learner_keeps_its_progress
 fn one_actor_plays_the_same_first_episode_in_both_modes() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = common::fresh_dir("launcher-same-episode");
-    // The whole first episode (at most 42 decisions) in the random phase.
+    // The whole first episode (at most 42 decisions on the paper wall) in the random phase.
     let config = write_config(&dir, |c| c.schedule.random_steps = 60);
     let single = Command::new(UNLOAD)
         .args([

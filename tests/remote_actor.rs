@@ -7,7 +7,7 @@
 
 use std::sync::Mutex;
 use std::time::Duration;
-use unload_launcher::supervisor::inspect::Role;
+use unload_launcher::supervisor::RoleKind;
 use unload_launcher::training_config::TrainConfig;
 use unload_remote::wire::{ActorMessage, Chunk, Hello, Refusal, WeightsRequest};
 use unload_replay::transport::ipc::config_fingerprint;
@@ -304,7 +304,7 @@ fn a_bridge_killed_with_9_is_restarted_and_the_remote_actor_rejoins() {
     wait_for(wait, "inserts from remote actor 100", &dir, || {
         (inserts()? >= 20.0).then_some(())
     });
-    let bridge = run_pids(&dir, Role::Bridge);
+    let bridge = run_pids(&dir, RoleKind::Bridge);
     assert_eq!(bridge.len(), 1, "bridge processes: {bridge:?}");
     let killed = std::process::Command::new("kill")
         .args(["-9", &bridge[0].to_string()])
@@ -313,7 +313,7 @@ fn a_bridge_killed_with_9_is_restarted_and_the_remote_actor_rejoins() {
     assert!(killed.success());
     wait_for(wait, "the launcher to restart the bridge", &dir, || {
         let restarts = labelled(&dir, "launcher", "launcher_restarts_total{role=\"bridge\"}")?;
-        (restarts >= 1.0 && run_pids(&dir, Role::Bridge).len() == 1).then_some(())
+        (restarts >= 1.0 && run_pids(&dir, RoleKind::Bridge).len() == 1).then_some(())
     });
     let before = inserts().unwrap();
     wait_for(wait, "inserts through the restarted bridge", &dir, || {

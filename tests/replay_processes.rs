@@ -105,7 +105,7 @@ fn actors_service_and_learner_survive_a_killed_actor() {
 
     let metrics = format!("127.0.0.1:{}", remote::free_port("127.0.0.1"));
     let service = Guard::spawn(&["replay", "--config", config_arg, "--metrics-addr", &metrics]);
-    // Actor 1 would send for a long time; actor 2 sends 30 episodes of 42, paced so
+    // Actor 1 would send for a long time; actor 2 sends 30 episodes of 42 transitions (a paper wall's), paced so
     // that it is still sending when actor 1 is killed.
     let victim = Guard::spawn(&[
         "replay-actor",

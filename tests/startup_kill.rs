@@ -7,7 +7,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use unload_launcher::supervisor::inspect::{Role, ipc_files, run_processes};
+use unload_launcher::supervisor::RoleKind;
+use unload_launcher::supervisor::inspect::{ipc_files, run_processes};
 
 mod common;
 
@@ -28,7 +29,7 @@ enum Moment {
 fn learner_pid(out: &Path) -> Option<u32> {
     run_processes(out)
         .into_iter()
-        .find_map(|(role, pid)| (role == Role::Learner).then_some(pid))
+        .find_map(|(role, pid)| (role == RoleKind::Learner).then_some(pid))
 }
 
 /// How many lines of the learner's log (every incarnation's) contain `needle`.

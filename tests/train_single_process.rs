@@ -116,7 +116,7 @@ fn a_short_run_ranks_successful_picks_above_failed_ones() {
     let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
     let random = evaluate(
         &mut env,
-        &evaluation_seeds(unload_sim::SceneFamily::Paper, 3, 2),
+        &evaluation_seeds(unload_sim::SceneFamily::PAPER, 3, 2),
         &mut RandomPolicy::new(3),
     )
     .unwrap();

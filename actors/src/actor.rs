@@ -90,9 +90,9 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
     ) -> Self {
         let seed = settings.seed ^ (u64::from(settings.id) << 32);
         let uniform = if settings.mask {
-            PolicyKind::RandomSafe
+            PolicyKind::RANDOM_SAFE
         } else {
-            PolicyKind::Random
+            PolicyKind::RANDOM
         };
         let uniform = uniform.build(seed, &env.config().episode.scripted);
         let metrics = ActorMetrics::for_actor(settings.id);

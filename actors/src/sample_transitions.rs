@@ -10,7 +10,7 @@ use unload_sim::{EnvConfig, Observation, PolicyKind, UnloadEnv};
 pub fn random_safe(episodes: u64) -> anyhow::Result<Vec<Transition>> {
     let config = EnvConfig::default();
     let mut env = UnloadEnv::new(config.clone())?;
-    let mut policy = PolicyKind::RandomSafe.build(0, &config.episode.scripted);
+    let mut policy = PolicyKind::RANDOM_SAFE.build(0, &config.episode.scripted);
     let frame = |o: &Observation| -> anyhow::Result<[u8; OBS_BYTES]> {
         o.rgb.as_slice().try_into().context("observation size")
     };

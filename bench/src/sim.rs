@@ -38,8 +38,8 @@ pub struct Args {
 
 /// Runs the benchmark and prints its result.
 pub fn run(args: Args) -> Result<()> {
-    let mut families = vec![SceneFamily::Paper];
-    families.extend(args.scene.iter().filter(|&&f| f != SceneFamily::Paper));
+    let mut families = vec![SceneFamily::PAPER];
+    families.extend(args.scene.iter().filter(|&&f| f != SceneFamily::PAPER));
     let mut reports: Vec<FamilyReport> = Vec::new();
     for scene in families {
         let config = EnvConfig::default().with_scene(scene);

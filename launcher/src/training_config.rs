@@ -14,14 +14,40 @@ use unload_replay::config::merge_toml;
 /// The most actors one run may have (each actor process has its own replay publisher).
 pub const MAX_ACTORS: u32 = 64;
 
-/// The paper's hyperparameters.
-pub const PAPER_PRESET: &str = include_str!("../../assets/train/paper.toml");
-/// A preset that shows learning on a 2-core CPU in about 10 minutes.
-pub const QUICK_PRESET: &str = include_str!("../../assets/train/quick.toml");
-/// The quick preset on the `mixed` scenes.
-pub const MIXED_PRESET: &str = include_str!("../../assets/train/mixed.toml");
-/// The quick preset on a blend of the scene families.
-pub const BLEND_PRESET: &str = include_str!("../../assets/train/blend.toml");
+/// A built-in training config (a file of `assets/train/`).
+pub struct Preset {
+    /// Its name (`--preset`, `extends = "..."`).
+    pub name: &'static str,
+    /// One line for the help text.
+    pub about: &'static str,
+    /// The TOML.
+    pub text: &'static str,
+}
+
+/// Every built-in preset: the one list that `--preset`, `extends` and their messages
+/// read.
+pub const PRESETS: [Preset; 4] = [
+    Preset {
+        name: "paper",
+        about: "the paper's hyperparameters",
+        text: include_str!("../../assets/train/paper.toml"),
+    },
+    Preset {
+        name: "quick",
+        about: "shows learning on a 2-core CPU in about 10 minutes",
+        text: include_str!("../../assets/train/quick.toml"),
+    },
+    Preset {
+        name: "mixed",
+        about: "quick on the mixed walls",
+        text: include_str!("../../assets/train/mixed.toml"),
+    },
+    Preset {
+        name: "blend",
+        about: "quick on a blend of the scene families",
+        text: include_str!("../../assets/train/blend.toml"),
+    },
+];
 
 /// A training run: learner, replay, environment, schedule and supervision.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -116,16 +142,17 @@ impl Default for LauncherConfig {
 
 /// The text of a built-in preset.
 fn preset_text(name: &str) -> anyhow::Result<&'static str> {
-    Ok(match name {
-        "paper" => PAPER_PRESET,
-        "quick" => QUICK_PRESET,
-        "mixed" => MIXED_PRESET,
-        "blend" => BLEND_PRESET,
-        other => anyhow::bail!(
-            "unknown preset {:?}: use paper, quick, mixed or blend, or pass --config FILE",
-            unload_types::config_text::bounded(other)
-        ),
-    })
+    match PRESETS.iter().find(|p| p.name == name) {
+        Some(preset) => Ok(preset.text),
+        None => {
+            let names: Vec<&str> = PRESETS.iter().map(|p| p.name).collect();
+            anyhow::bail!(
+                "unknown preset {:?}: use one of {}, or pass --config FILE",
+                unload_types::config_text::bounded(name),
+                names.join(", ")
+            )
+        }
+    }
 }
 
 /// `table` over the preset its `extends` names (recursively), or `table` itself.
@@ -336,7 +363,7 @@ mod tests {
     #[test]
     fn scene_presets_extend_quick_and_change_only_the_scene() {
         let quick = TrainConfig::preset("quick").unwrap();
-        for (name, scene) in [("mixed", SceneFamily::Mixed), ("blend", SceneFamily::Blend)] {
+        for (name, scene) in [("mixed", SceneFamily::MIXED), ("blend", SceneFamily::BLEND)] {
             let preset = TrainConfig::preset(name).unwrap();
             assert_eq!(preset.env.scene, scene);
             let mut back = preset.clone();
@@ -350,7 +377,7 @@ mod tests {
         .unwrap();
         assert_eq!(
             (own.schedule.env_steps, own.env.scene),
-            (77, SceneFamily::Messy)
+            (77, SceneFamily::MESSY)
         );
         assert_eq!(own.schedule.random_steps, quick.schedule.random_steps);
         for (text, expected) in [
@@ -410,30 +437,42 @@ mod tests {
 
     #[test]
     fn bad_values_and_unknown_keys_are_named() {
-        let bad = QUICK_PRESET.replace("actors = 1", "actors = 0");
+        let bad = preset_text("quick")
+            .unwrap()
+            .replace("actors = 1", "actors = 0");
         let error = format!("{:#}", TrainConfig::from_toml(&bad).unwrap_err());
         assert!(error.contains("schedule.actors"), "{error}");
-        let unknown = format!("{QUICK_PRESET}\n[extra]\nfoo = 1\n");
+        let unknown = format!("{}\n[extra]\nfoo = 1\n", preset_text("quick").unwrap());
         let error = format!("{:#}", TrainConfig::from_toml(&unknown).unwrap_err());
         assert!(error.contains("extra"), "{error}");
-        let bad_learner = QUICK_PRESET.replace("\ntau = 0.01\n", "\ntau = 1.5\n");
+        let bad_learner = preset_text("quick")
+            .unwrap()
+            .replace("\ntau = 0.01\n", "\ntau = 1.5\n");
         let error = format!("{:#}", TrainConfig::from_toml(&bad_learner).unwrap_err());
         assert!(error.contains("tau"), "{error}");
-        let unknown_learner = QUICK_PRESET.replace("\ntau = 0.01\n", "\ntau = 0.01\ntua = 1\n");
+        let unknown_learner = preset_text("quick")
+            .unwrap()
+            .replace("\ntau = 0.01\n", "\ntau = 0.01\ntua = 1\n");
         let error = format!(
             "{:#}",
             TrainConfig::from_toml(&unknown_learner).unwrap_err()
         );
         assert!(error.contains("tua"), "{error}");
-        let bad_replay = QUICK_PRESET.replace("capacity = 10000", "capacity = -3");
+        let bad_replay = preset_text("quick")
+            .unwrap()
+            .replace("capacity = 10000", "capacity = -3");
         assert!(TrainConfig::from_toml(&bad_replay).is_err());
-        let ratio_drift = QUICK_PRESET.replace("batch_size = 16", "batch_size = 32");
+        let ratio_drift = preset_text("quick")
+            .unwrap()
+            .replace("batch_size = 16", "batch_size = 32");
         let error = format!("{:#}", TrainConfig::from_toml(&ratio_drift).unwrap_err());
         assert!(error.contains("samples_per_insert to 32"), "{error}");
         let half_per_step =
             ratio_drift.replace("updates_per_env_step = 1.0", "updates_per_env_step = 0.5");
         assert!(TrainConfig::from_toml(&half_per_step).is_ok());
-        let too_big = QUICK_PRESET.replace("batch_size = 16", "batch_size = 300");
+        let too_big = preset_text("quick")
+            .unwrap()
+            .replace("batch_size = 16", "batch_size = 300");
         let error = format!("{:#}", TrainConfig::from_toml(&too_big).unwrap_err());
         assert!(error.contains("max_batch"), "{error}");
         let service = "extends = \"quick\"\n\n[learner]\nbatch_size = 16\n\n\
@@ -449,7 +488,9 @@ mod tests {
             error.starts_with("line 3, replay.service.snapshot_perod_s: "),
             "{error}"
         );
-        let infinite = QUICK_PRESET.replace("alpha = 0.6", "alpha = inf");
+        let infinite = preset_text("quick")
+            .unwrap()
+            .replace("alpha = 0.6", "alpha = inf");
         let error = format!("{:#}", TrainConfig::from_toml(&infinite).unwrap_err());
         assert!(
             error.contains("finite") && error.contains("got inf"),

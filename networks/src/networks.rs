@@ -67,7 +67,7 @@ pub struct Architecture {
 }
 
 impl Architecture {
-    /// The spec's ResNet43-8s with every width divided by `config.width_divisor` (the
+    /// The paper's ResNet43-8s with every width divided by `config.width_divisor` (the
     /// single output channel stays 1).
     pub fn new(config: NetworkConfig) -> Self {
         let d = config.width_divisor as i64;

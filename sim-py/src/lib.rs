@@ -39,7 +39,19 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("POINT_BOUND", camera.point_bound())?;
     m.add(
         "SCENES",
-        unload_sim::SceneFamily::ALL.map(unload_sim::SceneFamily::name),
+        unload_sim::SceneFamily::all()
+            .into_iter()
+            .map(unload_sim::SceneFamily::name)
+            .collect::<Vec<_>>(),
+    )?;
+    // The policies Python can run: those that need only the observation and the env.
+    let policies = unload_sim::PolicyKind::all().into_iter();
+    m.add(
+        "POLICIES",
+        policies
+            .filter(|k| !k.def().needs_simulator)
+            .map(unload_sim::PolicyKind::name)
+            .collect::<Vec<_>>(),
     )?;
     Ok(())
 }

@@ -48,7 +48,7 @@ impl Policy {
         let kind: PolicyKind = kind
             .parse()
             .map_err(|e: anyhow::Error| PyValueError::new_err(e.to_string()))?;
-        if kind == PolicyKind::Oracle {
+        if kind.def().needs_simulator {
             return Err(PyValueError::new_err(
                 "the oracle searches copies of the simulator, which the Python package does \
                  not hand to a policy: run it with `unload sim --policy oracle` or `unload \

@@ -4,8 +4,8 @@
 //! 7 x 6 cubes, a wall of mixed cartons or a messy heap (the scene family); an RGB-D
 //! camera looks at them. Each decision is one pixel of the 64 x 64 observation: the arm runs
 //! a side pick at the pixel's world point (inverse kinematics, a PD joint controller,
-//! links and parcel colliding in rapier3d), and the episode applies the rules of
-//! `docs/spec` (workspace W_I, removals with time penalty, rewards R_b / R_v).
+//! links and parcel colliding in rapier3d), and the episode applies the paper's rules
+//! (workspace W_I, removals with time penalty, rewards R_b / R_v; docs/equations.md).
 //!
 //! Entry point: [`UnloadEnv`] (`reset(seed)`, `step(action)`); policies in [`policy`].
 
@@ -21,6 +21,7 @@ pub mod physics;
 pub mod planner;
 pub mod policy;
 pub mod recording;
+pub mod registry;
 pub mod rollout;
 pub mod seeds;
 
@@ -29,4 +30,5 @@ pub use env::{
     Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings,
     UnloadEnv, Workspace,
 };
-pub use policy::{Policy, PolicyKind};
+pub use policy::Policy;
+pub use registry::policies::PolicyKind;

@@ -36,7 +36,7 @@ mod tests {
         for bits in [0, 1, u64::MAX, HELD_OUT, 0x1234_5678_9abc_def0] {
             assert!(!is_held_out(training(bits)));
         }
-        let mut all: Vec<u64> = SceneFamily::ALL
+        let mut all: Vec<u64> = SceneFamily::all()
             .iter()
             .flat_map(|&f| [0, 1, RANGE - 1, RANGE].map(|i| held_out(f, i)))
             .collect();
@@ -44,16 +44,16 @@ mod tests {
         all.sort();
         all.dedup();
         // Index RANGE wraps to 0, so each family has 3 distinct seeds of the 4.
-        assert_eq!(all.len(), 3 * SceneFamily::ALL.len());
+        assert_eq!(all.len(), 3 * SceneFamily::all().len());
     }
 
     #[test]
     fn held_out_seeds_keep_their_published_values() {
         for (family, first) in [
-            (SceneFamily::Paper, 0x8000_0000_0000_0000),
-            (SceneFamily::Mixed, 0x8100_0000_0000_0000),
-            (SceneFamily::Messy, 0x8200_0000_0000_0000),
-            (SceneFamily::Blend, 0x8300_0000_0000_0000),
+            (SceneFamily::PAPER, 0x8000_0000_0000_0000),
+            (SceneFamily::MIXED, 0x8100_0000_0000_0000),
+            (SceneFamily::MESSY, 0x8200_0000_0000_0000),
+            (SceneFamily::BLEND, 0x8300_0000_0000_0000),
         ] {
             assert_eq!(held_out(family, 0), first, "{family:?}");
             assert_eq!(held_out(family, 7), first + 7, "{family:?}");

@@ -23,7 +23,7 @@ fn the_heuristic_ignores_the_segmentation_and_aims_at_the_top_row() {
 
 #[test]
 fn the_heuristic_clears_most_of_the_paper_wall_and_picks_on_mixed_walls() {
-    for (family, least) in [(SceneFamily::Paper, 0.6), (SceneFamily::Mixed, 0.3)] {
+    for (family, least) in [(SceneFamily::PAPER, 0.6), (SceneFamily::MIXED, 0.3)] {
         let mut env = UnloadEnv::new(EnvConfig::default().with_scene(family)).unwrap();
         for seed in 0..2 {
             let summary = run_episode(&mut env, &mut HeuristicPolicy, seed, |_, _| Ok(())).unwrap();
@@ -39,7 +39,7 @@ fn the_heuristic_clears_most_of_the_paper_wall_and_picks_on_mixed_walls() {
 fn the_oracle_searches_copies_of_the_scene_deterministically_and_picks_where_scripted_fails() {
     use unload_sim::policy::{ScriptedPolicy, SearchOracle};
     // Held-out mixed seed 0: the oracle's first decisions all pick, twice the same way.
-    let family = SceneFamily::Mixed;
+    let family = SceneFamily::MIXED;
     let config = EnvConfig::default().with_scene(family);
     let seed = unload_sim::seeds::held_out(family, 0);
     let mut env = UnloadEnv::new(config.clone()).unwrap();
@@ -63,10 +63,10 @@ fn the_oracle_searches_copies_of_the_scene_deterministically_and_picks_where_scr
     // Where the scripted policy's first pick fails, the oracle's succeeds.
     let mut scripted = ScriptedPolicy::new(config.episode.scripted.clone());
     let fails = (0..40)
-        .map(|i| unload_sim::seeds::held_out(SceneFamily::Messy, i))
+        .map(|i| unload_sim::seeds::held_out(SceneFamily::MESSY, i))
         .find(|&seed| {
             let mut env =
-                UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Messy)).unwrap();
+                UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::MESSY)).unwrap();
             let observation = env.reset(seed);
             let failed = !env.step(scripted.act(&observation)).unwrap().info.success;
             let mut oracle = SearchOracle::new(config.episode.scripted.clone());
@@ -87,7 +87,7 @@ fn the_oracle_searches_copies_of_the_scene_deterministically_and_picks_where_scr
 #[test]
 fn a_copy_of_the_simulator_steps_exactly_as_the_original() {
     use unload_sim::policy::ScriptedPolicy;
-    let family = SceneFamily::Mixed;
+    let family = SceneFamily::MIXED;
     let config = EnvConfig::default().with_scene(family);
     let mut env = UnloadEnv::new(config.clone()).unwrap();
     let mut observation = env.reset(unload_sim::seeds::held_out(family, 3));

@@ -12,7 +12,7 @@ fn embedded_configs_hold_the_spec_numbers() {
     let config = EnvConfig::default();
     config.validate().unwrap();
     assert_eq!(config.scene.parcel_count(), 42);
-    assert_eq!(config.scene.family, unload_sim::SceneFamily::Paper);
+    assert_eq!(config.scene.family, unload_sim::SceneFamily::PAPER);
     assert_eq!(config.scene.parcel.mass, 0.5);
     assert_eq!(config.robot.joints.len(), 6);
     assert_eq!(config.robot.tool.offset, 0.13);
@@ -66,7 +66,7 @@ fn rewards_and_policies_parse_by_name_and_a_bad_name_lists_the_good_ones() {
     );
     assert_eq!(
         "random-safe".parse::<PolicyKind>().unwrap(),
-        PolicyKind::RandomSafe
+        PolicyKind::RANDOM_SAFE
     );
     let error = "greedy".parse::<PolicyKind>().unwrap_err().to_string();
     assert!(error.contains("random-safe"), "{error}");

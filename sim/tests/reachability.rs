@@ -63,7 +63,7 @@ fn the_map_shows_where_on_a_face_the_pad_seals_and_the_paper_cup_seals_anywhere(
     assert_eq!(map.cups, 1);
     assert_eq!(map.sealing(), (pickable, pickable));
 
-    let family = SceneFamily::Mixed;
+    let family = SceneFamily::MIXED;
     let mut env = UnloadEnv::new(EnvConfig::default().with_scene(family)).unwrap();
     env.reset(unload_sim::seeds::held_out(family, 0));
     let map = env.reach_map().unwrap();

@@ -11,7 +11,7 @@ use unload_sim::rollout::run_episode;
 use unload_sim::{EnvConfig, SceneFamily, UnloadEnv};
 
 const SCENE: &str = include_str!("../../assets/scene.toml");
-const FAMILIES: [SceneFamily; 3] = [SceneFamily::Paper, SceneFamily::Mixed, SceneFamily::Messy];
+const FAMILIES: [SceneFamily; 3] = [SceneFamily::PAPER, SceneFamily::MIXED, SceneFamily::MESSY];
 
 fn layout(family: SceneFamily, seed: u64) -> SceneLayout {
     use rand::SeedableRng;
@@ -50,7 +50,7 @@ fn every_family_starts_at_rest() {
 
 #[test]
 fn scenes_come_from_the_seed_alone_and_vary_between_seeds() {
-    for family in [SceneFamily::Mixed, SceneFamily::Messy] {
+    for family in [SceneFamily::MIXED, SceneFamily::MESSY] {
         assert_eq!(layout(family, 5), layout(family, 5), "{family:?}");
         let counts: Vec<usize> = (0..6)
             .map(|seed| layout(family, seed).parcels.len())
@@ -90,18 +90,18 @@ fn mixed_walls_are_uneven_and_messy_heaps_deep_and_turned() {
         high - low
     };
     assert!(
-        spread(&layout(SceneFamily::Paper, 1)) < 0.02,
+        spread(&layout(SceneFamily::PAPER, 1)) < 0.02,
         "the paper wall is flat on top"
     );
     for seed in 0..3 {
-        let s = spread(&layout(SceneFamily::Mixed, seed));
+        let s = spread(&layout(SceneFamily::MIXED, seed));
         assert!(
             s > 0.1,
             "mixed seed {seed}: the skyline varies by only {s:.3} m"
         );
     }
     let (mut deep, mut turned) = (0, 0);
-    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Messy)).unwrap();
+    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::MESSY)).unwrap();
     for seed in 0..6 {
         env.reset(seed);
         let scene = env.scene().unwrap();
@@ -136,7 +136,7 @@ fn mixed_walls_are_uneven_and_messy_heaps_deep_and_turned() {
 
 #[test]
 fn the_horizon_and_the_rates_count_the_episode_s_own_parcels() {
-    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Mixed)).unwrap();
+    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::MIXED)).unwrap();
     for seed in 0..2 {
         let mut start = 0;
         let mut policy = SafeRandomPolicy::new(seed);
@@ -147,7 +147,7 @@ fn the_horizon_and_the_rates_count_the_episode_s_own_parcels() {
             Ok(())
         })
         .unwrap();
-        assert_eq!(summary.family, SceneFamily::Mixed);
+        assert_eq!(summary.family, SceneFamily::MIXED);
         assert!(start > 0 && start != 42, "{start} parcels");
         assert_eq!(summary.parcels, start, "{summary:?}");
         assert_eq!(summary.pick_rate, summary.picks as f32 / start as f32);
@@ -163,7 +163,7 @@ fn generated_cartons_never_start_inside_each_other() {
     use rapier3d::math::{Pose, Rot3, Vector};
     use rapier3d::parry::query::intersection_test;
     use rapier3d::parry::shape::Cuboid;
-    for family in [SceneFamily::Mixed, SceneFamily::Messy] {
+    for family in [SceneFamily::MIXED, SceneFamily::MESSY] {
         for seed in 0..4 {
             let parcels = layout(family, seed).parcels;
             let solid = |p: &unload_sim::physics::ParcelSpawn| {
@@ -198,7 +198,7 @@ fn generated_cartons_never_start_inside_each_other() {
 #[test]
 fn a_carton_heavier_than_the_grip_holds_is_lost_from_the_cup() {
     let scripted_episode = |density: f32| {
-        let mut config = EnvConfig::default().with_scene(SceneFamily::Mixed);
+        let mut config = EnvConfig::default().with_scene(SceneFamily::MIXED);
         config.scene.cartons.density = [density, density];
         let mut env = UnloadEnv::new(config.clone()).unwrap();
         let mut policy = ScriptedPolicy::new(config.episode.scripted.clone());
@@ -262,8 +262,8 @@ fn generated_scenes_settle_where_they_were_placed() {
     // A mixed wall stands and a messy heap slumps a little: few cartons move far, and
     // none is thrown clear of it.
     for (family, share, reach) in [
-        (SceneFamily::Mixed, 0.1, 0.3),
-        (SceneFamily::Messy, 0.1, 1.0),
+        (SceneFamily::MIXED, 0.1, 0.3),
+        (SceneFamily::MESSY, 0.1, 1.0),
     ] {
         let config = EnvConfig::default().with_scene(family);
         let front = config.scene.region().front;
@@ -293,16 +293,16 @@ fn generated_scenes_settle_where_they_were_placed() {
 #[test]
 fn no_initial_scene_loses_more_than_a_tenth_of_its_cartons_and_redraws_come_from_the_seed() {
     use unload_sim::env::MAX_SETTLE_LOSS;
-    for family in [SceneFamily::Mixed, SceneFamily::Messy] {
+    for family in [SceneFamily::MIXED, SceneFamily::MESSY] {
         let census =
             unload_sim::census::census(&EnvConfig::default(), family, 100, |_| {}).unwrap();
         assert_eq!(census.over_bar, 0, "{census:?}");
         assert!(census.worst_share <= MAX_SETTLE_LOSS, "{census:?}");
     }
     // Held-out mixed seeds 0..100 redraw a few scenes; a redrawn one is the same each time.
-    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::Mixed)).unwrap();
+    let mut env = UnloadEnv::new(EnvConfig::default().with_scene(SceneFamily::MIXED)).unwrap();
     let redrawn = (0..100)
-        .map(|i| unload_sim::seeds::held_out(SceneFamily::Mixed, i))
+        .map(|i| unload_sim::seeds::held_out(SceneFamily::MIXED, i))
         .find(|&seed| {
             env.reset(seed);
             env.summary().generator_retries > 0

@@ -16,8 +16,8 @@ pub struct Args {
     /// A checkpoint directory written by `unload train` (e.g. runs/quick/checkpoint).
     #[arg(long)]
     checkpoint: PathBuf,
-    /// Scene family to play: paper, mixed, messy or blend (default: the one trained on).
-    #[arg(long)]
+    /// Scene family to play (default: the one trained on).
+    #[arg(long, value_parser = super::scene_family())]
     scene: Option<SceneFamily>,
     /// Episodes to play.
     #[arg(long, default_value_t = 3)]

@@ -15,7 +15,12 @@ pub struct Args {
     #[arg(long)]
     checkpoint: Vec<PathBuf>,
     /// Families to evaluate on, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "paper,mixed,messy")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "paper,mixed,messy",
+        value_parser = super::scene_family()
+    )]
     scenes: Vec<SceneFamily>,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]

@@ -15,3 +15,28 @@ pub mod scenes;
 pub mod sim;
 pub mod soak;
 pub mod train;
+
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser, ValueParser};
+use unload_sim::{PolicyKind, SceneFamily};
+
+/// `--scene`: the registered scene families, each with its line of help.
+pub fn scene_family() -> ValueParser {
+    let values = SceneFamily::all()
+        .into_iter()
+        .map(|f| PossibleValue::new(f.name()).help(f.def().about));
+    ValueParser::new(PossibleValuesParser::new(values).try_map(|s| s.parse::<SceneFamily>()))
+}
+
+/// `--policy`: the registered policies, each with its line of help.
+pub fn policy_kind() -> ValueParser {
+    let values = PolicyKind::all()
+        .into_iter()
+        .map(|k| PossibleValue::new(k.name()).help(k.def().about));
+    ValueParser::new(PossibleValuesParser::new(values).try_map(|s| s.parse::<PolicyKind>()))
+}
+
+/// `--preset`: the built-in training presets, each with its line of help.
+pub fn preset() -> PossibleValuesParser {
+    let presets = unload_launcher::training_config::PRESETS.iter();
+    PossibleValuesParser::new(presets.map(|p| PossibleValue::new(p.name).help(p.about)))
+}

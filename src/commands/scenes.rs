@@ -8,8 +8,8 @@ use unload_sim::{EnvConfig, SceneFamily};
 /// Arguments of `unload scenes`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Scene families to count (default: paper, mixed and messy).
-    #[arg(long, value_delimiter = ',')]
+    /// Scene families to count (default: those that blend).
+    #[arg(long, value_delimiter = ',', value_parser = super::scene_family())]
     pub scene: Vec<SceneFamily>,
     /// Held-out seeds 0..N of each family.
     #[arg(long, default_value_t = 1000)]
@@ -19,7 +19,7 @@ pub struct Args {
 /// Runs `unload scenes`: one JSON line per family on stdout, progress on stderr.
 pub fn run(args: Args) -> Result<()> {
     let families = if args.scene.is_empty() {
-        SceneFamily::blended().collect()
+        SceneFamily::blended()
     } else {
         args.scene
     };

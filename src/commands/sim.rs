@@ -14,12 +14,8 @@ use unload_sim::{
 /// Arguments of `unload sim`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Policy choosing the pixels: scripted (the top parcel, middle of its front face;
-    /// privileged: it reads the ground-truth segmentation), oracle (tries three points on
-    /// every visible face on copies of the simulator and keeps the best pick; privileged),
-    /// heuristic (the centre of the highest front face seen in the observation), random,
-    /// or random-safe (a random pixel inside the workspace W_I).
-    #[arg(long, default_value = "scripted")]
+    /// Policy choosing the pixels.
+    #[arg(long, default_value = "scripted", value_parser = super::policy_kind())]
     pub policy: PolicyKind,
     /// Number of episodes; episode e uses seed S + e (for the wall and the policy).
     #[arg(long, default_value_t = 1)]
@@ -47,8 +43,8 @@ pub struct Args {
     /// default: the one in assets/episode.toml.
     #[arg(long)]
     pub reward: Option<RewardKind>,
-    /// Scene family: paper, mixed, messy or blend (default: the one in assets/scene.toml).
-    #[arg(long)]
+    /// Scene family (default: the one in assets/scene.toml).
+    #[arg(long, value_parser = super::scene_family())]
     pub scene: Option<SceneFamily>,
 }
 

@@ -61,9 +61,8 @@ pub struct ConfigArgs {
     /// A training config file (TOML, see assets/train/); overrides --preset.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Built-in preset: `paper` (the paper's hyperparameters), `quick` (2-core CPU), `mixed`
-    /// or `blend` (quick on the mixed scenes or on a blend of families).
-    #[arg(long, default_value = "paper")]
+    /// Built-in preset.
+    #[arg(long, default_value = "paper", value_parser = super::preset())]
     preset: String,
 }
 

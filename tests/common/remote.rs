@@ -11,7 +11,8 @@ use std::time::Duration;
 
 /// A process killed when the test ends.
 pub use unload_launcher::supervisor::ChildGuard as Proc;
-use unload_launcher::supervisor::inspect::{Role, run_processes};
+use unload_launcher::supervisor::RoleKind;
+use unload_launcher::supervisor::inspect::run_processes;
 use unload_launcher::supervisor::metric_sum;
 use unload_remote::wire::Refusal;
 use zenoh::Wait;
@@ -305,7 +306,7 @@ pub fn run_processes_alive(dir: &Path) -> bool {
 }
 
 /// The live processes of role `role` of the run in `dir/run`.
-pub fn run_pids(dir: &Path, role: Role) -> Vec<u32> {
+pub fn run_pids(dir: &Path, role: RoleKind) -> Vec<u32> {
     run_processes(&dir.join("run"))
         .into_iter()
         .filter_map(|(r, pid)| (r == role).then_some(pid))

@@ -114,10 +114,10 @@ pub fn run_generalization(
         let config = EnvConfig::default().with_scene(scene);
         let mut env = UnloadEnv::new(config.clone())?;
         let baselines = [
-            ("scripted (privileged)", PolicyKind::Scripted),
-            ("oracle (privileged search)", PolicyKind::Oracle),
-            ("heuristic", PolicyKind::Heuristic),
-            ("random in W_I", PolicyKind::RandomSafe),
+            ("scripted (privileged)", PolicyKind::SCRIPTED),
+            ("oracle (privileged search)", PolicyKind::ORACLE),
+            ("heuristic", PolicyKind::HEURISTIC),
+            ("random in W_I", PolicyKind::RANDOM_SAFE),
         ];
         for (name, kind) in baselines {
             let summaries = seeds

@@ -5,41 +5,15 @@
 use std::collections::BTreeSet;
 use std::path::Path;
 
-/// A role of a run, told apart by its command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Role {
-    /// The launcher (`unload train`).
-    Launcher,
-    /// The replay service.
-    Replay,
-    /// The learner.
-    Learner,
-    /// Actor `id`.
-    Actor(u32),
-    /// The Zenoh bridge.
-    Bridge,
-}
-
-impl Role {
-    /// `launcher`, `replay`, `learner`, `actor-0`, `bridge`.
-    pub fn name(self) -> String {
-        match self {
-            Self::Launcher => "launcher".into(),
-            Self::Replay => "replay".into(),
-            Self::Learner => "learner".into(),
-            Self::Actor(id) => format!("actor-{id}"),
-            Self::Bridge => "bridge".into(),
-        }
-    }
-}
+use super::RoleKind;
 
 /// The live (not zombie) processes of the run in `dir` (absolute), by role.
-pub fn run_processes(dir: &Path) -> Vec<(Role, u32)> {
+pub fn run_processes(dir: &Path) -> Vec<(RoleKind, u32)> {
     let dir = dir.to_string_lossy();
     let Ok(entries) = std::fs::read_dir("/proc") else {
         return Vec::new();
     };
-    let mut found: Vec<(Role, u32)> = entries
+    let mut found: Vec<(RoleKind, u32)> = entries
         .flatten()
         .filter_map(|entry| {
             let pid: u32 = entry.file_name().to_str()?.parse().ok()?;
@@ -67,17 +41,17 @@ pub fn run_processes(dir: &Path) -> Vec<(Role, u32)> {
 }
 
 /// The role of an `unload` command line.
-fn role_of(args: &[String]) -> Option<Role> {
+fn role_of(args: &[String]) -> Option<RoleKind> {
     let value = |flag: &str| {
         let at = args.iter().position(|a| a == flag)?;
         args.get(at + 1)
     };
     match args.get(1)?.as_str() {
-        "train" => Some(Role::Launcher),
-        "replay" => Some(Role::Replay),
-        "learner" => Some(Role::Learner),
-        "bridge" => Some(Role::Bridge),
-        "actor" => Some(Role::Actor(value("--id")?.parse().ok()?)),
+        "train" => Some(RoleKind::Launcher),
+        "replay" => Some(RoleKind::Replay),
+        "learner" => Some(RoleKind::Learner),
+        "bridge" => Some(RoleKind::Bridge),
+        "actor" => Some(RoleKind::Actor(value("--id")?.parse().ok()?)),
         _ => None,
     }
 }

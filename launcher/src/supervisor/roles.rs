@@ -13,8 +13,9 @@ use tokio::sync::{mpsc, watch};
 use super::child_output::{Announced, copy_stderr, last_line};
 use crate::start_failure::EXIT_START_FAILED;
 
-/// Which role a process plays.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// Which role a process plays (told apart on its command line by
+/// [`super::inspect::run_processes`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum RoleKind {
     /// The prioritized replay service.
     Replay,

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from . import _core
 
-#: The policies by name.
-KINDS = ("scripted", "heuristic", "random", "random-safe")
+#: The policies by name (the simulator's list of those Python can run).
+KINDS = tuple(_core.POLICIES)
 
 
 class Policy:

@@ -7,7 +7,7 @@ use super::{Camera, CameraConfig, Frame, Look, Patch, SceneBox};
 
 const HALF: f32 = 0.125;
 
-/// The spec's 7 x 6 wall with offset 5 mm; neighbouring parcels get different shades.
+/// The paper's 7 x 6 wall with offset 5 mm; neighbouring parcels get different shades.
 fn wall() -> Vec<SceneBox> {
     let d = 0.005;
     (0..7)

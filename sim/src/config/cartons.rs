@@ -1,82 +1,9 @@
-//! The scene families and the carton catalogue of the `mixed` and `messy` scenes
-//! (`[cartons]` in `assets/scene.toml`).
+//! The carton catalogue of the `mixed` and `messy` scenes (`[cartons]` in
+//! `assets/scene.toml`).
 
 use super::{non_negative, positive};
-use anyhow::{Result, bail, ensure};
+use anyhow::{Result, ensure};
 use serde::Deserialize;
-use std::str::FromStr;
-
-/// Which scene an episode starts from. Each is generated from the episode seed alone.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Deserialize, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SceneFamily {
-    /// The paper's wall: 7 x 6 equal cubes on a grid, shifted by < 1 cm per episode.
-    #[default]
-    Paper,
-    /// Mixed cartons from the catalogue stacked into one wall: uneven rows, gaps and
-    /// overhangs, settled by the physics.
-    Mixed,
-    /// Mixed cartons heaped at least two deep with random yaw, settled by the physics:
-    /// they lean, turn and lie on each other.
-    Messy,
-    /// Each episode one of the three others, drawn from its seed.
-    Blend,
-}
-
-impl SceneFamily {
-    /// Every family.
-    pub const ALL: [Self; 4] = [Self::Paper, Self::Mixed, Self::Messy, Self::Blend];
-
-    /// The families a `blend` episode draws from, in the order of its draw.
-    pub fn blended() -> impl Iterator<Item = Self> {
-        Self::ALL.into_iter().filter(|f| *f != Self::Blend)
-    }
-
-    /// The family's stable id: its held-out seed range ([`crate::seeds::held_out`]). A
-    /// new family takes a new id; an id is never reused or changed, so that evaluation
-    /// seeds stay comparable across versions.
-    pub fn seed_id(self) -> u64 {
-        match self {
-            Self::Paper => 0,
-            Self::Mixed => 1,
-            Self::Messy => 2,
-            Self::Blend => 3,
-        }
-    }
-
-    /// The name in configs and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Paper => "paper",
-            Self::Mixed => "mixed",
-            Self::Messy => "messy",
-            Self::Blend => "blend",
-        }
-    }
-
-    /// Whether the family is unloaded with the paper's single cup (`[tool.cup]`); the
-    /// others use the array pad (`[tool.pad]`).
-    pub fn uses_paper_cup(self) -> bool {
-        self == Self::Paper
-    }
-}
-
-impl FromStr for SceneFamily {
-    type Err = anyhow::Error;
-
-    fn from_str(s: &str) -> Result<Self> {
-        match Self::ALL.into_iter().find(|f| f.name() == s) {
-            Some(family) => Ok(family),
-            None => {
-                let names: Vec<&str> = Self::ALL.iter().map(|f| f.name()).collect();
-                bail!(
-                    "unknown scene family {s:?}: use one of {}",
-                    names.join(", ")
-                )
-            }
-        }
-    }
-}
 
 /// The catalogue of carton sizes and what the generators draw from it.
 #[derive(Debug, Clone, PartialEq, Deserialize)]

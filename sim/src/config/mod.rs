@@ -11,7 +11,8 @@ mod scene;
 mod toml_file;
 mod tool;
 
-pub use cartons::{CartonConfig, SceneFamily, orientations};
+pub use crate::registry::families::SceneFamily;
+pub use cartons::{CartonConfig, orientations};
 pub use episode::{ColumnOrder, EpisodeConfig, RewardKind, ScriptedConfig, WorkspaceConfig};
 pub use robot::{
     Axis, BaseConfig, ControllerConfig, IkConfig, JOINTS, JointConfig, PlannerConfig, PostPickPath,

@@ -1,6 +1,7 @@
 //! Scene config: the parcel wall, the floor and the physics settings (`assets/scene.toml`).
 
-use super::cartons::{CartonConfig, SceneFamily};
+use super::SceneFamily;
+use super::cartons::CartonConfig;
 use super::toml_file::toml_config;
 use super::{finite, non_negative, positive};
 use anyhow::{Result, ensure};
@@ -146,7 +147,7 @@ impl SceneConfig {
             p.shade
         );
         non_negative("floor.friction", self.floor.friction.into())?;
-        if self.family != SceneFamily::Paper {
+        if self.family != SceneFamily::PAPER {
             self.validate_cartons()?;
         }
         let ph = &self.physics;
@@ -211,7 +212,7 @@ impl SceneConfig {
     /// The longest space diagonal of a parcel this family's scenes can hold (m).
     pub fn largest_diagonal(&self) -> f64 {
         let cube = f64::from(self.parcel.edge) * 3f64.sqrt();
-        if self.family == SceneFamily::Paper {
+        if self.family == SceneFamily::PAPER {
             return cube;
         }
         let diagonal = |s: &[f32; 3]| s.iter().map(|e| f64::from(*e).powi(2)).sum::<f64>().sqrt();

@@ -1,4 +1,4 @@
-//! The unloading environment: episodes of the spec's rules over the physics scene, the
+//! The unloading environment: episodes of the paper's rules over the physics scene, the
 //! arm's side picks and the camera.
 
 mod reachability;

@@ -21,7 +21,7 @@ pub enum ToolOrientation {
     /// Tool axis along world +x, pitched down by `pitch` (rad, a rotation about world y):
     /// picking a parcel from its front face.
     Side {
-        /// Downward tilt of the tool axis from the horizontal (rad); 0 is the spec's side
+        /// Downward tilt of the tool axis from the horizontal (rad); 0 is the paper's side
         /// orientation, euler (0, 0, 0).
         pitch: f64,
     },
@@ -30,7 +30,7 @@ pub enum ToolOrientation {
 }
 
 impl ToolOrientation {
-    /// The spec's side orientation: the tool axis horizontal, along world +x.
+    /// The paper's side orientation: the tool axis horizontal, along world +x.
     pub const SIDE: Self = Self::Side { pitch: 0.0 };
 
     /// The tool frame rotation in the world.

@@ -237,16 +237,16 @@ mod tests {
     #[test]
     fn the_pad_holds_the_heaviest_carton_front_on_only_when_centred() {
         for size in [[0.4, 0.4, 0.6], [0.6, 0.4, 0.4], [0.4, 0.6, 0.4]] {
-            let (hold, load) = front_pick(SceneFamily::Mixed, size, 0.0, 0.0);
+            let (hold, load) = front_pick(SceneFamily::MIXED, size, 0.0, 0.0);
             assert_eq!(hold.cups.len(), 16, "{size:?}");
             assert!(load < 1.0, "{size:?}: centred pad loaded {load}");
             // Half the pad over the side edge: 8 cups seal, too few for the lever.
-            let (hold, load) = front_pick(SceneFamily::Mixed, size, size[0] / 2.0, 0.0);
+            let (hold, load) = front_pick(SceneFamily::MIXED, size, size[0] / 2.0, 0.0);
             assert_eq!(hold.cups.len(), 8, "{size:?}");
             assert!(load > 1.0, "{size:?}: half-on pad loaded {load}");
         }
         // Fully on a 0.6 m face but 0.17 m beside the centre of mass: the twist wins.
-        let (hold, load) = front_pick(SceneFamily::Mixed, [0.6, 0.4, 0.4], 0.17, 0.0);
+        let (hold, load) = front_pick(SceneFamily::MIXED, [0.6, 0.4, 0.4], 0.17, 0.0);
         assert_eq!(hold.cups.len(), 16);
         assert!(load > 1.0, "off-centre pad loaded {load}");
     }
@@ -256,10 +256,10 @@ mod tests {
         // A 0.15 m high face seals the 2 middle rows (8 cups: 236 N along the face). 12 kg
         // (118 N) 0.3 m behind them peels them off the lower row's rim.
         let size = [0.6, 0.15, 0.6];
-        let (hold, load) = front_pick_of(12.0, SceneFamily::Mixed, size, 0.0, 0.0);
+        let (hold, load) = front_pick_of(12.0, SceneFamily::MIXED, size, 0.0, 0.0);
         assert_eq!(hold.cups.len(), 8);
         assert!(load > 1.0, "deep carton loaded {load}");
-        let (_, load) = front_pick_of(4.0, SceneFamily::Mixed, size, 0.0, 0.0);
+        let (_, load) = front_pick_of(4.0, SceneFamily::MIXED, size, 0.0, 0.0);
         assert!(load < 1.0, "4 kg loaded {load}");
     }
 
@@ -287,7 +287,7 @@ mod tests {
 
     #[test]
     fn the_paper_cup_seals_on_any_touch_and_drops_the_heavy_carton() {
-        let (hold, load) = front_pick(SceneFamily::Paper, [0.4, 0.4, 0.6], 0.19, 0.0);
+        let (hold, load) = front_pick(SceneFamily::PAPER, [0.4, 0.4, 0.6], 0.19, 0.0);
         assert_eq!(hold.cups.len(), 1);
         assert!(load > 1.0, "one cup loaded {load} by 23 kg");
         let cup = &EnvConfig::default().robot.tool.cup;
@@ -297,10 +297,10 @@ mod tests {
     #[test]
     fn a_small_face_seals_the_cups_over_it_and_a_tilted_pad_none() {
         // A 0.15 m square face: the 2 x 2 cups at +-0.03 m fit, the outer ones hang over.
-        let (hold, _) = front_pick(SceneFamily::Mixed, [0.15, 0.15, 0.2], 0.0, 0.0);
+        let (hold, _) = front_pick(SceneFamily::MIXED, [0.15, 0.15, 0.2], 0.0, 0.0);
         assert_eq!(hold.cups.len(), 4);
         let half = Vector::new(0.2, 0.2, 0.2);
-        let grip = grip(SceneFamily::Mixed);
+        let grip = grip(SceneFamily::MIXED);
         for (pitch, sealed) in [(0.05, true), (0.5, false)] {
             let tool = Pose::from_parts(Vector::new(-0.2, 0.0, 0.0), Rot3::from_rotation_y(pitch));
             let hold = grip.seal(&tool, &Pose::IDENTITY, half);
@@ -313,7 +313,7 @@ mod tests {
         let half = Vector::new(0.3, 0.2, 0.2);
         let down = Rot3::from_rotation_y(std::f32::consts::FRAC_PI_2);
         let tool = Pose::from_parts(Vector::new(0.0, 0.0, 0.2), down);
-        let hold = grip(SceneFamily::Messy).seal(&tool, &Pose::IDENTITY, half);
+        let hold = grip(SceneFamily::MESSY).seal(&tool, &Pose::IDENTITY, half);
         assert_eq!(hold.cups.len(), 16);
         let weight = tool.rotation.inverse() * Vector::new(0.0, 0.0, -9.81 * HEAVY);
         let at = tool.inverse() * Vector::ZERO;

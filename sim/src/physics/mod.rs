@@ -5,7 +5,7 @@ mod aabb;
 mod arm;
 mod grip;
 mod held_filter;
-mod layout;
+pub(crate) mod layout;
 mod scene;
 
 pub use aabb::Aabb;

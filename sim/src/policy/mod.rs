@@ -12,10 +12,8 @@ pub use oracle::{OracleCost, SearchOracle};
 pub use random::{RandomPolicy, SafeRandomPolicy};
 pub use scripted::ScriptedPolicy;
 
-use crate::config::ScriptedConfig;
 use crate::env::{Action, OBS_SIDE, Observation, UnloadEnv};
 use std::collections::BTreeMap;
-use std::str::FromStr;
 
 /// The visible front face of every parcel in `observation`, by parcel id: the pixels of
 /// the parcel that `keep` admits whose point lies within `tolerance` of the nearest
@@ -68,68 +66,5 @@ pub trait Policy {
     fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
         let _ = env;
         self.act(observation)
-    }
-}
-
-/// The built-in policies by name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PolicyKind {
-    /// `scripted`: [`ScriptedPolicy`] (privileged).
-    Scripted,
-    /// `heuristic`: [`HeuristicPolicy`] (the observation only).
-    Heuristic,
-    /// `oracle`: [`SearchOracle`] (privileged; searches only where it is given the
-    /// simulator, through [`Policy::act_in`]).
-    Oracle,
-    /// `random`: [`RandomPolicy`].
-    Random,
-    /// `random-safe`: [`SafeRandomPolicy`].
-    RandomSafe,
-}
-
-impl PolicyKind {
-    /// Every built-in policy.
-    pub const ALL: [Self; 5] = [
-        Self::Scripted,
-        Self::Heuristic,
-        Self::Oracle,
-        Self::Random,
-        Self::RandomSafe,
-    ];
-
-    /// A policy of this kind; the random ones draw from `seed`.
-    pub fn build(self, seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy + Send> {
-        match self {
-            Self::Scripted => Box::new(ScriptedPolicy::new(scripted.clone())),
-            Self::Heuristic => Box::new(HeuristicPolicy),
-            Self::Oracle => Box::new(SearchOracle::new(scripted.clone())),
-            Self::Random => Box::new(RandomPolicy::new(seed)),
-            Self::RandomSafe => Box::new(SafeRandomPolicy::new(seed)),
-        }
-    }
-
-    /// The name used on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Scripted => "scripted",
-            Self::Heuristic => "heuristic",
-            Self::Oracle => "oracle",
-            Self::Random => "random",
-            Self::RandomSafe => "random-safe",
-        }
-    }
-}
-
-impl FromStr for PolicyKind {
-    type Err = anyhow::Error;
-
-    fn from_str(s: &str) -> anyhow::Result<Self> {
-        match Self::ALL.into_iter().find(|k| k.name() == s) {
-            Some(kind) => Ok(kind),
-            None => {
-                let names: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
-                anyhow::bail!("unknown policy {s:?}: use one of {}", names.join(", "))
-            }
-        }
     }
 }

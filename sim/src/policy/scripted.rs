@@ -5,7 +5,7 @@ use super::Policy;
 use crate::config::{ColumnOrder, ScriptedConfig};
 use crate::env::{Action, Observation};
 
-/// The spec's scripted heuristic, read off the observation's segmentation and point map.
+/// The paper's scripted heuristic, read off the observation's segmentation and point map.
 #[derive(Debug, Clone)]
 pub struct ScriptedPolicy {
     config: ScriptedConfig,

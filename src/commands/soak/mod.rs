@@ -27,7 +27,8 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use unload_actors::evaluation::CheckpointPlayer;
-use unload_launcher::supervisor::inspect::{Role, ipc_files, run_processes};
+use unload_launcher::supervisor::RoleKind;
+use unload_launcher::supervisor::inspect::{ipc_files, run_processes};
 use unload_launcher::training_config::TrainConfig;
 use unload_sim::SceneFamily;
 use unload_sim::seeds::held_out;
@@ -40,12 +41,12 @@ const EVAL_TOLERANCE: f32 = 0.05;
 /// Transitions an actor kill may lose: the rest of an episode (the README's table).
 const LOST_PER_ACTOR_KILL: u64 = 200;
 /// The roles the soak kills.
-const TARGETS: [Role; 5] = [
-    Role::Replay,
-    Role::Learner,
-    Role::Actor(0),
-    Role::Actor(1),
-    Role::Bridge,
+const TARGETS: [RoleKind; 5] = [
+    RoleKind::Replay,
+    RoleKind::Learner,
+    RoleKind::Actor(0),
+    RoleKind::Actor(1),
+    RoleKind::Bridge,
 ];
 
 /// Arguments of `unload soak`.
@@ -120,7 +121,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let mut next_kill = kill_delay(&mut rng, &args);
-    let mut round: Vec<Role> = Vec::new();
+    let mut round: Vec<RoleKind> = Vec::new();
     let (mut samples, mut kills) = (Vec::new(), Vec::new());
     let start = Instant::now();
     let mut next_sample = Duration::ZERO;
@@ -279,11 +280,11 @@ fn counters(
 /// Both final checkpoints on the same held-out paper seeds.
 fn compare_evaluations(out: &std::path::Path, episodes: u64) -> anyhow::Result<serde_json::Value> {
     let seeds: Vec<u64> = (0..episodes)
-        .map(|i| held_out(SceneFamily::Paper, i))
+        .map(|i| held_out(SceneFamily::PAPER, i))
         .collect();
     let picks = |run: &str| -> anyhow::Result<f32> {
         let dir = out.join(run).join("checkpoint");
-        let mut player = CheckpointPlayer::open(&dir, Some(SceneFamily::Paper))
+        let mut player = CheckpointPlayer::open(&dir, Some(SceneFamily::PAPER))
             .with_context(|| format!("the {run} run's final checkpoint"))?;
         Ok(player.evaluate(&seeds)?.picks)
     };

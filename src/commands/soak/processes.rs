@@ -1,13 +1,13 @@
 //! What the soak samples of each process of a run: resident memory, open
 //! descriptors, threads; and how it signals them.
 
-use unload_launcher::supervisor::inspect::Role;
+use unload_launcher::supervisor::RoleKind;
 
 /// One process at one moment.
 #[derive(Clone, Debug)]
 pub struct ProcessSample {
     /// Its role.
-    pub role: Role,
+    pub role: RoleKind,
     /// Its pid.
     pub pid: u32,
     /// Resident set size (MiB).
@@ -19,7 +19,7 @@ pub struct ProcessSample {
 }
 
 /// What /proc says of `pid` now (None once it is gone).
-pub fn sample(role: Role, pid: u32) -> Option<ProcessSample> {
+pub fn sample(role: RoleKind, pid: u32) -> Option<ProcessSample> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let field = |name: &str| -> Option<f64> {
         let line = status.lines().find(|l| l.starts_with(name))?;

@@ -5,7 +5,7 @@ use super::processes::ProcessSample;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
-use unload_launcher::supervisor::inspect::Role;
+use unload_launcher::supervisor::RoleKind;
 use unload_report::charts::{Chart, Series, save_line_charts};
 
 /// One sample: every process of the faulted run, and the IPC file counts.
@@ -48,7 +48,7 @@ pub fn write_csv(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
 pub fn write_png(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
     let minutes = |s: &Sample| s.t_s / 60.0;
     let per_role = |title: &str, value: fn(&ProcessSample) -> f64| {
-        let mut lines: BTreeMap<Role, Vec<(f64, f64)>> = BTreeMap::new();
+        let mut lines: BTreeMap<RoleKind, Vec<(f64, f64)>> = BTreeMap::new();
         for s in samples {
             for p in &s.processes {
                 lines
@@ -133,7 +133,7 @@ pub struct Growth {
 /// length (`window_s`); roles seen in both windows only.
 pub fn growth(samples: &[Sample], warmup_s: f64, window_s: f64) -> Vec<Growth> {
     let end = samples.last().map_or(0.0, |s| s.t_s);
-    let in_window = |from: f64, role: Role, value: fn(&ProcessSample) -> f64| {
+    let in_window = |from: f64, role: RoleKind, value: fn(&ProcessSample) -> f64| {
         let mut values: Vec<f64> = samples
             .iter()
             .filter(|s| s.t_s >= from && s.t_s < from + window_s)
@@ -141,7 +141,7 @@ pub fn growth(samples: &[Sample], warmup_s: f64, window_s: f64) -> Vec<Growth> {
             .collect();
         unload_sim::bench::median(&mut values)
     };
-    let mut roles: Vec<Role> = samples
+    let mut roles: Vec<RoleKind> = samples
         .iter()
         .flat_map(|s| s.processes.iter().map(|p| p.role))
         .collect();

@@ -35,7 +35,7 @@ fn supported(tops: &Heightmap, at: [f32; 2], half: [f32; 2], rest: f32) -> bool 
     })
 }
 
-pub(super) fn heap(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
+pub(crate) fn heap(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
     let region = scene.region();
     let c = &scene.cartons;
     let back = region.front + c.heap_depth;

@@ -1,14 +1,15 @@
 //! Where the parcels of one episode start, what they weigh and what they look like: one
 //! generator per scene family, each drawing from the episode seed alone.
 
-mod heap;
+pub(crate) mod heap;
 mod heightmap;
 mod looks;
-mod paper;
-mod stacked;
+pub(crate) mod paper;
+pub(crate) mod stacked;
 
 use crate::camera::Look;
 use crate::config::{SceneConfig, SceneFamily};
+use crate::registry::families::Generator;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -61,18 +62,17 @@ impl SceneLayout {
     /// The scene of `scene.family` drawn from `rng` (for `paper` exactly the draws of the
     /// task: the offset d, then one shade per parcel).
     pub fn generate(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Self {
-        let family = match scene.family {
-            SceneFamily::Blend => {
-                let blended: Vec<SceneFamily> = SceneFamily::blended().collect();
+        let family = match scene.family.def().generator {
+            Generator::Blend => {
+                let blended = SceneFamily::blended();
                 blended[rng.random_range(0..blended.len())]
             }
-            family => family,
+            Generator::Parcels(_) => scene.family,
         };
-        let parcels = match family {
-            // (`blend` was resolved to one of the others above.)
-            SceneFamily::Paper | SceneFamily::Blend => paper::wall(scene, rng),
-            SceneFamily::Mixed => stacked::wall(scene, rng),
-            SceneFamily::Messy => heap::heap(scene, rng),
+        let parcels = match family.def().generator {
+            Generator::Parcels(parcels) => parcels(scene, rng),
+            // A blend draws only families that do not blend themselves.
+            Generator::Blend => paper::wall(scene, rng),
         };
         Self { family, parcels }
     }

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 
 /// Draws the episode's offset d, then one shade per parcel; parcel (row k, column j) has
 /// id k * columns + j, so the last one is the top-right parcel.
-pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
+pub(crate) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
     let w = &scene.wall;
     let p = &scene.parcel;
     let offset = w.noise * rng.random::<f32>();

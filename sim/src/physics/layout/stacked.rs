@@ -20,7 +20,7 @@ const SUPPORT: f32 = 0.5;
 /// Cartons start this far above what they rest on (m): never inside it.
 const CLEARANCE: f32 = 0.001;
 
-pub(super) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
+pub(crate) fn wall(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
     let region = scene.region();
     let c = &scene.cartons;
     // How far up the wall is filled along y (closed gaps included): where to try next;

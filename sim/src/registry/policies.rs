@@ -1,0 +1,142 @@
+//! The built-in policies: one list ([`BUILTIN`]), each declared once with its name and
+//! how it is built. To add one, implement [`Policy`] in `sim/src/policy/` and add one
+//! [`PolicyDef`] here (see docs/CONTRIBUTING.md); an extension outside this crate calls
+//! [`PolicyKind::register`] instead.
+
+use std::str::FromStr;
+
+use super::{Entry, Registry};
+use crate::config::ScriptedConfig;
+use crate::policy::{
+    HeuristicPolicy, Policy, RandomPolicy, SafeRandomPolicy, ScriptedPolicy, SearchOracle,
+};
+
+/// A policy, declared once.
+pub struct PolicyDef {
+    /// The name on the command line and in Python.
+    pub name: &'static str,
+    /// What it sees, for help texts.
+    pub about: &'static str,
+    /// It searches copies of the simulator ([`Policy::act_in`]), so it needs the
+    /// simulator itself, not only its observations (Python cannot give it that).
+    pub needs_simulator: bool,
+    /// A policy of this kind; a random one draws from `seed`.
+    pub build: fn(seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy + Send>,
+}
+
+impl Entry for PolicyDef {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+}
+
+static SCRIPTED: PolicyDef = PolicyDef {
+    name: "scripted",
+    about: "privileged: the highest front face in W_I, from the ground-truth segmentation",
+    needs_simulator: false,
+    build: |_, scripted| Box::new(ScriptedPolicy::new(scripted.clone())),
+};
+
+static HEURISTIC: PolicyDef = PolicyDef {
+    name: "heuristic",
+    about: "the observation only: the highest flat face in W_I",
+    needs_simulator: false,
+    build: |_, _| Box::new(HeuristicPolicy),
+};
+
+static ORACLE: PolicyDef = PolicyDef {
+    name: "oracle",
+    about: "privileged: tries candidate picks on copies of the simulator",
+    needs_simulator: true,
+    build: |_, scripted| Box::new(SearchOracle::new(scripted.clone())),
+};
+
+static RANDOM: PolicyDef = PolicyDef {
+    name: "random",
+    about: "a uniform pixel of the image",
+    needs_simulator: false,
+    build: |seed, _| Box::new(RandomPolicy::new(seed)),
+};
+
+static RANDOM_SAFE: PolicyDef = PolicyDef {
+    name: "random-safe",
+    about: "a uniform pixel inside W_I",
+    needs_simulator: false,
+    build: |seed, _| Box::new(SafeRandomPolicy::new(seed)),
+};
+
+/// Every built-in policy, in the order help texts list them.
+pub static BUILTIN: [&PolicyDef; 5] = [&SCRIPTED, &HEURISTIC, &ORACLE, &RANDOM, &RANDOM_SAFE];
+
+static POLICIES: Registry<PolicyDef> = Registry::new("policy", &BUILTIN);
+
+/// A policy by name. Compared by name.
+#[derive(Clone, Copy)]
+pub struct PolicyKind(&'static PolicyDef);
+
+impl PolicyKind {
+    /// `scripted`.
+    pub const SCRIPTED: Self = Self(&SCRIPTED);
+    /// `heuristic`.
+    pub const HEURISTIC: Self = Self(&HEURISTIC);
+    /// `oracle`.
+    pub const ORACLE: Self = Self(&ORACLE);
+    /// `random`.
+    pub const RANDOM: Self = Self(&RANDOM);
+    /// `random-safe`.
+    pub const RANDOM_SAFE: Self = Self(&RANDOM_SAFE);
+
+    /// Every policy: the built-ins, then those registered.
+    pub fn all() -> Vec<Self> {
+        POLICIES.all().into_iter().map(Self).collect()
+    }
+
+    /// Every policy's name, comma separated.
+    pub fn names() -> String {
+        POLICIES.names()
+    }
+
+    /// Adds `def` to the policies (refused if its name is taken); from then on it is
+    /// found by name.
+    pub fn register(def: &'static PolicyDef) -> anyhow::Result<Self> {
+        POLICIES.register(def, |_, _| None)?;
+        Ok(Self(def))
+    }
+
+    /// A policy of this kind; the random ones draw from `seed`.
+    pub fn build(self, seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy + Send> {
+        (self.0.build)(seed, scripted)
+    }
+
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        self.0.name
+    }
+
+    /// Its declaration.
+    pub fn def(self) -> &'static PolicyDef {
+        self.0
+    }
+}
+
+impl PartialEq for PolicyKind {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.name == other.0.name
+    }
+}
+
+impl Eq for PolicyKind {}
+
+impl std::fmt::Debug for PolicyKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.0.name)
+    }
+}
+
+impl FromStr for PolicyKind {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> anyhow::Result<Self> {
+        POLICIES.find(s).map(Self)
+    }
+}
