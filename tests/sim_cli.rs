@@ -220,7 +220,7 @@ fn scene_families_run_from_the_command_line_and_unknown_ones_are_refused() {
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
-        stderr.contains("unknown scene family") && stderr.contains("--scene"),
+        stderr.contains("'tidy'") && stderr.contains("possible values: paper, mixed, messy, blend"),
         "{stderr}"
     );
 }
@@ -245,23 +245,32 @@ fn reach_map_writes_a_png_and_counts() {
     assert!(dir.join("reach_seed3.png").is_file());
 }
 
-#[test]
-fn generalize_writes_the_baselines_table_and_plot() {
-    let dir = std::env::temp_dir().join(format!("unload-generalize-{}", std::process::id()));
+/// `unload generalize` of `baselines` on one episode of the paper and mixed walls, into
+/// a fresh directory `name`: its cells and its CSV.
+fn generalize(name: &str, baselines: &str) -> (Vec<serde_json::Value>, String, PathBuf) {
+    let dir = std::env::temp_dir().join(format!("unload-{name}-{}", std::process::id()));
     let output = unload(&[
         "generalize",
         "--scenes",
         "paper,mixed",
+        "--baselines",
+        baselines,
         "--episodes",
         "1",
         "--out",
         dir.to_str().unwrap(),
     ]);
     assert_success(&output);
-    let cells = &json_lines(&output)[0];
-    let cells = cells.as_array().unwrap();
-    // Four baselines on each of the two families, no checkpoint.
-    assert_eq!(cells.len(), 8, "{cells:?}");
+    let cells = json_lines(&output)[0].as_array().unwrap().clone();
+    let csv = std::fs::read_to_string(dir.join("generalization.csv")).unwrap();
+    (cells, csv, dir)
+}
+
+#[test]
+fn generalize_writes_the_baselines_table_and_plot() {
+    let (cells, csv, dir) = generalize("generalize", "scripted,heuristic,random-safe");
+    // Three baselines on each of the two families, no checkpoint.
+    assert_eq!(cells.len(), 6, "{cells:?}");
     let scripted_paper = cells
         .iter()
         .find(|c| c["policy"] == "scripted (privileged)" && c["eval_scene"] == "paper")
@@ -271,21 +280,7 @@ fn generalize_writes_the_baselines_table_and_plot() {
         Some(1.0),
         "{scripted_paper}"
     );
-    let csv = std::fs::read_to_string(dir.join("generalization.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 9, "{csv}");
-    // The oracle clears both walls of this seed: the ceiling sits at or above every row.
-    for c in cells {
-        let oracle = cells
-            .iter()
-            .find(|o| {
-                o["policy"] == "oracle (privileged search)" && o["eval_scene"] == c["eval_scene"]
-            })
-            .unwrap();
-        assert!(
-            oracle["picks"].as_f64() >= c["picks"].as_f64(),
-            "{oracle} below {c}"
-        );
-    }
+    assert_eq!(csv.lines().count(), 7, "{csv}");
     assert!(
         csv.lines()
             .nth(1)
@@ -304,6 +299,32 @@ fn generalize_writes_the_baselines_table_and_plot() {
     // The scripted paper episode picks all 42 cubes in about 575 s of simulated time.
     let cases = scripted_paper["cases_per_hour"].as_f64().unwrap();
     assert!((250.0..270.0).contains(&cases), "{scripted_paper}");
+    let error = unload(&["generalize", "--baselines", "nobody"]);
+    assert!(!error.status.success());
+    let stderr = String::from_utf8_lossy(&error.stderr);
+    assert!(
+        stderr.contains("scripted") && stderr.contains("random-safe"),
+        "{stderr}"
+    );
+}
+
+#[test]
+#[ignore = "slow tier (scripts/test.sh --slow): the oracle's search on two walls"]
+fn the_oracle_clears_both_walls_and_sits_at_or_above_every_baseline() {
+    let (cells, _, _) = generalize("generalize-oracle", "scripted,oracle,heuristic,random-safe");
+    assert_eq!(cells.len(), 8, "{cells:?}");
+    for c in &cells {
+        let oracle = cells
+            .iter()
+            .find(|o| {
+                o["policy"] == "oracle (privileged search)" && o["eval_scene"] == c["eval_scene"]
+            })
+            .unwrap();
+        assert!(
+            oracle["picks"].as_f64() >= c["picks"].as_f64(),
+            "{oracle} below {c}"
+        );
+    }
 }
 
 #[test]

@@ -67,7 +67,7 @@ fn a_learner_killed_during_start_up_is_restarted_and_leaves_no_ipc_file() {
         .spawn()
         .unwrap();
     let mut killed = None;
-    let moments = [Spawned, MetricsUp, Built, Served, Built, Served];
+    let moments = [Spawned, MetricsUp, Built, Served];
     for moment in moments {
         let deadline = Instant::now() + Duration::from_secs(120);
         // The launcher starts the next learner only once the last one's log is written

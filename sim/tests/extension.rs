@@ -57,6 +57,7 @@ impl Policy for HighestParcelPixel {
 static HIGHEST: PolicyDef = PolicyDef {
     name: "test-highest-pixel",
     about: "the highest parcel pixel inside W_I",
+    label: "highest pixel (test)",
     needs_simulator: false,
     build: |_, _| Box::new(HighestParcelPixel),
 };

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use unload_actors::generalization::{GeneralizationPlan, run_generalization, write_report};
-use unload_sim::SceneFamily;
+use unload_sim::{PolicyKind, SceneFamily};
 
 /// Arguments of `unload generalize`.
 #[derive(clap::Args)]
@@ -22,6 +22,14 @@ pub struct Args {
         value_parser = super::scene_family()
     )]
     scenes: Vec<SceneFamily>,
+    /// Built-in policies to play beside the checkpoints, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "scripted,oracle,heuristic,random-safe",
+        value_parser = super::policy_kind()
+    )]
+    baselines: Vec<PolicyKind>,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]
     episodes: u64,
@@ -38,6 +46,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let plan = GeneralizationPlan {
         checkpoints: args.checkpoint,
         scenes: args.scenes,
+        baselines: args.baselines,
         episodes: args.episodes,
         first_seed: args.seed,
     };

@@ -24,6 +24,8 @@ pub struct GeneralizationPlan {
     pub checkpoints: Vec<PathBuf>,
     /// The families to evaluate on.
     pub scenes: Vec<SceneFamily>,
+    /// The built-in policies to play beside the checkpoints.
+    pub baselines: Vec<PolicyKind>,
     /// Episodes per (contender, family).
     pub episodes: u64,
     /// Index of the first held-out seed.
@@ -113,13 +115,7 @@ pub fn run_generalization(
             .collect();
         let config = EnvConfig::default().with_scene(scene);
         let mut env = UnloadEnv::new(config.clone())?;
-        let baselines = [
-            ("scripted (privileged)", PolicyKind::SCRIPTED),
-            ("oracle (privileged search)", PolicyKind::ORACLE),
-            ("heuristic", PolicyKind::HEURISTIC),
-            ("random in W_I", PolicyKind::RANDOM_SAFE),
-        ];
-        for (name, kind) in baselines {
+        for &kind in &plan.baselines {
             let summaries = seeds
                 .iter()
                 .map(|&seed| {
@@ -127,7 +123,7 @@ pub fn run_generalization(
                     run_episode(&mut env, policy.as_mut(), seed, |_, _| Ok(()))
                 })
                 .collect::<anyhow::Result<Vec<_>>>()?;
-            let cell = Cell::of(name, scene, &summaries);
+            let cell = Cell::of(kind.def().label, scene, &summaries);
             progress(&cell);
             cells.push(cell);
         }

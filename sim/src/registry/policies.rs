@@ -17,6 +17,8 @@ pub struct PolicyDef {
     pub name: &'static str,
     /// What it sees, for help texts.
     pub about: &'static str,
+    /// How tables and plots name it (`unload generalize`).
+    pub label: &'static str,
     /// It searches copies of the simulator ([`Policy::act_in`]), so it needs the
     /// simulator itself, not only its observations (Python cannot give it that).
     pub needs_simulator: bool,
@@ -33,6 +35,7 @@ impl Entry for PolicyDef {
 static SCRIPTED: PolicyDef = PolicyDef {
     name: "scripted",
     about: "privileged: the highest front face in W_I, from the ground-truth segmentation",
+    label: "scripted (privileged)",
     needs_simulator: false,
     build: |_, scripted| Box::new(ScriptedPolicy::new(scripted.clone())),
 };
@@ -40,6 +43,7 @@ static SCRIPTED: PolicyDef = PolicyDef {
 static HEURISTIC: PolicyDef = PolicyDef {
     name: "heuristic",
     about: "the observation only: the highest flat face in W_I",
+    label: "heuristic",
     needs_simulator: false,
     build: |_, _| Box::new(HeuristicPolicy),
 };
@@ -47,6 +51,7 @@ static HEURISTIC: PolicyDef = PolicyDef {
 static ORACLE: PolicyDef = PolicyDef {
     name: "oracle",
     about: "privileged: tries candidate picks on copies of the simulator",
+    label: "oracle (privileged search)",
     needs_simulator: true,
     build: |_, scripted| Box::new(SearchOracle::new(scripted.clone())),
 };
@@ -54,6 +59,7 @@ static ORACLE: PolicyDef = PolicyDef {
 static RANDOM: PolicyDef = PolicyDef {
     name: "random",
     about: "a uniform pixel of the image",
+    label: "random",
     needs_simulator: false,
     build: |seed, _| Box::new(RandomPolicy::new(seed)),
 };
@@ -61,6 +67,7 @@ static RANDOM: PolicyDef = PolicyDef {
 static RANDOM_SAFE: PolicyDef = PolicyDef {
     name: "random-safe",
     about: "a uniform pixel inside W_I",
+    label: "random in W_I",
     needs_simulator: false,
     build: |seed, _| Box::new(SafeRandomPolicy::new(seed)),
 };
