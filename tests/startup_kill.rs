@@ -1,7 +1,7 @@
 //! A learner killed with -9 at moments of its start-up (before it opens anything, once
 //! its metrics endpoint is up, once it is built and opens its iceoryx2 node, and once the
 //! replay has served it) is restarted each time, the run completes, and it leaves no
-//! file in /dev/shm or /tmp/iceoryx2. Its own test binary: the IPC-file check is global.
+//! file of its own in /dev/shm or /tmp/iceoryx2.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 
 use unload_launcher::supervisor::RoleKind;
 use unload_launcher::supervisor::inspect::{ipc_files, run_processes};
+use unload_launcher::training_config::TrainConfig;
+use unload_replay::transport::ipc::IpcNamespace;
 
 mod common;
 
@@ -97,7 +99,18 @@ fn a_learner_killed_during_start_up_is_restarted_and_leaves_no_ipc_file() {
         serde_json::from_str(stdout.lines().last().unwrap_or_default()).unwrap();
     assert_eq!(summary["complete"], true, "{summary}");
     assert_eq!(summary["restarts"]["learner"], moments.len(), "{summary}");
-    let left: Vec<String> = ipc_files().difference(&before).cloned().collect();
+    // Other tests may run beside this one, each in a namespace of its own: what must
+    // not be left is a file of this run's namespace, or of none.
+    let config = TrainConfig::from_path(&out.join("config.toml")).unwrap();
+    let namespace = IpcNamespace::of(&config.replay.service);
+    let left: Vec<String> = ipc_files()
+        .difference(&before)
+        .filter(|f| {
+            let path = Path::new(f.as_str());
+            namespace.holds(path) || IpcNamespace::owning(path).is_none()
+        })
+        .cloned()
+        .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
     std::fs::remove_dir_all(&out).unwrap();
 }

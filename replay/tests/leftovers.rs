@@ -89,32 +89,34 @@ fn a_killed_replay_leaves_files_only_in_its_namespace_and_their_removal_takes_th
     set_log_level(LogLevel::Error);
     let (killed, alive) = (name("killed"), name("alive"));
     let other = IpcServer::bind(&config(&alive)).unwrap();
+    let alive_files: Vec<PathBuf> = {
+        let alive = IpcNamespace::of(&config(&alive).service);
+        ipc_files().into_iter().filter(|p| alive.holds(p)).collect()
+    };
+    assert!(!alive_files.is_empty(), "a live replay has files");
     let before = ipc_files();
     kill_a_replay_of(&killed);
+    // Other tests may run beside this one, each in a namespace of its own: a file of no
+    // namespace is what must not appear.
     let left: BTreeSet<PathBuf> = ipc_files().difference(&before).cloned().collect();
-    assert!(!left.is_empty(), "a replay killed with -9 left no file");
-
     let namespace = IpcNamespace::of(&config(&killed).service);
-    let shm = Path::new("/dev/shm");
-    let outside: Vec<_> = left
+    let mine: Vec<&PathBuf> = left.iter().filter(|p| namespace.holds(p)).collect();
+    assert!(!mine.is_empty(), "a replay killed with -9 left no file");
+    let outside: Vec<&PathBuf> = left
         .iter()
-        .filter(|path| {
-            let in_shm = path.parent() == Some(shm)
-                && path
-                    .file_name()
-                    .unwrap()
-                    .to_string_lossy()
-                    .starts_with(namespace.file_prefix());
-            !in_shm && !path.starts_with(namespace.root())
-        })
+        .filter(|p| IpcNamespace::owning(p).is_none())
         .collect();
-    assert!(outside.is_empty(), "outside {namespace:?}: {outside:?}");
+    assert!(outside.is_empty(), "outside any namespace: {outside:?}");
 
-    assert_eq!(namespace.remove().unwrap(), left.len());
-    assert_eq!(
-        ipc_files(),
-        before,
-        "the removal took more or less than the killed replay's files"
+    assert_eq!(namespace.remove().unwrap(), mine.len());
+    let now = ipc_files();
+    assert!(
+        !now.iter().any(|p| namespace.holds(p)),
+        "the removal left some of the killed replay's files"
+    );
+    assert!(
+        alive_files.iter().all(|p| now.contains(p)),
+        "the removal took the live replay's files"
     );
     drop(other);
     IpcNamespace::of(&config(&alive).service).remove().unwrap();

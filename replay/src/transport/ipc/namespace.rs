@@ -86,6 +86,35 @@ impl IpcNamespace {
         quiet && listed.is_ok() && !live
     }
 
+    /// Whether `path` (in /dev/shm or under iceoryx2's root) is one of its files.
+    pub fn holds(&self, path: &Path) -> bool {
+        let in_shm = path.parent() == Some(Path::new(SHARED_MEMORY))
+            && path
+                .file_name()
+                .is_some_and(|name| name.to_string_lossy().starts_with(&self.prefix));
+        in_shm || path.starts_with(&self.root)
+    }
+
+    /// The namespace the file `path` (in /dev/shm or under iceoryx2's root) belongs to,
+    /// if any: what a test that runs beside others checks its own leftovers by.
+    pub fn owning(path: &Path) -> Option<Self> {
+        let tag = if path.parent() == Some(Path::new(SHARED_MEMORY)) {
+            let name = path.file_name()?.to_string_lossy().into_owned();
+            let global = Config::global_config().global.prefix.to_string();
+            name.strip_prefix(&global)?.get(..13)?.to_string()
+        } else {
+            let inside = path.strip_prefix(iceoryx2_root()).ok()?;
+            inside
+                .components()
+                .next()?
+                .as_os_str()
+                .to_string_lossy()
+                .into_owned()
+        };
+        let namespace = Self::is_tag(&tag).then(|| Self::tagged(&tag))?;
+        namespace.holds(path).then_some(namespace)
+    }
+
     /// The directory of its nodes and service descriptions.
     pub fn root(&self) -> &Path {
         &self.root
