@@ -91,17 +91,6 @@ pub struct BatchHeader {
     /// Episode ends inserted over the replay's lifetime.
     pub episodes: u64,
 }
-
-/// Header of a weights payload on `weights`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
-#[repr(C)]
-pub struct WeightsHeader {
-    /// Version of the weights (learner updates when exported).
-    pub version: u64,
-    /// CRC-32 of the payload bytes.
-    pub checksum: u64,
-}
-
 /// One sampled transition in shared memory.
 #[derive(Clone, Copy, Debug, ZeroCopySend)]
 #[repr(C)]

@@ -1,10 +1,11 @@
 //! iceoryx2 transport between processes: zero-copy shared-memory payloads of
-//! [`Transition`]s (actors -> service), [`messages::BatchItem`]s (service -> learner)
-//! and weights (learner -> actors), one file per end:
+//! [`Transition`]s (actors -> service) and [`messages::BatchItem`]s (service -> learner),
+//! one file per end:
 //! - [`IpcSink`]: an actor's end; reconnects when the replay restarts;
 //! - [`IpcLearner`]: the learner's end; re-sends its request after a replay restart;
 //! - [`IpcServer`]: the replay service's end; refuses peers with another config;
-//! - [`IpcWeightsPublisher`] / [`IpcWeightsSubscriber`]: the newest weights, versioned;
+//! - [`LatestTopic`]: a channel of the run's own beside the replay's services (the
+//!   weights travel on one, in `unload-launcher`);
 //! - [`IpcNamespace`]: the files of one `service.name`, removable as a whole;
 //! - `services`: the services under the prefix `service.name`, all with explicit limits;
 //! - `dead_nodes`: the cleanup of killed peers' nodes, those iceoryx2 misses included.
@@ -21,19 +22,19 @@
 //! `repr(C)` payload) is trusted.
 
 mod dead_nodes;
+mod latest;
 mod learner;
 pub mod messages;
 mod namespace;
 mod server;
 mod services;
 mod sink;
-mod weights;
 
+pub use latest::LatestTopic;
 pub use learner::IpcLearner;
 pub use namespace::IpcNamespace;
 pub use server::IpcServer;
 pub use sink::IpcSink;
-pub use weights::{IpcWeightsPublisher, IpcWeightsSubscriber};
 
 use iceoryx2::prelude::*;
 
@@ -41,7 +42,8 @@ use crate::config::ReplayConfig;
 use crate::fnv1a;
 use crate::{MASK_WORDS, OBS_BYTES, Transition};
 
-type Svc = ipc_threadsafe::Service;
+/// The iceoryx2 service type of every end (thread-safe ports).
+pub type Svc = ipc_threadsafe::Service;
 
 /// How peers use the services (2: every sender notifies the receiver's wake event),
 /// part of the fingerprint: a peer of another build that would not wake the replay is

@@ -22,9 +22,7 @@ use iceoryx2::service::port_factory::event::PortFactory as Event;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSub;
 use iceoryx2::service::port_factory::publisher::PortFactoryPublisher;
 
-use super::messages::{
-    Ack, BatchHeader, BatchItem, ChunkHeader, PriorityUpdate, RequestMsg, WeightsHeader,
-};
+use super::messages::{Ack, BatchHeader, BatchItem, ChunkHeader, PriorityUpdate, RequestMsg};
 use super::{IpcNamespace, Svc};
 use crate::Transition;
 use crate::config::ServiceConfig;
@@ -46,8 +44,6 @@ pub(super) struct Services {
     pub updates: PubSub<Svc, [PriorityUpdate], ()>,
     /// Service -> learner: one batch per request.
     pub batches: PubSub<Svc, [BatchItem], BatchHeader>,
-    /// Learner -> actors: the newest acting weights (lossy, history of one).
-    pub weights: PubSub<Svc, [u8], WeightsHeader>,
     /// Actors and learner -> service: "something was sent to you".
     pub replay_wake: Wake,
     /// Service -> learner: "a batch was sent".
@@ -63,19 +59,19 @@ fn name(config: &ServiceConfig, topic: &str) -> anyhow::Result<ServiceName> {
 }
 
 /// Peer and queue limits of one service.
-struct Limits {
+pub(super) struct Limits {
     /// Lossy: a full subscriber queue drops its oldest sample instead of blocking.
-    safe_overflow: bool,
-    publishers: usize,
-    subscribers: usize,
+    pub safe_overflow: bool,
+    pub publishers: usize,
+    pub subscribers: usize,
     /// Samples a subscriber queues.
-    buffer: usize,
+    pub buffer: usize,
     /// Samples a late subscriber gets at once.
-    history: usize,
+    pub history: usize,
 }
 
 impl Limits {
-    fn lossless(publishers: usize, subscribers: usize, buffer: usize) -> Self {
+    pub fn lossless(publishers: usize, subscribers: usize, buffer: usize) -> Self {
         Self {
             safe_overflow: false,
             publishers,
@@ -89,7 +85,7 @@ impl Limits {
 /// Opens or creates the service `topic` of `config` with `limits` (room for every
 /// actor's node); `open` is the builder's `open_or_create`, which iceoryx2 defines
 /// apart for slices.
-fn open_topic<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
+pub(super) fn open_topic<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
     node: &Node<Svc>,
     config: &ServiceConfig,
     topic: &str,
@@ -105,7 +101,7 @@ fn open_topic<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
         .enable_safe_overflow(limits.safe_overflow)
         .max_publishers(limits.publishers)
         .max_subscribers(limits.subscribers)
-        // Each actor and the learner open two nodes (transitions, weights).
+        // Each actor and the learner open two nodes (the replay's services, the weights).
         .max_nodes(2 * (config.max_actors + SPARE))
         .history_size(limits.history)
         .subscriber_max_buffer_size(limits.buffer)
@@ -216,21 +212,27 @@ pub(super) fn resend_until_answered<T>(
     })
 }
 
+/// A node of `config`'s namespace, with the dead nodes there cleaned up.
+pub(super) fn open_node(config: &ServiceConfig) -> anyhow::Result<Node<Svc>> {
+    // iceoryx2 warns at every process start that it uses its default config; errors
+    // still show, and IOX2_LOG_LEVEL overrides.
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| set_log_level_from_env_or(LogLevel::Error));
+    let node = NodeBuilder::new()
+        .config(&IpcNamespace::of(config).iceoryx2_config()?)
+        // Signals are the process's business (see `crate::Shutdown`): iceoryx2's own
+        // handling swallows SIGTERM after the first wait.
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .context("cannot create an iceoryx2 node (is /dev/shm writable?)")?;
+    // What iceoryx2 did on creation: a restarted peer finds the old one's slots free.
+    super::dead_nodes::cleanup_dead_nodes(&node, node.config().global.creation_timeout);
+    Ok(node)
+}
+
 impl Services {
     pub fn open(config: &ServiceConfig) -> anyhow::Result<Self> {
-        // iceoryx2 warns at every process start that it uses its default config;
-        // errors still show, and IOX2_LOG_LEVEL overrides.
-        static QUIET: std::sync::Once = std::sync::Once::new();
-        QUIET.call_once(|| set_log_level_from_env_or(LogLevel::Error));
-        let node = NodeBuilder::new()
-            .config(&IpcNamespace::of(config).iceoryx2_config()?)
-            // Signals are the process's business (see `crate::Shutdown`): iceoryx2's
-            // own handling swallows SIGTERM after the first wait.
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Svc>()
-            .context("cannot create an iceoryx2 node (is /dev/shm writable?)")?;
-        // What iceoryx2 did on creation: a restarted peer finds the old one's slots free.
-        super::dead_nodes::cleanup_dead_nodes(&node, node.config().global.creation_timeout);
+        let node = open_node(config)?;
         let actors = config.max_actors + SPARE;
         let lossy = |publishers, subscribers, buffer| Limits {
             safe_overflow: true,
@@ -266,16 +268,6 @@ impl Services {
                 config,
                 "batches",
                 Limits::lossless(SPARE, SPARE, 4),
-                |b| b.open_or_create(),
-            )?,
-            weights: open_topic::<[u8], WeightsHeader>(
-                &node,
-                config,
-                "weights",
-                Limits {
-                    history: 1,
-                    ..lossy(SPARE, actors, 1)
-                },
                 |b| b.open_or_create(),
             )?,
             replay_wake: Wake::open(&node, config, "wake/replay")?,

@@ -1,14 +1,16 @@
 //! Weights between processes over iceoryx2: the learner publishes each version as one
-//! shared-memory payload; actors decode it straight into their network's tensors. A corrupt or
-//! mismatched payload is refused and the actor keeps its weights.
+//! shared-memory payload ([`channel`]); actors decode it straight into their network's
+//! tensors. A corrupt or mismatched payload is refused and the actor keeps its weights.
+
+pub mod channel;
 
 use std::sync::Arc;
 
 use anyhow::Context;
+use channel::{IpcWeightsPublisher, IpcWeightsSubscriber};
 use unload_actors::policy::ActorPolicy;
 use unload_networks::{EncodedWeights, PolicyWeights, WireFormat};
 use unload_replay::ServiceConfig;
-use unload_replay::transport::ipc::{IpcWeightsPublisher, IpcWeightsSubscriber};
 
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
 

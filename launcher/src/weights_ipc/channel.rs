@@ -1,32 +1,44 @@
 //! The newest acting weights, learner -> actors, as one versioned shared-memory
-//! payload of bytes (the format is the learner's; this end only moves and checks it).
-//! Lossy with a history of one: a slow or dead actor never blocks the learner, and an
-//! actor that joins late gets the newest version at once.
+//! payload of bytes on the run's `weights` topic (the format is the networks'; this end
+//! only moves and checks it). Lossy with a history of one ([`LatestTopic`]): a slow or
+//! dead actor never blocks the learner, and an actor that joins late gets the newest
+//! version at once.
 
 use std::mem::MaybeUninit;
 
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::ZeroCopySend;
+use unload_replay::ServiceConfig;
+use unload_replay::transport::ipc::{LatestTopic, Svc};
 
-use super::Svc;
-use super::messages::WeightsHeader;
-use super::services::Services;
-use crate::config::ServiceConfig;
+/// The topic under the replay's `service.name`.
+const TOPIC: &str = "weights";
+
+/// Header of a weights payload.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct WeightsHeader {
+    /// Version of the weights (learner updates when exported).
+    pub version: u64,
+    /// CRC-32 of the payload bytes.
+    pub checksum: u64,
+}
 
 /// The learner's end.
 pub struct IpcWeightsPublisher {
-    services: Services,
+    topic: LatestTopic<WeightsHeader>,
     /// Created at the first publish, sized for that payload (the network's size is
     /// fixed for a run).
     publisher: Option<Publisher<Svc, [u8], WeightsHeader>>,
 }
 
 impl IpcWeightsPublisher {
-    /// Opens the `weights` service of the replay named in `config`.
+    /// Opens the weights topic of the replay named in `config`.
     pub fn open(config: &ServiceConfig) -> anyhow::Result<Self> {
         Ok(Self {
-            services: Services::open(config)?,
+            topic: LatestTopic::open(config, TOPIC)?,
             publisher: None,
         })
     }
@@ -58,19 +70,7 @@ impl IpcWeightsPublisher {
         write: impl FnOnce(&mut [MaybeUninit<u8>]) -> u32,
     ) -> anyhow::Result<()> {
         if self.publisher.is_none() {
-            let publisher = self
-                .services
-                .weights
-                .publisher_builder()
-                .initial_max_slice_len(len)
-                .max_loaned_samples(1)
-                .create()
-                .map_err(|e| {
-                    anyhow::anyhow!(
-                        "cannot publish weights: {e:?} (another learner on this replay?)"
-                    )
-                })?;
-            self.publisher = Some(publisher);
+            self.publisher = Some(self.topic.publisher(len)?);
         }
         let publisher = self.publisher.as_ref().expect("created above");
         let mut sample = publisher
@@ -96,26 +96,17 @@ impl IpcWeightsPublisher {
 
 /// An actor's (or evaluator's) end.
 pub struct IpcWeightsSubscriber {
-    _services: Services,
+    _topic: LatestTopic<WeightsHeader>,
     subscriber: Subscriber<Svc, [u8], WeightsHeader>,
 }
 
 impl IpcWeightsSubscriber {
-    /// Subscribes to the `weights` service of the replay named in `config`.
+    /// Subscribes to the weights topic of the replay named in `config`.
     pub fn open(config: &ServiceConfig) -> anyhow::Result<Self> {
-        let services = Services::open(config)?;
-        let subscriber = services
-            .weights
-            .subscriber_builder()
-            .buffer_size(1)
-            .create()
-            .map_err(|e| {
-                anyhow::anyhow!(
-                    "cannot subscribe to weights: {e:?} (more than service.max_actors actors?)"
-                )
-            })?;
+        let topic = LatestTopic::open(config, TOPIC)?;
+        let subscriber = topic.subscriber()?;
         Ok(Self {
-            _services: services,
+            _topic: topic,
             subscriber,
         })
     }
