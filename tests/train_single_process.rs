@@ -109,8 +109,8 @@ fn first_run(test: &str) -> (TrainSummary, RunOptions) {
 }
 
 #[test]
-#[ignore = "slow tier (scripts/test.sh --slow): a learning-quality threshold"]
-fn a_short_run_ranks_successful_picks_above_failed_ones() {
+#[ignore = "slow tier (scripts/test.sh --slow): learning- and numeric-quality thresholds"]
+fn a_short_run_ranks_successful_picks_above_failed_ones_and_bf16_keeps_its_targets() {
     let (first, options) = first_run("train-learns");
     let out = options.out.clone();
     let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
@@ -144,6 +144,35 @@ fn a_short_run_ranks_successful_picks_above_failed_ones() {
          trained, {auc_untrained:.3} untrained",
         probes.len()
     );
+    // `unload bench precision` compares bf16 with fp32 on the run's weights and replay
+    // (its config only for the replay's capacity and alpha).
+    let config_path = out.join("run.toml");
+    let resumed_config = test_config(first.env_steps);
+    std::fs::write(&config_path, resumed_config.to_toml().unwrap()).unwrap();
+    let precision = std::process::Command::new(env!("CARGO_BIN_EXE_unload"))
+        .args(["bench", "precision", "--batches", "2", "--json", "--run"])
+        .arg(&out)
+        .arg("--config")
+        .arg(&config_path)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&precision.stdout);
+    assert!(
+        precision.status.success(),
+        "{}",
+        String::from_utf8_lossy(&precision.stderr)
+    );
+    let effect: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(effect["transitions"], 2 * resumed_config.learner.batch_size);
+    // bf16 keeps 8 mantissa bits: targets within 1 %, most priority pairs in order.
+    let relative =
+        effect["mean_target_error"].as_f64().unwrap() / effect["mean_abs_target"].as_f64().unwrap();
+    assert!(relative > 0.0 && relative < 0.01, "{effect}");
+    assert!(
+        effect["priority_order_agreement"].as_f64().unwrap() > 0.5,
+        "{effect}"
+    );
+
     std::fs::remove_dir_all(&out).unwrap();
 }
 
@@ -198,35 +227,6 @@ fn short_run_writes_metrics_and_resumes() {
     assert!(
         frames.join("episode000.gif").is_file() && frames.join("episode000_full.png").is_file()
     );
-    // `unload bench precision` compares bf16 with fp32 on the run's weights and replay
-    // (its config only for the replay's capacity and alpha).
-    let config_path = out.join("resumed.toml");
-    let resumed_config = test_config(first.env_steps + 40);
-    std::fs::write(&config_path, resumed_config.to_toml().unwrap()).unwrap();
-    let precision = std::process::Command::new(env!("CARGO_BIN_EXE_unload"))
-        .args(["bench", "precision", "--batches", "2", "--json", "--run"])
-        .arg(&out)
-        .arg("--config")
-        .arg(&config_path)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&precision.stdout);
-    assert!(
-        precision.status.success(),
-        "{}",
-        String::from_utf8_lossy(&precision.stderr)
-    );
-    let effect: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
-    assert_eq!(effect["transitions"], 2 * resumed_config.learner.batch_size);
-    // bf16 keeps 8 mantissa bits: targets within 1 %, most priority pairs in order.
-    let relative =
-        effect["mean_target_error"].as_f64().unwrap() / effect["mean_abs_target"].as_f64().unwrap();
-    assert!(relative > 0.0 && relative < 0.01, "{effect}");
-    assert!(
-        effect["priority_order_agreement"].as_f64().unwrap() > 0.5,
-        "{effect}"
-    );
-
     let missing = std::process::Command::new(env!("CARGO_BIN_EXE_unload"))
         .args(["eval", "--checkpoint"])
         .arg(out.join("no-such-checkpoint"))
