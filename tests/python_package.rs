@@ -48,6 +48,11 @@ fn run_suite(dir: &str) {
     assert_success(&format!("python -m unittest (sim-py/{dir})"), &output);
     let report = String::from_utf8_lossy(&output.stderr);
     assert!(report.contains("OK"), "{report}");
+    let ran: usize = report
+        .lines()
+        .find_map(|l| l.strip_prefix("Ran ")?.split(' ').next()?.parse().ok())
+        .unwrap_or(0);
+    assert!(ran > 0, "no test ran in sim-py/{dir}: {report}");
     assert!(
         !report.contains("skipped"),
         "no test may be skipped: {report}"

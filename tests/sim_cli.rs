@@ -310,7 +310,7 @@ fn generalize_writes_the_baselines_table_and_plot() {
 
 #[test]
 #[ignore = "slow tier (scripts/test.sh --slow): the oracle's search on two walls"]
-fn the_oracle_clears_both_walls_and_sits_at_or_above_every_baseline() {
+fn the_oracle_sits_at_or_above_every_baseline_on_both_walls() {
     let (cells, _, _) = generalize("generalize-oracle", "scripted,oracle,heuristic,random-safe");
     assert_eq!(cells.len(), 8, "{cells:?}");
     for c in &cells {

@@ -56,12 +56,14 @@ fn reading(out: &Path, moment: Moment) -> f64 {
 fn a_learner_killed_during_start_up_is_restarted_and_leaves_no_ipc_file() {
     use Moment::*;
     let before = ipc_files();
-    let out = std::env::temp_dir().join(format!("unload-startup-kill-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let dir = common::fresh_dir("startup-kill");
+    let (config, out) = (dir.join("train.toml"), dir.join("run"));
+    std::fs::write(&config, common::small_quick_config(|_| {})).unwrap();
     let launcher = Command::new(env!("CARGO_BIN_EXE_unload"))
         .args([
-            "train", "--actors", "2", "--preset", "quick", "--steps", "300", "--json",
+            "train", "--actors", "2", "--steps", "150", "--json", "--config",
         ])
+        .arg(&config)
         .arg("--out")
         .arg(&out)
         .stdout(Stdio::piped())
@@ -73,7 +75,9 @@ fn a_learner_killed_during_start_up_is_restarted_and_leaves_no_ipc_file() {
     for moment in moments {
         let deadline = Instant::now() + Duration::from_secs(120);
         // The launcher starts the next learner only once the last one's log is written
-        // whole, so what the log shows from here on is this incarnation's.
+        // whole, so what the log shows from here on is this incarnation's: it is read
+        // within a millisecond of the process appearing, long before a new process has
+        // loaded libtorch and printed its first line.
         let pid = loop {
             match learner_pid(&out) {
                 Some(pid) if Some(pid) != killed => break pid,
@@ -112,5 +116,5 @@ fn a_learner_killed_during_start_up_is_restarted_and_leaves_no_ipc_file() {
         .cloned()
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
-    std::fs::remove_dir_all(&out).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -34,7 +34,7 @@ pub const PRESETS: [Preset; 4] = [
     },
     Preset {
         name: "quick",
-        about: "shows learning on a 2-core CPU in about 10 minutes",
+        about: "shows learning on a 2-core CPU within 15 minutes",
         text: include_str!("../../assets/train/quick.toml"),
     },
     Preset {
@@ -348,10 +348,10 @@ mod tests {
         small.batch_size = 4;
         small.precision = unload_networks::Precision::Fp32;
         let fixture: LearnerConfig =
-            toml::from_str(include_str!("../../learner/tests/small_learner.toml")).unwrap();
+            toml::from_str(include_str!("../../networks/tests/small_learner.toml")).unwrap();
         assert_eq!(
             fixture, small,
-            "learner/tests/small_learner.toml drifted from quick"
+            "networks/tests/small_learner.toml drifted from quick"
         );
         // Keys a preset leaves out keep assets/replay.toml's values.
         let defaults = unload_replay::ReplayConfig::default().service;

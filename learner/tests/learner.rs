@@ -14,9 +14,10 @@ use unload_networks::{
 use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
 use unload_types::{Batch, Transition, WorkspaceMask};
 
-/// The quick preset's learner on width / 16, batch 4, fp32 (`small_learner.toml`).
+/// The quick preset's learner on width / 16, batch 4, fp32 (`networks/tests/small_learner.toml`).
 fn small_config() -> LearnerConfig {
-    let config: LearnerConfig = toml::from_str(include_str!("small_learner.toml")).unwrap();
+    let config: LearnerConfig =
+        toml::from_str(include_str!("../../networks/tests/small_learner.toml")).unwrap();
     config.validate().unwrap();
     config
 }

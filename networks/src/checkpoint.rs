@@ -444,7 +444,7 @@ mod tests {
         before: &mut dyn FnMut(&str) -> anyhow::Result<()>,
     ) -> anyhow::Result<()> {
         let config: LearnerConfig =
-            toml::from_str(include_str!("../../learner/tests/small_learner.toml")).unwrap();
+            toml::from_str(include_str!("../tests/small_learner.toml")).unwrap();
         let params = Architecture::new(config.network).init_params(updates);
         let zeros: Vec<Tensor> = params.iter().map(Tensor::zeros_like).collect();
         let state = LearnerState {

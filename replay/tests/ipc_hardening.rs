@@ -8,7 +8,7 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use iceoryx2::prelude::*;
 use unload_replay::transport::ipc::messages::{
@@ -22,8 +22,9 @@ use unload_replay::{
     ReplayService, Shutdown, Transition, TransitionSink, WorkspaceMask,
 };
 
-/// Upper bound of every wait; the conditions normally hold within milliseconds.
-const TIMEOUT: Duration = Duration::from_secs(10);
+mod common;
+use common::{TIMEOUT, wait_until};
+
 /// How long one `sample_into` waits inside a polling loop.
 const POLL: Duration = Duration::from_millis(100);
 
@@ -59,15 +60,6 @@ fn transitions(steps: std::ops::Range<u16>) -> Vec<Transition> {
             }
         })
         .collect()
-}
-
-/// Polls `done` until it holds; fails the test after [`TIMEOUT`].
-fn wait_until(what: &str, mut done: impl FnMut() -> bool) {
-    let deadline = Instant::now() + TIMEOUT;
-    while !done() {
-        assert!(Instant::now() < deadline, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(2));
-    }
 }
 
 /// A replay service bound to `config` and run on a thread until [`Served::stop`]

@@ -12,6 +12,9 @@ use unload_replay::{
     TransitionSink, WorkspaceMask,
 };
 
+mod common;
+use common::wait_until;
+
 fn transition(actor: u32, step: u16) -> Transition {
     let mut obs = [0u8; OBS_BYTES];
     obs[..4].copy_from_slice(&actor.to_le_bytes());
@@ -38,15 +41,6 @@ fn config(extra: &str) -> ReplayConfig {
         "[service]\nsnapshot_path = \"\"\nmax_batch = 8\nmax_actors = 4\nactor_chunk = 4\nactor_queue = 4\n{extra}"
     ))
     .unwrap()
-}
-
-/// Polls `ready` every millisecond until it holds, or panics with `what` after 10 s.
-fn wait_until(what: &str, mut ready: impl FnMut() -> bool) {
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while !ready() {
-        assert!(Instant::now() < deadline, "timed out waiting until {what}");
-        std::thread::sleep(Duration::from_millis(1));
-    }
 }
 
 #[test]

@@ -49,11 +49,12 @@ impl Policy {
             .parse()
             .map_err(|e: anyhow::Error| PyValueError::new_err(e.to_string()))?;
         if kind.def().needs_simulator {
-            return Err(PyValueError::new_err(
-                "the oracle searches copies of the simulator, which the Python package does \
-                 not hand to a policy: run it with `unload sim --policy oracle` or `unload \
-                 generalize`",
-            ));
+            let name = kind.name();
+            return Err(PyValueError::new_err(format!(
+                "the {name} policy searches copies of the simulator, which the Python package \
+                 does not hand to a policy: run it with `unload sim --policy {name}` or \
+                 `unload generalize`"
+            )));
         }
         Ok(Self {
             kind,

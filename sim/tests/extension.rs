@@ -107,6 +107,18 @@ fn a_family_and_a_policy_registered_from_outside_are_played_found_and_blended() 
     };
     let error = SceneFamily::register(&CLASH).unwrap_err().to_string();
     assert!(error.contains("seed id 1 is \"mixed\"'s"), "{error}");
+    static OUT_OF_RANGE: FamilyDef = FamilyDef {
+        name: "test-out-of-range",
+        seed_id: 128,
+        about: "its held-out seeds would be paper's",
+        paper_cup: true,
+        blends: false,
+        generator: Generator::Parcels(tower),
+    };
+    let error = SceneFamily::register(&OUT_OF_RANGE)
+        .unwrap_err()
+        .to_string();
+    assert!(error.contains("not below 128"), "{error}");
     let error = PolicyKind::register(&HIGHEST).unwrap_err().to_string();
     assert!(error.contains("registered already"), "{error}");
 }

@@ -61,7 +61,7 @@ pub struct ConfigArgs {
     /// A training config file (TOML, see assets/train/); overrides --preset.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Built-in preset.
+    /// Built-in preset (or --config FILE).
     #[arg(long, default_value = "paper", value_parser = super::preset())]
     preset: String,
 }

@@ -29,16 +29,18 @@ pub enum Generator {
 pub struct FamilyDef {
     /// The name in configs, on the command line and in Python.
     pub name: &'static str,
-    /// Its stable id: bits 56..63 of its held-out seeds ([`crate::seeds::held_out`]).
-    /// A new family takes a new id; an id is never reused or changed, so evaluation
-    /// seeds stay comparable across versions.
+    /// Its stable id, below 128: bits 56..62 of its held-out seeds
+    /// ([`crate::seeds::held_out`]; bit 63 marks a seed held out). A new family takes a
+    /// new id; an id is never reused or changed, so evaluation seeds stay comparable
+    /// across versions.
     pub seed_id: u64,
     /// One line for the help text.
     pub about: &'static str,
     /// Unloaded with the paper's single cup (`[tool.cup]`) rather than the pad
     /// (`[tool.pad]`).
     pub paper_cup: bool,
-    /// Whether `blend` draws it.
+    /// Whether `blend` draws it. (A new family that blends changes which family every
+    /// `blend` episode draws, held-out ones included.)
     pub blends: bool,
     /// How its scenes are drawn.
     pub generator: Generator,
@@ -116,10 +118,23 @@ impl SceneFamily {
         FAMILIES.names()
     }
 
-    /// Adds `def` to the families (refused if its name or seed id is taken); from then
-    /// on it is found by name in configs, drawn by `blend` if it blends, and evaluated
-    /// on its own held-out seeds.
+    /// Adds `def` to the families of this process (refused if its name or seed id is
+    /// taken, its seed id is 128 or more, or it blends a blend); from then on it is found
+    /// by name in configs, drawn by `blend` if it blends, and evaluated on its own
+    /// held-out seeds. Only in this process: the roles of a multi-process run find only
+    /// the families they register themselves.
     pub fn register(def: &'static FamilyDef) -> anyhow::Result<Self> {
+        anyhow::ensure!(
+            def.seed_id < 128,
+            "cannot register scene family {:?}: seed id {} is not below 128",
+            def.name,
+            def.seed_id
+        );
+        anyhow::ensure!(
+            !(def.blends && matches!(def.generator, Generator::Blend)),
+            "cannot register scene family {:?}: a blend cannot blend into another",
+            def.name
+        );
         FAMILIES.register(def, |other, new| {
             (other.seed_id == new.seed_id)
                 .then(|| format!("seed id {} is {:?}'s", new.seed_id, other.name))

@@ -98,11 +98,6 @@ impl PolicyKind {
         POLICIES.all().into_iter().map(Self).collect()
     }
 
-    /// Every policy's name, comma separated.
-    pub fn names() -> String {
-        POLICIES.names()
-    }
-
     /// Adds `def` to the policies (refused if its name is taken); from then on it is
     /// found by name.
     pub fn register(def: &'static PolicyDef) -> anyhow::Result<Self> {
