@@ -37,8 +37,6 @@ const FETCHES: usize = 5;
 const WAIT: Duration = Duration::from_secs(60);
 /// Id of the first sender (above every local actor id of the config).
 const FIRST_ID: u32 = 100;
-/// `rate_limiter.min_size`: never reached, nothing samples.
-const NO_SAMPLING: usize = 1_000_000_000;
 
 /// One transport's figures.
 struct Figures {
@@ -65,7 +63,8 @@ impl Figures {
 fn config(name: &str) -> anyhow::Result<TrainConfig> {
     let mut config = TrainConfig::preset("quick")?;
     config.replay.rate_limiter.tolerance = f64::INFINITY;
-    config.replay.rate_limiter.min_size = NO_SAMPLING;
+    // No learner asks for batches; with no tolerance limit every insert is let in.
+    config.replay.rate_limiter.min_size = config.replay.replay.capacity;
     config.replay.service.name = format!("unload-bench/links-{}-{name}", std::process::id());
     config.replay.service.snapshot_path = PathBuf::new();
     config.validate()?;

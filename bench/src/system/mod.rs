@@ -75,8 +75,6 @@ const SUBSCRIBERS: usize = 4;
 const PUBLISHES: u64 = 10;
 /// Simulator episodes per policy.
 const SIM_EPISODES: usize = 5;
-/// `rate_limiter.min_size` of the actor-scaling replay: never reached, nothing samples.
-const NO_SAMPLING: usize = 1_000_000_000;
 /// `--steps` of the training runs: never reached, they are stopped after the window.
 const TRAIN_STEPS: u64 = 1_000_000_000;
 /// How often conditions and children are checked.

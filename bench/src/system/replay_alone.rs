@@ -9,11 +9,13 @@ impl Bench {
     /// [`LATENCY_GAP`] as an actor between decisions. The actor is `exe replay-actor`,
     /// so each build is measured with its own wire protocol.
     pub(super) fn replay_alone(&self, exe: &Path, label: &str) -> anyhow::Result<Value> {
-        let overrides = "[rate_limiter]\nmin_size = 1000000000\ntolerance = inf\n";
+        // No learner asks for batches; with no tolerance limit every insert is let in.
+        let capacity = ReplayConfig::default().replay.capacity;
+        let overrides = format!("[rate_limiter]\nmin_size = {capacity}\ntolerance = inf\n");
         let path = self.dir.0.join(format!("replay-{label}.toml"));
-        std::fs::write(&path, overrides)
+        std::fs::write(&path, &overrides)
             .with_context(|| format!("cannot write {}", path.display()))?;
-        let mut config = ReplayConfig::from_toml_str(overrides)?;
+        let mut config = ReplayConfig::from_toml_str(&overrides)?;
         config.service.name = format!("unload-bench/system-{}-{label}", std::process::id());
         let config_arg = path.to_str().context("temp path is not UTF-8")?;
         let service = ["--config", config_arg, "--name", &config.service.name];

@@ -23,7 +23,8 @@ impl Bench {
     pub(super) fn actor_scaling(&self) -> anyhow::Result<(Value, Value)> {
         let mut config = TrainConfig::preset("quick")?;
         config.replay.rate_limiter.tolerance = f64::INFINITY;
-        config.replay.rate_limiter.min_size = NO_SAMPLING;
+        // No learner asks for batches; with no tolerance limit every insert is let in.
+        config.replay.rate_limiter.min_size = config.replay.replay.capacity;
         config.replay.service.name = format!("unload-bench/system-{}", std::process::id());
         config.replay.service.snapshot_path = PathBuf::new();
         config.schedule.random_steps = 0;
