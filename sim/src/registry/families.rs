@@ -5,9 +5,6 @@
 //! docs/CONTRIBUTING.md); an extension outside this crate calls
 //! [`SceneFamily::register`] instead.
 
-use std::hash::{Hash, Hasher};
-use std::str::FromStr;
-
 use rand_chacha::ChaCha8Rng;
 
 use super::{Entry, Registry};
@@ -175,33 +172,7 @@ impl Default for SceneFamily {
     }
 }
 
-impl PartialEq for SceneFamily {
-    fn eq(&self, other: &Self) -> bool {
-        self.0.name == other.0.name
-    }
-}
-
-impl Eq for SceneFamily {}
-
-impl Hash for SceneFamily {
-    fn hash<H: Hasher>(&self, state: &mut H) {
-        self.0.name.hash(state);
-    }
-}
-
-impl std::fmt::Debug for SceneFamily {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.0.name)
-    }
-}
-
-impl FromStr for SceneFamily {
-    type Err = anyhow::Error;
-
-    fn from_str(s: &str) -> anyhow::Result<Self> {
-        FAMILIES.find(s).map(Self)
-    }
-}
+super::named_handle!(SceneFamily, FAMILIES);
 
 impl serde::Serialize for SceneFamily {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {

@@ -87,3 +87,40 @@ impl<T: Entry> Registry<T> {
         Ok(())
     }
 }
+
+/// Gives `$handle`, a `Copy` tuple struct of one `&'static` definition, what every handle of a
+/// registry has: equality, hashing and `Debug` by the name, and `FromStr` through
+/// `$registry`.
+macro_rules! named_handle {
+    ($handle:ident, $registry:ident) => {
+        impl PartialEq for $handle {
+            fn eq(&self, other: &Self) -> bool {
+                self.0.name == other.0.name
+            }
+        }
+
+        impl Eq for $handle {}
+
+        impl std::hash::Hash for $handle {
+            fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
+                self.0.name.hash(state);
+            }
+        }
+
+        impl std::fmt::Debug for $handle {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.0.name)
+            }
+        }
+
+        impl std::str::FromStr for $handle {
+            type Err = anyhow::Error;
+
+            fn from_str(s: &str) -> anyhow::Result<Self> {
+                $registry.find(s).map(Self)
+            }
+        }
+    };
+}
+
+pub(crate) use named_handle;

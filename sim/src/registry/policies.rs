@@ -3,8 +3,6 @@
 //! [`PolicyDef`] here (see docs/CONTRIBUTING.md); an extension outside this crate calls
 //! [`PolicyKind::register`] instead.
 
-use std::str::FromStr;
-
 use super::{Entry, Registry};
 use crate::config::ScriptedConfig;
 use crate::policy::{
@@ -121,24 +119,4 @@ impl PolicyKind {
     }
 }
 
-impl PartialEq for PolicyKind {
-    fn eq(&self, other: &Self) -> bool {
-        self.0.name == other.0.name
-    }
-}
-
-impl Eq for PolicyKind {}
-
-impl std::fmt::Debug for PolicyKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.0.name)
-    }
-}
-
-impl FromStr for PolicyKind {
-    type Err = anyhow::Error;
-
-    fn from_str(s: &str) -> anyhow::Result<Self> {
-        POLICIES.find(s).map(Self)
-    }
-}
+super::named_handle!(PolicyKind, POLICIES);
