@@ -143,13 +143,20 @@ impl IpcNamespace {
     }
 
     /// Removes every file of the namespace; returns how many. Only for when no process
-    /// of this service name lives: its shared memory goes with them.
+    /// of this service name lives: its shared memory goes with them. A file that cannot
+    /// be removed does not stop the rest from being removed: the first error is returned
+    /// after all were tried.
     pub fn remove(&self) -> anyhow::Result<usize> {
         let mut removed = count_files(&self.root);
-        if self.root.exists() {
-            std::fs::remove_dir_all(&self.root)
-                .with_context(|| format!("cannot remove {}", self.root.display()))?;
-        }
+        let mut first_error = match std::fs::remove_dir_all(&self.root) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                removed -= count_files(&self.root).min(removed);
+                Some(
+                    anyhow::Error::new(e).context(format!("cannot remove {}", self.root.display())),
+                )
+            }
+            _ => None,
+        };
         let entries = std::fs::read_dir(SHARED_MEMORY)
             .with_context(|| format!("cannot list {SHARED_MEMORY}"))?;
         for entry in entries.flatten() {
@@ -165,12 +172,16 @@ impl IpcNamespace {
                 // Gone since the listing: what removing it was for.
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
                 Err(e) => {
-                    return Err(e)
-                        .with_context(|| format!("cannot remove {}", entry.path().display()));
+                    let error = anyhow::Error::new(e)
+                        .context(format!("cannot remove {}", entry.path().display()));
+                    first_error.get_or_insert(error);
                 }
             }
         }
-        Ok(removed)
+        match first_error {
+            Some(error) => Err(error),
+            None => Ok(removed),
+        }
     }
 }
 
@@ -190,4 +201,25 @@ fn count_files(directory: &Path) -> usize {
             _ => 1,
         })
         .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_root_that_cannot_be_removed_leaves_no_shared_memory_file_behind() {
+        let tag = format!("u{:012x}", u64::from(std::process::id()) | 0xfeed_0000_0000);
+        let namespace = IpcNamespace::tagged(&tag);
+        // A file where the root directory should be: removing it as a directory fails.
+        std::fs::create_dir_all(namespace.root().parent().unwrap()).unwrap();
+        std::fs::write(namespace.root(), b"not a directory").unwrap();
+        let shm =
+            Path::new(SHARED_MEMORY).join(format!("{}node.global_mgmt", namespace.file_prefix()));
+        std::fs::write(&shm, b"x").unwrap();
+        let error = namespace.remove().unwrap_err();
+        assert!(format!("{error:#}").contains("cannot remove"), "{error:#}");
+        assert!(!shm.exists(), "the shared-memory file was left behind");
+        std::fs::remove_file(namespace.root()).unwrap();
+    }
 }
