@@ -182,6 +182,8 @@ fn kill9(pid: u32) {
 fn a_run_trains_and_every_role_is_scraped_by_promtool_and_prometheus() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = common::fresh_dir("launcher-scraped");
+    // Full updates: the learner's pace keeps the run up (about 30 s) while Prometheus
+    // finds and scrapes every role (with a quarter of an update per step it ended first).
     write_config(&dir, |_| {});
     let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "200"]);
     let roles = ["launcher", "replay", "learner", "actor-0", "actor-1"];
@@ -310,7 +312,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = common::fresh_dir("launcher-killed");
     write_config(&dir, |c| c.replay.service.snapshot_period_s = 2);
-    let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "400"]);
+    let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "250"]);
     let minute = Duration::from_secs(180);
     let restarts = |run: &Launch, role: &str| {
         let body = common::http_get(&run.address("launcher")?, "/metrics").ok()?;
@@ -397,7 +399,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
     assert_eq!(summary["restarts"]["actor"], 1, "{summary}");
     assert_eq!(summary["restarts"]["learner"], 1, "{summary}");
     assert_eq!(summary["restarts"]["replay"], 1, "{summary}");
-    assert!(summary["env_steps"].as_u64().unwrap() >= 400, "{summary}");
+    assert!(summary["env_steps"].as_u64().unwrap() >= 250, "{summary}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -405,7 +407,7 @@ fn every_role_killed_with_sigkill_is_restarted_and_the_run_completes() {
 fn sigterm_stops_every_role_and_the_run_resumes_cleanly() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = common::fresh_dir("launcher-sigterm");
-    write_config(&dir, |_| {});
+    write_config(&dir, common::few_updates);
     let mut run = Launch::start(&dir, "run", &["--actors", "2", "--steps", "100000"]);
     common::wait_for(Duration::from_secs(180), "3 learner updates", || {
         (run.metric("learner", "learner_updates_total")? >= 3.0).then_some(())

@@ -116,7 +116,11 @@ fn transition(actor_id: u32) -> Transition {
 #[test]
 fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let (dir, _, port, mut head) = run_head("hostile", None, &[]);
+    // Room in the replay for the head's local actor and one remote actor.
+    let (dir, _, port, mut head) = run_head_with("hostile", None, &[], |c| {
+        common::few_updates(c);
+        c.replay.service.max_actors = 2;
+    });
     let peer = Hostile::connect(port);
     let config = wait_for(Duration::from_secs(120), "the head's config", &dir, || {
         String::from_utf8(peer.ask("config", Vec::new()).ok()?).ok()
@@ -159,6 +163,13 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         peer.ask("hello", hello_bytes(fingerprint, &hello(2))),
         Err(Some(Refusal::DuplicateId))
     );
+    // A second remote actor finds the head full (a flood of new ids cannot grow it).
+    let mut another = hello(4);
+    another.actor_id = 201;
+    assert_eq!(
+        peer.ask("hello", hello_bytes(fingerprint, &another)),
+        Err(Some(Refusal::Full))
+    );
     // A local actor's id.
     let mut local = hello(3);
     local.actor_id = 0;
@@ -180,6 +191,15 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         peer.ask("chunk", vec![0xAB; 5000]),
         Err(Some(Refusal::Malformed))
     );
+    // Above the largest valid message: refused by its size, before it is copied.
+    for service in ["hello", "chunk", "weights"] {
+        let largest = ActorMessage::largest(service).unwrap();
+        assert_eq!(
+            peer.ask(service, vec![0; largest + 1]),
+            Err(Some(Refusal::Malformed)),
+            "{service}"
+        );
+    }
     let mut bad = transition(200);
     bad.reward = f32::NAN;
     assert_eq!(
@@ -235,8 +255,9 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
             (refused("config_mismatch") >= 2.0
                 && refused("version_mismatch") >= 1.0
                 && refused("duplicate_id") >= 2.0
-                && refused("malformed") >= 6.0
-                && refused("unknown_actor") >= 1.0)
+                && refused("malformed") >= 9.0
+                && refused("unknown_actor") >= 1.0
+                && refused("full") >= 1.0)
                 .then_some(())
         },
     );
@@ -250,6 +271,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     let again = peer.ask("hello", hello_bytes(fingerprint, &hello(2)));
     assert_eq!(again, Ok(0u64.to_le_bytes().to_vec()));
     let said = [
+        "the largest valid one is",
         "differs from the head's",
         "is taken by a live remote actor",
         "truncated",

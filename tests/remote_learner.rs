@@ -15,7 +15,7 @@ use common::remote;
 
 use remote::{
     Hostile, Netns, Proc, assert_no_malformed_message, assert_ran_on, isolated, labelled, metric,
-    remote_host, run_head, still_running, wait_for,
+    remote_host, run_head_with, still_running, wait_for,
 };
 use unload_launcher::supervisor::{metric_sum, metrics_address};
 use unload_launcher::training_config::TrainConfig;
@@ -51,7 +51,7 @@ fn a_remote_learner_trains_the_head_and_resumes_after_kill_9() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let netns = Netns::create();
     let (dir, head_host, port, mut head) =
-        run_head("learner", netns.as_ref(), &["--remote-learner"]);
+        run_head_with("learner", netns.as_ref(), &["--remote-learner"], |_| {});
     let mut learner = start_learner(&dir, netns.as_ref(), head_host, port);
     let wait = Duration::from_secs(300);
     wait_for(wait, "remote learner updates", &dir, || {
@@ -113,7 +113,8 @@ fn encode_sample(fp: u64, token: u64, ask: SampleAsk) -> Vec<u8> {
 #[test]
 fn hostile_learner_messages_are_refused_counted_and_the_head_runs_on() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let (dir, _, port, mut head) = run_head("learner-hostile", None, &["--remote-learner"]);
+    let (dir, _, port, mut head) =
+        run_head_with("learner-hostile", None, &["--remote-learner"], |_| {});
     let peer = Hostile::connect(port);
     let config = wait_for(Duration::from_secs(120), "the head's config", &dir, || {
         String::from_utf8(peer.ask("config", Vec::new()).ok()?).ok()

@@ -11,6 +11,12 @@ use unload_learner::learning_loop::TrainSummary;
 use unload_sim::policy::{Policy, RandomPolicy, SafeRandomPolicy};
 use unload_sim::{EnvConfig, UnloadEnv};
 
+mod common;
+
+/// Two training runs at once share 2 cores with two libtorch thread pools and take twice
+/// as long together as one after the other: the tests run one at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Picks of the random-in-W_I policy on seeds the run never saw: (pixel-major RGB,
 /// action index, whether the pick succeeded).
 fn probe_picks(seeds: std::ops::Range<u64>, per_episode: usize) -> Vec<(Vec<u8>, usize, bool)> {
@@ -93,8 +99,17 @@ fn test_config(env_steps: u64) -> TrainConfig {
     config
 }
 
-/// A test-sized run from seed 3 into a fresh directory named for `test`.
-fn first_run(test: &str) -> (TrainSummary, RunOptions) {
+/// [`test_config`] with a quarter of an update per env step: for the tests of the run,
+/// not of what it learns.
+fn plumbing_config(env_steps: u64) -> TrainConfig {
+    let mut config = test_config(env_steps);
+    common::few_updates(&mut config);
+    config.validate().unwrap();
+    config
+}
+
+/// A test-sized run of `config` from seed 3 into a fresh directory named for `test`.
+fn first_run(test: &str, config: TrainConfig) -> (TrainSummary, RunOptions) {
     let out = std::env::temp_dir().join(format!("unload-{test}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let options = RunOptions {
@@ -103,7 +118,7 @@ fn first_run(test: &str) -> (TrainSummary, RunOptions) {
         seed: 3,
         shutdown: unload_replay::Shutdown::new(),
     };
-    let first = train_single_process(test_config(100), options.clone()).expect("training runs");
+    let first = train_single_process(config, options.clone()).expect("training runs");
     assert!(first.env_steps >= 100 && first.updates > 0, "{first:?}");
     (first, options)
 }
@@ -111,7 +126,8 @@ fn first_run(test: &str) -> (TrainSummary, RunOptions) {
 #[test]
 #[ignore = "slow tier (scripts/test.sh --slow): learning- and numeric-quality thresholds"]
 fn a_short_run_ranks_successful_picks_above_failed_ones_and_bf16_keeps_its_targets() {
-    let (first, options) = first_run("train-learns");
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (first, options) = first_run("train-learns", test_config(100));
     let out = options.out.clone();
     let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
     let random = evaluate(
@@ -178,7 +194,8 @@ fn a_short_run_ranks_successful_picks_above_failed_ones_and_bf16_keeps_its_targe
 
 #[test]
 fn short_run_writes_metrics_and_resumes() {
-    let (first, options) = first_run("train-test");
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (first, options) = first_run("train-test", plumbing_config(100));
     let out = options.out.clone();
     let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
     assert!(
@@ -188,9 +205,9 @@ fn short_run_writes_metrics_and_resumes() {
     assert!(image::open(out.join("curves.png")).is_ok());
 
     // A fresh run into the same directory is refused; --resume continues the counters.
-    assert!(train_single_process(test_config(100), options.clone()).is_err());
+    assert!(train_single_process(plumbing_config(100), options.clone()).is_err());
     let resumed = train_single_process(
-        test_config(first.env_steps + 40),
+        plumbing_config(first.env_steps + 40),
         RunOptions {
             resume: Some(out.join("checkpoint")),
             ..options
@@ -239,6 +256,7 @@ fn short_run_writes_metrics_and_resumes() {
 
 #[test]
 fn ablation_writes_a_row_per_run_and_its_pictures_and_skips_finished_runs() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let out = std::env::temp_dir().join(format!("unload-ablation-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out).unwrap();
@@ -318,6 +336,7 @@ fn ablation_writes_a_row_per_run_and_its_pictures_and_skips_finished_runs() {
 
 #[test]
 fn a_shutdown_mid_run_stops_cleanly_with_a_checkpoint() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let out = std::env::temp_dir().join(format!("unload-train-stop-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let shutdown = unload_replay::Shutdown::new();
@@ -327,7 +346,7 @@ fn a_shutdown_mid_run_stops_cleanly_with_a_checkpoint() {
         seed: 5,
         shutdown: shutdown.clone(),
     };
-    let run = std::thread::spawn(move || train_single_process(test_config(1_000_000), options));
+    let run = std::thread::spawn(move || train_single_process(plumbing_config(1_000_000), options));
     // The first evaluation writes the checkpoint; stop the run after it.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
     while !unload_networks::checkpoint_exists(&out.join("checkpoint")) {

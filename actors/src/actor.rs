@@ -94,7 +94,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         } else {
             PolicyKind::RANDOM
         };
-        let uniform = uniform.build(seed, &env.config().episode.scripted);
+        let uniform = uniform.build(seed, &env.config().episode);
         let metrics = ActorMetrics::for_actor(settings.id);
         Self {
             window: NStepWindow::new(settings.n_step, settings.gamma),
@@ -124,7 +124,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             let action = self.choose(&obs, &mask);
             let result = self
                 .env
-                .step(Action::from_index(usize::from(action)))
+                .step(Action::from_flat(usize::from(action)))
                 .context("simulator step failed")?;
             let transition = Transition {
                 obs: rgb_array(&obs)?,
@@ -181,7 +181,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
 
     fn choose(&mut self, obs: &Observation, mask: &WorkspaceMask) -> u16 {
         if self.progress.env_steps < self.settings.random_steps {
-            self.uniform.act(obs).index() as u16
+            self.uniform.act(obs).flat() as u16
         } else {
             self.policy.explore(&obs.rgb, mask, &mut self.rng)
         }

@@ -27,7 +27,7 @@ pub struct GreedyPolicy<'a>(pub &'a mut ActorPolicy);
 impl Policy for GreedyPolicy<'_> {
     fn act(&mut self, observation: &Observation) -> Action {
         let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
-        Action::from_index(usize::from(self.0.greedy(&observation.rgb, &mask)))
+        Action::from_flat(usize::from(self.0.greedy(&observation.rgb, &mask)))
     }
 }
 
@@ -60,14 +60,14 @@ impl Policy for Compare<'_> {
             a.same += 1;
         } else {
             let (p, q) = (
-                Action::from_index(usize::from(picked)),
-                Action::from_index(usize::from(theirs)),
+                Action::from_flat(usize::from(picked)),
+                Action::from_flat(usize::from(theirs)),
             );
             let distance = f64::from(p.u.abs_diff(q.u)).hypot(f64::from(p.v.abs_diff(q.v)));
             let differing = (a.decisions - a.same) as f64;
             a.mean_distance_px += (distance - a.mean_distance_px) / differing;
         }
-        Action::from_index(usize::from(picked))
+        Action::from_flat(usize::from(picked))
     }
 }
 

@@ -34,6 +34,8 @@ pub struct ActorPolicy {
     masked_target: bool,
     /// The learner's TD target and priority rule, for the initial priorities.
     loss: Box<dyn Loss>,
+    /// Q maps per image: one 4096-pixel map per approach.
+    maps: usize,
     cache: Vec<(Box<[u8]>, Vec<f32>)>,
     cache_states: usize,
     error: Option<anyhow::Error>,
@@ -54,6 +56,7 @@ impl ActorPolicy {
             mask_bias: config.mask_bias,
             masked_target: config.uses_masked_target(),
             loss: losses::of(config),
+            maps: config.network.q_maps,
             cache: Vec::new(),
             cache_states: config.n_step + 1,
             error: None,
@@ -209,15 +212,16 @@ impl ActorPolicy {
         argmax(&logits) as u16
     }
 
-    /// A uniform pixel inside W_I (any pixel when the mask is off or W_I is empty).
+    /// A uniform action whose pixel lies inside W_I, on any map (any action when the
+    /// mask is off or W_I is empty).
     fn uniform<R: Rng + ?Sized>(&self, mask: &WorkspaceMask, rng: &mut R) -> u16 {
-        let inside = mask.count() as usize;
+        let inside = mask.count() as usize * self.maps;
         if !self.mask || inside == 0 {
-            return rng.random_range(0..NUM_ACTIONS) as u16;
+            return rng.random_range(0..self.actions()) as u16;
         }
         let nth = rng.random_range(0..inside);
-        (0..NUM_ACTIONS)
-            .filter(|&i| mask.contains(i))
+        (0..self.actions())
+            .filter(|&i| mask.contains(i % NUM_ACTIONS))
             .nth(nth)
             .unwrap_or(0) as u16
     }
@@ -228,7 +232,7 @@ impl ActorPolicy {
             Ok(q) => self.greedy_from(&q, mask),
             Err(error) => {
                 self.error = Some(error);
-                self.greedy_from(&[0.0; NUM_ACTIONS], mask)
+                self.greedy_from(&vec![0.0; self.actions()], mask)
             }
         }
     }
@@ -280,16 +284,17 @@ impl ActorPolicy {
             Some((q_next, mask)) if discount != 0.0 => {
                 let bias = self
                     .masked_target
-                    .then(|| losses::mask_bias(1, self.mask_bias, |i| mask.contains(i)));
+                    .then(|| losses::mask_bias(1, self.maps, self.mask_bias, |i| mask.contains(i)));
                 (q_next.to_vec(), discount, bias)
             }
-            _ => (vec![0.0; NUM_ACTIONS], 0.0, None),
+            _ => (vec![0.0; self.actions()], 0.0, None),
         };
         ensure!(
-            q.len() == NUM_ACTIONS && q_next.len() == NUM_ACTIONS,
-            "Q-values of {} and {} actions, expected {NUM_ACTIONS}",
+            q.len() == self.actions() && q_next.len() == self.actions(),
+            "Q-values of {} and {} actions, expected {}",
             q.len(),
-            q_next.len()
+            q_next.len(),
+            self.actions()
         );
         let map = |v: &[f32]| Ok::<_, anyhow::Error>(Tensor::f_from_slice(v)?.f_view([1, -1])?);
         let y = self.loss.targets(
@@ -302,9 +307,32 @@ impl ActorPolicy {
         Ok(self.loss.priorities(&[q_taken], &y)?.f_double_value(&[0])? as f32)
     }
 
+    /// Mask(q) as the values an action is chosen by. With the mask on and W_I not empty,
+    /// the pixels outside it are left out (-inf) whatever their Q-values: huge or
+    /// infinite values, from a buggy or hostile learner's weights, cannot pull the
+    /// choice out of W_I. NaN counts as -inf, +inf as the largest finite value.
+    /// Actions per image: every map's pixels.
+    fn actions(&self) -> usize {
+        self.maps * NUM_ACTIONS
+    }
+
     fn masked(&self, q: &[f32], mask: &WorkspaceMask) -> Vec<f32> {
-        let bias = losses::mask_bias(1, self.mask_bias, |i| self.mask && mask.contains(i));
-        q.iter().zip(bias).map(|(v, b)| v + b).collect()
+        let restrict = self.mask && mask.count() > 0;
+        let bias = losses::mask_bias(1, self.maps, self.mask_bias, |i| {
+            self.mask && mask.contains(i)
+        });
+        q.iter()
+            .zip(bias)
+            .enumerate()
+            .map(|(i, (v, b))| {
+                let value = v + b;
+                if (restrict && !mask.contains(i % NUM_ACTIONS)) || value.is_nan() {
+                    f32::NEG_INFINITY
+                } else {
+                    value.min(f32::MAX)
+                }
+            })
+            .collect()
     }
 }
 

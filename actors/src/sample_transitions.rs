@@ -10,7 +10,7 @@ use unload_sim::{EnvConfig, Observation, PolicyKind, UnloadEnv};
 pub fn random_safe(episodes: u64) -> anyhow::Result<Vec<Transition>> {
     let config = EnvConfig::default();
     let mut env = UnloadEnv::new(config.clone())?;
-    let mut policy = PolicyKind::RANDOM_SAFE.build(0, &config.episode.scripted);
+    let mut policy = PolicyKind::RANDOM_SAFE.build(0, &config.episode);
     let frame = |o: &Observation| -> anyhow::Result<[u8; OBS_BYTES]> {
         o.rgb.as_slice().try_into().context("observation size")
     };
@@ -27,7 +27,7 @@ pub fn random_safe(episodes: u64) -> anyhow::Result<Vec<Transition>> {
                 reward: result.reward,
                 discount: if result.done { 0.0 } else { 1.0 },
                 priority: 1.0,
-                action: action.index() as u16,
+                action: action.flat() as u16,
                 step,
                 actor_id: 0,
                 episode_id: episode,

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 use unload_networks::LearnerConfig;
-use unload_sim::{EnvConfig, RewardKind, SceneFamily};
+use unload_sim::{Approach, EnvConfig, RewardKind, SceneFamily};
 
 /// The parts of a run's config that acting, evaluating and learning depend on.
 #[derive(Clone, Copy, Debug)]
@@ -26,6 +26,15 @@ pub struct EnvSettings {
     /// The scene family the actors train on and the evaluator evaluates on.
     #[serde(default)]
     pub scene: SceneFamily,
+    /// The approaches an action chooses from, one Q map each (`learner.network.q_maps`
+    /// must match), in channel order.
+    #[serde(default = "front_only")]
+    pub approaches: Vec<Approach>,
+}
+
+/// The paper's one approach.
+fn front_only() -> Vec<Approach> {
+    vec![Approach::Front]
 }
 
 impl EnvSettings {
@@ -34,6 +43,7 @@ impl EnvSettings {
         EnvConfig::default()
             .with_reward(self.reward)
             .with_scene(self.scene)
+            .with_approaches(self.approaches.clone())
     }
 }
 

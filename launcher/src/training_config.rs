@@ -26,7 +26,7 @@ pub struct Preset {
 
 /// Every built-in preset: the one list that `--preset`, `extends` and their messages
 /// read.
-pub const PRESETS: [Preset; 4] = [
+pub const PRESETS: [Preset; 5] = [
     Preset {
         name: "paper",
         about: "the paper's hyperparameters",
@@ -46,6 +46,11 @@ pub const PRESETS: [Preset; 4] = [
         name: "blend",
         about: "quick on a blend of the scene families",
         text: include_str!("../../assets/train/blend.toml"),
+    },
+    Preset {
+        name: "messy",
+        about: "quick on messy heaps, picking front-on, from the top or along the normal",
+        text: include_str!("../../assets/train/messy.toml"),
     },
 ];
 
@@ -275,6 +280,16 @@ impl TrainConfig {
             s.actors,
             self.replay.service.max_actors
         );
+        unload_sim::config::check_approaches("env.approaches", &self.env.approaches)?;
+        ensure!(
+            self.learner.network.q_maps == self.env.approaches.len(),
+            "learner.network.q_maps = {} but env.approaches lists {} ({:?}): the network needs \
+             one Q map per approach; set q_maps = {}",
+            self.learner.network.q_maps,
+            self.env.approaches.len(),
+            self.env.approaches,
+            self.env.approaches.len()
+        );
         let samples_per_insert = self.replay.rate_limiter.samples_per_insert;
         let implied = s.updates_per_env_step * self.learner.batch_size as f64;
         ensure!(
@@ -358,6 +373,26 @@ mod tests {
         assert_eq!(quick.replay.service.snapshot_period_s, 60);
         assert_eq!(quick.replay.service.max_batch, defaults.max_batch);
         assert_eq!(quick.replay.service.name, defaults.name);
+    }
+
+    #[test]
+    fn the_messy_preset_has_one_q_map_per_approach_and_a_mismatch_says_so() {
+        let messy = TrainConfig::preset("messy").unwrap();
+        assert_eq!(messy.env.scene, SceneFamily::MESSY);
+        assert_eq!(messy.env.approaches, unload_sim::Approach::ALL.to_vec());
+        assert_eq!(messy.learner.network.q_maps, 3);
+        let fewer = "extends = \"messy\"\n[env]\napproaches = [\"front\", \"top\"]\n";
+        let error = format!("{:#}", TrainConfig::from_toml(fewer).unwrap_err());
+        assert!(
+            error.contains("q_maps = 3") && error.contains("set q_maps = 2"),
+            "{error}"
+        );
+        let empty = "extends = \"quick\"\n[env]\napproaches = []\n";
+        let error = format!("{:#}", TrainConfig::from_toml(empty).unwrap_err());
+        assert!(error.contains("env.approaches is empty"), "{error}");
+        let unknown = "extends = \"quick\"\n[env]\napproaches = [\"side\"]\n";
+        let error = format!("{:#}", TrainConfig::from_toml(unknown).unwrap_err());
+        assert!(error.contains("side") && error.contains("front"), "{error}");
     }
 
     #[test]

@@ -281,8 +281,16 @@ impl Learner {
             batch.next_mask.len(),
             n * Batch::MASK_STRIDE
         );
-        if let Some(bad) = batch.actions.iter().find(|&&a| a as usize >= NUM_ACTIONS) {
-            bail!("batch action {bad} is not a pixel index (0..{NUM_ACTIONS})");
+        let maps = self.config.network.q_maps;
+        let actions_per_image = maps * NUM_ACTIONS;
+        if let Some(bad) = batch
+            .actions
+            .iter()
+            .find(|&&a| a as usize >= actions_per_image)
+        {
+            bail!(
+                "batch action {bad} is not one of the {maps} Q maps' actions (0..{actions_per_image})"
+            );
         }
         let device = self.runtime.device;
         let floats = |v: &[f32]| -> anyhow::Result<Tensor> {
@@ -290,9 +298,10 @@ impl Learner {
         };
         let actions: Vec<i64> = batch.actions.iter().map(|&a| a as i64).collect();
         let next_bias = if self.config.uses_masked_target() {
-            let bias =
-                losses::mask_bias(n, self.config.mask_bias, |i| mask_bit(&batch.next_mask, i));
-            Some(floats(&bias)?.f_view([n as i64, NUM_ACTIONS as i64])?)
+            let bias = losses::mask_bias(n, maps, self.config.mask_bias, |i| {
+                mask_bit(&batch.next_mask, i)
+            });
+            Some(floats(&bias)?.f_view([n as i64, actions_per_image as i64])?)
         } else {
             None
         };

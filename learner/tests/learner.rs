@@ -120,6 +120,7 @@ fn parameter_count_matches_the_architecture() {
         Architecture::new(NetworkConfig {
             critics: 2,
             width_divisor,
+            q_maps: 1,
         })
         .param_count()
     };
@@ -249,6 +250,22 @@ fn greedy_picks_the_masked_argmax() {
         .max_by(|&a, &b| q[a].total_cmp(&q[b]))
         .unwrap();
     assert_eq!(policy.greedy(&image, &mask) as usize, expected);
+
+    // Huge, infinite or NaN Q-values (a learner's bad weights) do not pull the choice
+    // out of W_I, greedy or exploring.
+    let mut wild = vec![f32::NAN; NUM_ACTIONS];
+    wild[40] = f32::INFINITY;
+    wild[41] = 1e38;
+    wild[64 * 3 + 6] = f32::INFINITY;
+    assert_eq!(policy.greedy_from(&wild, &mask), 64 * 3 + 6);
+    let huge: Vec<f32> = (0..NUM_ACTIONS)
+        .map(|i| if mask.contains(i) { -1e38 } else { 1e38 })
+        .collect();
+    assert!(mask.contains(policy.greedy_from(&huge, &mask) as usize));
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..200 {
+        assert!(mask.contains(policy.explore_from(&huge, &mask, &mut rng) as usize));
+    }
 }
 
 #[test]
@@ -715,4 +732,47 @@ fn a_loss_given_to_the_learner_and_the_policy_sets_both_their_priorities() {
     }
     assert!(policy.take_error().is_none());
     assert_eq!(learner.update(&b).unwrap().priorities, [7.0; 6]);
+}
+
+#[test]
+fn one_q_map_per_approach_trains_acts_and_travels_as_weights() {
+    let mut config = small_config();
+    config.network.q_maps = 2;
+    config.validate().unwrap();
+    let mut learner = Learner::new(config.clone()).unwrap();
+    // Actions on the second map (the second approach) train.
+    let mut on_both = batch(8, 11);
+    on_both.actions[1] += NUM_ACTIONS as u16;
+    learner.update(&on_both).unwrap();
+    let mut beyond = batch(8, 12);
+    beyond.actions[0] = 2 * NUM_ACTIONS as u16;
+    let error = learner.update(&beyond).unwrap_err().to_string();
+    assert!(error.contains("2 Q maps"), "{error}");
+
+    // The weights carry both maps; the actors' policy reads them and acts on either.
+    let bytes = learner.policy_weights().unwrap().to_bytes();
+    let weights = PolicyWeights::from_bytes(&bytes).unwrap();
+    assert_eq!(weights.network.q_maps, 2);
+    let mut policy = ActorPolicy::new(&config, &weights).unwrap();
+    let image = random_images(&mut ChaCha8Rng::seed_from_u64(5), 1);
+    assert_eq!(policy.q_values(&image).unwrap().len(), 2 * NUM_ACTIONS);
+    let mask = left_quarter_mask();
+    let mut q = vec![0.0f32; 2 * NUM_ACTIONS];
+    q[NUM_ACTIONS + 64 * 2 + 3] = 1.0; // best inside W_I, on the second map
+    q[NUM_ACTIONS + 40] = 9.0; // outside W_I
+    assert_eq!(
+        policy.greedy_from(&q, &mask) as usize,
+        NUM_ACTIONS + 64 * 2 + 3
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let picks: Vec<usize> = (0..400)
+        .map(|_| policy.explore_from(&q, &mask, &mut rng) as usize)
+        .collect();
+    assert!(
+        picks
+            .iter()
+            .all(|&a| a < 2 * NUM_ACTIONS && mask.contains(a % NUM_ACTIONS))
+    );
+    // A one-map policy refuses two-map weights.
+    assert!(ActorPolicy::new(&small_config(), &weights).is_err());
 }

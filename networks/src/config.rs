@@ -3,6 +3,7 @@
 
 use anyhow::bail;
 use serde::{Deserialize, Serialize};
+use unload_types::MAX_CHANNELS;
 
 /// Numeric precision of the forward and backward passes. Master weights and the Adam
 /// state are always fp32.
@@ -35,6 +36,15 @@ pub struct NetworkConfig {
     pub critics: usize,
     /// Every channel width is divided by this (1 = the paper; 1, 2, 4, 8 or 16).
     pub width_divisor: usize,
+    /// Q maps per critic, one per approach of the run (1 = the paper's front only; at
+    /// most [`MAX_CHANNELS`]): action = map * 4096 + pixel.
+    #[serde(default = "one_map")]
+    pub q_maps: usize,
+}
+
+/// The paper's one Q map.
+fn one_map() -> usize {
+    1
 }
 
 /// Hyperparameters of the learner and of the actors' policy.
@@ -152,6 +162,12 @@ impl NetworkConfig {
             bail!(
                 "network.critics (K) must be in 1..={MAX_CRITICS}, got {}",
                 self.critics
+            );
+        }
+        if !(1..=MAX_CHANNELS).contains(&self.q_maps) {
+            bail!(
+                "network.q_maps must be in 1..={MAX_CHANNELS} (one per approach), got {}",
+                self.q_maps
             );
         }
         if ![1, 2, 4, 8, 16].contains(&self.width_divisor) {

@@ -10,8 +10,8 @@ use unload_types::LeReader;
 use crate::config::NetworkConfig;
 use crate::device::Layout;
 use crate::weights::{
-    FORMAT, FORMAT_BF16, MAGIC, NamedTensor, PolicyWeights, all_finite, check_finite, check_layout,
-    stored_view,
+    FORMAT, FORMAT_BF16, MAGIC, NamedTensor, PolicyWeights, all_in_bound, check_in_bound,
+    check_layout, stored_view,
 };
 
 impl PolicyWeights {
@@ -67,9 +67,10 @@ impl<'a> EncodedWeights<'a> {
             }
         };
         let version = r.u64()?;
-        let network = NetworkConfig {
+        let mut network = NetworkConfig {
             critics: r.u64()? as usize,
             width_divisor: r.u64()? as usize,
+            q_maps: 1,
         };
         network.validate()?;
         let count = r.u64()? as usize;
@@ -100,6 +101,15 @@ impl<'a> EncodedWeights<'a> {
             });
         }
         r.finish()?;
+        // The format predates the Q maps: their number is the last tensor's (the output
+        // bias) length; the layout check below holds it to the whole network.
+        if let Some(maps) = tensors
+            .last()
+            .and_then(|t| (t.shape.len() == 1).then(|| t.shape[0]))
+        {
+            network.q_maps = maps;
+            network.validate()?;
+        }
         check_layout(
             network,
             tensors
@@ -115,7 +125,7 @@ impl<'a> EncodedWeights<'a> {
         })
     }
 
-    /// The values as plain fp32 data (NaN/inf refused).
+    /// The values as plain fp32 data (NaN, inf and values beyond MAX_ABS_WEIGHT refused).
     pub fn to_policy_weights(&self) -> anyhow::Result<PolicyWeights> {
         let tensors = self
             .tensors
@@ -123,7 +133,7 @@ impl<'a> EncodedWeights<'a> {
             .map(|t| {
                 let mut data = vec![0f32; t.values.len() / self.width];
                 decode(self.width, t.values, &mut data);
-                check_finite(t.name, &data)?;
+                check_in_bound(t.name, &data)?;
                 Ok(NamedTensor {
                     name: t.name.to_string(),
                     shape: t.shape.clone(),
@@ -139,9 +149,9 @@ impl<'a> EncodedWeights<'a> {
     }
 
     /// The values as new fp32 CPU tensors in parameter order, 4-d ones channels-last
-    /// (NaN/inf refused).
+    /// (NaN, inf and values beyond MAX_ABS_WEIGHT refused).
     pub fn to_tensors(&self) -> anyhow::Result<Vec<Tensor>> {
-        let mut finite = true;
+        let mut in_bound = true;
         let tensors = self
             .tensors
             .iter()
@@ -149,12 +159,12 @@ impl<'a> EncodedWeights<'a> {
                 let n = (t.values.len() / self.width) as i64;
                 let flat = Tensor::f_empty([n], (Kind::Float, Device::Cpu))?;
                 let mut tensor = stored_view(&flat, &t.shape)?;
-                finite &= self.write(t, &mut tensor, None)?;
+                in_bound &= self.write(t, &mut tensor, None)?;
                 Ok(tensor)
             })
             .collect::<anyhow::Result<Vec<_>>>()?;
-        if !finite {
-            self.refuse_non_finite()?;
+        if !in_bound {
+            self.refuse_out_of_bound()?;
         }
         Ok(tensors)
     }
@@ -164,7 +174,8 @@ impl<'a> EncodedWeights<'a> {
     /// once from the payload and written once into its place (a plain copy where the
     /// 4-d parameters are channels-last, as the payload is), and with `checksum` the
     /// payload's CRC32 is computed on the way and must match. Shapes and layouts are
-    /// checked first; a NaN, an infinity or a checksum mismatch is found on the way, so
+    /// checked first; a NaN, an infinity, a value beyond `MAX_ABS_WEIGHT` or a checksum
+    /// mismatch is found on the way, so
     /// on those errors `params` are partly written (write into a spare set).
     pub fn write_into(&self, params: &mut [Tensor], checksum: Option<u32>) -> anyhow::Result<()> {
         ensure!(
@@ -177,20 +188,20 @@ impl<'a> EncodedWeights<'a> {
             destination_layouts(t.name, &t.shape, param)?;
         }
         let mut hasher = checksum.map(|_| crc32fast::Hasher::new());
-        let (mut finite, mut read) = (true, 0);
+        let (mut in_bound, mut read) = (true, 0);
         for (t, param) in self.tensors.iter().zip(params.iter_mut()) {
             if let Some(hasher) = hasher.as_mut() {
                 hasher.update(&self.bytes[read..t.offset]);
             }
-            finite &= self.write(t, param, hasher.as_mut())?;
+            in_bound &= self.write(t, param, hasher.as_mut())?;
             read = t.offset + t.values.len();
         }
         if let (Some(mut hasher), Some(expected)) = (hasher, checksum) {
             hasher.update(&self.bytes[read..]);
             self.expect_checksum(hasher.finalize(), expected)?;
         }
-        if !finite {
-            self.refuse_non_finite()?;
+        if !in_bound {
+            self.refuse_out_of_bound()?;
         }
         Ok(())
     }
@@ -209,14 +220,14 @@ impl<'a> EncodedWeights<'a> {
         Ok(())
     }
 
-    /// The error naming the first tensor that holds a NaN or an infinity (for a
-    /// payload already found to hold one).
-    fn refuse_non_finite(&self) -> anyhow::Result<()> {
+    /// The error naming the first tensor that holds a NaN, an infinity or a value beyond
+    /// `MAX_ABS_WEIGHT` (for a payload already found to hold one).
+    fn refuse_out_of_bound(&self) -> anyhow::Result<()> {
         self.to_policy_weights().map(drop)
     }
 
     /// Writes the values of `t` into `tensor` (contiguous, or channels-last when
-    /// 4-d), feeding their bytes to `hasher`; returns whether they were all finite.
+    /// 4-d), feeding their bytes to `hasher`; returns whether they were all within `MAX_ABS_WEIGHT`.
     fn write(
         &self,
         t: &EncodedTensor,
@@ -247,7 +258,7 @@ impl<'a> EncodedWeights<'a> {
                 hasher.update(t.values);
             }
             decode(self.width, t.values, out);
-            all_finite(out)
+            all_in_bound(out)
         })
     }
 
@@ -263,7 +274,7 @@ impl<'a> EncodedWeights<'a> {
         let (inputs, spatial) = (t.shape[1], t.shape[2] * t.shape[3]);
         let block = inputs * spatial;
         let mut buffer = vec![0f32; block];
-        let mut finite = true;
+        let mut in_bound = true;
         for (dst, src) in out
             .chunks_exact_mut(block)
             .zip(t.values.chunks_exact(block * self.width))
@@ -272,14 +283,14 @@ impl<'a> EncodedWeights<'a> {
                 hasher.update(src);
             }
             decode(self.width, src, &mut buffer);
-            finite &= all_finite(&buffer);
+            in_bound &= all_in_bound(&buffer);
             for (s, row) in buffer.chunks_exact(inputs).enumerate() {
                 for (i, &v) in row.iter().enumerate() {
                     dst[i * spatial + s] = v;
                 }
             }
         }
-        finite
+        in_bound
     }
 }
 
@@ -297,10 +308,10 @@ fn decode(width: usize, bytes: &[u8], out: &mut [f32]) {
 }
 
 /// Copies little-endian fp32 `bytes` into `out` block by block, hashing and checking
-/// each block while it is in cache; returns whether all values were finite.
+/// each block while it is in cache; returns whether all values were within `MAX_ABS_WEIGHT`.
 fn copy_fp32(bytes: &[u8], out: &mut [f32], mut hasher: Option<&mut crc32fast::Hasher>) -> bool {
     const BLOCK: usize = 4096;
-    let mut finite = true;
+    let mut in_bound = true;
     for (dst, src) in out.chunks_mut(BLOCK).zip(bytes.chunks(BLOCK * 4)) {
         if let Some(hasher) = hasher.as_mut() {
             hasher.update(src);
@@ -310,9 +321,9 @@ fn copy_fp32(bytes: &[u8], out: &mut [f32], mut hasher: Option<&mut crc32fast::H
         unsafe {
             std::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_mut_ptr().cast::<u8>(), src.len());
         }
-        finite &= all_finite(dst);
+        in_bound &= all_in_bound(dst);
     }
-    finite
+    in_bound
 }
 
 /// Checks that `tensor` can take values of `shape`: fp32 on the CPU, that shape, and

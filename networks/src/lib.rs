@@ -17,4 +17,4 @@ pub use device::Runtime;
 pub use encoded_weights::EncodedWeights;
 pub use losses::Loss;
 pub use networks::{Architecture, ParamSpec};
-pub use weights::{NamedTensor, PolicyWeights, WireFormat};
+pub use weights::{MAX_ABS_WEIGHT, NamedTensor, PolicyWeights, WireFormat};

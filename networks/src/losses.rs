@@ -24,7 +24,7 @@ use crate::config::LearnerConfig;
 pub trait Loss: Send + Sync + std::fmt::Debug {
     /// TD targets y `[B]` (no gradient) from the target critics' maps at s' (`[B,
     /// 4096]` each), rewards and discounts `[B]` (discount 0: no bootstrap), and, for
-    /// the masked target, the additive Mask bias `[B, 4096]` of s' ([`mask_bias`]).
+    /// the masked target, the additive Mask bias `[B, maps * 4096]` of s' ([`mask_bias`]).
     fn targets(
         &self,
         next_maps: &[Tensor],
@@ -101,7 +101,7 @@ pub fn min_over_critics(maps: &[Tensor]) -> anyhow::Result<Tensor> {
         .try_fold(maps[0].shallow_clone(), |acc, m| Ok(acc.f_minimum(m)?))
 }
 
-/// Q_k(s, a) `[B]` for each critic, from the online maps `[B, 4096]` and the actions
+/// Q_k(s, a) `[B]` for each critic, from the online maps `[B, maps * 4096]` and the actions
 /// `[B]` (int64).
 pub fn taken(maps: &[Tensor], actions: &Tensor) -> anyhow::Result<Vec<Tensor>> {
     let index = actions.f_unsqueeze(1)?;
@@ -110,11 +110,16 @@ pub fn taken(maps: &[Tensor], actions: &Tensor) -> anyhow::Result<Vec<Tensor>> {
         .collect()
 }
 
-/// The additive Mask bias of `n` images, `n * 4096` values in image-major order: `bias`
-/// at the pixels where `inside(i)` (pixel i of all the images' pixels lies in W_I), 0
-/// elsewhere. The acting policy and the masked target both add it.
-pub fn mask_bias(n: usize, bias: f32, inside: impl Fn(usize) -> bool) -> Vec<f32> {
-    (0..n * NUM_ACTIONS)
-        .map(|i| if inside(i) { bias } else { 0.0 })
+/// The additive Mask bias of `n` images over `maps` Q maps each, `n * maps * 4096`
+/// values in image-major order: `bias` at the pixels where `inside(i)` (pixel i of all
+/// the images' pixels, `image * 4096 + pixel`, lies in W_I), on every map, 0 elsewhere.
+/// The acting policy and the masked target both add it.
+pub fn mask_bias(n: usize, maps: usize, bias: f32, inside: impl Fn(usize) -> bool) -> Vec<f32> {
+    let per_image = maps * NUM_ACTIONS;
+    (0..n * per_image)
+        .map(|i| {
+            let pixel = (i / per_image) * NUM_ACTIONS + i % NUM_ACTIONS;
+            if inside(pixel) { bias } else { 0.0 }
+        })
         .collect()
 }

@@ -67,10 +67,11 @@ pub struct Architecture {
 }
 
 impl Architecture {
-    /// The paper's ResNet43-8s with every width divided by `config.width_divisor` (the
-    /// single output channel stays 1).
+    /// The paper's ResNet43-8s with every width divided by `config.width_divisor`, with
+    /// `config.q_maps` output channels (the paper's 1; one per approach).
     pub fn new(config: NetworkConfig) -> Self {
         let d = config.width_divisor as i64;
+        let maps = config.q_maps as i64;
         let w = |c: i64| (c / d).max(1);
         let conv = |in_channels, c, stride, final_relu| {
             Layer::Block(Block {
@@ -114,8 +115,8 @@ impl Architecture {
             Layer::Upsample,
             // As ravens' ResNet43_8s: conv_block and identity_block with filters
             // [16, 16, 1], no final ReLU (the identity block widens 1 -> 16 -> 16 -> 1).
-            conv(w(64), [w(16), w(16), 1], 1, false),
-            identity([w(16), w(16), 1], false),
+            conv(w(64), [w(16), w(16), maps], 1, false),
+            identity([w(16), w(16), maps], false),
         ];
         Self {
             config,
@@ -169,7 +170,8 @@ impl Architecture {
     }
 
     /// Maps `x` `[B, 3, 64, 64]` (already scaled to x/255 - 0.5) to K Q maps
-    /// `[B, 4096]` (index = row * 64 + col), in the kind of `params`.
+    /// `[B, q_maps * 4096]` (index = map * 4096 + row * 64 + col), in the kind of
+    /// `params`.
     pub fn forward(&self, params: &[Tensor], x: &Tensor) -> anyhow::Result<Vec<Tensor>> {
         ensure!(
             params.len() == self.param_specs().len(),
@@ -184,7 +186,7 @@ impl Architecture {
             .map(|k| {
                 let map = run_layers(&self.decoder, &features, &mut cursor)
                     .with_context(|| format!("decoder {k} forward"))?;
-                Ok(map.f_reshape([batch, SIDE * SIDE])?)
+                Ok(map.f_reshape([batch, self.config.q_maps as i64 * SIDE * SIDE])?)
             })
             .collect()
     }

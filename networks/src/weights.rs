@@ -124,7 +124,7 @@ impl PolicyWeights {
         )?;
         self.tensors
             .iter()
-            .try_for_each(|t| check_finite(&t.name, &t.data))
+            .try_for_each(|t| check_in_bound(&t.name, &t.data))
     }
 
     /// fp32 CPU tensors in parameter order (after [`PolicyWeights::validate`]); 4-d
@@ -262,23 +262,34 @@ pub(crate) fn check_layout<'a>(
     Ok(())
 }
 
-/// Whether every one of `values` is finite: a flag over all of them (vectorised), no
-/// early exit.
-pub(crate) fn all_finite(values: &[f32]) -> bool {
-    values.iter().fold(true, |ok, v| ok & v.is_finite())
+/// The largest magnitude a weight may have. Training keeps weights orders of magnitude
+/// smaller; a buggy or hostile learner's huge values (1e38) would make Q-values no mask
+/// bias could order, so they are refused like NaN.
+pub const MAX_ABS_WEIGHT: f32 = 1e6;
+
+/// Whether every one of `values` is finite and within [`MAX_ABS_WEIGHT`]: a flag over
+/// all of them (vectorised), no early exit. NaN fails the comparison.
+pub(crate) fn all_in_bound(values: &[f32]) -> bool {
+    values
+        .iter()
+        .fold(true, |ok, v| ok & (v.abs() <= MAX_ABS_WEIGHT))
 }
 
-/// An error naming tensor `name` when one of its `values` is NaN or infinite.
-pub(crate) fn check_finite(name: &str, values: &[f32]) -> anyhow::Result<()> {
+/// An error naming tensor `name` when one of its `values` is NaN, infinite or beyond
+/// [`MAX_ABS_WEIGHT`].
+pub(crate) fn check_in_bound(name: &str, values: &[f32]) -> anyhow::Result<()> {
     // The search only on failure.
-    if all_finite(values) {
+    if all_in_bound(values) {
         return Ok(());
     }
     let bad = values
         .iter()
-        .find(|v| !v.is_finite())
-        .expect("a non-finite value");
-    bail!("weights tensor {name} holds a non-finite value ({bad}): refusing NaN/inf weights")
+        .find(|v| v.is_nan() || v.abs() > MAX_ABS_WEIGHT)
+        .expect("a value out of bound");
+    bail!(
+        "weights tensor {name} holds {bad}, non-finite or beyond the bound of {MAX_ABS_WEIGHT:e} \
+         on a weight's magnitude: refusing the weights"
+    )
 }
 
 /// `v` rounded to the nearest bf16 (ties to even); NaN stays NaN.
@@ -320,6 +331,7 @@ mod tests {
         let network = NetworkConfig {
             critics: 2,
             width_divisor: 16,
+            q_maps: 1,
         };
         let tensors = Architecture::new(network)
             .param_specs()
@@ -504,7 +516,15 @@ mod tests {
     }
 
     #[test]
-    fn a_payload_with_a_nan_is_refused_naming_its_tensor() {
+    fn a_payload_with_a_nan_or_a_huge_value_is_refused_naming_its_tensor() {
+        let mut huge = weights();
+        huge.tensors[0].data[0] = 1e38;
+        let error = EncodedWeights::parse(&huge.to_bytes())
+            .unwrap()
+            .write_into(&mut destinations(&weights(), true), None)
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("beyond the bound"), "{error}");
         let mut w = weights();
         let poisoned = w.tensors.len() - 2;
         w.tensors[poisoned].data[0] = f32::NAN;

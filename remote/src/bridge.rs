@@ -67,6 +67,11 @@ pub fn run_bridge(
         fingerprint: config_fingerprint(&config.replay),
         peers: Arc::new(Peers::new(
             config.schedule.actors,
+            config
+                .replay
+                .service
+                .max_actors
+                .saturating_sub(config.schedule.actors as usize),
             Duration::from_secs(config.remote.actor_timeout_s),
         )),
         config,
@@ -144,11 +149,28 @@ fn spawn_loop(
     })
 }
 
-fn payload(query: &Query) -> Vec<u8> {
-    query
-        .payload()
-        .map(|p| p.to_bytes().into_owned())
-        .unwrap_or_default()
+/// Whether `query`'s payload is larger than `service`'s largest valid message; such a
+/// query is refused before its payload is copied.
+fn oversized(query: &Query, service: &str) -> bool {
+    let size = query.payload().map_or(0, |p| p.len());
+    let largest = ActorMessage::largest(service).unwrap_or(0);
+    if size <= largest {
+        return false;
+    }
+    let why =
+        format!("{service}: a message of {size} bytes; the largest valid one is {largest} bytes");
+    refuse(query, Refusal::Malformed, &why);
+    true
+}
+
+/// The payload of a query to `service`, copied; `None` once it is refused as oversized.
+fn payload(query: &Query, service: &str) -> Option<Vec<u8>> {
+    (!oversized(query, service)).then(|| {
+        query
+            .payload()
+            .map(|p| p.to_bytes().into_owned())
+            .unwrap_or_default()
+    })
 }
 
 /// The message of `bytes`, a query to `service`; `None` once the query is refused.
@@ -171,7 +193,9 @@ fn decoded<'a>(
 }
 
 fn hello(head: &Arc<Head>, query: Query) {
-    let bytes = payload(&query);
+    let Some(bytes) = payload(&query, "hello") else {
+        return;
+    };
     let Some(ActorMessage::Hello(hello)) = decoded(head, &query, "hello", &bytes) else {
         return;
     };
@@ -211,6 +235,9 @@ fn chunk(head: &Arc<Head>, query: Query) {
     // Only the header is read here, where the payload lies; the actor's forwarder
     // decodes the transitions.
     let chunk = {
+        if oversized(&query, "chunk") {
+            return;
+        }
         let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
         match decoded(head, &query, "chunk", &bytes) {
             Some(ActorMessage::Chunk(chunk)) => chunk.header,
@@ -272,7 +299,9 @@ struct WeightsCache {
 
 impl WeightsCache {
     fn answer(&mut self, head: &Head, source: &IpcWeightsIn, query: &Query) {
-        let bytes = payload(query);
+        let Some(bytes) = payload(query, "weights") else {
+            return;
+        };
         let Some(ActorMessage::WeightsRequest(request)) = decoded(head, query, "weights", &bytes)
         else {
             return;

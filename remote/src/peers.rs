@@ -34,6 +34,8 @@ pub struct Peers {
     peers: DashMap<u32, Peer>,
     /// Ids of the head's local actors (`0..local`): never given to a remote actor.
     local: u32,
+    /// Most remote actors at once: the replay's actor slots the local actors leave.
+    capacity: usize,
     /// Silence after which a peer is dropped.
     timeout: Duration,
 }
@@ -50,19 +52,22 @@ pub struct Admitted {
 }
 
 impl Peers {
-    /// An empty table; ids below `local` belong to local actors, silence longer than
-    /// `timeout` drops a peer.
-    pub fn new(local: u32, timeout: Duration) -> Self {
+    /// An empty table of at most `capacity` peers; ids below `local` belong to local
+    /// actors, silence longer than `timeout` drops a peer.
+    pub fn new(local: u32, capacity: usize, timeout: Duration) -> Self {
         Self {
             peers: DashMap::new(),
             local,
+            capacity,
             timeout,
         }
     }
 
     /// Admits `hello`'s actor: `Ok(Some(_))` for a new peer (start its forwarder),
     /// `Ok(None)` for one already connected with this token; the hello goes to the
-    /// forwarder either way. Another live process with the same id is refused.
+    /// forwarder either way. Another live process with the same id is refused, and so
+    /// is a new id once `capacity` peers are known (checked before the entry is taken:
+    /// hellos handled at the same moment may pass it by one each).
     pub fn admit(&self, hello: &Hello, query: Query) -> Result<Option<Admitted>, Refused> {
         let id = hello.actor_id;
         if id < self.local {
@@ -71,6 +76,13 @@ impl Peers {
                 self.local, self.local
             );
             return Err(Box::new((Refusal::DuplicateId, why, query)));
+        }
+        if !self.peers.contains_key(&id) && self.peers.len() >= self.capacity {
+            let why = format!(
+                "the head serves at most {} remote actors (replay.service.max_actors less its {} local ones) and has them; try again later",
+                self.capacity, self.local
+            );
+            return Err(Box::new((Refusal::Full, why, query)));
         }
         // The entry holds its shard's lock: check and replace are one step.
         let entry = self.peers.entry(id);

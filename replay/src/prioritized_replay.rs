@@ -14,6 +14,7 @@ use crate::priority_tree::PriorityTree;
 use crate::slot::Slot;
 use crate::transition::TransitionError;
 use crate::{Batch, SampleKey, Transition, WorkspaceMask};
+use unload_types::MAX_PRIORITY;
 
 /// Distinct actor ids whose refusals [`PrioritizedReplay::take_rejections`] reports
 /// between two calls; refusals from further ids are only counted in
@@ -320,13 +321,14 @@ impl PrioritizedReplay {
     }
 
     /// Sets the priorities of the keyed transitions; keys of evicted transitions and
-    /// non-finite or negative priorities are skipped. Returns how many were applied.
+    /// priorities outside [0, [`MAX_PRIORITY`]] (NaN, negative, a learner's 3.4e38) are
+    /// skipped. Returns how many were applied.
     pub fn update_priorities(&mut self, keys: &[SampleKey], priorities: &[f32]) -> usize {
         let mut applied = 0;
         for (&key, &p) in keys.iter().zip(priorities) {
             if !self.is_current(key) {
                 self.counters.stale_updates += 1;
-            } else if p.is_finite() && p >= 0.0 {
+            } else if (0.0..=MAX_PRIORITY).contains(&p) {
                 self.set_priority(key.slot as usize, f64::from(p));
                 applied += 1;
             }

@@ -165,6 +165,11 @@ fn new_transitions_get_the_actor_priority_or_the_current_max() {
     let b = replay.insert(&transition(0, 1, f32::NAN));
     assert_eq!(replay.get(b).unwrap().priority, 2.0);
     replay.update_priorities(&[a], &[7.0]);
+    // A learner's priority beyond the stated bound (or not a number) is skipped: it
+    // cannot take over the sampling or become the max new transitions get.
+    for wild in [3.4e38, f32::INFINITY, f32::NAN, -1.0] {
+        assert_eq!(replay.update_priorities(&[a], &[wild]), 0);
+    }
     let c = replay.insert(&transition(0, 2, 0.0));
     assert_eq!(replay.get(c).unwrap().priority, 7.0);
     let d = replay.insert(&transition(0, 3, 0.5));

@@ -43,7 +43,7 @@ fn mixed_chunk() -> Vec<Transition> {
     let mut chunk: Vec<Transition> = (0..12).map(|step| transition(0, step)).collect();
     let bad: [(u32, Spoil); 6] = [
         (1, |t| t.reward = f32::NAN),
-        (1, |t| t.action = 5000),
+        (1, |t| t.action = 3 * 4096),
         (2, |t| t.discount = 2.0),
         (2, |t| t.reward = f32::INFINITY),
         (1, |t| t.priority = -1.0),
@@ -118,13 +118,26 @@ fn each_bad_field_is_named() {
         (e.actor_id, e.field, e.value.as_str()),
         (4, "priority", "inf")
     );
+    // Finite but beyond the stated bounds (a peer's 3.4e38) is refused too.
+    let beyond: [(Spoil, &str); 3] = [
+        (|t| t.reward = 3.4e38, "reward"),
+        (|t| t.reward = -1001.0, "reward"),
+        (|t| t.priority = 3.4e38, "priority"),
+    ];
+    for (spoil, field) in beyond {
+        let mut t = transition(0, 1);
+        spoil(&mut t);
+        assert_eq!(t.check().unwrap_err().field, field);
+    }
     // "No priority given" (NaN or 0) and the extremes of each range are fine.
-    let fine: [Spoil; 5] = [
+    let fine: [Spoil; 7] = [
         |t| t.priority = f32::NAN,
         |t| t.priority = 0.0,
+        |t| t.priority = unload_types::MAX_PRIORITY,
         |t| t.action = 0,
         |t| t.discount = 0.0,
-        |t| t.reward = f32::MIN,
+        |t| t.reward = -unload_types::MAX_ABS_REWARD,
+        |t| t.reward = unload_types::MAX_ABS_REWARD,
     ];
     for spoil in fine {
         let mut t = transition(0, 1);
@@ -134,10 +147,10 @@ fn each_bad_field_is_named() {
 }
 
 #[test]
-#[should_panic(expected = "action = 5000")]
+#[should_panic(expected = "action = 12288")]
 fn insert_panics_on_a_bad_transition() {
     let mut t = transition(0, 0);
-    t.action = 5000;
+    t.action = 3 * 4096;
     PrioritizedReplay::new(params()).insert(&t);
 }
 

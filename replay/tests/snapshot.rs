@@ -202,7 +202,7 @@ fn a_snapshot_with_a_bad_transition_is_refused() {
 
     let patches: [(usize, usize, &[u8], &str, &str); 3] = [
         (1, REWARD, &f32::NAN.to_le_bytes(), "reward", "NaN"),
-        (3, ACTION, &5000u16.to_le_bytes(), "action", "5000"),
+        (3, ACTION, &12288u16.to_le_bytes(), "action", "12288"),
         (4, DISCOUNT, &2.0f32.to_le_bytes(), "discount", "2"),
     ];
     for (slot, field_at, value, field, shown) in patches {

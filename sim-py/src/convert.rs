@@ -4,13 +4,19 @@
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyDict};
+use unload_sim::config::check_approaches;
 use unload_sim::{
-    Action, EnvConfig, EpisodeSummary, NUM_ACTIONS, Observation, RewardKind, SceneFamily, StepInfo,
-    seeds,
+    Action, Approach, EnvConfig, EpisodeSummary, NUM_ACTIONS, Observation, RewardKind, SceneFamily,
+    StepInfo, seeds,
 };
 
-/// The simulator's config for a scene family and a reward (`None`: the asset's default).
-pub fn env_config(scene: &str, reward: Option<&str>) -> PyResult<EnvConfig> {
+/// The simulator's config for a scene family, a reward and the approaches (`None`: the
+/// asset's defaults), or a `ValueError` that says what is wrong.
+pub fn env_config(
+    scene: &str,
+    reward: Option<&str>,
+    approaches: Option<Vec<String>>,
+) -> PyResult<EnvConfig> {
     let family: SceneFamily = scene
         .parse()
         .map_err(|e: anyhow::Error| PyValueError::new_err(e.to_string()))?;
@@ -21,17 +27,33 @@ pub fn env_config(scene: &str, reward: Option<&str>) -> PyResult<EnvConfig> {
             .map_err(|e: anyhow::Error| PyValueError::new_err(e.to_string()))?;
         config = config.with_reward(reward);
     }
+    if let Some(names) = approaches {
+        let approaches = names
+            .iter()
+            .map(|name| name.parse::<Approach>())
+            .collect::<anyhow::Result<Vec<_>>>()
+            .and_then(|list| check_approaches("approaches", &list).map(|()| list))
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        config = config.with_approaches(approaches);
+    }
     Ok(config)
 }
 
-/// The action of a pixel index, or a `ValueError` naming the valid range.
-pub fn action(index: i64) -> PyResult<Action> {
+/// The names of `approaches`.
+pub fn approach_names(approaches: &[Approach]) -> Vec<&'static str> {
+    approaches.iter().map(|a| a.name()).collect()
+}
+
+/// The action of a flat index channel * 4096 + v * 64 + u over `channels` approaches, or
+/// a `ValueError` naming the valid range.
+pub fn action(index: i64, channels: usize) -> PyResult<Action> {
+    let all = channels * NUM_ACTIONS;
     match usize::try_from(index) {
-        Ok(i) if i < NUM_ACTIONS => Ok(Action::from_index(i)),
+        Ok(i) if i < all => Ok(Action::from_flat(i)),
         _ => Err(PyValueError::new_err(format!(
-            "action {index} is outside Discrete({NUM_ACTIONS}): a pixel index v * 64 + u in \
-             0..={}",
-            NUM_ACTIONS - 1
+            "action {index} is outside Discrete({all}): an index approach * {NUM_ACTIONS} + \
+             v * 64 + u in 0..={}",
+            all - 1
         ))),
     }
 }
@@ -127,7 +149,8 @@ pub fn info<'py>(
     if let Some(step) = step {
         let s = PyDict::new(py);
         s.set_item("t", step.t)?;
-        s.set_item("action", step.action.index())?;
+        s.set_item("action", step.action.flat())?;
+        s.set_item("approach", step.approach.name())?;
         let seen = step.pick_point.iter().all(|v| v.is_finite());
         s.set_item("pick_point", seen.then_some(step.pick_point))?;
         s.set_item("in_workspace", step.in_workspace)?;

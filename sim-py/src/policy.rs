@@ -5,7 +5,7 @@ use crate::vector::VectorSimulator;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::sync::Mutex;
-use unload_sim::config::ScriptedConfig;
+use unload_sim::config::EpisodeConfig;
 use unload_sim::{Observation, PolicyKind};
 
 /// A built-in policy: "scripted" (privileged: it reads the ground-truth segmentation),
@@ -19,11 +19,11 @@ pub struct Policy {
 }
 
 impl Policy {
-    /// The actions for `observations` of simulators (index, observation); the scripted
-    /// policy takes its settings from `scripted`, the simulators' config.
+    /// The actions (flat indices over the channels) for `observations` of simulators
+    /// (index, observation) of episodes of `episode`, the simulators' config.
     fn act_all<'a>(
         &self,
-        scripted: &ScriptedConfig,
+        episode: &EpisodeConfig,
         observations: impl Iterator<Item = (usize, &'a Observation)>,
     ) -> Vec<usize> {
         let mut inner = self.inner.lock().unwrap_or_else(|e| e.into_inner());
@@ -31,9 +31,9 @@ impl Policy {
             .map(|(i, observation)| {
                 while inner.len() <= i {
                     let seed = self.seed.wrapping_add(inner.len() as u64);
-                    inner.push(self.kind.build(seed, scripted));
+                    inner.push(self.kind.build(seed, episode));
                 }
-                inner[i].act(observation).index()
+                inner[i].act(observation).flat()
             })
             .collect()
     }
@@ -66,8 +66,8 @@ impl Policy {
     /// The action (pixel index) for the simulator's current observation.
     fn act(&self, simulator: PyRef<'_, Simulator>) -> PyResult<usize> {
         let observation = simulator.observation()?;
-        let scripted = &simulator.config().episode.scripted;
-        Ok(self.act_all(scripted, std::iter::once((0, observation)))[0])
+        let episode = &simulator.config().episode;
+        Ok(self.act_all(episode, std::iter::once((0, observation)))[0])
     }
 
     /// One action per simulator of the vector (or per id of `env_ids`), for their
@@ -80,8 +80,8 @@ impl Policy {
     ) -> PyResult<Vec<usize>> {
         let ids = env_ids.unwrap_or_else(|| (0..vector.num_envs()).collect());
         let observations = vector.observations(&ids)?;
-        let scripted = &vector.config().episode.scripted;
-        Ok(self.act_all(scripted, ids.iter().copied().zip(observations)))
+        let episode = &vector.config().episode;
+        Ok(self.act_all(episode, ids.iter().copied().zip(observations)))
     }
 
     /// The policy's name.

@@ -45,12 +45,19 @@ impl Simulator {
 #[pymethods]
 impl Simulator {
     /// A simulator of scene family `scene` ("paper", "mixed", "messy", "blend") with
-    /// reward `reward` ("binary", "vertical"; None: the asset's `episode.toml`), whose
+    /// reward `reward` ("binary", "vertical"; None: the asset's `episode.toml`) and the
+    /// approaches `approaches` (names, one channel each; None: the asset's), whose
     /// observations also carry depth and world points when asked.
     #[new]
-    #[pyo3(signature = (scene = "paper", reward = None, depth = false, points = false))]
-    fn new(scene: &str, reward: Option<&str>, depth: bool, points: bool) -> PyResult<Self> {
-        let config = convert::env_config(scene, reward)?;
+    #[pyo3(signature = (scene = "paper", reward = None, depth = false, points = false, approaches = None))]
+    fn new(
+        scene: &str,
+        reward: Option<&str>,
+        depth: bool,
+        points: bool,
+        approaches: Option<Vec<String>>,
+    ) -> PyResult<Self> {
+        let config = convert::env_config(scene, reward, approaches)?;
         Ok(Self {
             env: UnloadEnv::new(config).map_err(convert::runtime)?,
             observation: None,
@@ -75,7 +82,7 @@ impl Simulator {
         py: Python<'py>,
         action: i64,
     ) -> PyResult<(Bound<'py, PyDict>, f32, bool, Bound<'py, PyDict>)> {
-        let action = convert::action(action)?;
+        let action = convert::action(action, self.env.config().episode.approaches.len())?;
         self.observation()?;
         if self.env.is_done() {
             return Err(PyRuntimeError::new_err(
@@ -92,6 +99,12 @@ impl Simulator {
     /// The episode so far as the info dict (without a "step" entry).
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         convert::info(py, self.env.summary(), None)
+    }
+
+    /// The approaches, one channel of the action each, in channel order.
+    #[getter]
+    fn approaches(&self) -> Vec<&'static str> {
+        convert::approach_names(&self.env.config().episode.approaches)
     }
 
     /// Whether the episode has ended (True before the first reset too).

@@ -225,20 +225,22 @@ impl VectorSimulator {
 
 #[pymethods]
 impl VectorSimulator {
-    /// `num_envs` simulators, each as `Simulator(scene, reward, depth, points)`.
+    /// `num_envs` simulators, each as `Simulator(scene, reward, depth, points,
+    /// approaches)`.
     #[new]
-    #[pyo3(signature = (num_envs, scene = "paper", reward = None, depth = false, points = false))]
+    #[pyo3(signature = (num_envs, scene = "paper", reward = None, depth = false, points = false, approaches = None))]
     fn new(
         num_envs: usize,
         scene: &str,
         reward: Option<&str>,
         depth: bool,
         points: bool,
+        approaches: Option<Vec<String>>,
     ) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1, got 0"));
         }
-        let config = convert::env_config(scene, reward)?;
+        let config = convert::env_config(scene, reward, approaches)?;
         let (done_tx, results) = crossbeam_channel::unbounded();
         let (mut commands, mut workers) = (Vec::new(), Vec::new());
         for id in 0..num_envs {
@@ -295,8 +297,9 @@ impl VectorSimulator {
     )> {
         self.ensure_idle()?;
         self.one_per_simulator("step", "action", actions.len())?;
+        let channels = self.config.episode.approaches.len();
         self.send_to(&self.all(), |i| {
-            Ok(Command::Step(convert::action(actions[i])?))
+            Ok(Command::Step(convert::action(actions[i], channels)?))
         })?;
         self.wait(py, actions.len())?;
         let (_, planes, rewards, terminated, infos) = self.results(py, self.all())?;
@@ -312,8 +315,9 @@ impl VectorSimulator {
                 env_ids.len()
             )));
         }
+        let channels = self.config.episode.approaches.len();
         self.send_to(&env_ids, |i| {
-            Ok(Command::Step(convert::action(actions[i])?))
+            Ok(Command::Step(convert::action(actions[i], channels)?))
         })
     }
 
@@ -334,6 +338,12 @@ impl VectorSimulator {
         }
         let ids = self.wait(py, count.min(waiting))?;
         self.results(py, ids)
+    }
+
+    /// The approaches, one channel of the action each, in channel order.
+    #[getter]
+    fn approaches(&self) -> Vec<&'static str> {
+        convert::approach_names(&self.config.episode.approaches)
     }
 
     /// The number of simulators.

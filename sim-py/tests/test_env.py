@@ -117,6 +117,42 @@ class Options(unittest.TestCase):
         self.assertEqual(make(scene="messy").reset(seed=0)[1]["scene"], "messy")
 
 
+class Approaches(unittest.TestCase):
+    def test_each_approach_is_a_block_of_4096_actions_with_the_same_mask(self):
+        env = make(scene="messy", approaches=("front", "top"))
+        raw = env.unwrapped
+        self.assertEqual(raw.approaches, ("front", "top"))
+        self.assertEqual(env.action_space, gymnasium.spaces.Discrete(2 * 4096))
+        obs, info = env.reset(seed=unload_gym.held_out_seed("messy", 0))
+        mask = raw.action_masks()
+        self.assertEqual(mask.shape, (2 * 4096,))
+        np.testing.assert_array_equal(mask[:4096], mask[4096:])
+        np.testing.assert_array_equal(info["action_mask"], mask)
+        pixel = int(np.flatnonzero(mask[:4096])[0])
+        _, _, _, _, info = env.step(4096 + pixel)
+        self.assertEqual(info["step"]["approach"], "top")
+        self.assertEqual(info["step"]["action"], 4096 + pixel)
+        with self.assertRaisesRegex(ValueError, "outside Discrete\\(8192\\)"):
+            env.step(2 * 4096)
+        multi = make(action="multi-discrete", approaches=("front", "top", "normal"))
+        self.assertEqual(multi.action_space, gymnasium.spaces.MultiDiscrete([3, 64, 64]))
+        multi.reset(seed=0)
+        _, _, _, _, info = multi.step(np.array([2, 20, 30]))
+        self.assertEqual(info["step"]["approach"], "normal")
+        with self.assertRaisesRegex(ValueError, "approach 3"):
+            multi.step(np.array([3, 20, 30]))
+
+    def test_bad_approach_lists_are_clear_errors(self):
+        with self.assertRaisesRegex(ValueError, "unknown approach \"side\""):
+            make(approaches=("side",))
+        with self.assertRaisesRegex(ValueError, "approaches is empty"):
+            make(approaches=())
+        with self.assertRaisesRegex(ValueError, "twice"):
+            make(approaches=("top", "top"))
+        with self.assertRaisesRegex(TypeError, "approaches"):
+            make(approaches=(1,))
+
+
 class BadInput(unittest.TestCase):
     def setUp(self):
         self.env = make()

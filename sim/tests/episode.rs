@@ -73,7 +73,7 @@ fn an_episode_ends_after_at_most_42_decisions_and_then_refuses_steps() {
     assert!(decisions <= 42 && decisions == summary.steps);
     assert!(env.is_done());
     assert_eq!(env.t(), 42);
-    let error = env.step(Action { u: 1, v: 1 }).unwrap_err();
+    let error = env.step(Action::at(0, 65)).unwrap_err();
     assert!(error.to_string().contains("ended"), "{error}");
 }
 
@@ -121,12 +121,15 @@ fn every_failed_pick_in_w_i_is_counted_under_its_reason() {
 #[test]
 fn bad_steps_are_errors_not_panics() {
     let mut env = common::env();
-    assert!(
-        env.step(Action { u: 1, v: 1 }).is_err(),
-        "step before reset"
-    );
+    assert!(env.step(Action::at(0, 65)).is_err(), "step before reset");
     env.reset(0);
-    let error = env.step(Action { u: 64, v: 0 }).unwrap_err();
+    let error = env
+        .step(Action {
+            channel: 0,
+            u: 64,
+            v: 0,
+        })
+        .unwrap_err();
     assert!(error.to_string().contains("outside"), "{error}");
     assert!(env.step(Action::from_index(4096)).is_err());
 }

@@ -73,8 +73,7 @@ fn a_family_and_a_policy_registered_from_outside_are_played_found_and_blended() 
     // The environment plays the family with the policy, from a config that names it.
     let config: EnvConfig = EnvConfig::default().with_scene("test-tower".parse().unwrap());
     let mut env = UnloadEnv::new(config.clone()).unwrap();
-    let scripted = config.episode.scripted.clone();
-    let mut policy = kind.build(0, &scripted);
+    let mut policy = kind.build(0, &config.episode);
     let summary = run_episode(
         &mut env,
         policy.as_mut(),

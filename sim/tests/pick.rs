@@ -137,7 +137,8 @@ fn a_failed_move_out_of_the_cameras_view_keeps_the_placed_pick_scored() {
     let top = 41;
     let c = scene.center(top).unwrap();
     let p = nalgebra::Point3::new(c.x - 0.125, c.y, c.z).cast::<f64>();
-    let outcome = robot.side_pick(&mut scene, p);
+    let front = unload_sim::planner::PickAxis::front(&config.robot.planner);
+    let outcome = robot.pick(&mut scene, p, &front);
     assert!(!outcome.returned, "the way back should fail: {outcome:?}");
     assert_eq!((outcome.placed, &outcome.failure), (Some(top), &None));
 

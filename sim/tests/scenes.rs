@@ -261,12 +261,13 @@ fn bad_families_and_catalogues_are_errors_that_name_the_key() {
 fn generated_scenes_settle_where_they_were_placed() {
     // A mixed wall stands and a messy heap slumps a little: few cartons move far, and
     // none is thrown clear of it.
-    for (family, share, reach) in [
-        (SceneFamily::MIXED, 0.1, 0.3),
-        (SceneFamily::MESSY, 0.1, 1.0),
+    let config = EnvConfig::default();
+    let (wall, heap) = (config.scene.region().front, config.scene.cartons.heap_x[0]);
+    for (family, front, share, reach) in [
+        (SceneFamily::MIXED, wall, 0.1, 0.3),
+        (SceneFamily::MESSY, heap, 0.1, 0.5),
     ] {
         let config = EnvConfig::default().with_scene(family);
-        let front = config.scene.region().front;
         let (mut fell, mut all) = (0, 0);
         for seed in 0..10 {
             let (_, mut scene, layout) = common::robot_and_scene(&config, seed);

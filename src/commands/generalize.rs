@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use unload_actors::generalization::{GeneralizationPlan, run_generalization, write_report};
-use unload_sim::{PolicyKind, SceneFamily};
+use unload_sim::{Approach, PolicyKind, SceneFamily};
 
 /// Arguments of `unload generalize`.
 #[derive(clap::Args)]
@@ -30,6 +30,15 @@ pub struct Args {
         value_parser = super::policy_kind()
     )]
     baselines: Vec<PolicyKind>,
+    /// Approaches the baselines pick with, comma-separated, in channel order (the
+    /// checkpoints keep the ones they were trained with).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "front",
+        value_parser = super::approach()
+    )]
+    approaches: Vec<Approach>,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]
     episodes: u64,
@@ -49,6 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         baselines: args.baselines,
         episodes: args.episodes,
         first_seed: args.seed,
+        approaches: args.approaches,
     };
     let cells = run_generalization(&plan, |cell| {
         let trained = cell

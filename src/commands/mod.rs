@@ -17,7 +17,7 @@ pub mod soak;
 pub mod train;
 
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser, ValueParser};
-use unload_sim::{PolicyKind, SceneFamily};
+use unload_sim::{Approach, PolicyKind, SceneFamily};
 
 /// `--scene`: the registered scene families, each with its line of help.
 pub fn scene_family() -> ValueParser {
@@ -25,6 +25,14 @@ pub fn scene_family() -> ValueParser {
         .into_iter()
         .map(|f| PossibleValue::new(f.name()).help(f.def().about));
     ValueParser::new(PossibleValuesParser::new(values).try_map(|s| s.parse::<SceneFamily>()))
+}
+
+/// `--approaches`: the approaches, each with its line of help.
+pub fn approach() -> ValueParser {
+    let values = Approach::ALL
+        .into_iter()
+        .map(|a| PossibleValue::new(a.name()).help(a.about()));
+    ValueParser::new(PossibleValuesParser::new(values).try_map(|s| s.parse::<Approach>()))
 }
 
 /// `--policy`: the registered policies, each with its line of help.

@@ -4,11 +4,12 @@ use anyhow::{Context, Result, bail, ensure};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::time::Instant;
+use unload_sim::config::check_approaches;
 use unload_sim::episode_recorder::EpisodeRecorder;
 use unload_sim::rollout::run_episode;
 use unload_sim::{
-    Action, EnvConfig, EpisodeSummary, OBS_SIDE, PolicyKind, RewardKind, SceneFamily, StepResult,
-    UnloadEnv,
+    Action, Approach, EnvConfig, EpisodeSummary, OBS_SIDE, PolicyKind, RewardKind, SceneFamily,
+    StepResult, UnloadEnv,
 };
 
 /// Arguments of `unload sim`.
@@ -27,7 +28,8 @@ pub struct Args {
     #[arg(long)]
     pub json: bool,
     /// Play a recorded action list: a JSON array of [u, v] pixel pairs (u = column,
-    /// v = row of the 64 x 64 image), one per decision of one episode.
+    /// v = row of the 64 x 64 image) on the first approach, or [u, v, "approach"], one
+    /// per decision of one episode.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["policy", "episodes"])]
     pub actions: Option<PathBuf>,
     /// Write every observation and the first full frame as PNG and each episode as a GIF.
@@ -46,6 +48,10 @@ pub struct Args {
     /// Scene family (default: the one in assets/scene.toml).
     #[arg(long, value_parser = super::scene_family())]
     pub scene: Option<SceneFamily>,
+    /// Approaches an action chooses from, comma-separated, in channel order (default:
+    /// the list in assets/episode.toml).
+    #[arg(long, value_delimiter = ',', value_parser = super::approach())]
+    pub approaches: Option<Vec<Approach>>,
 }
 
 /// Runs `unload sim`.
@@ -57,6 +63,10 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(reward) = args.reward {
         config = config.with_reward(reward);
     }
+    if let Some(approaches) = &args.approaches {
+        check_approaches("--approaches", approaches)?;
+        config = config.with_approaches(approaches.clone());
+    }
     if let Some(dir) = &args.save_frames {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create the frames directory {}", dir.display()))?;
@@ -65,7 +75,7 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(path) = &args.actions {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read the action file {}", path.display()))?;
-        let actions = parse_actions(&text)
+        let actions = parse_actions(&text, &config.episode.approaches)
             .with_context(|| format!("in the action file {}", path.display()))?;
         return play_actions(&mut env, &actions, &args);
     }
@@ -76,7 +86,7 @@ pub fn run(args: Args) -> Result<()> {
     let kind = args.policy;
     for episode in 0..args.episodes {
         let seed = args.seed + episode as u64;
-        let mut policy = kind.build(seed, &config.episode.scripted);
+        let mut policy = kind.build(seed, &config.episode);
         let mut recorder = EpisodeRecorder::new(args.save_frames.as_deref(), episode);
         let start = Instant::now();
         let summary = run_episode(&mut env, policy.as_mut(), seed, |env, _| {
@@ -161,10 +171,13 @@ fn play_actions(env: &mut UnloadEnv, actions: &[Action], args: &Args) -> Result<
     Ok(())
 }
 
-/// Parses a JSON array of [u, v] pairs; errors name the action's index and line.
-fn parse_actions(text: &str) -> Result<Vec<Action>> {
-    let values: Vec<Value> = serde_json::from_str(text)
-        .context("expected a JSON array of [u, v] pixel pairs, e.g. [[31, 5], [40, 6]]")?;
+/// Parses a JSON array of [u, v] pairs (the first approach) or [u, v, "approach"]
+/// triples, the approach one of `approaches`; errors name the action's index and line.
+fn parse_actions(text: &str, approaches: &[Approach]) -> Result<Vec<Action>> {
+    let values: Vec<Value> = serde_json::from_str(text).context(
+        "expected a JSON array of [u, v] pixel pairs or [u, v, \"approach\"] triples, e.g. \
+         [[31, 5], [40, 6, \"top\"]]",
+    )?;
     let lines = element_lines(text);
     let max = OBS_SIDE - 1;
     values
@@ -172,19 +185,39 @@ fn parse_actions(text: &str) -> Result<Vec<Action>> {
         .enumerate()
         .map(|(i, value)| {
             let line = lines.get(i).copied().unwrap_or(0);
-            let pair = value
-                .as_array()
-                .filter(|a| a.len() == 2)
-                .and_then(|a| Some((a[0].as_u64()?, a[1].as_u64()?)));
-            match pair {
-                Some((u, v)) if u as usize <= max && v as usize <= max => Ok(Action {
-                    u: u as u8,
-                    v: v as u8,
-                }),
-                _ => bail!(
-                    "action {i} (line {line}): expected [u, v] with integers 0..={max}, got {value}"
-                ),
-            }
+            let parts = value.as_array().filter(|a| a.len() == 2 || a.len() == 3);
+            let pixel = parts.and_then(|a| Some((a[0].as_u64()?, a[1].as_u64()?)));
+            let Some((u, v)) = pixel.filter(|&(u, v)| u as usize <= max && v as usize <= max)
+            else {
+                bail!(
+                    "action {i} (line {line}): expected [u, v] or [u, v, \"approach\"] with \
+                     integers 0..={max}, got {value}"
+                );
+            };
+            let channel = match parts.and_then(|a| a.get(2)) {
+                None => 0,
+                Some(name) => {
+                    let approach: Approach = name
+                        .as_str()
+                        .with_context(|| {
+                            format!(
+                                "action {i} (line {line}): the approach must be a name, got {name}"
+                            )
+                        })?
+                        .parse()
+                        .with_context(|| format!("action {i} (line {line})"))?;
+                    approaches
+                        .iter()
+                        .position(|&a| a == approach)
+                        .with_context(|| {
+                            format!(
+                                "action {i} (line {line}): approach {approach} is not among this \
+                             episode's {approaches:?}: add it with --approaches"
+                            )
+                        })?
+                }
+            };
+            Ok(Action::at(channel, v as usize * OBS_SIDE + u as usize))
         })
         .collect()
 }
@@ -235,7 +268,7 @@ fn print_step(result: &StepResult, as_json: bool) {
     if as_json {
         let line = json!({
             "t": i.t,
-            "action": [i.action.u, i.action.v],
+            "action": [json!(i.action.u), json!(i.action.v), json!(i.approach.name())],
             "pick_point": i.pick_point,
             "in_workspace": i.in_workspace,
             "success": i.success,
@@ -252,11 +285,12 @@ fn print_step(result: &StepResult, as_json: bool) {
         println!("{line}");
     } else {
         println!(
-            "t {:2}  pixel ({:2}, {:2})  p = ({:.3}, {:.3}, {:.3})  {}  reward {:.3}  removed {}  \
-             remaining {}  disturbed {}  fallen {}{}",
+            "t {:2}  pixel ({:2}, {:2}) {}  p = ({:.3}, {:.3}, {:.3})  {}  reward {:.3}  \
+             removed {}  remaining {}  disturbed {}  fallen {}{}",
             i.t,
             i.action.u,
             i.action.v,
+            i.approach,
             i.pick_point[0],
             i.pick_point[1],
             i.pick_point[2],
@@ -312,18 +346,54 @@ mod tests {
 
     #[test]
     fn action_files_parse_and_bad_ones_name_the_line() {
-        let ok = parse_actions("[\n  [1, 2],\n  [63, 0]\n]").unwrap();
-        assert_eq!(ok, vec![Action { u: 1, v: 2 }, Action { u: 63, v: 0 }]);
-        let err = parse_actions("[\n  [1, 2],\n  [64, 0]\n]")
+        let ok = parse_actions("[\n  [1, 2],\n  [63, 0]\n]", FRONT).unwrap();
+        assert_eq!(ok, vec![Action::at(0, 2 * 64 + 1), Action::at(0, 63)]);
+        let err = parse_actions("[\n  [1, 2],\n  [64, 0]\n]", FRONT)
             .unwrap_err()
             .to_string();
         assert!(err.contains("action 1") && err.contains("line 3"), "{err}");
-        let err = parse_actions("[[1, 2], [3]]").unwrap_err().to_string();
+        let err = parse_actions("[[1, 2], [3]]", FRONT)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("action 1") && err.contains("line 1"), "{err}");
-        let err = format!("{:#}", parse_actions("[[1, 2],\n [3, 4]").unwrap_err());
+        let err = format!(
+            "{:#}",
+            parse_actions("[[1, 2],\n [3, 4]", FRONT).unwrap_err()
+        );
         assert!(err.contains("line 2"), "{err}");
-        assert!(parse_actions("[[-1, 2]]").is_err());
-        assert!(parse_actions("[[1.5, 2]]").is_err());
+        assert!(parse_actions("[[-1, 2]]", FRONT).is_err());
+        assert!(parse_actions("[[1.5, 2]]", FRONT).is_err());
         assert_eq!(element_lines("[[1,2],\n[3,4],\n\n[5,6]]"), vec![1, 2, 4]);
+    }
+
+    const FRONT: &[Approach] = &[Approach::Front];
+
+    #[test]
+    fn an_action_names_its_approach_among_the_episodes() {
+        let both = [Approach::Front, Approach::Top];
+        let ok = parse_actions("[[1, 2, \"top\"], [3, 4, \"front\"], [5, 6]]", &both).unwrap();
+        assert_eq!(
+            ok,
+            vec![
+                Action::at(1, 2 * 64 + 1),
+                Action::at(0, 4 * 64 + 3),
+                Action::at(0, 6 * 64 + 5)
+            ]
+        );
+        let err = format!(
+            "{:#}",
+            parse_actions("[[1, 2, \"top\"]]", FRONT).unwrap_err()
+        );
+        assert!(
+            err.contains("not among") && err.contains("--approaches"),
+            "{err}"
+        );
+        let err = format!(
+            "{:#}",
+            parse_actions("[[1, 2, \"side\"]]", &both).unwrap_err()
+        );
+        assert!(err.contains("unknown approach \"side\""), "{err}");
+        let err = format!("{:#}", parse_actions("[[1, 2, 1]]", &both).unwrap_err());
+        assert!(err.contains("must be a name"), "{err}");
     }
 }

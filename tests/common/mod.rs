@@ -30,6 +30,13 @@ pub fn small_quick() -> TrainConfig {
     config
 }
 
+/// For tests of the plumbing, not of learning: a quarter of an update per env step (on 2
+/// cores the learner, at about 4 updates a second, otherwise sets a run's pace).
+pub fn few_updates(config: &mut TrainConfig) {
+    config.schedule.updates_per_env_step = 0.25;
+    config.replay.rate_limiter.samples_per_insert = 0.25 * config.learner.batch_size as f64;
+}
+
 /// [`small_quick`] with `change` applied, as TOML.
 pub fn small_quick_config(change: impl FnOnce(&mut TrainConfig)) -> String {
     let mut config = small_quick();

@@ -14,17 +14,19 @@ pub use unload_launcher::supervisor::ChildGuard as Proc;
 use unload_launcher::supervisor::RoleKind;
 use unload_launcher::supervisor::inspect::run_processes;
 use unload_launcher::supervisor::metric_sum;
+use unload_launcher::training_config::TrainConfig;
 use unload_remote::wire::Refusal;
 use zenoh::Wait;
 
 pub const UNLOAD: &str = env!("CARGO_BIN_EXE_unload");
 
 /// The launcher tests' small config, with short remote timeouts.
-pub fn write_config(dir: &Path) {
+pub fn write_config(dir: &Path, change: impl FnOnce(&mut TrainConfig)) {
     let config = super::small_quick_config(|c| {
         c.remote.weights_every_steps = 10;
         c.remote.actor_timeout_s = 3;
         c.remote.request_timeout_s = 20;
+        change(c);
     });
     std::fs::write(dir.join("train.toml"), config).unwrap();
 }
@@ -122,16 +124,27 @@ impl Drop for Netns {
     }
 }
 
-/// A fresh run directory `name` with the test config, and a head started with
-/// `extra` arguments on the address a peer in `netns` reaches (loopback without one):
-/// the directory, that address, the Zenoh port and the head.
+/// A fresh run directory `name` with the test config (a quarter of an update per env
+/// step: the actors set the pace), and a head started with `extra` arguments on the
+/// address a peer in `netns` reaches (loopback without one): the directory, that
+/// address, the Zenoh port and the head.
 pub fn run_head(
     name: &str,
     netns: Option<&Netns>,
     extra: &[&str],
 ) -> (PathBuf, &'static str, u16, Proc) {
+    run_head_with(name, netns, extra, super::few_updates)
+}
+
+/// [`run_head`] with `change` applied to the test config instead.
+pub fn run_head_with(
+    name: &str,
+    netns: Option<&Netns>,
+    extra: &[&str],
+    change: impl FnOnce(&mut TrainConfig),
+) -> (PathBuf, &'static str, u16, Proc) {
     let dir = super::fresh_dir(&format!("remote-{name}"));
-    write_config(&dir);
+    write_config(&dir, change);
     let host = if netns.is_some() {
         HEAD_IP
     } else {

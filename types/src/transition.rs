@@ -67,7 +67,8 @@ pub struct Transition {
     /// Initial priority computed by the actor (|TD error|); NaN or 0 means "none given"
     /// and the replay uses its current max priority. Negative or infinite is refused.
     pub priority: f32,
-    /// Pixel index of the action, `row * 64 + col`, in 0..4096.
+    /// The action's flat index, `channel * 4096 + row * 64 + col` (channel 0 only for the
+    /// paper's one approach), below `MAX_CHANNELS * 4096`.
     pub action: u16,
     /// Decision step t within the episode.
     pub step: u16,
@@ -80,8 +81,10 @@ pub struct Transition {
 }
 
 impl Transition {
-    /// Checks what the replay and the learner rely on: `action` < [`NUM_ACTIONS`],
-    /// `reward` finite, `discount` finite in [0, 1], `priority` NaN or finite >= 0.
+    /// Checks what the replay and the learner rely on: `action` below
+    /// [`MAX_CHANNELS`] * [`NUM_ACTIONS`],
+    /// `reward` finite within [`MAX_ABS_REWARD`], `discount` finite in [0, 1],
+    /// `priority` NaN or in [0, [`MAX_PRIORITY`]].
     /// The other fields (frames, mask, step, ids, weight version) take any value.
     pub fn check(&self) -> Result<(), TransitionError> {
         check_stored(
@@ -93,14 +96,15 @@ impl Transition {
             self.discount,
         )?;
         let p = self.priority;
-        if !(p.is_nan() || (p.is_finite() && p >= 0.0)) {
+        if !(p.is_nan() || (0.0..=MAX_PRIORITY).contains(&p)) {
             return Err(TransitionError {
                 actor_id: self.actor_id,
                 episode_id: self.episode_id,
                 step: self.step,
                 field: "priority",
                 value: p.to_string(),
-                expected: "NaN or 0 (none given: the replay uses its max) or a finite |TD error| > 0",
+                expected: "NaN or 0 (none given: the replay uses its max) or a |TD error| > 0 \
+                           up to 1e5 (MAX_PRIORITY)",
             });
         }
         Ok(())
@@ -127,6 +131,20 @@ pub struct TransitionError {
     pub expected: &'static str,
 }
 
+/// The most action channels (approaches) a run can have: front, top and normal. An
+/// action is a flat index channel * [`NUM_ACTIONS`] + pixel below
+/// `MAX_CHANNELS * NUM_ACTIONS`.
+pub const MAX_CHANNELS: usize = 3;
+
+/// The largest |reward| a transition may carry: well above any reward of the episode
+/// rules (R_v = 1 + lambda z_pick is 6 at most with the defaults, R_b is 0 or 1), far
+/// below what would overflow a loss (a peer's 3.4e38 made the learner's loss inf).
+pub const MAX_ABS_REWARD: f32 = 1e3;
+/// The largest initial priority a transition may carry: above the |TD error| any reward
+/// within [`MAX_ABS_REWARD`] gives with gamma <= 0.9, so no peer's priority can take
+/// over the sampling.
+pub const MAX_PRIORITY: f32 = 1e5;
+
 /// The checks of [`Transition::check`] on the fields a stored transition keeps (all
 /// but the initial priority), for what a snapshot holds.
 pub fn check_stored(
@@ -147,15 +165,19 @@ pub fn check_stored(
             expected,
         })
     };
-    if usize::from(action) >= NUM_ACTIONS {
+    if usize::from(action) >= MAX_CHANNELS * NUM_ACTIONS {
         return bad(
             "action",
             action.to_string(),
-            "a pixel index row * 64 + col below 4096",
+            "channel * 4096 + row * 64 + col, below 3 * 4096 (MAX_CHANNELS)",
         );
     }
-    if !reward.is_finite() {
-        return bad("reward", reward.to_string(), "finite");
+    if !(reward.is_finite() && reward.abs() <= MAX_ABS_REWARD) {
+        return bad(
+            "reward",
+            reward.to_string(),
+            "finite, within +-1000 (MAX_ABS_REWARD)",
+        );
     }
     if !(0.0..=1.0).contains(&discount) {
         return bad(

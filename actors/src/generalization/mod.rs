@@ -14,7 +14,7 @@ use serde::Serialize;
 use unload_report::stats;
 use unload_sim::rollout::run_episode;
 use unload_sim::seeds::held_out;
-use unload_sim::{EnvConfig, EpisodeSummary, PolicyKind, SceneFamily, UnloadEnv};
+use unload_sim::{Approach, EnvConfig, EpisodeSummary, PolicyKind, SceneFamily, UnloadEnv};
 
 use crate::evaluation::CheckpointPlayer;
 
@@ -30,6 +30,9 @@ pub struct GeneralizationPlan {
     pub episodes: u64,
     /// Index of the first held-out seed.
     pub first_seed: u64,
+    /// The approaches the baselines pick with, in channel order (the checkpoints keep
+    /// their own).
+    pub approaches: Vec<Approach>,
 }
 
 /// The bootstrap's seed: the intervals repeat from run to run.
@@ -113,13 +116,15 @@ pub fn run_generalization(
         let seeds: Vec<u64> = (0..plan.episodes)
             .map(|i| held_out(scene, plan.first_seed.wrapping_add(i)))
             .collect();
-        let config = EnvConfig::default().with_scene(scene);
+        let config = EnvConfig::default()
+            .with_scene(scene)
+            .with_approaches(plan.approaches.clone());
         let mut env = UnloadEnv::new(config.clone())?;
         for &kind in &plan.baselines {
             let summaries = seeds
                 .iter()
                 .map(|&seed| {
-                    let mut policy = kind.build(seed, &config.episode.scripted);
+                    let mut policy = kind.build(seed, &config.episode);
                     run_episode(&mut env, policy.as_mut(), seed, |_, _| Ok(()))
                 })
                 .collect::<anyhow::Result<Vec<_>>>()?;

@@ -10,7 +10,7 @@ pub(super) fn simulator() -> anyhow::Result<Value> {
     let (mut rates, mut picks, mut fallen) = (Vec::new(), 0, 0);
     for seed in 0..SIM_EPISODES as u64 {
         let mut env = UnloadEnv::new(config.clone())?;
-        let mut policy = PolicyKind::RANDOM_SAFE.build(seed, &config.episode.scripted);
+        let mut policy = PolicyKind::RANDOM_SAFE.build(seed, &config.episode);
         let start = Instant::now();
         let summary = run_episode(&mut env, policy.as_mut(), seed, |_, _| Ok(()))?;
         rates.push(summary.steps as f64 / start.elapsed().as_secs_f64());

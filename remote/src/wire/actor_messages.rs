@@ -33,6 +33,21 @@ pub enum ActorMessage<'a> {
     WeightsRequest(WeightsRequest),
 }
 
+/// Whether `address` is `HOST:PORT`: a port number, and a host of letters, digits, dots
+/// and dashes or a bracketed IPv6 address (what a scrape target may be, nothing a log
+/// line or a URL could be bent with).
+fn is_host_port(address: &str) -> bool {
+    let Some((host, port)) = address.rsplit_once(':') else {
+        return false;
+    };
+    let plain = |c: char| c.is_ascii_alphanumeric() || c == '.' || c == '-';
+    let host_ok = match host.strip_prefix('[').and_then(|h| h.strip_suffix(']')) {
+        Some(v6) => v6.parse::<std::net::Ipv6Addr>().is_ok(),
+        None => !host.is_empty() && host.chars().all(plain),
+    };
+    host_ok && port.parse::<u16>().is_ok()
+}
+
 /// A remote actor's announcement: who it is and where it serves metrics.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Hello {
@@ -138,6 +153,12 @@ impl<'a> ActorMessage<'a> {
                 let metrics = std::str::from_utf8(r.take(len)?)
                     .map_err(|_| DecodeError::Malformed("metrics address is not UTF-8".into()))?
                     .to_string();
+                if !(metrics.is_empty() || is_host_port(&metrics)) {
+                    // Debug-quoted: a peer's newline cannot forge a log line.
+                    return Err(DecodeError::Malformed(format!(
+                        "metrics address {metrics:?} is not HOST:PORT"
+                    )));
+                }
                 Self::Hello(Hello {
                     actor_id,
                     token,
@@ -185,6 +206,22 @@ impl<'a> ActorMessage<'a> {
             Self::Chunk(_) => "chunk",
             Self::WeightsRequest(_) => "weights",
         }
+    }
+}
+
+impl ActorMessage<'_> {
+    /// The most bytes a valid message to `service` ("hello", "chunk", "weights") can
+    /// have (None: not an actor's service): a receiver refuses a larger one before it
+    /// copies it.
+    pub fn largest(service: &str) -> Option<usize> {
+        let body = match service {
+            "hello" => 22 + MAX_ADDRESS,
+            // Compressed bodies larger than the packed ones are refused.
+            "chunk" => CHUNK_HEADER_BYTES + MAX_CHUNK * PACKED_BYTES,
+            "weights" => 9,
+            _ => return None,
+        };
+        Some(super::envelope::HEADER_BYTES + body)
     }
 }
 
@@ -403,6 +440,34 @@ mod tests {
             ActorMessage::decode(&garbage, 5).unwrap_err().refusal(),
             Refusal::Malformed
         );
+    }
+
+    #[test]
+    fn a_metrics_address_must_be_host_port() {
+        let hello = |metrics: &str| {
+            ActorMessage::Hello(Hello {
+                actor_id: 1,
+                token: 2,
+                next_seq: 0,
+                metrics: metrics.into(),
+            })
+            .encode(9)
+        };
+        for good in ["", "10.0.0.5:9100", "actor-3.unload.svc:9100", "[::1]:9100"] {
+            assert!(ActorMessage::decode(&hello(good), 9).is_ok(), "{good}");
+        }
+        for bad in [
+            "1.2.3.4:9\nmetrics on http://6.6.6.6:666/metrics",
+            "host:port",
+            "host",
+            "a b:1",
+            "[zz]:1",
+            "h/x:80",
+        ] {
+            let error = ActorMessage::decode(&hello(bad), 9).unwrap_err();
+            assert_eq!(error.refusal(), Refusal::Malformed, "{bad}");
+            assert!(!error.to_string().contains('\n'), "{error}");
+        }
     }
 
     #[test]

@@ -11,7 +11,7 @@ const MAGIC: [u8; 4] = *b"UNLZ";
 /// Wire format version; a peer with another is refused.
 pub const WIRE_VERSION: u16 = 1;
 /// Bytes of the header.
-const HEADER_BYTES: usize = 16;
+pub(super) const HEADER_BYTES: usize = 16;
 
 /// What a message is: the header's kind field.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

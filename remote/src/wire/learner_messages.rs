@@ -36,7 +36,7 @@ pub enum LearnerMessage<'a> {
     Priorities {
         /// The sampled transitions.
         keys: Cow<'a, [SampleKey]>,
-        /// Their new priorities, finite and >= 0.
+        /// Their new priorities, within [0, `MAX_PRIORITY`].
         priorities: Cow<'a, [f32]>,
     },
     /// Its newest weights, a [`PolicyWeights`] blob read by [`published_weights`]
@@ -104,7 +104,7 @@ impl<'a> LearnerRequest<'a> {
     }
 
     /// Decodes a request within `limits`: a batch of 1..=`max_batch`, a wait of at
-    /// most [`MAX_WAIT_MS`], at most `max_batch` priorities, each finite, >= 0 and
+    /// most [`MAX_WAIT_MS`], at most `max_batch` priorities, each within [0, 1e5] and
     /// for a slot below `capacity`.
     pub fn decode(bytes: &'a [u8], limits: &LearnerLimits) -> Result<Self, DecodeError> {
         let (kind, mut r) = open(bytes, limits.fingerprint)?;
@@ -168,9 +168,9 @@ fn priorities<'a>(
                 key.slot, limits.capacity
             )));
         }
-        if !(priority.is_finite() && priority >= 0.0) {
+        if !(0.0..=unload_replay::transition::MAX_PRIORITY).contains(&priority) {
             return Err(DecodeError::Malformed(format!(
-                "update {i}: priority {priority} (finite, >= 0)"
+                "update {i}: priority {priority} (within [0, 1e5], MAX_PRIORITY)"
             )));
         }
         keys.push(key);
@@ -280,7 +280,7 @@ pub fn decode_batch(bytes: &[u8], batch_size: usize, out: &mut Batch) -> Result<
     out.actions.clear();
     for i in 0..n {
         let action = r.u16()?;
-        if usize::from(action) >= NUM_ACTIONS {
+        if usize::from(action) >= unload_replay::transition::MAX_CHANNELS * NUM_ACTIONS {
             return Err(DecodeError::Malformed(format!(
                 "transition {i}: action {action}"
             )));
@@ -426,6 +426,7 @@ mod tests {
             ask(8, MAX_WAIT_MS + 1),
             priorities(&[key(0)], &[f32::NAN]),
             priorities(&[key(0)], &[-1.0]),
+            priorities(&[key(0)], &[3.4e38]),
             priorities(&[key(10)], &[0.5]),
             priorities(&too_many, &vec![0.5; 65]),
         ];

@@ -25,10 +25,12 @@ pub enum Refusal {
     OutOfOrder = 7,
     /// The sender speaks another wire version: another build (fatal for the sender).
     VersionMismatch = 8,
+    /// The head serves as many remote actors as its replay has room for (retry later).
+    Full = 9,
 }
 
 impl Refusal {
-    const ALL: [Self; 8] = [
+    const ALL: [Self; 9] = [
         Self::ConfigMismatch,
         Self::DuplicateId,
         Self::Malformed,
@@ -37,6 +39,7 @@ impl Refusal {
         Self::LearnerTaken,
         Self::OutOfOrder,
         Self::VersionMismatch,
+        Self::Full,
     ];
 
     /// The `reason` label of `bridge_refused_total`.
@@ -50,6 +53,7 @@ impl Refusal {
             Self::LearnerTaken => "learner_taken",
             Self::OutOfOrder => "out_of_order",
             Self::VersionMismatch => "version_mismatch",
+            Self::Full => "full",
         }
     }
 

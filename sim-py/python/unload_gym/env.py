@@ -16,7 +16,10 @@ class UnloadEnv(gym.Env):
         the simulator's default (vertical).
       observation: the planes to observe: "rgb" (a Box of uint8, the agent's input), or
         several of "rgb", "depth", "points", "mask" (a Dict).
-      action: "discrete" (Discrete(4096), pixel v * 64 + u) or "multi-discrete" ((v, u)).
+      action: "discrete" (Discrete(4096 x approaches), approach * 4096 + v * 64 + u) or
+        "multi-discrete" ((v, u), or (approach, v, u) with several approaches).
+      approaches: the approaches an action chooses from, one channel each, in order, of
+        "front", "top", "normal"; None takes the simulator's default (["front"]).
       render_mode: None or "rgb_array" (the camera's full 720 x 1280 picture).
 
     An episode ends (``terminated``) when no parcel is left; every decision removes at
@@ -34,17 +37,25 @@ class UnloadEnv(gym.Env):
         observation=("rgb",),
         action: str = "discrete",
         render_mode: str | None = None,
+        approaches=None,
     ):
-        self._planes, self.observation_space, self.action_space = spaces.spaces_of(
-            observation, action
-        )
-        self._action = action
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r}: use None or 'rgb_array'")
         self.render_mode = render_mode
+        planes = spaces.check_planes(observation)
         self.simulator = _core.Simulator(
-            scene, reward, depth="depth" in self._planes, points="points" in self._planes
+            scene,
+            reward,
+            depth="depth" in planes,
+            points="points" in planes,
+            approaches=spaces.approach_names(approaches),
         )
+        #: The approaches, one channel of the action each, in channel order.
+        self.approaches = tuple(self.simulator.approaches)
+        self._planes, self.observation_space, self.action_space = spaces.spaces_of(
+            observation, action, len(self.approaches)
+        )
+        self._action = action
         self._mask = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -63,7 +74,7 @@ class UnloadEnv(gym.Env):
         return self._observe(raw), self._info(self.simulator.info())
 
     def step(self, action):
-        index = spaces.action_index(action, self._action)
+        index = spaces.action_index(action, self._action, len(self.approaches))
         raw, reward, done, info = self.simulator.step(index)
         return self._observe(raw), float(reward), bool(done), False, self._info(info)
 
@@ -77,13 +88,14 @@ class UnloadEnv(gym.Env):
         return np.frombuffer(rgb, np.uint8).reshape(height, width, 3)
 
     def action_masks(self) -> np.ndarray:
-        """Which pixel indices (the Discrete actions) pick inside the workspace W_I:
-        bool, 4096, for masked agents. It is per pixel, not per MultiDiscrete component."""
-        return self._mask.astype(bool)
+        """Which Discrete actions pick inside the workspace W_I: bool, 4096 per approach
+        (the same pixels on each), for masked agents. It is per action, not per
+        MultiDiscrete component."""
+        return spaces.action_mask(self._mask, len(self.approaches))
 
     def _observe(self, raw: dict):
         self._mask = np.frombuffer(raw["mask"], np.uint8).copy()
         return spaces.observation(raw, self._planes)
 
     def _info(self, info: dict) -> dict:
-        return spaces.info_with_mask(info, self._mask)
+        return spaces.info_with_mask(info, self._mask, len(self.approaches))

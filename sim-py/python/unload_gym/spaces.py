@@ -45,20 +45,25 @@ def observation_space(planes: tuple[str, ...]) -> spaces.Space:
     return spaces.Dict({name: plane_space(name) for name in planes})
 
 
-def action_space(action: str) -> spaces.Space:
-    """Discrete(4096) over pixel indices v * 64 + u, or MultiDiscrete([64, 64]) as (v, u)."""
+def action_space(action: str, channels: int = 1) -> spaces.Space:
+    """Over `channels` approaches: Discrete(channels * 4096) over flat indices
+    approach * 4096 + v * 64 + u, or MultiDiscrete([64, 64]) as (v, u) for one approach
+    and MultiDiscrete([channels, 64, 64]) as (approach, v, u) for several."""
     if action == "discrete":
-        return spaces.Discrete(NUM_ACTIONS)
+        return spaces.Discrete(channels * NUM_ACTIONS)
     if action == "multi-discrete":
-        return spaces.MultiDiscrete([OBS_SIZE, OBS_SIZE])
+        lead = [] if channels == 1 else [channels]
+        return spaces.MultiDiscrete(lead + [OBS_SIZE, OBS_SIZE])
     raise ValueError(f"action={action!r}: use one of {ACTIONS}")
 
 
-def spaces_of(observation, action: str) -> tuple[tuple[str, ...], spaces.Space, spaces.Space]:
+def spaces_of(
+    observation, action: str, channels: int = 1
+) -> tuple[tuple[str, ...], spaces.Space, spaces.Space]:
     """The planes, the observation space and the action space of the keywords
-    ``observation`` and ``action`` (of one environment)."""
+    ``observation`` and ``action`` (of one environment with `channels` approaches)."""
     planes = check_planes(observation)
-    return planes, observation_space(planes), action_space(action)
+    return planes, observation_space(planes), action_space(action, channels)
 
 
 def observation(raw: dict, planes: tuple[str, ...], batch: int | None = None):
@@ -80,37 +85,43 @@ def integer(value, what: str) -> int:
     return int(value)
 
 
-def action_index(action, kind: str) -> int:
-    """The pixel index of one action of the space `kind`, or a clear TypeError/ValueError."""
+def action_index(action, kind: str, channels: int = 1) -> int:
+    """The flat index (approach * 4096 + v * 64 + u) of one action of the space `kind`
+    over `channels` approaches, or a clear TypeError/ValueError."""
+    all_actions = channels * NUM_ACTIONS
     if kind == "discrete":
         if isinstance(action, np.ndarray):
             if action.shape != ():
                 raise ValueError(
-                    f"a Discrete({NUM_ACTIONS}) action is one integer, got an array of "
+                    f"a Discrete({all_actions}) action is one integer, got an array of "
                     f"shape {action.shape}"
                 )
             action = action[()]
         index = integer(action, "a Discrete action")
-        if not 0 <= index < NUM_ACTIONS:
+        if not 0 <= index < all_actions:
             raise ValueError(
-                f"action {index} is outside Discrete({NUM_ACTIONS}): a pixel index "
-                f"v * {OBS_SIZE} + u in 0..{NUM_ACTIONS - 1}"
+                f"action {index} is outside Discrete({all_actions}): an index approach * "
+                f"{NUM_ACTIONS} + v * {OBS_SIZE} + u in 0..{all_actions - 1}"
             )
         return index
-    pair = np.asarray(action)
-    if pair.shape != (2,):
+    parts = np.asarray(action)
+    shape = (2,) if channels == 1 else (3,)
+    if parts.shape != shape:
+        form = "(v, u)" if channels == 1 else "(approach, v, u)"
         raise ValueError(
-            f"a MultiDiscrete([{OBS_SIZE}, {OBS_SIZE}]) action is (v, u), got shape {pair.shape}"
+            f"a MultiDiscrete action of this env is {form}, got shape {parts.shape}"
         )
-    if not np.issubdtype(pair.dtype, np.integer):
-        raise TypeError(f"a MultiDiscrete action must hold integers, got dtype {pair.dtype}")
-    v, u = (int(x) for x in pair)
+    if not np.issubdtype(parts.dtype, np.integer):
+        raise TypeError(f"a MultiDiscrete action must hold integers, got dtype {parts.dtype}")
+    c, v, u = (0, *(int(x) for x in parts)) if channels == 1 else (int(x) for x in parts)
     if not (0 <= v < OBS_SIZE and 0 <= u < OBS_SIZE):
         raise ValueError(
             f"action (v={v}, u={u}) is outside MultiDiscrete([{OBS_SIZE}, {OBS_SIZE}]): "
             f"row and column are 0..{OBS_SIZE - 1}"
         )
-    return v * OBS_SIZE + u
+    if not 0 <= c < channels:
+        raise ValueError(f"approach {c} is outside this env's {channels} approaches")
+    return c * NUM_ACTIONS + v * OBS_SIZE + u
 
 
 def seed_value(seed, what: str = "seed") -> int:
@@ -121,9 +132,26 @@ def seed_value(seed, what: str = "seed") -> int:
     return seed
 
 
-def info_with_mask(info: dict, mask: np.ndarray) -> dict:
-    """The simulator's info with the W_I mask of the observation, and the seed as
-    uint64 (held-out seeds have bit 63 set, beyond int64)."""
+def info_with_mask(info: dict, mask: np.ndarray, channels: int = 1) -> dict:
+    """The simulator's info with the W_I mask of the observation over the flat actions
+    of `channels` approaches, and the seed as uint64 (held-out seeds have bit 63 set,
+    beyond int64)."""
     info["seed"] = np.uint64(info["seed"])
-    info["action_mask"] = mask.astype(bool)
+    info["action_mask"] = action_mask(mask, channels)
     return info
+
+
+def action_mask(mask: np.ndarray, channels: int = 1) -> np.ndarray:
+    """The per-pixel W_I mask as one over the flat actions: the same on every approach."""
+    return np.tile(mask.astype(bool), channels)
+
+
+def approach_names(approaches) -> list[str] | None:
+    """The approach names as the simulator takes them (None: its default), or a
+    TypeError for something that is not a list of names."""
+    if approaches is None:
+        return None
+    names = [approaches] if isinstance(approaches, str) else list(approaches)
+    if not all(isinstance(n, str) for n in names):
+        raise TypeError(f"approaches must be names such as ('front', 'top'), got {approaches!r}")
+    return names

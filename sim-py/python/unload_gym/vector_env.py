@@ -38,12 +38,24 @@ class UnloadVectorEnv(VectorEnv):
         observation=("rgb",),
         action: str = "discrete",
         batch_size: int | None = None,
+        approaches=None,
     ):
         num_envs = spaces.integer(num_envs, "num_envs")
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        planes = spaces.check_planes(observation)
+        simulator = _core.VectorSimulator(
+            num_envs,
+            scene,
+            reward,
+            depth="depth" in planes,
+            points="points" in planes,
+            approaches=spaces.approach_names(approaches),
+        )
+        #: The approaches, one channel of the action each, in channel order.
+        self.approaches = tuple(simulator.approaches)
         self._planes, self.single_observation_space, self.single_action_space = (
-            spaces.spaces_of(observation, action)
+            spaces.spaces_of(observation, action, len(self.approaches))
         )
         self.num_envs = num_envs
         self.batch_size = num_envs if batch_size is None else spaces.integer(batch_size, "batch_size")
@@ -52,13 +64,7 @@ class UnloadVectorEnv(VectorEnv):
         self._action = action
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self._simulator = _core.VectorSimulator(
-            num_envs,
-            scene,
-            reward,
-            depth="depth" in self._planes,
-            points="points" in self._planes,
-        )
+        self._simulator = simulator
         self._masks = np.zeros((num_envs, _core.NUM_ACTIONS), np.uint8)
 
     @property
@@ -77,10 +83,11 @@ class UnloadVectorEnv(VectorEnv):
 
     def step(self, actions):
         actions = np.asarray(actions)
-        expected = (self.num_envs,) if self._action == "discrete" else (self.num_envs, 2)
+        parts = 2 if len(self.approaches) == 1 else 3
+        expected = (self.num_envs,) if self._action == "discrete" else (self.num_envs, parts)
         if actions.shape != expected:
             raise ValueError(f"actions must have shape {expected}, got {actions.shape}")
-        indices = [spaces.action_index(a, self._action) for a in actions]
+        indices = [spaces.action_index(a, self._action, len(self.approaches)) for a in actions]
         raw, rewards, terminated, infos = self.simulator.step(indices)
         return (
             self._observe(raw),
@@ -97,7 +104,7 @@ class UnloadVectorEnv(VectorEnv):
         else:
             ids = [spaces.integer(i, "an env id") for i in np.asarray(env_ids).reshape(-1)]
         actions = list(actions) if np.ndim(actions) else [actions]
-        indices = [spaces.action_index(a, self._action) for a in actions]
+        indices = [spaces.action_index(a, self._action, len(self.approaches)) for a in actions]
         self.simulator.send(indices, ids)
 
     def recv(self):
@@ -114,9 +121,9 @@ class UnloadVectorEnv(VectorEnv):
                 np.zeros(n, np.bool_), info)
 
     def action_masks(self) -> np.ndarray:
-        """Which pixel indices pick inside W_I, per sub-environment (bool, N x 4096), as of
-        each one's last reset, step or receive."""
-        return self._masks.astype(bool)
+        """Which Discrete actions pick inside W_I, per sub-environment (bool, N x 4096 per
+        approach), as of each one's last reset, step or receive."""
+        return np.tile(self._masks.astype(bool), (1, len(self.approaches)))
 
     def close_extras(self, **kwargs) -> None:
         """Stops the simulator threads (after their current step)."""
@@ -149,5 +156,5 @@ class UnloadVectorEnv(VectorEnv):
     def _merge(self, infos: list[dict], ids) -> dict:
         merged: dict = {}
         for env_id, info in zip(ids, infos):
-            merged = self._add_info(merged, spaces.info_with_mask(info, self._masks[env_id]), env_id)
+            merged = self._add_info(merged, spaces.info_with_mask(info, self._masks[env_id], len(self.approaches)), env_id)
         return merged

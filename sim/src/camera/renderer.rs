@@ -126,6 +126,11 @@ impl Camera {
         self.render(&grid, boxes)
     }
 
+    /// Where the camera stands in the world.
+    pub fn position(&self) -> Point3<f32> {
+        self.pose.position
+    }
+
     /// Continuous image coordinates `(u = column, v = row)` of a world point in the
     /// observation; pixel `(u.floor(), v.floor())` contains it if inside the image.
     /// `None` if the point is not in front of the camera.

@@ -18,8 +18,11 @@ pub struct CartonConfig {
     pub gap: [f32; 2],
     /// Largest random setback of a `mixed` carton's front face behind the wall's (m).
     pub setback: f32,
-    /// Depth of the `messy` heap behind the wall's front (m): at least two cartons deep.
+    /// Depth of a `mixed` wall behind its front (m): its cartons' largest depth.
     pub heap_depth: f32,
+    /// The x range the `messy` heap lies in (m), front to back: where the arm reaches
+    /// its cartons from the front and from the top.
+    pub heap_x: [f32; 2],
     /// Largest yaw of a `messy` carton about the vertical (rad).
     pub max_yaw: f32,
     /// Largest tilt of a `messy` carton about its depth axis as it is dropped (rad).
@@ -68,6 +71,12 @@ impl CartonConfig {
             "cartons.setback ({}) must be less than cartons.heap_depth ({})",
             self.setback,
             self.heap_depth
+        );
+        range("cartons.heap_x", self.heap_x, true)?;
+        ensure!(
+            self.heap_x[0] < self.heap_x[1],
+            "cartons.heap_x = {:?}: the heap's front must lie before its back",
+            self.heap_x
         );
         non_negative("cartons.max_yaw", self.max_yaw.into())?;
         non_negative("cartons.max_tilt", self.max_tilt.into())?;

@@ -1,5 +1,6 @@
 //! Episode config: the workspace W_I, the reward and the scripted policy (`assets/episode.toml`).
 
+use super::approach::{Approach, check_approaches};
 use super::toml_file::toml_config;
 use super::{finite, non_negative, positive};
 use anyhow::{Result, ensure};
@@ -81,6 +82,14 @@ pub struct EpisodeConfig {
     pub workspace: WorkspaceConfig,
     /// The scripted reference policy.
     pub scripted: ScriptedConfig,
+    /// The approaches an action chooses from, one Q-map channel each, in channel order.
+    #[serde(default = "front_only")]
+    pub approaches: Vec<Approach>,
+}
+
+/// The paper's one approach.
+fn front_only() -> Vec<Approach> {
+    vec![Approach::Front]
 }
 
 toml_config!(EpisodeConfig, "episode config", "assets/episode.toml");
@@ -89,6 +98,7 @@ impl EpisodeConfig {
     /// Checks the values are meaningful.
     pub fn validate(&self) -> Result<()> {
         finite("lambda", &[self.lambda.into()])?;
+        check_approaches("approaches", &self.approaches)?;
         positive("disturbed_distance", self.disturbed_distance.into())?;
         non_negative("top_tolerance", self.top_tolerance.into())?;
         let (min, max) = (self.workspace.min, self.workspace.max);

@@ -4,6 +4,7 @@
 //! `from_toml_str` and a `load(path)` (from `toml_file::toml_config!`); all three validate the
 //! values and say what is wrong.
 
+mod approach;
 mod cartons;
 mod episode;
 mod robot;
@@ -12,6 +13,7 @@ mod toml_file;
 mod tool;
 
 pub use crate::registry::families::SceneFamily;
+pub use approach::{Approach, check_approaches, parse_approaches};
 pub use cartons::{CartonConfig, orientations};
 pub use episode::{ColumnOrder, EpisodeConfig, RewardKind, ScriptedConfig, WorkspaceConfig};
 pub use robot::{
@@ -58,6 +60,12 @@ impl EnvConfig {
         };
         config.validate()?;
         Ok(config)
+    }
+
+    /// Returns the config with the given approaches (the Q-map's channels, in order).
+    pub fn with_approaches(mut self, approaches: Vec<Approach>) -> Self {
+        self.episode.approaches = approaches;
+        self
     }
 
     /// Returns the config with the given scene family.

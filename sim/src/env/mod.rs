@@ -2,6 +2,7 @@
 //! arm's side picks and the camera.
 
 mod reachability;
+mod surface_normal;
 mod types;
 mod unload_env;
 mod workspace;

@@ -1,9 +1,10 @@
 //! The reachability map: for every pixel of the current observation whose point lies on
-//! a parcel's front face inside W_I, whether the side pick's whole path can be planned
+//! a parcel's front face inside W_I, whether the front pick's whole path can be planned
 //! from where the arm stands, and why not; and how many of the tool's cups would seal
 //! on the face with the tool aimed there.
 
 use super::{OBS_SIDE, UnloadEnv};
+use crate::planner::PickAxis;
 use anyhow::{Context, Result, bail};
 use nalgebra::Point3;
 use rapier3d::math::{Pose, Vector};
@@ -102,6 +103,7 @@ impl UnloadEnv {
     /// The reachability map of the current observation, planned from the arm's current
     /// state in the current scene (nothing moves). Fails before the first reset.
     pub fn reach_map(&mut self) -> Result<ReachMap> {
+        let front_pick = PickAxis::front(&self.config().robot.planner);
         let (Some(scene), Some(observation)) = (self.scene.as_ref(), self.observation.as_ref())
         else {
             bail!("no episode is running: call reset first");
@@ -131,7 +133,7 @@ impl UnloadEnv {
                     return Reach::NotFace;
                 }
                 let point = Point3::from(p.map(f64::from));
-                match self.robot.plan_side_pick(scene, point) {
+                match self.robot.plan_pick_in(scene, point, &front_pick) {
                     Ok(_) => Reach::Pickable,
                     Err(e) => Reach::Unreachable(e.to_string()),
                 }

@@ -1,7 +1,7 @@
 //! The data the environment hands out: observations, actions, step results, summaries.
 
 use crate::camera::Frame;
-use crate::config::SceneFamily;
+use crate::config::{Approach, SceneFamily};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -42,9 +42,12 @@ impl Observation {
     }
 }
 
-/// A decision: the pixel (u = column, v = row) to pick at.
+/// A decision: the approach (its channel) and the pixel (u = column, v = row) to pick at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub struct Action {
+    /// The approach's channel: an index into the episode's `approaches` (0 = the first,
+    /// the only one of the paper's `["front"]`).
+    pub channel: u8,
     /// Column, 0..64.
     pub u: u8,
     /// Row, 0..64 (0 at the top).
@@ -52,13 +55,25 @@ pub struct Action {
 }
 
 impl Action {
-    /// The action of pixel index `index` = v * 64 + u. Indices of 4096 and above give a
-    /// row beyond 63, which [`crate::UnloadEnv::step`] rejects.
+    /// The action of pixel index `index` = v * 64 + u on channel 0. Indices of 4096 and
+    /// above give a row beyond 63, which [`crate::UnloadEnv::step`] rejects.
     pub fn from_index(index: usize) -> Self {
+        Self::at(0, index)
+    }
+
+    /// The action of pixel index `pixel` on channel `channel`.
+    pub fn at(channel: usize, pixel: usize) -> Self {
         Self {
-            u: (index % OBS_SIDE) as u8,
-            v: (index / OBS_SIDE).min(usize::from(u8::MAX)) as u8,
+            channel: channel.min(usize::from(u8::MAX)) as u8,
+            u: (pixel % OBS_SIDE) as u8,
+            v: (pixel / OBS_SIDE).min(usize::from(u8::MAX)) as u8,
         }
+    }
+
+    /// The action of a flat index over the channels, channel * 4096 + v * 64 + u (a
+    /// Q-map's index).
+    pub fn from_flat(flat: usize) -> Self {
+        Self::at(flat / NUM_ACTIONS, flat % NUM_ACTIONS)
     }
 
     /// The pixel index v * 64 + u.
@@ -66,7 +81,12 @@ impl Action {
         usize::from(self.v) * OBS_SIDE + usize::from(self.u)
     }
 
-    /// Whether the pixel lies in the 64 x 64 image.
+    /// The flat index over the channels, channel * 4096 + v * 64 + u.
+    pub fn flat(self) -> usize {
+        usize::from(self.channel) * NUM_ACTIONS + self.index()
+    }
+
+    /// Whether the pixel lies in the 64 x 64 image (the channel is the episode's to check).
     pub fn is_valid(self) -> bool {
         usize::from(self.u) < OBS_SIDE && usize::from(self.v) < OBS_SIDE
     }
@@ -77,8 +97,10 @@ impl Action {
 pub struct StepInfo {
     /// Time step t at which the decision was taken (0-based).
     pub t: usize,
-    /// The chosen pixel.
+    /// The chosen pixel and channel.
     pub action: Action,
+    /// The approach of the action's channel.
+    pub approach: Approach,
     /// p(a): the world point of the pixel (NaN where it sees nothing).
     pub pick_point: [f32; 3],
     /// Whether p(a) lies in W_I (otherwise the arm did not move).

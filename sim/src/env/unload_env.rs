@@ -4,9 +4,9 @@ use super::{
     Action, EpisodeSummary, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings, Workspace,
 };
 use crate::camera::{Camera, Frame, SceneBox};
-use crate::config::EnvConfig;
+use crate::config::{Approach, EnvConfig};
 use crate::physics::{Grip, PhysicsScene, SceneLayout};
-use crate::planner::{PickFailure, Robot};
+use crate::planner::{PickAxis, PickFailure, PickOutcome, Robot};
 use anyhow::{Result, bail, ensure};
 use nalgebra::Point3;
 use rand::SeedableRng;
@@ -129,6 +129,16 @@ impl UnloadEnv {
             action.v,
             OBS_SIDE - 1
         );
+        let approaches = &self.config.episode.approaches;
+        let Some(&approach) = approaches.get(usize::from(action.channel)) else {
+            bail!(
+                "action channel {} is outside the episode's {} approaches {approaches:?}: the \
+                 channel must be 0..{}",
+                action.channel,
+                approaches.len(),
+                approaches.len() - 1
+            );
+        };
         if self.done {
             bail!("the episode has ended: call reset before stepping again");
         }
@@ -152,7 +162,12 @@ impl UnloadEnv {
         let start = Instant::now();
         if in_workspace {
             let [x, y, z] = pick_point.map(f64::from);
-            let outcome = self.robot.side_pick(scene, Point3::new(x, y, z));
+            let p = Point3::new(x, y, z);
+            let outcome = match pick_axis(&self.config, &self.camera, observation, action, approach)
+            {
+                Some(axis) => self.robot.pick(scene, p, &axis),
+                None => PickOutcome::not_tried(PickFailure::NoNormal),
+            };
             placed = outcome.placed;
             failure_kind = outcome.failure.as_ref().map(PickFailure::kind);
             failure = outcome.failure.map(|f| f.to_string());
@@ -190,6 +205,7 @@ impl UnloadEnv {
         let info = StepInfo {
             t: self.t,
             action,
+            approach,
             pick_point,
             in_workspace,
             success,
@@ -309,6 +325,25 @@ impl UnloadEnv {
         self.observation = Some(observation.clone());
         observation
     }
+}
+
+/// How the pick of `action` comes in with `approach`; `None` for the normal approach
+/// where the observation gives no surface normal.
+fn pick_axis(
+    config: &EnvConfig,
+    camera: &Camera,
+    observation: &Observation,
+    action: Action,
+    approach: Approach,
+) -> Option<PickAxis> {
+    Some(match approach {
+        Approach::Front => PickAxis::front(&config.robot.planner),
+        Approach::Top => PickAxis::top(),
+        Approach::Normal => {
+            let normal = observation.surface_normal(action.index(), camera.position().into())?;
+            PickAxis::along(-normal.map(f64::from))
+        }
+    })
 }
 
 /// Removes the parcels whose boxes lie entirely outside W_I; returns how many.

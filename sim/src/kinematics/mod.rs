@@ -15,7 +15,7 @@ pub use ik::{IkError, IkSolver};
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-/// The two tool orientations the planner uses.
+/// The tool orientations the planner uses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ToolOrientation {
     /// Tool axis along world +x, pitched down by `pitch` (rad, a rotation about world y):
@@ -25,8 +25,14 @@ pub enum ToolOrientation {
         /// orientation, euler (0, 0, 0).
         pitch: f64,
     },
-    /// Tool axis along world -z: placing a parcel on the floor.
+    /// Tool axis along world -z: a top pick, and placing a parcel on the conveyor.
     Down,
+    /// Tool axis along `axis` (a unit vector in the world), turned from the side
+    /// orientation by the shortest rotation: a pick along a surface normal.
+    Along {
+        /// The tool axis.
+        axis: Vector3<f64>,
+    },
 }
 
 impl ToolOrientation {
@@ -38,6 +44,11 @@ impl ToolOrientation {
         match self {
             Self::Side { pitch } => UnitQuaternion::from_euler_angles(0.0, pitch, 0.0),
             Self::Down => UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0),
+            // Straight back (-x) has no shortest rotation: turned about z.
+            Self::Along { axis } => UnitQuaternion::rotation_between(&Vector3::x(), &axis)
+                .unwrap_or_else(|| {
+                    UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::PI)
+                }),
         }
     }
 

@@ -1,12 +1,12 @@
 //! The low-level module: the arm (chain, IK, PD controller, collision geometry) and the
-//! side-pick waypoint sequence, executed in the physics scene.
+//! pick's waypoint sequence along an approach, executed in the physics scene.
 
 mod motion;
-mod side_pick;
+mod pick;
 mod transit_log;
 
 pub use motion::{MotionEnd, MotionError};
-pub use side_pick::{PickFailure, PickOutcome, PickPlan};
+pub use pick::{PickAxis, PickFailure, PickOutcome, PickPlan};
 pub use transit_log::TransitLog;
 
 use crate::config::{ControllerConfig, IkConfig, JOINTS, PlannerConfig, RobotConfig, SceneConfig};

@@ -1,26 +1,36 @@
-//! The observation-only heuristic: the centre of the highest front face it can make out
-//! in the agent's own 64 x 64 observation (colour and world points, the W_I mask; no
-//! segmentation, no ground truth).
+//! The observation-only heuristic: the centre of the highest face it can make out in the
+//! agent's own 64 x 64 observation (colour and world points, the W_I mask; no
+//! segmentation, no ground truth), picked with the approach that fits the face.
 //!
 //! How it works:
-//! 1. A pixel is on a front face when its point lies in W_I and its right and lower
-//!    neighbours' points (where seen) lie within `FLAT` of it along x: the surface there
-//!    faces the robot. Top faces and the floor run along x and drop out.
-//! 2. Front pixels are grown into faces from a seed pixel: a 4-neighbour joins when its
-//!    point lies within `FLAT` of its neighbour's along x and its colour within `EDGE`
-//!    (sum of |dRGB|) of the face's mean colour so far: a step in depth or in colour is
-//!    taken for the border between two cartons (comparing with the mean, not with the
-//!    neighbour, keeps the blended pixels along a border from bridging two faces).
-//! 3. Faces smaller than `MIN_PIXELS` (tape, labels, slivers) are ignored. Of the rest,
-//!    those whose highest point lies within `TIE` of the highest face's compete, and the
-//!    one on the right (lowest mean y) wins, as the scripted policy's default order.
-//! 4. The action is the face's pixel nearest to its centroid (u, v).
+//! 1. A pixel in W_I is on a front face when its right and lower neighbours' points
+//!    (where seen) lie within `FLAT` of it along x: the surface there faces the robot.
+//!    Otherwise it is on a top face when they lie within `FLAT` of it along z; otherwise
+//!    it is on a tilted face. The floor lies outside W_I.
+//! 2. Pixels of one kind are grown into faces from a seed pixel: a 4-neighbour of the
+//!    same kind joins when its point lies within `FLAT` of its neighbour's along x (front),
+//!    along z (top) or within `NEAR` (tilted), and its colour within `EDGE` (sum of |dRGB|)
+//!    of the face's mean colour so far: a step in depth or in colour is taken for the
+//!    border between two cartons (comparing with the mean, not with the neighbour, keeps
+//!    the blended pixels along a border from bridging two faces).
+//! 3. A face is picked with the approach that fits it, where the episode has it: a front
+//!    face front-on, a top face from the top, either of them else along the normal, a
+//!    tilted face along the normal; a face with no such approach is left out.
+//! 4. Faces smaller than `MIN_PIXELS` (tape, labels, slivers) are ignored. Of the rest,
+//!    those whose highest point lies within `TIE` of the highest face's compete: the one
+//!    of the first approach in the episode's list wins, then the one on the right (lowest
+//!    mean y), as the scripted policy's default order.
+//! 5. The action is the face's pixel nearest to its centroid (u, v), on its approach's
+//!    channel.
 
 use super::Policy;
+use crate::config::Approach;
 use crate::env::{Action, NUM_ACTIONS, OBS_SIDE, Observation};
 
-/// Largest step along x between neighbouring points of one front face (m).
+/// Largest step along x (front) or z (top) between neighbouring points of one face (m).
 const FLAT: f32 = 0.03;
+/// Largest distance between neighbouring points of one tilted face (m).
+const NEAR: f32 = 0.08;
 /// Largest colour difference (sum of |dR| + |dG| + |dB|, 8-bit) from a face's mean.
 const EDGE: f32 = 30.0;
 /// Fewest pixels of a face worth picking at.
@@ -29,14 +39,53 @@ const MIN_PIXELS: usize = 4;
 const TIE: f32 = 0.03;
 
 /// The heuristic that sees only what the agent sees (see the module docs).
-#[derive(Debug, Clone, Default)]
-pub struct HeuristicPolicy;
+#[derive(Debug, Clone)]
+pub struct HeuristicPolicy {
+    approaches: Vec<Approach>,
+}
+
+impl Default for HeuristicPolicy {
+    /// The paper's front approach alone.
+    fn default() -> Self {
+        Self::new(&[Approach::Front])
+    }
+}
+
+/// Which way a face looks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Facing {
+    Front,
+    Top,
+    Tilted,
+}
+
+impl Facing {
+    /// The approaches that pick such a face, best first.
+    fn approaches(self) -> &'static [Approach] {
+        match self {
+            Self::Front => &[Approach::Front, Approach::Normal],
+            Self::Top => &[Approach::Top, Approach::Normal],
+            Self::Tilted => &[Approach::Normal],
+        }
+    }
+
+    /// Whether neighbouring points `p` and `q` lie on one face of this kind.
+    fn joins(self, p: [f32; 3], q: [f32; 3]) -> bool {
+        match self {
+            Self::Front => (p[0] - q[0]).abs() <= FLAT,
+            Self::Top => (p[2] - q[2]).abs() <= FLAT,
+            Self::Tilted => (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f32>() <= NEAR * NEAR,
+        }
+    }
+}
 
 /// A face found in the observation.
 struct Face {
     pixels: Vec<usize>,
     top: f32,
     y: f32,
+    /// The channel of the approach it is picked with.
+    channel: usize,
 }
 
 fn point(observation: &Observation, i: usize) -> [f32; 3] {
@@ -72,26 +121,57 @@ fn neighbours(i: usize) -> impl Iterator<Item = usize> {
 }
 
 impl HeuristicPolicy {
-    /// Step 1: whether each pixel lies on a front face inside W_I.
-    fn front(observation: &Observation) -> Vec<bool> {
+    /// The heuristic for episodes with `approaches` (in channel order).
+    pub fn new(approaches: &[Approach]) -> Self {
+        Self {
+            approaches: approaches.to_vec(),
+        }
+    }
+
+    /// Step 1: which way the surface at each pixel inside W_I looks.
+    fn facing(observation: &Observation) -> Vec<Option<Facing>> {
+        let flat_along = |i: usize, k: usize| {
+            forward_neighbours(i).all(|j| {
+                let (p, q) = (point(observation, i), point(observation, j));
+                !q[0].is_finite() || (p[k] - q[k]).abs() <= FLAT
+            })
+        };
         (0..NUM_ACTIONS)
             .map(|i| {
-                observation.workspace_mask[i]
-                    && forward_neighbours(i).all(|j| {
-                        let (p, q) = (point(observation, i), point(observation, j));
-                        !q[0].is_finite() || (p[0] - q[0]).abs() <= FLAT
-                    })
+                observation.workspace_mask[i].then(|| {
+                    if flat_along(i, 0) {
+                        Facing::Front
+                    } else if flat_along(i, 2) {
+                        Facing::Top
+                    } else {
+                        Facing::Tilted
+                    }
+                })
             })
             .collect()
     }
 
-    /// Steps 2 and 3: the faces of at least `MIN_PIXELS` pixels.
-    fn faces(observation: &Observation) -> Vec<Face> {
-        let front = Self::front(observation);
+    /// The channel that picks a face of `facing`, if the episode has an approach for it.
+    fn channel(&self, facing: Facing) -> Option<usize> {
+        facing
+            .approaches()
+            .iter()
+            .find_map(|a| self.approaches.iter().position(|b| b == a))
+    }
+
+    /// Steps 2 to 4: the faces of at least `MIN_PIXELS` pixels that an approach picks.
+    fn faces(&self, observation: &Observation) -> Vec<Face> {
+        let facing = Self::facing(observation);
         let mut seen = vec![false; NUM_ACTIONS];
         let mut faces = Vec::new();
         for start in 0..NUM_ACTIONS {
-            if !front[start] || seen[start] {
+            let Some(kind) = facing[start] else {
+                continue;
+            };
+            let Some(channel) = self.channel(kind) else {
+                continue;
+            };
+            if seen[start] {
                 continue;
             }
             seen[start] = true;
@@ -102,14 +182,13 @@ impl HeuristicPolicy {
                 let i = pixels[next];
                 next += 1;
                 for j in neighbours(i) {
-                    if !front[j] || seen[j] {
+                    if facing[j] != Some(kind) || seen[j] {
                         continue;
                     }
                     let n = pixels.len() as f32;
                     let c = color(observation, j);
                     let step: f32 = (0..3).map(|k| (c[k] - sum[k] / n).abs()).sum();
-                    let flat = (point(observation, i)[0] - point(observation, j)[0]).abs() <= FLAT;
-                    if flat && step <= EDGE {
+                    if kind.joins(point(observation, i), point(observation, j)) && step <= EDGE {
                         seen[j] = true;
                         pixels.push(j);
                         sum = std::array::from_fn(|k| sum[k] + c[k]);
@@ -126,7 +205,12 @@ impl HeuristicPolicy {
                     .map(|&i| point(observation, i)[1])
                     .sum::<f32>()
                     / pixels.len() as f32;
-                faces.push(Face { pixels, top, y });
+                faces.push(Face {
+                    pixels,
+                    top,
+                    y,
+                    channel,
+                });
             }
         }
         faces
@@ -135,7 +219,7 @@ impl HeuristicPolicy {
 
 impl Policy for HeuristicPolicy {
     fn act(&mut self, observation: &Observation) -> Action {
-        let faces = Self::faces(observation);
+        let faces = self.faces(observation);
         let highest = faces
             .iter()
             .map(|f| f.top)
@@ -143,7 +227,7 @@ impl Policy for HeuristicPolicy {
         let Some(face) = faces
             .iter()
             .filter(|f| f.top >= highest - TIE)
-            .min_by(|a, b| a.y.total_cmp(&b.y))
+            .min_by(|a, b| a.channel.cmp(&b.channel).then(a.y.total_cmp(&b.y)))
         else {
             // No face in sight: any pixel in W_I, else the first (the episode then
             // removes the top parcel).
@@ -154,6 +238,6 @@ impl Policy for HeuristicPolicy {
                 .unwrap_or(0);
             return Action::from_index(safe);
         };
-        super::aim_at_face(&face.pixels, 0.0)
+        Action::at(face.channel, super::aim_at_face(&face.pixels, 0.0).index())
     }
 }

@@ -23,7 +23,29 @@ fn front_faces(
     tolerance: f32,
     keep: impl Fn(usize) -> bool,
 ) -> BTreeMap<i32, Vec<usize>> {
-    let x = |i: usize| observation.xyz[3 * i];
+    nearest_faces(observation, tolerance, keep, |p| p[0])
+}
+
+/// The visible top face of every parcel in `observation`, by parcel id: the pixels of the
+/// parcel that `keep` admits whose point lies within `tolerance` of the highest of them.
+/// Privileged: it reads the segmentation.
+fn top_faces(
+    observation: &Observation,
+    tolerance: f32,
+    keep: impl Fn(usize) -> bool,
+) -> BTreeMap<i32, Vec<usize>> {
+    nearest_faces(observation, tolerance, keep, |p| -p[2])
+}
+
+/// Per parcel, the pixels `keep` admits whose `depth` lies within `tolerance` of the
+/// parcel's smallest.
+fn nearest_faces(
+    observation: &Observation,
+    tolerance: f32,
+    keep: impl Fn(usize) -> bool,
+    depth: impl Fn([f32; 3]) -> f32,
+) -> BTreeMap<i32, Vec<usize>> {
+    let depth_of = |i: usize| depth(observation.point(Action::from_index(i)));
     let mut parcels: BTreeMap<i32, Vec<usize>> = BTreeMap::new();
     for (i, &id) in observation.segmentation.iter().enumerate() {
         if id >= 0 && keep(i) {
@@ -31,8 +53,11 @@ fn front_faces(
         }
     }
     for pixels in parcels.values_mut() {
-        let front = pixels.iter().map(|&i| x(i)).fold(f32::INFINITY, f32::min);
-        pixels.retain(|&i| x(i) <= front + tolerance);
+        let nearest = pixels
+            .iter()
+            .map(|&i| depth_of(i))
+            .fold(f32::INFINITY, f32::min);
+        pixels.retain(|&i| depth_of(i) <= nearest + tolerance);
     }
     parcels
 }

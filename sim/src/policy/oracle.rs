@@ -2,16 +2,19 @@
 //! simulator and keeps the best. It is the ceiling of what the tool can do on a scene,
 //! beside which the learned policy and the baselines are read.
 //!
-//! At each decision it tries, on a copy of the whole simulator state, [`POINTS`] points on
-//! the visible front face of every parcel in view (the pixels nearest the middles of the
-//! face's lower, middle and upper thirds) that lie in W_I. It keeps the candidate whose
+//! At each decision it tries, on a copy of the whole simulator state, every visible
+//! parcel's faces in W_I with each of the episode's approaches: the front approach at
+//! [`POINTS`] points of the front face (the pixels nearest the middles of its lower,
+//! middle and upper thirds), the top approach at [`POINTS`] points of the top face (its
+//! left, middle and right thirds), the normal approach at the middle of each of the two
+//! faces and of all the parcel's visible pixels. It keeps the candidate whose
 //! pick succeeds, then disturbs and drops the fewest other parcels, then earns the most
 //! reward; ties go to the first tried. The lookahead is one pick: a pick costs about as
 //! much as a decision of the real episode, and with ~100 candidates a second pick of
 //! lookahead would cost ~100 times more, out of reach on a CPU.
 
-use super::{Policy, ScriptedPolicy, aim_at_face, front_faces};
-use crate::config::ScriptedConfig;
+use super::{Policy, ScriptedPolicy, aim_at_face, front_faces, top_faces};
+use crate::config::{Approach, ScriptedConfig};
 use crate::env::{Action, OBS_SIDE, Observation, UnloadEnv};
 use std::time::Instant;
 
@@ -62,19 +65,52 @@ impl SearchOracle {
         self.cost
     }
 
-    /// The candidate actions of `observation`, ordered by parcel id, then bottom to top.
-    pub fn candidates(&self, observation: &Observation) -> Vec<Action> {
-        let faces = front_faces(observation, self.face_tolerance, |i| {
-            observation.workspace_mask[i]
-        });
+    /// The candidate actions of `observation` for the channels of `approaches`: by
+    /// channel, then parcel id, then bottom to top (front) or left to right (top).
+    pub fn candidates(&self, observation: &Observation, approaches: &[Approach]) -> Vec<Action> {
+        let inside = |i: usize| observation.workspace_mask[i];
+        let front = front_faces(observation, self.face_tolerance, inside);
+        let top = top_faces(observation, self.face_tolerance, inside);
         let mut actions = Vec::new();
-        for mut face in faces.into_values() {
-            // Bottom (largest row) to top.
-            face.sort_by_key(|&i| std::cmp::Reverse(i / OBS_SIDE));
-            for third in face.chunks(face.len().div_ceil(POINTS).max(1)) {
-                let action = aim_at_face(third, 0.0);
-                if !actions.contains(&action) {
-                    actions.push(action);
+        let mut add = |channel: usize, aim: Action| {
+            let action = Action::at(channel, aim.index());
+            if !actions.contains(&action) {
+                actions.push(action);
+            }
+        };
+        for (channel, approach) in approaches.iter().enumerate() {
+            match approach {
+                Approach::Front => {
+                    for face in front.values() {
+                        // Bottom (largest row) to top.
+                        let mut face = face.clone();
+                        face.sort_by_key(|&i| std::cmp::Reverse(i / OBS_SIDE));
+                        for third in face.chunks(face.len().div_ceil(POINTS).max(1)) {
+                            add(channel, aim_at_face(third, 0.0));
+                        }
+                    }
+                }
+                Approach::Top => {
+                    for face in top.values() {
+                        // Left (smallest column) to right.
+                        let mut face = face.clone();
+                        face.sort_by_key(|&i| (i % OBS_SIDE, i / OBS_SIDE));
+                        for third in face.chunks(face.len().div_ceil(POINTS).max(1)) {
+                            add(channel, aim_at_face(third, 0.0));
+                        }
+                    }
+                }
+                Approach::Normal => {
+                    for (id, face) in &front {
+                        add(channel, aim_at_face(face, 0.0));
+                        if let Some(top) = top.get(id) {
+                            add(channel, aim_at_face(top, 0.0));
+                        }
+                        let all: Vec<usize> = (0..observation.segmentation.len())
+                            .filter(|&i| observation.segmentation[i] == *id && inside(i))
+                            .collect();
+                        add(channel, aim_at_face(&all, 0.0));
+                    }
                 }
             }
         }
@@ -85,7 +121,7 @@ impl SearchOracle {
     pub fn choose(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
         let start = Instant::now();
         let mut best: Option<(Score, Action)> = None;
-        for action in self.candidates(observation) {
+        for action in self.candidates(observation, &env.config().episode.approaches) {
             let mut copy = env.clone();
             let Ok(result) = copy.step(action) else {
                 continue;

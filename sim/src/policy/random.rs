@@ -1,54 +1,71 @@
-//! Uniformly random pixels: over the whole image, or over the pixels inside W_I.
+//! Uniformly random actions: over every channel's whole image, or over the pixels inside
+//! W_I (on every channel).
 
 use super::Policy;
 use crate::env::{Action, NUM_ACTIONS, Observation};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// A uniformly random pixel of the whole image.
+/// A uniformly random pixel of the whole image, on a uniformly random channel.
 #[derive(Debug, Clone)]
 pub struct RandomPolicy {
     rng: ChaCha8Rng,
+    channels: usize,
 }
 
 impl RandomPolicy {
-    /// Draws from a generator seeded with `seed`.
+    /// Draws from a generator seeded with `seed`, on one channel.
     pub fn new(seed: u64) -> Self {
+        Self::over(seed, 1)
+    }
+
+    /// Draws from a generator seeded with `seed` over `channels` approaches.
+    pub fn over(seed: u64, channels: usize) -> Self {
         Self {
             rng: ChaCha8Rng::seed_from_u64(seed),
+            channels: channels.max(1),
         }
     }
 }
 
 impl Policy for RandomPolicy {
     fn act(&mut self, _observation: &Observation) -> Action {
-        Action::from_index(self.rng.random_range(0..NUM_ACTIONS))
+        Action::from_flat(self.rng.random_range(0..self.channels * NUM_ACTIONS))
     }
 }
 
-/// A uniformly random pixel among those whose point lies in W_I (any pixel if none does).
+/// A uniformly random action among those whose pixel's point lies in W_I, over every
+/// channel (any action if none does).
 #[derive(Debug, Clone)]
 pub struct SafeRandomPolicy {
     rng: ChaCha8Rng,
+    channels: usize,
 }
 
 impl SafeRandomPolicy {
-    /// Draws from a generator seeded with `seed`.
+    /// Draws from a generator seeded with `seed`, on one channel.
     pub fn new(seed: u64) -> Self {
+        Self::over(seed, 1)
+    }
+
+    /// Draws from a generator seeded with `seed` over `channels` approaches.
+    pub fn over(seed: u64, channels: usize) -> Self {
         Self {
             rng: ChaCha8Rng::seed_from_u64(seed),
+            channels: channels.max(1),
         }
     }
 }
 
 impl Policy for SafeRandomPolicy {
     fn act(&mut self, observation: &Observation) -> Action {
-        let safe: Vec<usize> = (0..NUM_ACTIONS)
-            .filter(|&i| observation.workspace_mask[i])
+        let all = self.channels * NUM_ACTIONS;
+        let safe: Vec<usize> = (0..all)
+            .filter(|&i| observation.workspace_mask[i % NUM_ACTIONS])
             .collect();
         if safe.is_empty() {
-            return Action::from_index(self.rng.random_range(0..NUM_ACTIONS));
+            return Action::from_flat(self.rng.random_range(0..all));
         }
-        Action::from_index(safe[self.rng.random_range(0..safe.len())])
+        Action::from_flat(safe[self.rng.random_range(0..safe.len())])
     }
 }

@@ -2,13 +2,15 @@
 //! a few pixels above the face's centre row.
 
 use super::Policy;
-use crate::config::{ColumnOrder, ScriptedConfig};
+use crate::config::{Approach, ColumnOrder, EpisodeConfig, ScriptedConfig};
 use crate::env::{Action, Observation};
 
 /// The paper's scripted heuristic, read off the observation's segmentation and point map.
 #[derive(Debug, Clone)]
 pub struct ScriptedPolicy {
     config: ScriptedConfig,
+    /// The channel it picks on: the front approach's.
+    channel: usize,
 }
 
 /// The visible front face of one parcel.
@@ -23,9 +25,23 @@ struct Face {
 }
 
 impl ScriptedPolicy {
-    /// The policy with its settings.
+    /// The policy with its settings, picking on channel 0.
     pub fn new(config: ScriptedConfig) -> Self {
-        Self { config }
+        Self { config, channel: 0 }
+    }
+
+    /// The policy of episodes of `episode`: its settings, picking on the front
+    /// approach's channel (channel 0 where the episode has no front approach).
+    pub fn for_episode(episode: &EpisodeConfig) -> Self {
+        let channel = episode
+            .approaches
+            .iter()
+            .position(|&a| a == Approach::Front)
+            .unwrap_or(0);
+        Self {
+            config: episode.scripted.clone(),
+            channel,
+        }
     }
 
     /// The front faces of the parcels seen in `observation`, ordered by id.
@@ -66,6 +82,7 @@ impl Policy for ScriptedPolicy {
             // Nothing to see: any pixel (the episode removes the top parcel).
             return Action::from_index(0);
         };
-        super::aim_at_face(&face.pixels, self.config.rows_above as f32)
+        let aim = super::aim_at_face(&face.pixels, self.config.rows_above as f32);
+        Action::at(self.channel, aim.index())
     }
 }

@@ -4,7 +4,7 @@
 //! [`PolicyKind::register`] instead.
 
 use super::{Entry, Registry};
-use crate::config::ScriptedConfig;
+use crate::config::EpisodeConfig;
 use crate::policy::{
     HeuristicPolicy, Policy, RandomPolicy, SafeRandomPolicy, ScriptedPolicy, SearchOracle,
 };
@@ -20,8 +20,9 @@ pub struct PolicyDef {
     /// It searches copies of the simulator ([`Policy::act_in`]), so it needs the
     /// simulator itself, not only its observations (Python cannot give it that).
     pub needs_simulator: bool,
-    /// A policy of this kind; a random one draws from `seed`.
-    pub build: fn(seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy + Send>,
+    /// A policy of this kind for episodes of `episode` (its approaches and the scripted
+    /// policy's settings); a random one draws from `seed`.
+    pub build: fn(seed: u64, episode: &EpisodeConfig) -> Box<dyn Policy + Send>,
 }
 
 impl Entry for PolicyDef {
@@ -35,15 +36,15 @@ static SCRIPTED: PolicyDef = PolicyDef {
     about: "privileged: the highest front face in W_I, from the ground-truth segmentation",
     label: "scripted (privileged)",
     needs_simulator: false,
-    build: |_, scripted| Box::new(ScriptedPolicy::new(scripted.clone())),
+    build: |_, episode| Box::new(ScriptedPolicy::for_episode(episode)),
 };
 
 static HEURISTIC: PolicyDef = PolicyDef {
     name: "heuristic",
-    about: "the observation only: the highest flat face in W_I",
+    about: "the observation only: the highest flat face in W_I, by the approach that fits it",
     label: "heuristic",
     needs_simulator: false,
-    build: |_, _| Box::new(HeuristicPolicy),
+    build: |_, episode| Box::new(HeuristicPolicy::new(&episode.approaches)),
 };
 
 static ORACLE: PolicyDef = PolicyDef {
@@ -51,23 +52,23 @@ static ORACLE: PolicyDef = PolicyDef {
     about: "privileged: tries candidate picks on copies of the simulator",
     label: "oracle (privileged search)",
     needs_simulator: true,
-    build: |_, scripted| Box::new(SearchOracle::new(scripted.clone())),
+    build: |_, episode| Box::new(SearchOracle::new(episode.scripted.clone())),
 };
 
 static RANDOM: PolicyDef = PolicyDef {
     name: "random",
-    about: "a uniform pixel of the image",
+    about: "a uniform pixel of the image, on a uniform approach",
     label: "random",
     needs_simulator: false,
-    build: |seed, _| Box::new(RandomPolicy::new(seed)),
+    build: |seed, episode| Box::new(RandomPolicy::over(seed, episode.approaches.len())),
 };
 
 static RANDOM_SAFE: PolicyDef = PolicyDef {
     name: "random-safe",
-    about: "a uniform pixel inside W_I",
+    about: "a uniform pixel inside W_I, on a uniform approach",
     label: "random in W_I",
     needs_simulator: false,
-    build: |seed, _| Box::new(SafeRandomPolicy::new(seed)),
+    build: |seed, episode| Box::new(SafeRandomPolicy::over(seed, episode.approaches.len())),
 };
 
 /// Every built-in policy, in the order help texts list them.
@@ -103,9 +104,9 @@ impl PolicyKind {
         Ok(Self(def))
     }
 
-    /// A policy of this kind; the random ones draw from `seed`.
-    pub fn build(self, seed: u64, scripted: &ScriptedConfig) -> Box<dyn Policy + Send> {
-        (self.0.build)(seed, scripted)
+    /// A policy of this kind for episodes of `episode`; the random ones draw from `seed`.
+    pub fn build(self, seed: u64, episode: &EpisodeConfig) -> Box<dyn Policy + Send> {
+        (self.0.build)(seed, episode)
     }
 
     /// The name used on the command line.

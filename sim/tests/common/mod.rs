@@ -21,6 +21,7 @@ pub fn pixel_of(env: &UnloadEnv, p: [f32; 3]) -> Option<Action> {
         .project_observation(nalgebra::Point3::new(p[0], p[1], p[2]))?;
     let (u, v) = (u.floor(), v.floor());
     (u >= 0.0 && v >= 0.0 && u < 64.0 && v < 64.0).then_some(Action {
+        channel: 0,
         u: u as u8,
         v: v as u8,
     })

@@ -1,5 +1,5 @@
-//! The `messy` family: catalogue cartons dropped onto a heap at least two deep behind the
-//! paper wall's front, each turned about the vertical, tipped a little about its depth
+//! The `messy` family: catalogue cartons dropped onto a heap at least two deep between
+//! the x of `cartons.heap_x` (within the arm's reach), each turned about the vertical, tipped a little about its depth
 //! axis and let fall from a little above the highest point under it, where something lies
 //! under its centre; the physics then settles them, so they lean, tip and lie on each
 //! other.
@@ -38,11 +38,11 @@ fn supported(tops: &Heightmap, at: [f32; 2], half: [f32; 2], rest: f32) -> bool 
 pub(crate) fn heap(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn> {
     let region = scene.region();
     let c = &scene.cartons;
-    let back = region.front + c.heap_depth;
+    let [front, back] = c.heap_x;
     // The bounding boxes' tops (where the next carton lands) and the tops of the
     // cartons' middle halves (what can carry a centre of mass).
-    let mut field = Heightmap::new([region.front, back], region.y, CELL);
-    let mut tops = Heightmap::new([region.front, back], region.y, CELL);
+    let mut field = Heightmap::new([front, back], region.y, CELL);
+    let mut tops = Heightmap::new([front, back], region.y, CELL);
     // Heaps differ in height from episode to episode.
     let top = region.top * rng.random_range(MESSY_LOWEST_TOP..=1.0);
     let mut parcels = Vec::new();
@@ -58,7 +58,7 @@ pub(crate) fn heap(scene: &SceneConfig, rng: &mut ChaCha8Rng) -> Vec<ParcelSpawn
         let extent =
             m.x_axis.abs() * (d / 2.0) + m.y_axis.abs() * (w / 2.0) + m.z_axis.abs() * (h / 2.0);
         let half = [extent.x, extent.y];
-        let room_x = [region.front + half[0], back - half[0]];
+        let room_x = [front + half[0], back - half[0]];
         let room_y = [region.y[0] + half[1], region.y[1] - half[1]];
         if room_x[0] > room_x[1] || room_y[0] > room_y[1] {
             misses += 1;

@@ -1,5 +1,6 @@
-//! The side pick: pre-pick, approach until contact, lift, post-pick, pre-place, rotate
-//! down, place, descend, release (the pick counts from here), out-of-camera.
+//! The pick along an approach: pre-pick, approach until contact, lift, pull out back
+//! along the approach, post-pick, pre-place, rotate down, place, descend, release (the
+//! pick counts from here), out-of-camera.
 
 use super::motion::Guard;
 use super::{MotionEnd, MotionError, Robot, TransitLog};
@@ -29,6 +30,9 @@ pub enum PickFailure {
     /// tilt and stroke.
     #[error("the approach touched a parcel but no cup sealed on it")]
     NoSeal,
+    /// The normal approach was asked where the observation gives no surface normal.
+    #[error("no surface normal at the pixel to approach along")]
+    NoNormal,
     /// The load pulled the parcel out of the cup (the suction force was exceeded).
     #[error("{stage}: the parcel was lost from the cup")]
     Dropped {
@@ -51,22 +55,64 @@ impl PickFailure {
             } => format!("{stage}: timed out"),
             Self::NoContact => "approach: touched nothing".to_string(),
             Self::NoSeal => "approach: no cup sealed".to_string(),
+            Self::NoNormal => "approach: no surface normal".to_string(),
             Self::Dropped { stage } => format!("{stage}: lost from the cup"),
         }
     }
 }
 
-/// A planned side pick.
+/// How a pick comes in: the tool orientations to try, in order, and the direction the
+/// tool moves in to the parcel (the parcel leaves along its opposite).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PickAxis {
+    /// Tried in order: the first for which the whole path plans is taken.
+    pub orientations: Vec<ToolOrientation>,
+    /// Unit direction of the approach, in the world.
+    pub direction: Vector3<f64>,
+}
+
+impl PickAxis {
+    /// The front approach: the tool along the wall's normal (+x), horizontal first, then
+    /// pitched down by each of `planner.side_pitches` (low points); in and out along x.
+    pub fn front(planner: &PlannerConfig) -> Self {
+        Self {
+            orientations: planner
+                .side_pitches
+                .iter()
+                .map(|&pitch| ToolOrientation::Side { pitch })
+                .collect(),
+            direction: Vector3::x(),
+        }
+    }
+
+    /// The top approach: the pad pointing down, in along -z and lifted straight up.
+    pub fn top() -> Self {
+        Self {
+            orientations: vec![ToolOrientation::Down],
+            direction: -Vector3::z(),
+        }
+    }
+
+    /// An approach along `direction` (normalised), the tool axis along it.
+    pub fn along(direction: Vector3<f64>) -> Self {
+        let direction = direction.normalize();
+        Self {
+            orientations: vec![ToolOrientation::Along { axis: direction }],
+            direction,
+        }
+    }
+}
+
+/// A planned pick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PickPlan {
     /// Joint angles at the pre-pick waypoint.
     pub pre_pick: JointVector,
-    /// The tool orientation of the pick, from the approach to post-pick: the side
-    /// orientation, pitched down where a horizontal cup cannot reach (low points).
-    pub side: ToolOrientation,
+    /// The tool orientation of the pick, from the approach to post-pick.
+    pub orientation: ToolOrientation,
 }
 
-/// What one side pick did.
+/// What one pick did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PickOutcome {
     /// The parcel that was picked and placed (None: the pick failed).
@@ -85,15 +131,34 @@ pub struct PickOutcome {
     pub log: TransitLog,
 }
 
+impl PickOutcome {
+    /// A pick that failed before the arm moved.
+    pub fn not_tried(failure: PickFailure) -> Self {
+        Self {
+            placed: None,
+            failure: Some(failure),
+            under: None,
+            grasped: None,
+            returned: true,
+            log: TransitLog::default(),
+        }
+    }
+}
+
 impl Robot {
-    /// Runs the side pick at `p` and returns the arm to the out-of-camera waypoint. A
-    /// parcel still held when a motion fails is let go where it is.
-    pub fn side_pick(&mut self, scene: &mut PhysicsScene, p: Point3<f64>) -> PickOutcome {
+    /// Runs the pick at `p` along `axis` and returns the arm to the out-of-camera
+    /// waypoint. A parcel still held when a motion fails is let go where it is.
+    pub fn pick(
+        &mut self,
+        scene: &mut PhysicsScene,
+        p: Point3<f64>,
+        axis: &PickAxis,
+    ) -> PickOutcome {
         scene.start_arm();
         self.log = TransitLog::default();
         self.grasped = None;
         let under = scene.parcel_at(to_vector(p), ON_SURFACE).map(|(id, _)| id);
-        let result = self.pick_and_place(scene, p);
+        let result = self.pick_and_place(scene, p, axis);
         // The pick is scored when the parcel is placed; the way back out of the camera's
         // view cannot undo it.
         if result.is_err() {
@@ -126,40 +191,47 @@ impl Robot {
         }
     }
 
-    /// The plan of a side pick at `p`: the first pitch of `planner.side_pitches` for which
-    /// an arm configuration reaches the whole pick path: pre-pick, contact, lift, pull-out
-    /// and the line to post-pick (tried from the current state, then from each seed).
-    /// `pull` is the planned pull-out distance.
-    fn plan_pick(&mut self, p: Point3<f64>, pull: f64) -> Result<PickPlan, IkError> {
+    /// The plan of a pick at `p` along `axis`: the first of its orientations for which an
+    /// arm configuration reaches the whole pick path: pre-pick, contact, lift, pull-out and
+    /// the line to post-pick (tried from the current state, then from each seed). `pull`
+    /// is the planned pull-out distance.
+    fn plan_pick(
+        &mut self,
+        p: Point3<f64>,
+        axis: &PickAxis,
+        pull: f64,
+    ) -> Result<PickPlan, IkError> {
         let timer = std::time::Instant::now();
         let plan = &self.planner;
-        let pre_pick = p - Vector3::new(plan.pre_pick_distance, 0.0, 0.0);
-        let post = p + Vector3::from(plan.post_pick_offset);
-        let legs = [Vector3::new(0.0, 0.0, plan.lift), -Vector3::x() * pull];
+        let pre_pick = p - axis.direction * plan.pre_pick_distance;
+        let legs = [Vector3::new(0.0, 0.0, plan.lift), -axis.direction * pull];
         let seeds: Vec<JointVector> = std::iter::once(self.state.q)
             .chain(self.ik.seeds())
             .collect();
         let mut last = None;
         let mut result = None;
-        'pitches: for &pitch in &plan.side_pitches {
-            let side = ToolOrientation::Side { pitch };
+        'orientations: for &orientation in &axis.orientations {
             for seed in &seeds {
                 let attempt = self
                     .ik
-                    .solve_from(&self.chain, &side.pose(p), seed)
+                    .solve_from(&self.chain, &orientation.pose(p), seed)
                     .and_then(|q| {
                         let mut end = q;
                         for leg in legs {
-                            end = self.line_end(&end, leg, side)?;
+                            end = self.line_end(&end, leg, orientation)?;
                         }
                         let here = Point3::from(self.chain.tool(&end).translation.vector);
-                        self.line_end(&end, post - here, side)?;
-                        self.ik.solve_from(&self.chain, &side.pose(pre_pick), &q)
+                        self.line_end(&end, post_pick(plan, p, here) - here, orientation)?;
+                        self.ik
+                            .solve_from(&self.chain, &orientation.pose(pre_pick), &q)
                     });
                 match attempt {
                     Ok(pre_pick) => {
-                        result = Some(PickPlan { pre_pick, side });
-                        break 'pitches;
+                        result = Some(PickPlan {
+                            pre_pick,
+                            orientation,
+                        });
+                        break 'orientations;
                     }
                     Err(e) => last = Some(e),
                 }
@@ -169,13 +241,14 @@ impl Robot {
         result.ok_or_else(|| last.expect("at least the current state was tried"))
     }
 
-    /// Plans the side pick at `p` in the scene as it is: the pull-out distance from the
-    /// parcel under `p` and its neighbours, then the whole path (see [`Self::plan_pick`]).
-    /// Moves nothing.
-    pub fn plan_side_pick(
+    /// Plans the pick at `p` along `axis` in the scene as it is: the pull-out distance
+    /// from the parcel under `p` and its neighbours, then the whole path (see
+    /// [`Self::plan_pick`]). Moves nothing.
+    pub fn plan_pick_in(
         &mut self,
         scene: &PhysicsScene,
         p: Point3<f64>,
+        axis: &PickAxis,
     ) -> Result<PickPlan, IkError> {
         let plan = &self.planner;
         let pull = match plan.post_pick_path {
@@ -184,12 +257,17 @@ impl Robot {
                     .parcel_at(to_vector(p), ON_SURFACE)
                     .map_or(0.0, |(id, target)| {
                         let lifted = target.shifted(rapier3d::math::Vector::Z * plan.lift as f32);
-                        pull_out_distance(plan, &lifted, &scene.free_aabbs_except(Some(id)))
+                        pull_out_distance(
+                            plan,
+                            &lifted,
+                            &scene.free_aabbs_except(Some(id)),
+                            axis.direction,
+                        )
                     })
             }
             PostPickPath::Direct => 0.0,
         };
-        self.plan_pick(p, pull)
+        self.plan_pick(p, axis, pull)
     }
 
     /// The joint angles at the end of the line from `from` by `delta` in `orientation`.
@@ -207,6 +285,7 @@ impl Robot {
         &mut self,
         scene: &mut PhysicsScene,
         p: Point3<f64>,
+        axis: &PickAxis,
     ) -> Result<u32, PickFailure> {
         let plan = self.planner.clone();
         let speeds = self.controller.clone();
@@ -214,12 +293,15 @@ impl Robot {
             |stage: &'static str| move |error: MotionError| PickFailure::Motion { stage, error };
         use ToolOrientation::Down;
 
-        let PickPlan { pre_pick, side } =
-            self.plan_side_pick(scene, p)
-                .map_err(|e| PickFailure::Motion {
-                    stage: "pre-pick",
-                    error: e.into(),
-                })?;
+        let PickPlan {
+            pre_pick,
+            orientation,
+        } = self
+            .plan_pick_in(scene, p, axis)
+            .map_err(|e| PickFailure::Motion {
+                stage: "pre-pick",
+                error: e.into(),
+            })?;
         self.transit(scene, pre_pick).map_err(stage("pre-pick"))?;
 
         // Approach: planned to just past where the sensor would touch a parcel.
@@ -230,7 +312,7 @@ impl Robot {
             .sensor_clearance(
                 &sensor,
                 &self.geometry.sensor,
-                rapier3d::math::Vector::X,
+                to_vector(Point3::from(axis.direction)),
                 limit as f32,
             )
             .map_or(limit, |d| {
@@ -239,8 +321,8 @@ impl Robot {
         let end = self
             .line(
                 scene,
-                Vector3::x() * free,
-                side,
+                axis.direction * free,
+                orientation,
                 speeds.approach_speed,
                 Guard::Sensor,
                 true,
@@ -255,28 +337,35 @@ impl Robot {
         self.grasped = Some(id);
 
         let lift = Vector3::new(0.0, 0.0, plan.lift);
-        self.line(scene, lift, side, speeds.pull_speed, Guard::None, false)
-            .map_err(stage("lift"))?;
+        self.line(
+            scene,
+            lift,
+            orientation,
+            speeds.pull_speed,
+            Guard::None,
+            false,
+        )
+        .map_err(stage("lift"))?;
         if plan.post_pick_path == PostPickPath::Straight {
             let out = scene.held_aabb(&self.poses().tool).map_or(0.0, |held| {
-                pull_out_distance(&plan, &held, &scene.free_aabbs())
+                pull_out_distance(&plan, &held, &scene.free_aabbs(), axis.direction)
             });
             self.line(
                 scene,
-                -Vector3::x() * out,
-                side,
+                -axis.direction * out,
+                orientation,
                 speeds.pull_speed,
                 Guard::None,
                 false,
             )
             .map_err(stage("pull out"))?;
         }
-        let post_pick = p + Vector3::from(plan.post_pick_offset);
         let here = self.tool_position();
+        let post_pick = post_pick(&plan, p, here);
         self.line(
             scene,
             post_pick - here,
-            side,
+            orientation,
             speeds.pull_speed,
             Guard::None,
             false,
@@ -290,8 +379,12 @@ impl Robot {
         held(scene, "post-pick")?;
 
         let pre_place = Point3::new(post_pick.x, post_pick.y, plan.pre_place_height);
-        self.transit_to(scene, pre_place, ToolOrientation::SIDE)
-            .map_err(stage("pre-place"))?;
+        // A front pick carries the parcel level to pre-place, then turns it down; the
+        // other approaches turn on the way.
+        if let ToolOrientation::Side { .. } = orientation {
+            self.transit_to(scene, pre_place, ToolOrientation::SIDE)
+                .map_err(stage("pre-place"))?;
+        }
         self.transit_to(scene, pre_place, Down)
             .map_err(stage("rotate down"))?;
         let place = self.place;
@@ -306,15 +399,40 @@ impl Robot {
     }
 }
 
-/// How far a held parcel with box `held` must go back along the approach axis for its
-/// back face to lie `pull_clearance` in front of the front faces of the `others` within
-/// `pull_clearance` of it.
-fn pull_out_distance(plan: &PlannerConfig, held: &Aabb, others: &[Aabb]) -> f64 {
+/// The post-pick waypoint of a pick at `p` with the tool now `here`: `post_pick_offset`
+/// from `p`, and no lower than `here` (a parcel lifted off a heap is not lowered into
+/// its neighbours on the way).
+fn post_pick(plan: &PlannerConfig, p: Point3<f64>, here: Point3<f64>) -> Point3<f64> {
+    let mut post = p + Vector3::from(plan.post_pick_offset);
+    post.z = post.z.max(here.z);
+    post
+}
+
+/// How far a held parcel with box `held` must go back against the approach `direction`
+/// for it to lie `pull_clearance` clear of the `others` within `pull_clearance` of it,
+/// measured along the direction (a front pick: its back face in front of their front
+/// faces; a top pick: its bottom above their tops).
+fn pull_out_distance(
+    plan: &PlannerConfig,
+    held: &Aabb,
+    others: &[Aabb],
+    direction: Vector3<f64>,
+) -> f64 {
     let clearance = plan.pull_clearance as f32;
+    let d = direction.map(|c| c as f32);
+    // The extent of a box along d: the largest and smallest of d . corner.
+    let reach = |b: &Aabb, far: bool| -> f32 {
+        (0..3)
+            .map(|i| {
+                let (lo, hi) = (b.min[i] * d[i], b.max[i] * d[i]);
+                if far { lo.max(hi) } else { lo.min(hi) }
+            })
+            .sum()
+    };
     let distance = others
         .iter()
         .filter(|b| b.gap(held) <= clearance)
-        .map(|b| held.max.x - b.min.x + clearance)
+        .map(|b| reach(held, true) - reach(b, false) + clearance)
         .fold(0.0f32, f32::max);
     distance.into()
 }
