@@ -37,6 +37,9 @@ enum Command {
     Learner(commands::learner::Args),
     /// The head's Zenoh bridge: remote actors in, config and weights out.
     Bridge(commands::bridge::Args),
+    /// Make a run's credentials for mutual TLS on its Zenoh links: a CA, the head's
+    /// certificate and one per remote actor or learner.
+    Certs(commands::certs::Args),
     /// Evaluate a checkpoint with the greedy masked policy on held-out seeds.
     Eval(commands::eval::Args),
     /// Checkpoints against the baselines on held-out seeds of each scene family.
@@ -69,6 +72,7 @@ fn main() -> std::process::ExitCode {
         Command::Actor(args) => commands::actor::run(args),
         Command::Learner(args) => commands::learner::run(args),
         Command::Bridge(args) => commands::bridge::run(args),
+        Command::Certs(args) => commands::certs::run(args),
         Command::Bench { target } => unload_bench::run(target),
     };
     match result {

@@ -9,8 +9,8 @@ use std::sync::Mutex;
 use std::time::Duration;
 use unload_launcher::supervisor::RoleKind;
 use unload_launcher::training_config::TrainConfig;
-use unload_remote::wire::{ActorMessage, Chunk, Hello, Refusal, WeightsRequest};
-use unload_replay::transport::ipc::config_fingerprint;
+use unload_launcher::zenoh_link::CertRole;
+use unload_remote::wire::{ActorMessage, Chunk, Hello, Refusal, WeightsRequest, run_fingerprint};
 use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};
 
 mod common;
@@ -113,6 +113,10 @@ fn transition(actor_id: u32) -> Transition {
     }
 }
 
+/// The keys of remote actor 200 (the hostile test's).
+const HELLO: &str = "actor/200/hello";
+const CHUNK: &str = "actor/200/chunk";
+
 #[test]
 fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -121,11 +125,12 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         common::few_updates(c);
         c.replay.service.max_actors = 2;
     });
-    let peer = Hostile::connect(port);
+    make_certs(&dir, &["--first-id", "200", "--actors", "2"]);
+    let peer = Hostile::connect(&dir, port, CertRole::Actor(200));
     let config = wait_for(Duration::from_secs(120), "the head's config", &dir, || {
         String::from_utf8(peer.ask("config", Vec::new()).ok()?).ok()
     });
-    let fingerprint = config_fingerprint(&TrainConfig::from_toml(&config).unwrap().replay);
+    let fingerprint = run_fingerprint(&TrainConfig::from_toml(&config).unwrap());
     let hello = |token: u64| Hello {
         actor_id: 200,
         token,
@@ -142,13 +147,13 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     };
 
     // A wrong config fingerprint.
-    let answer = peer.ask("hello", hello_bytes(fingerprint ^ 1, &hello(1)));
+    let answer = peer.ask(HELLO, hello_bytes(fingerprint ^ 1, &hello(1)));
     assert_eq!(answer, Err(Some(Refusal::ConfigMismatch)));
     // Another build's wire version (bytes 4..6 of the header).
     let mut other_build = hello_bytes(fingerprint, &hello(1));
     other_build[4..6].copy_from_slice(&2u16.to_le_bytes());
     assert_eq!(
-        peer.ask("hello", other_build),
+        peer.ask(HELLO, other_build),
         Err(Some(Refusal::VersionMismatch))
     );
     // A real hello, then the same id from another process.
@@ -156,46 +161,57 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         Duration::from_secs(60),
         "the hello of actor 200",
         &dir,
-        || peer.ask("hello", hello_bytes(fingerprint, &hello(1))).ok(),
+        || peer.ask(HELLO, hello_bytes(fingerprint, &hello(1))).ok(),
     );
     assert_eq!(ok, 0u64.to_le_bytes());
     assert_eq!(
-        peer.ask("hello", hello_bytes(fingerprint, &hello(2))),
+        peer.ask(HELLO, hello_bytes(fingerprint, &hello(2))),
         Err(Some(Refusal::DuplicateId))
     );
     // A second remote actor finds the head full (a flood of new ids cannot grow it).
     let mut another = hello(4);
     another.actor_id = 201;
+    let other = Hostile::connect(&dir, port, CertRole::Actor(201));
     assert_eq!(
-        peer.ask("hello", hello_bytes(fingerprint, &another)),
+        other.ask("actor/201/hello", hello_bytes(fingerprint, &another)),
         Err(Some(Refusal::Full))
     );
-    // A local actor's id.
+    // Under its own key, a hello that names another id: forbidden.
+    assert_eq!(
+        peer.ask(HELLO, hello_bytes(fingerprint, &another)),
+        Err(Some(Refusal::Forbidden))
+    );
+    // Another actor's key, a local actor's, the learner's: the head's access control
+    // drops them before the bridge sees them (no answer at all).
+    let quick = Hostile::connect(&dir, port, CertRole::Actor(200)).patience(Duration::from_secs(3));
     let mut local = hello(3);
     local.actor_id = 0;
-    assert_eq!(
-        peer.ask("hello", hello_bytes(fingerprint, &local)),
-        Err(Some(Refusal::DuplicateId))
-    );
+    for (key, message) in [
+        ("actor/201/hello", hello_bytes(fingerprint, &another)),
+        ("actor/0/hello", hello_bytes(fingerprint, &local)),
+        ("learner/sample", vec![0; 40]),
+    ] {
+        assert_eq!(quick.ask(key, message), Err(None), "{key}");
+    }
     // Truncated, garbage, and invalid chunks.
     let chunk = chunk_bytes(fingerprint, 1, 0, &[transition(200)], true);
     assert_eq!(
-        peer.ask("chunk", chunk[..chunk.len() - 10].to_vec()),
+        peer.ask(CHUNK, chunk[..chunk.len() - 10].to_vec()),
         Err(Some(Refusal::Malformed))
     );
     assert_eq!(
-        peer.ask("chunk", chunk[..20].to_vec()),
+        peer.ask(CHUNK, chunk[..20].to_vec()),
         Err(Some(Refusal::Malformed))
     );
     assert_eq!(
-        peer.ask("chunk", vec![0xAB; 5000]),
+        peer.ask(CHUNK, vec![0xAB; 5000]),
         Err(Some(Refusal::Malformed))
     );
     // Above the largest valid message: refused by its size, before it is copied.
-    for service in ["hello", "chunk", "weights"] {
+    for (key, service) in [(HELLO, "hello"), (CHUNK, "chunk"), ("weights", "weights")] {
         let largest = ActorMessage::largest(service).unwrap();
         assert_eq!(
-            peer.ask(service, vec![0; largest + 1]),
+            peer.ask(key, vec![0; largest + 1]),
             Err(Some(Refusal::Malformed)),
             "{service}"
         );
@@ -203,19 +219,19 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     let mut bad = transition(200);
     bad.reward = f32::NAN;
     assert_eq!(
-        peer.ask("chunk", chunk_bytes(fingerprint, 1, 0, &[bad], false)),
+        peer.ask(CHUNK, chunk_bytes(fingerprint, 1, 0, &[bad], false)),
         Err(Some(Refusal::Malformed))
     );
     let mixed = [transition(200), transition(201)];
     assert_eq!(
-        peer.ask("chunk", chunk_bytes(fingerprint, 1, 0, &mixed, false)),
+        peer.ask(CHUNK, chunk_bytes(fingerprint, 1, 0, &mixed, false)),
         Err(Some(Refusal::Malformed))
     );
     // A chunk after a gap (the ones before it never came): refused, so the actor
     // resends from the gap instead of losing it.
     assert_eq!(
         peer.ask(
-            "chunk",
+            CHUNK,
             chunk_bytes(fingerprint, 1, 1000, &[transition(200)], false)
         ),
         Err(Some(Refusal::OutOfOrder))
@@ -223,7 +239,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     // Another process's token.
     assert_eq!(
         peer.ask(
-            "chunk",
+            CHUNK,
             chunk_bytes(fingerprint, 9, 0, &[transition(200)], false)
         ),
         Err(Some(Refusal::UnknownActor))
@@ -243,7 +259,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     );
     // A good chunk still goes in.
     assert_eq!(
-        peer.ask("chunk", chunk.clone()),
+        peer.ask(CHUNK, chunk.clone()),
         Ok(1u64.to_le_bytes().to_vec())
     );
 
@@ -254,10 +270,11 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         || {
             (refused("config_mismatch") >= 2.0
                 && refused("version_mismatch") >= 1.0
-                && refused("duplicate_id") >= 2.0
+                && refused("duplicate_id") >= 1.0
                 && refused("malformed") >= 9.0
                 && refused("unknown_actor") >= 1.0
-                && refused("full") >= 1.0)
+                && refused("full") >= 1.0
+                && refused("forbidden") >= 1.0)
                 .then_some(())
         },
     );
@@ -268,11 +285,14 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
         &dir,
         || (metric(&dir, "bridge", "bridge_remote_dropped_total")? >= 1.0).then_some(()),
     );
-    let again = peer.ask("hello", hello_bytes(fingerprint, &hello(2)));
+    let again = peer.ask(HELLO, hello_bytes(fingerprint, &hello(2)));
     assert_eq!(again, Ok(0u64.to_le_bytes().to_vec()));
+    // Far above the largest chunk: Zenoh's own message limit drops it unread.
+    let huge = vec![0; ActorMessage::largest("chunk").unwrap() + (1 << 20)];
+    assert_eq!(quick.ask(CHUNK, huge), Err(None));
     let said = [
         "the largest valid one is",
-        "differs from the head's",
+        "is not the head's",
         "is taken by a live remote actor",
         "truncated",
     ];

@@ -19,17 +19,18 @@ use remote::{
 };
 use unload_launcher::supervisor::{metric_sum, metrics_address};
 use unload_launcher::training_config::TrainConfig;
+use unload_launcher::zenoh_link::CertRole;
 use unload_learner::Learner;
-use unload_remote::wire::{LearnerMessage, LearnerRequest, Refusal, SampleAsk};
+use unload_remote::wire::{LearnerMessage, LearnerRequest, Refusal, SampleAsk, run_fingerprint};
 use unload_replay::SampleKey;
-use unload_replay::transport::ipc::config_fingerprint;
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// `unload learner --zenoh-connect` with its own `--out` (resumed when present).
 fn start_learner(dir: &Path, netns: Option<&Netns>, head: &str, port: u16) -> Proc {
     let args = format!(
-        "learner --zenoh-connect tcp/{head}:{port} --out {} --resume-if-present --metrics-addr {}:0 --wait-s 90",
+        "learner --zenoh-connect tls/{head}:{port} --tls {} --out {} --resume-if-present --metrics-addr {}:0 --wait-s 90",
+        dir.join("tls").display(),
         dir.join("learner").display(),
         remote_host(netns)
     );
@@ -115,12 +116,12 @@ fn hostile_learner_messages_are_refused_counted_and_the_head_runs_on() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let (dir, _, port, mut head) =
         run_head_with("learner-hostile", None, &["--remote-learner"], |_| {});
-    let peer = Hostile::connect(port);
+    let peer = Hostile::connect(&dir, port, CertRole::Learner);
     let config = wait_for(Duration::from_secs(120), "the head's config", &dir, || {
         String::from_utf8(peer.ask("config", Vec::new()).ok()?).ok()
     });
     let config = TrainConfig::from_toml(&config).unwrap();
-    let fp = config_fingerprint(&config.replay);
+    let fp = run_fingerprint(&config);
     let ask = SampleAsk {
         batch_size: 8,
         wait_ms: 10,

@@ -1,8 +1,8 @@
 //! The live half of `unload bench transport`: [`SENDERS`] remote senders (the remote
 //! actor's own [`ZenohSink`] and [`ZenohWeightsIn`], each with its own Zenoh session)
 //! over loopback through a real bridge ([`run_bridge`]) into a real replay service
-//! (iceoryx2 [`IpcServer`]), against the same number of iceoryx2 senders ([`IpcSink`])
-//! into a fresh replay, in one run: transitions/s, transitions the replay counts
+//! (iceoryx2 [`IpcServer`]), on mutual TLS and on plain TCP, against the same number
+//! of iceoryx2 senders ([`IpcSink`]) into a fresh replay, in one run: transitions/s, transitions the replay counts
 //! lost, bytes per transition on the wire, and the time to fetch the paper network's
 //! weights. Senders and services are threads of this process; the replay's rate
 //! limiter is off (nothing samples), so the transport alone is measured.
@@ -10,15 +10,17 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::thread::{self, JoinHandle};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 use serde_json::{Value, json};
 use unload_actors::weights_source::{WeightsPublisher, WeightsSource};
 use unload_launcher::training_config::TrainConfig;
 use unload_launcher::weights_ipc::{IpcWeightsIn, IpcWeightsOut};
+use unload_launcher::zenoh_link::{CertRole, Protocol, ZenohLink};
 use unload_learner::Learner;
 use unload_networks::PolicyWeights;
 use unload_remote::bridge::run_bridge;
+use unload_remote::credentials::{CertPlan, make_credentials};
 use unload_remote::link::HeadLink;
 use unload_remote::sink::ZenohSink;
 use unload_remote::weights::ZenohWeightsIn;
@@ -31,6 +33,10 @@ pub const SENDERS: u32 = 4;
 const RATE_BAR: f64 = 30_000.0;
 /// Bar of `zenoh_weights_fetch_ms`.
 const FETCH_BAR_MS: f64 = 500.0;
+/// Bar of `tls_over_tcp_transitions_per_s`.
+const TLS_RATE_BAR: f64 = 0.8;
+/// Bar of `tls_over_tcp_weights_fetch_ms`.
+const TLS_FETCH_BAR: f64 = 1.2;
 /// Timed weights fetches (after one warm-up).
 const FETCHES: usize = 5;
 /// How long a sender, the bridge or a fetch waits for its peer.
@@ -175,37 +181,82 @@ fn paper_weights() -> anyhow::Result<PolicyWeights> {
     Learner::new(TrainConfig::preset("paper")?.learner)?.policy_weights()
 }
 
-/// Zenoh through a bridge: throughput, loss, wire bytes and a weights fetch.
+/// A loopback link of `protocol` for the Zenoh phase `name`: on TLS with fresh
+/// credentials (in a directory removed with the returned guard) for the senders.
+fn loopback_link(protocol: Protocol, name: &str) -> anyhow::Result<(ZenohLink, TempCredentials)> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let dir = std::env::temp_dir().join(format!("unload-bench-{}-{name}", std::process::id()));
+    let guard = TempCredentials(dir.clone());
+    let link = match protocol {
+        Protocol::Tcp => ZenohLink::parse(
+            &format!("tcp/127.0.0.1:{port}"),
+            None,
+            false,
+            CertRole::Head,
+        )?,
+        Protocol::Tls => {
+            let now = SystemTime::now();
+            let plan = CertPlan {
+                actors: FIRST_ID..FIRST_ID + SENDERS,
+                learner: false,
+                head_names: vec!["127.0.0.1".into()],
+                valid: now - Duration::from_secs(3600)..now + Duration::from_secs(86_400),
+            };
+            make_credentials(&dir, &plan)?;
+            ZenohLink::parse(
+                &format!("tls/127.0.0.1:{port}"),
+                Some(&dir),
+                false,
+                CertRole::Head,
+            )?
+        }
+    };
+    Ok((link, guard))
+}
+
+/// A credentials directory removed on drop.
+struct TempCredentials(PathBuf);
+
+impl Drop for TempCredentials {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Zenoh through a bridge on a loopback link of `protocol`: throughput, loss, wire
+/// bytes and a weights fetch.
 fn zenoh(
     ts: &Arc<Vec<Transition>>,
     window: Duration,
     weights: &PolicyWeights,
+    protocol: Protocol,
 ) -> anyhow::Result<Value> {
-    let (config, shutdown, replay) = start("zenoh")?;
+    let name = format!("zenoh-{protocol:?}").to_lowercase();
+    let (config, shutdown, replay) = start(&name)?;
     let mut publisher = IpcWeightsOut::open(&config.replay.service)?;
     publisher.publish(weights.clone())?;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let (link, _credentials) = loopback_link(protocol, &name)?;
     let bridge = {
-        let (text, endpoint, shutdown) = (config.to_toml()?, endpoint.clone(), shutdown.clone());
-        thread::spawn(move || run_bridge(text, &endpoint, false, &shutdown, WAIT))
+        let (text, link, shutdown) = (config.to_toml()?, link.clone(), shutdown.clone());
+        thread::spawn(move || run_bridge(text, &link, false, &shutdown, WAIT))
     };
     let result = (|| -> anyhow::Result<Value> {
-        let fetcher = Arc::new(HeadLink::connect(&endpoint, WAIT)?);
+        let fetcher = Arc::new(HeadLink::connect(&link, CertRole::Actor(FIRST_ID), WAIT)?);
         let input = ZenohWeightsIn::new(fetcher, &config);
         // A remote actor without weights asks for the newest (published once).
         let fetch = time_fetches(|_| poll_until_new(&input, &mut publisher, u64::MAX))?;
         let bytes_before = wire_bytes();
         let (sent, seconds) = drive(ts, config.schedule.send_batch, window, |id| {
-            let link = Arc::new(HeadLink::connect(&endpoint, WAIT)?);
+            let link = Arc::new(HeadLink::connect(&link, CertRole::Actor(id), WAIT)?);
             ZenohSink::connect(link, &config, id, String::new(), shutdown.clone(), WAIT)
         })?;
         let bytes = wire_bytes() - bytes_before;
         shutdown.request();
         let counts = join(replay)?;
         Ok(json!({
+            "link": protocol_name(protocol),
             "figures": figures(sent, seconds, counts).json(),
             "bytes_per_transition": bytes / sent.max(1) as f64,
             "codec": if config.remote.lz4 { "lz4" } else { "none" },
@@ -255,6 +306,13 @@ fn iceoryx2(
     result
 }
 
+fn protocol_name(protocol: Protocol) -> &'static str {
+    match protocol {
+        Protocol::Tls => "mutual TLS",
+        Protocol::Tcp => "plain TCP",
+    }
+}
+
 fn join(replay: ReplayThread) -> anyhow::Result<(u64, u64)> {
     replay
         .join()
@@ -274,12 +332,23 @@ fn wire_bytes() -> f64 {
 pub fn measure(ts: Vec<Transition>, window: Duration) -> anyhow::Result<Value> {
     let ts = Arc::new(ts);
     let weights = paper_weights()?;
-    let zenoh = zenoh(&ts, window, &weights)?;
+    let zenoh_tls = zenoh(&ts, window, &weights, Protocol::Tls)?;
+    let zenoh = zenoh(&ts, window, &weights, Protocol::Tcp)?;
     let iceoryx2 = iceoryx2(&ts, window, &weights)?;
     let median = |v: &Value| v["fetch_ms"][FETCHES / 2].as_f64();
-    let rate = zenoh["figures"]["transitions_per_s"].as_f64();
-    let fetch = median(&zenoh);
+    let rate_of = |v: &Value| v["figures"]["transitions_per_s"].as_f64();
+    let (rate, fetch) = (rate_of(&zenoh), median(&zenoh));
+    let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
+    let tls_rate = ratio(rate_of(&zenoh_tls), rate);
+    let tls_fetch = ratio(median(&zenoh_tls), fetch);
     Ok(json!({
+        "tls_over_tcp_transitions_per_s": tls_rate,
+        "tls_over_tcp_transitions_per_s_bar": ">= 0.8",
+        "tls_over_tcp_transitions_per_s_met": tls_rate.is_some_and(|r| r >= TLS_RATE_BAR),
+        "tls_over_tcp_weights_fetch_ms": tls_fetch,
+        "tls_over_tcp_weights_fetch_ms_bar": "<= 1.2",
+        "tls_over_tcp_weights_fetch_ms_met": tls_fetch.is_some_and(|r| r <= TLS_FETCH_BAR),
+        "zenoh_tls_lost": zenoh_tls["figures"]["lost"],
         "senders": SENDERS,
         "weights_bytes_fp32": weights.to_bytes().len(),
         "zenoh_transitions_per_s": rate,
@@ -296,6 +365,7 @@ pub fn measure(ts: Vec<Transition>, window: Duration) -> anyhow::Result<Value> {
         "iceoryx2_bytes_per_transition": iceoryx2["bytes_per_transition"],
         "iceoryx2_weights_fetch_ms": median(&iceoryx2),
         "zenoh": zenoh,
+        "zenoh_tls": zenoh_tls,
         "iceoryx2": iceoryx2,
     }))
 }

@@ -1,16 +1,20 @@
-# Remote actors: each replica joins the head over Zenoh (Service unload-head:7447),
+# Remote actors: each replica joins the head over mutual TLS (Service unload-head:7447),
 # takes the run's config and weights from it and sends its transitions; no shared
-# memory. `kubectl scale deployment/unload-actor --replicas=32` scales collection
-# across nodes; Kubernetes restarts a dead actor pod, and it rejoins. Ids must be
-# unique: each pod derives one from its name (1000 + a hash), and the head refuses a
-# duplicate (the pod then retries until the other one's id is freed or it exits and is
-# restarted). Requests come from measured RSS and CPU (docs/remote-and-kubernetes.md, "Kubernetes").
+# memory. Pod unload-actor-K is actor 100 + K and presents certificate actor-(100 + K)
+# from the Secret unload-actor-tls (made with the head's, see head.yaml): the head lets
+# it send only as that id. `kubectl scale statefulset/unload-actor --replicas=32` scales
+# collection across nodes (within the certificates made, and the head's
+# replay.service.max_actors); Kubernetes restarts a dead actor pod, and it rejoins.
+# Every actor pod can read every actor key of the Secret: for one key per pod, give each
+# id a Secret (or a CSI driver such as cert-manager's) of its own. Requests come from
+# measured RSS and CPU (docs/remote-and-kubernetes.md, "Kubernetes").
 apiVersion: apps/v1
-kind: Deployment
+kind: StatefulSet
 metadata:
   name: unload-actor
   labels: { app: unload-actor }
 spec:
+  serviceName: unload-actor
   replicas: 2
   selector: { matchLabels: { app: unload-actor } }
   template:
@@ -27,8 +31,8 @@ spec:
           command: ["/bin/sh", "-c"]
           args:
             - >-
-              exec unload actor --zenoh-connect tcp/unload-head:7447
-              --id $((1000 + $(echo "$POD_NAME" | cksum | cut -d' ' -f1) % 1000000))
+              exec unload actor --zenoh-connect tls/unload-head:7447 --tls /tls
+              --id $((100 + ${POD_NAME##*-}))
               --seed 0 --state /tmp/actor.json
               --metrics-addr 0.0.0.0:9100 --advertise-host "$POD_IP" --wait-s 600
           env:
@@ -41,3 +45,8 @@ spec:
           resources:
             requests: { cpu: "1", memory: 512Mi }
             limits: { memory: 2Gi }
+          volumeMounts:
+            - { name: tls, mountPath: /tls, readOnly: true }
+      volumes:
+        - name: tls
+          secret: { secretName: unload-actor-tls, defaultMode: 0400 }

@@ -3,7 +3,16 @@
 # emptyDir) for iceoryx2. Checkpoints, replay snapshots and actor state live on the
 # PersistentVolumeClaim of the StatefulSet, so a restarted pod resumes
 # (--resume-if-present). Remote actors (actors.yaml) connect to the Service
-# `unload-head` on 7447. Requests come from measured RSS and CPU (docs/remote-and-kubernetes.md, "Kubernetes").
+# `unload-head` on 7447 over mutual TLS; the NetworkPolicy lets only the run's own pods
+# (app: unload-actor, unload-learner) reach that port. Requests come from measured RSS
+# and CPU (docs/remote-and-kubernetes.md, "Kubernetes").
+#
+# Credentials (docs/security.md): make them once, outside the cluster, and keep ca.key:
+#   unload certs --out tls --first-id 100 --actors 32 --learner --head-name unload-head
+#   kubectl create secret generic unload-head-tls \
+#     --from-file=tls/ca.crt --from-file=tls/head.crt --from-file=tls/head.key
+#   kubectl create secret generic unload-actor-tls --from-file=tls/ca.crt \
+#     $(for i in $(seq 100 131); do echo --from-file=tls/actor-$i.crt --from-file=tls/actor-$i.key; done)
 #
 # GPU learner: build the image with `--features cuda`, set `device = "cuda"` in the
 # config (ConfigMap below) and add `nvidia.com/gpu: 1` to the container's limits:
@@ -53,7 +62,9 @@ spec:
             - --metrics-addr
             - 0.0.0.0:9101
             - --zenoh-listen
-            - tcp/0.0.0.0:7447
+            - tls/0.0.0.0:7447
+            - --tls
+            - /tls
           ports:
             - { name: zenoh, containerPort: 7447, protocol: TCP }
             - { name: metrics, containerPort: 9101, protocol: TCP }
@@ -66,11 +77,34 @@ spec:
           volumeMounts:
             - { name: runs, mountPath: /runs }
             - { name: shm, mountPath: /dev/shm }
+            - { name: tls, mountPath: /tls, readOnly: true }
       volumes:
         - name: shm
           emptyDir: { medium: Memory, sizeLimit: 2Gi }
+        - name: tls
+          secret: { secretName: unload-head-tls, defaultMode: 0400 }
   volumeClaimTemplates:
     - metadata: { name: runs }
       spec:
         accessModes: [ReadWriteOnce]
         resources: { requests: { storage: 20Gi } }
+---
+apiVersion: networking.k8s.io/v1
+kind: NetworkPolicy
+metadata:
+  name: unload-head
+spec:
+  podSelector: { matchLabels: { app: unload-head } }
+  policyTypes: [Ingress]
+  ingress:
+    # Zenoh: the run's own remote roles only.
+    - from:
+        - podSelector: { matchLabels: { app: unload-actor } }
+        - podSelector: { matchLabels: { app: unload-learner } }
+      ports:
+        - { port: 7447, protocol: TCP }
+    # Metrics: any pod of the namespace (Prometheus).
+    - from:
+        - podSelector: {}
+      ports:
+        - { port: 9101, protocol: TCP }

@@ -2,13 +2,16 @@
 //! queryables under [`super::PREFIX`]:
 //! - `config`: the run's config file as written by the launcher (a remote actor acts
 //!   with exactly the head's config, and its fingerprint proves it);
-//! - `hello`: admits a remote actor (unique id, same config fingerprint) and starts its
-//!   forwarder (an iceoryx2 sink into the replay);
-//! - `chunk`: a chunk of transitions, routed to its actor's forwarder;
+//! - `actor/ID/hello`: admits remote actor ID (unique id, same config fingerprint) and
+//!   starts its forwarder (an iceoryx2 sink into the replay);
+//! - `actor/ID/chunk`: a chunk of transitions, routed to its actor's forwarder;
 //! - `weights`: the newest weights the learner published over iceoryx2, re-encoded
 //!   once per version (bf16 unless asked for fp32); only sent when newer.
 //!
 //! With `remote_learner` it also serves a remote learner ([`super::learner_host`]).
+//! On TLS each peer's certificate says which of these it may ask
+//! ([`super::access`]); a message under one actor id that names another is refused
+//! as `forbidden`.
 //!
 //! Silent remote actors are dropped after `remote.actor_timeout_s`. A bad message is
 //! refused, logged and counted (`bridge_refused_total{reason}`); the bridge goes on.
@@ -20,7 +23,6 @@ use std::time::Duration;
 use serde::Serialize;
 use unload_networks::PolicyWeights;
 use unload_replay::Shutdown;
-use unload_replay::transport::ipc::config_fingerprint;
 use zenoh::Wait;
 use zenoh::query::Query;
 
@@ -29,10 +31,15 @@ use super::forwarder::{Forwarder, refuse, reply_ok};
 use super::learner_host::{LEARNER_KEYS, LearnerHost};
 use super::peers::Peers;
 use super::queries::{Queries, serve_queries};
-use super::wire::{ActorMessage, DecodeError, Refusal};
+use super::wire::{ActorMessage, DecodeError, Refusal, actor_key, key_actor_id};
 use unload_actors::weights_source::WeightsSource;
 use unload_launcher::training_config::TrainConfig;
 use unload_launcher::weights_ipc::IpcWeightsIn;
+use unload_launcher::zenoh_link::ZenohLink;
+use unload_types::Shown;
+
+/// Room for Zenoh's own headers in a message of the largest valid size.
+const ZENOH_OVERHEAD: usize = 64 << 10;
 
 /// What the bridge did, printed when it stops.
 #[derive(Clone, Debug, Default, Serialize)]
@@ -56,22 +63,29 @@ struct Head {
 /// With `remote_learner` it serves a remote learner too (the head runs none).
 pub fn run_bridge(
     config_text: String,
-    endpoint: &str,
+    link: &ZenohLink,
     remote_learner: bool,
     shutdown: &Shutdown,
     wait: Duration,
 ) -> anyhow::Result<BridgeSummary> {
     let config = TrainConfig::from_toml(&config_text)?;
-    let session = super::listen(endpoint)?;
+    let (local, max_actors) = (config.schedule.actors, config.replay.service.max_actors);
+    // Any id a certificate can name; the peer table admits at most max_actors less
+    // the local ones at a time.
+    let remote_ids = local..unload_replay::config::MAX_ACTORS as u32;
+    let access = super::access::access_control(link.protocol, remote_ids, remote_learner);
+    // Zenoh's limit is on a whole message, its own headers included.
+    let largest = if remote_learner {
+        super::MAX_MESSAGE_BYTES
+    } else {
+        ActorMessage::largest("chunk").unwrap_or_default() + ZENOH_OVERHEAD
+    };
+    let session = super::listen(link, largest, access)?;
     let head = Arc::new(Head {
-        fingerprint: config_fingerprint(&config.replay),
+        fingerprint: super::wire::run_fingerprint(&config),
         peers: Arc::new(Peers::new(
-            config.schedule.actors,
-            config
-                .replay
-                .service
-                .max_actors
-                .saturating_sub(config.schedule.actors as usize),
+            local,
+            max_actors.saturating_sub(local as usize),
             Duration::from_secs(config.remote.actor_timeout_s),
         )),
         config,
@@ -87,13 +101,13 @@ pub fn run_bridge(
     };
     let (config_q, hello_q, chunk_q, weights_q) = (
         declare("config")?,
-        declare("hello")?,
-        declare("chunk")?,
+        declare(&actor_key("*", "hello"))?,
+        declare(&actor_key("*", "chunk"))?,
         declare("weights")?,
     );
     eprintln!(
-        "bridge: listening on {endpoint} for remote actors (config fingerprint {:016x})",
-        head.fingerprint
+        "bridge: listening on {} for remote actors (config fingerprint {:016x})",
+        link.endpoint, head.fingerprint
     );
     let mut threads = vec![
         spawn_loop("config", config_q, head.clone(), |head, q| {
@@ -174,6 +188,8 @@ fn payload(query: &Query, service: &str) -> Option<Vec<u8>> {
 }
 
 /// The message of `bytes`, a query to `service`; `None` once the query is refused.
+/// A message whose actor id is not the one of its key is forbidden: the head's access
+/// control lets a certificate send only under its own id's key.
 fn decoded<'a>(
     head: &Head,
     query: &Query,
@@ -181,6 +197,17 @@ fn decoded<'a>(
     bytes: &'a [u8],
 ) -> Option<ActorMessage<'a>> {
     let error = match ActorMessage::decode(bytes, head.fingerprint) {
+        Ok(message) if message.actor_id() != key_actor_id(query.key_expr().as_str()) => {
+            let why = format!(
+                "{service}: a message of actor {} sent under the key {}",
+                message
+                    .actor_id()
+                    .map_or("none".into(), |id| id.to_string()),
+                Shown(query.key_expr().as_str())
+            );
+            refuse(query, Refusal::Forbidden, &why);
+            return None;
+        }
         Ok(message) if message.service() == service => return Some(message),
         Ok(message) => DecodeError::Malformed(format!(
             "a {} message sent to the {service} service",

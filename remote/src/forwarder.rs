@@ -16,20 +16,25 @@ use zenoh::query::Query;
 use super::bridge_metrics::{REFUSED, TRANSITIONS, WIRE_BYTES};
 use super::peers::{Admitted, Peers, Work};
 use super::wire::{ActorMessage, DecodeError, Hello, Refusal};
+use unload_types::Shown;
 
 /// Answers `query` with `bytes`.
 pub fn reply_ok(query: &Query, bytes: Vec<u8>) {
     if let Err(e) = query.reply(query.key_expr().clone(), bytes).wait() {
-        eprintln!("bridge: cannot answer {}: {e}", query.key_expr());
+        eprintln!(
+            "bridge: cannot answer {}: {e}",
+            Shown(query.key_expr().as_str())
+        );
     }
 }
 
 /// Refuses `query`: logs `why`, counts it, answers with the refusal.
 pub fn refuse(query: &Query, refusal: Refusal, why: &str) {
-    eprintln!("bridge: refused a message on {}: {why}", query.key_expr());
+    let key = Shown(query.key_expr().as_str());
+    eprintln!("bridge: refused a message on {key}: {why}");
     REFUSED.with_label_values(&[refusal.label()]).inc();
     if let Err(e) = query.reply_err(refusal.reply(why)).wait() {
-        eprintln!("bridge: cannot answer {}: {e}", query.key_expr());
+        eprintln!("bridge: cannot answer {key}: {e}");
     }
 }
 

@@ -14,7 +14,7 @@
 
 use std::time::{Duration, Instant};
 
-use unload_replay::transport::ipc::{IpcLearner, config_fingerprint};
+use unload_replay::transport::ipc::IpcLearner;
 use unload_replay::{Batch, LearnerReplayClient, SampleKey, Shutdown};
 use zenoh::query::Query;
 
@@ -57,7 +57,7 @@ impl LearnerHost {
     pub fn new(config: TrainConfig, shutdown: Shutdown, wait: Duration) -> anyhow::Result<Self> {
         Ok(Self {
             limits: LearnerLimits {
-                fingerprint: config_fingerprint(&config.replay),
+                fingerprint: super::wire::run_fingerprint(&config),
                 max_batch: config.replay.service.max_batch,
                 capacity: config.replay.replay.capacity,
             },
@@ -84,10 +84,8 @@ impl LearnerHost {
     }
 
     fn answer(&mut self, query: &Query) {
-        let bytes = query
-            .payload()
-            .map(|p| p.to_bytes().into_owned())
-            .unwrap_or_default();
+        // Read where it lies (Zenoh's message limit bounds it), not copied.
+        let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
         let service = query.key_expr().as_str().rsplit('/').next().unwrap_or("");
         let request = match LearnerRequest::decode(&bytes, &self.limits) {
             Ok(request) if request.message.service() == service => request,

@@ -7,7 +7,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use unload_networks::PolicyWeights;
-use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{Batch, LearnerReplayClient, SampleKey};
 use zenoh::bytes::ZBytes;
 
@@ -33,7 +32,7 @@ impl LearnerLink {
     pub fn new(link: Arc<HeadLink>, config: &TrainConfig, wait: Duration) -> Self {
         Self {
             link,
-            fingerprint: config_fingerprint(&config.replay),
+            fingerprint: super::wire::run_fingerprint(config),
             token: process_token(),
             timeout: Duration::from_secs(config.remote.request_timeout_s),
             wait,

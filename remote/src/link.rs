@@ -9,6 +9,7 @@ use zenoh::query::Reply;
 use zenoh::{Session, Wait};
 
 use super::wire::Refusal;
+use unload_launcher::zenoh_link::{CertRole, ZenohLink};
 use unload_replay::Shutdown;
 
 /// What came back from one request.
@@ -29,11 +30,11 @@ pub struct HeadLink {
 }
 
 impl HeadLink {
-    /// Connects to the head at `endpoint`, waiting up to `wait`.
-    pub fn connect(endpoint: &str, wait: Duration) -> anyhow::Result<Self> {
+    /// Connects to the head on `link` as `role`, waiting up to `wait`.
+    pub fn connect(link: &ZenohLink, role: CertRole, wait: Duration) -> anyhow::Result<Self> {
         Ok(Self {
-            session: super::connect(endpoint, wait)?,
-            endpoint: endpoint.to_string(),
+            session: super::connect(link, role, wait)?,
+            endpoint: link.endpoint.clone(),
         })
     }
 
@@ -98,10 +99,11 @@ impl Pending {
         };
         match reply.into_result() {
             Ok(sample) => Answer::Ok(sample.payload().to_bytes().into_owned()),
-            Err(error) => {
-                let (refusal, text) = Refusal::parse(&error.payload().to_bytes());
-                Answer::Refused(refusal, text)
-            }
+            Err(error) => match Refusal::parse(&error.payload().to_bytes()) {
+                // Zenoh's own reply when no answer came in time.
+                (None, text) if text == "Timeout" => Answer::Silent,
+                (refusal, text) => Answer::Refused(refusal, text),
+            },
         }
     }
 }

@@ -11,12 +11,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use unload_replay::fnv1a;
-use unload_replay::transport::ipc::config_fingerprint;
 use unload_replay::{Shutdown, Transition, TransitionSink};
 use zenoh::bytes::ZBytes;
 
 use super::link::{Answer, Backoff, HeadLink, Pending};
-use super::wire::{ActorMessage, Chunk, Hello, MAX_CHUNK, Refusal};
+use super::wire::{ActorMessage, Chunk, Hello, MAX_CHUNK, Refusal, actor_key};
 use unload_launcher::training_config::TrainConfig;
 
 /// A remote actor's [`TransitionSink`].
@@ -65,7 +64,7 @@ impl ZenohSink {
                 next_seq: 0,
                 metrics,
             },
-            fingerprint: config_fingerprint(&config.replay),
+            fingerprint: super::wire::run_fingerprint(config),
             lz4: config.remote.lz4,
             chunk: config.replay.service.actor_chunk.min(MAX_CHUNK),
             request_timeout: Duration::from_secs(config.remote.request_timeout_s),
@@ -101,7 +100,7 @@ impl ZenohSink {
             let bytes = ZBytes::from(message.encode(self.fingerprint));
             let why = match self
                 .link
-                .request(message.service(), bytes, self.request_timeout)
+                .request(&message.key(), bytes, self.request_timeout)
             {
                 Answer::Ok(_) => {
                     eprintln!("actor {id}: joined the head at {}", self.link.endpoint);
@@ -166,7 +165,7 @@ impl ZenohSink {
             self.say_hello()?;
             for chunk in &mut self.in_flight {
                 chunk.answer = Some(self.link.ask(
-                    "chunk",
+                    &actor_key(self.hello.actor_id, "chunk"),
                     chunk.message.clone(),
                     self.request_timeout,
                 ));
@@ -182,11 +181,9 @@ impl TransitionSink for ZenohSink {
             let chunk_message =
                 ActorMessage::Chunk(Chunk::pack(self.hello.token, seq, chunk, self.lz4));
             let message = ZBytes::from(chunk_message.encode(self.fingerprint));
-            let answer = self.link.ask(
-                chunk_message.service(),
-                message.clone(),
-                self.request_timeout,
-            );
+            let answer = self
+                .link
+                .ask(&chunk_message.key(), message.clone(), self.request_timeout);
             self.in_flight.push_back(InFlight {
                 seq,
                 message,

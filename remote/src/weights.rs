@@ -8,7 +8,6 @@ use std::time::Duration;
 
 use anyhow::Context;
 use unload_networks::PolicyWeights;
-use unload_replay::transport::ipc::config_fingerprint;
 use zenoh::bytes::ZBytes;
 
 use super::link::{Answer, HeadLink};
@@ -34,7 +33,7 @@ impl ZenohWeightsIn {
     pub fn new(link: Arc<HeadLink>, config: &TrainConfig) -> Self {
         Self {
             link,
-            fingerprint: config_fingerprint(&config.replay),
+            fingerprint: super::wire::run_fingerprint(config),
             fp32: config.remote.weights_fp32,
             every: config.remote.weights_every_steps,
             timeout: Duration::from_secs(config.remote.request_timeout_s),

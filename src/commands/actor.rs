@@ -9,6 +9,7 @@ use std::path::PathBuf;
 use unload_launcher::processes::{ActorRole, run_actor_process};
 use unload_launcher::run_lock::RunLock;
 use unload_launcher::start_failure::start_failed;
+use unload_launcher::zenoh_link::CertRole;
 use unload_remote::actor::run_remote_actor;
 
 use super::role::Started;
@@ -28,10 +29,13 @@ pub struct Args {
     /// actor continues its episode numbering.
     #[arg(long)]
     state: Option<PathBuf>,
-    /// Join a head over Zenoh at this endpoint (e.g. `tcp/head:7447`) as a remote
-    /// actor; the config comes from the head (`--config`/`--preset` are ignored).
+    /// Join a head over Zenoh at this endpoint (e.g. `tls/head:7447` with `--tls`) as
+    /// a remote actor; the config comes from the head (`--config`/`--preset` are
+    /// ignored).
     #[arg(long)]
     zenoh_connect: Option<String>,
+    #[command(flatten)]
+    link: super::link::LinkArgs,
     /// The host the head advertises for this remote actor's metrics (default: the
     /// `--metrics-addr` host; set it when that is 0.0.0.0, e.g. to the pod IP).
     #[arg(long, requires = "zenoh_connect")]
@@ -40,6 +44,9 @@ pub struct Args {
 
 /// Runs the actor until it is told to stop; prints a JSON summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let link = (args.zenoh_connect.as_deref())
+        .map(|endpoint| args.link.link(endpoint, CertRole::Actor(args.id)))
+        .transpose()?;
     let _run = args
         .state
         .as_deref()
@@ -57,13 +64,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         state: args.state,
     };
-    let summary = match &args.zenoh_connect {
-        Some(endpoint) => {
+    let summary = match &link {
+        Some(link) => {
             let advertised = metrics.map_or(String::new(), |addr| match &args.advertise_host {
                 Some(host) => format!("{host}:{}", addr.port()),
                 None => addr.to_string(),
             });
-            run_remote_actor(endpoint, &role, advertised, &shutdown, wait)?
+            run_remote_actor(link, &role, advertised, &shutdown, wait)?
         }
         None => run_actor_process(&config, &role, &shutdown, wait)?,
     };

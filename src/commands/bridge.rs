@@ -7,6 +7,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use unload_launcher::zenoh_link::CertRole;
 use unload_remote::bridge::run_bridge;
 use unload_replay::Shutdown;
 
@@ -17,9 +18,11 @@ pub struct Args {
     /// verbatim to remote actors.
     #[arg(long)]
     config: PathBuf,
-    /// The Zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447`.
+    /// The Zenoh endpoint to listen on, e.g. `tls/0.0.0.0:7447` (with `--tls`).
     #[arg(long)]
     zenoh_listen: String,
+    #[command(flatten)]
+    link: super::link::LinkArgs,
     /// Also serve a remote learner (`unload learner --zenoh-connect`): the head runs
     /// no learner of its own.
     #[arg(long)]
@@ -31,6 +34,7 @@ pub struct Args {
 
 /// Runs the bridge until it is told to stop; prints a JSON summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let link = args.link.link(&args.zenoh_listen, CertRole::Head)?;
     let shutdown = Shutdown::on_signals()?;
     crate::metrics_server::serve_if_asked(args.metrics_addr)?;
     let text = unload_types::config_text::read_config_text(&args.config, "config")?;
@@ -39,7 +43,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .connect_timeout_s;
     let summary = run_bridge(
         text,
-        &args.zenoh_listen,
+        &link,
         args.remote_learner,
         &shutdown,
         Duration::from_secs(wait),

@@ -10,6 +10,7 @@ use std::path::PathBuf;
 use unload_launcher::processes::{LearnerRole, run_learner_process};
 use unload_launcher::run_lock::RunLock;
 use unload_launcher::start_failure::start_failed;
+use unload_launcher::zenoh_link::CertRole;
 use unload_remote::learner::run_remote_learner;
 
 use super::role::Started;
@@ -29,15 +30,20 @@ pub struct Args {
     #[arg(long)]
     resume_if_present: bool,
     /// Learn from the replay of a head over Zenoh at this endpoint (e.g.
-    /// `tcp/head:7447`); the config comes from the head (`--config`/`--preset` are
-    /// ignored).
+    /// `tls/head:7447` with `--tls`); the config comes from the head
+    /// (`--config`/`--preset` are ignored).
     #[arg(long)]
     zenoh_connect: Option<String>,
+    #[command(flatten)]
+    link: super::link::LinkArgs,
 }
 
 /// Trains until the system has taken the schedule's env steps or SIGTERM/SIGINT;
 /// prints a JSON summary (`complete` says which).
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let link = (args.zenoh_connect.as_deref())
+        .map(|endpoint| args.link.link(endpoint, CertRole::Learner))
+        .transpose()?;
     let _run = RunLock::join(&args.out).map_err(start_failed)?;
     let Started {
         config,
@@ -50,8 +56,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         resume_if_present: args.resume_if_present,
     };
-    let summary = match &args.zenoh_connect {
-        Some(endpoint) => run_remote_learner(endpoint, &role, &shutdown, wait)?,
+    let summary = match &link {
+        Some(link) => run_remote_learner(link, &role, &shutdown, wait)?,
         None => run_learner_process(&config, &role, &shutdown, wait)?,
     };
     println!("{}", serde_json::to_string(&summary)?);

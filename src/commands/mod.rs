@@ -1,12 +1,14 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run(Args)`. `role` holds
-//! what the process roles share.
+//! what the process roles share, `link` how a Zenoh link is secured.
 
 pub mod ablation;
 pub mod actor;
 pub mod bridge;
+pub mod certs;
 pub mod eval;
 pub mod generalize;
 pub mod learner;
+pub mod link;
 pub mod replay;
 pub mod replay_actor;
 pub mod replay_learner;

@@ -9,6 +9,7 @@ use anyhow::Context;
 use unload_launcher::builder::{RunOptions, train_single_process};
 use unload_launcher::supervisor::{LaunchOptions, launch};
 use unload_launcher::training_config::{MAX_ACTORS, TrainConfig};
+use unload_launcher::zenoh_link::CertRole;
 
 /// Arguments of `unload train`.
 #[derive(clap::Args)]
@@ -45,9 +46,11 @@ pub struct Args {
     #[arg(long)]
     metrics_addr: Option<SocketAddr>,
     /// Also accept remote actors (`unload actor --zenoh-connect`) over Zenoh on this
-    /// endpoint, e.g. `tcp/0.0.0.0:7447` (multi-process mode only).
+    /// endpoint, e.g. `tls/0.0.0.0:7447` with `--tls` (multi-process mode only).
     #[arg(long, conflicts_with = "single_process")]
     zenoh_listen: Option<String>,
+    #[command(flatten)]
+    link: super::link::LinkArgs,
     /// Run no learner here: the bridge serves a remote one (`unload learner
     /// --zenoh-connect`), which keeps its own checkpoints and evaluations; this head
     /// then runs until SIGINT/SIGTERM.
@@ -86,6 +89,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config.schedule.actors = actors;
     }
     config.validate()?;
+    let zenoh_listen = (args.zenoh_listen.as_deref())
+        .map(|endpoint| args.link.link(endpoint, CertRole::Head))
+        .transpose()?;
     let mut failed_stops = Vec::new();
     let summary = if args.single_process {
         crate::metrics_server::serve_if_asked(args.metrics_addr)?;
@@ -125,7 +131,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 launcher_metrics: Some(bound.to_string()),
                 resume_if_present: args.resume_if_present,
                 binary: std::env::current_exe().context("cannot find the unload binary")?,
-                zenoh_listen: args.zenoh_listen.clone(),
+                zenoh_listen,
                 remote_learner: args.remote_learner,
             },
         )?;

@@ -15,6 +15,7 @@ use unload_launcher::supervisor::RoleKind;
 use unload_launcher::supervisor::inspect::run_processes;
 use unload_launcher::supervisor::metric_sum;
 use unload_launcher::training_config::TrainConfig;
+use unload_launcher::zenoh_link::{CertRole, ZenohLink};
 use unload_remote::wire::Refusal;
 use zenoh::Wait;
 
@@ -145,6 +146,7 @@ pub fn run_head_with(
 ) -> (PathBuf, &'static str, u16, Proc) {
     let dir = super::fresh_dir(&format!("remote-{name}"));
     write_config(&dir, change);
+    make_certs(&dir, &["--first-id", "100", "--actors", "4", "--learner"]);
     let host = if netns.is_some() {
         HEAD_IP
     } else {
@@ -155,7 +157,28 @@ pub fn run_head_with(
     (dir, host, port, head)
 }
 
-/// `unload train --zenoh-listen` on `host`, one local actor, with `extra` arguments.
+/// The run's credentials in `dir/tls` (`unload certs` with `roles`): the head's for
+/// loopback and [`HEAD_IP`] and the roles' (added with the same CA when `dir/tls`
+/// holds credentials).
+pub fn make_certs(dir: &Path, roles: &[&str]) {
+    let status = Command::new(UNLOAD)
+        .args(["certs", "--out", "tls", "--head-name", "127.0.0.1"])
+        .args(["--head-name", HEAD_IP])
+        .args(roles)
+        .current_dir(dir)
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "unload certs failed");
+}
+
+/// A remote role's link arguments: `tls/HOST:PORT` with the run's credentials.
+fn tls_args(dir: &Path, head: &str, port: u16) -> String {
+    format!("tls/{head}:{port} --tls {}", dir.join("tls").display())
+}
+
+/// `unload train --zenoh-listen tls/HOST:PORT` with the credentials of `dir/tls`, one
+/// local actor, with `extra` arguments.
 pub fn start_head(dir: &Path, host: &str, port: u16, steps: &str, extra: &[&str]) -> Proc {
     let stderr = std::fs::OpenOptions::new()
         .create(true)
@@ -179,7 +202,9 @@ pub fn start_head(dir: &Path, host: &str, port: u16, steps: &str, extra: &[&str]
             "--steps",
             steps,
             "--zenoh-listen",
-            &format!("tcp/{host}:{port}"),
+            &format!("tls/{host}:{port}"),
+            "--tls",
+            "tls",
         ])
         .args(extra)
         .current_dir(dir)
@@ -192,7 +217,8 @@ pub fn start_head(dir: &Path, host: &str, port: u16, steps: &str, extra: &[&str]
 /// (and in `netns` when given); its metrics on the namespace's address.
 pub fn start_remote(dir: &Path, netns: Option<&Netns>, head: &str, port: u16, id: u32) -> Proc {
     let actor = format!(
-        "actor --zenoh-connect tcp/{head}:{port} --id {id} --seed 7 --state {} --metrics-addr {}:0 --wait-s 90",
+        "actor --zenoh-connect {} --id {id} --seed 7 --state {} --metrics-addr {}:0 --wait-s 90",
+        tls_args(dir, head, port),
         dir.join(format!("remote-{id}.json")).display(),
         remote_host(netns)
     );
@@ -326,27 +352,84 @@ pub fn run_pids(dir: &Path, role: RoleKind) -> Vec<u32> {
         .collect()
 }
 
-/// A hostile client: a Zenoh session of its own, speaking the wire format by hand.
+/// A hostile client: a Zenoh session of its own with a certificate of the run,
+/// speaking the wire format by hand.
 pub struct Hostile {
     session: zenoh::Session,
+    timeout: Duration,
 }
 
 impl Hostile {
-    /// Connects to the head on loopback `port`.
-    pub fn connect(port: u16) -> Self {
-        let session =
-            unload_remote::connect(&format!("tcp/127.0.0.1:{port}"), Duration::from_secs(60))
-                .unwrap();
-        Self { session }
+    /// Connects to the head on loopback `port` as `role`, with its certificate in
+    /// `dir/tls`.
+    pub fn connect(dir: &Path, port: u16, role: CertRole) -> Self {
+        let endpoint = format!("tls/127.0.0.1:{port}");
+        let link = ZenohLink::parse(&endpoint, Some(&dir.join("tls")), false, role).unwrap();
+        let session = unload_remote::connect(&link, role, Duration::from_secs(60)).unwrap();
+        Self {
+            session,
+            timeout: Duration::from_secs(20),
+        }
     }
 
-    /// The answer (Ok bytes) or refusal code of one request.
-    pub fn ask(&self, service: &str, payload: Vec<u8>) -> Result<Vec<u8>, Option<Refusal>> {
+    /// Connects as `role` to the head on loopback `port` over `link` (with `tls` for a
+    /// `tls/` one), waiting at most `wait`.
+    pub fn try_connect(
+        port: u16,
+        protocol: &str,
+        tls: Option<&Path>,
+        role: CertRole,
+        wait: Duration,
+    ) -> anyhow::Result<Self> {
+        let endpoint = format!("{protocol}/127.0.0.1:{port}");
+        let link = ZenohLink::parse(&endpoint, tls, false, role)?;
+        Ok(Self {
+            session: unload_remote::connect(&link, role, wait)?,
+            timeout: Duration::from_secs(20),
+        })
+    }
+
+    /// Declares a queryable on `key` (under the prefix) that answers `answer`.
+    pub fn answer_as_head(&self, key: &str, answer: &'static [u8]) -> zenoh::query::Queryable<()> {
+        self.session
+            .declare_queryable(unload_remote::key(key))
+            .callback(move |query| {
+                let _ = query.reply(query.key_expr().clone(), answer).wait();
+            })
+            .wait()
+            .unwrap()
+    }
+
+    /// Every answer to one request to `key` within the timeout (refusals left out).
+    pub fn answers(&self, key: &str) -> Vec<Vec<u8>> {
         let replies = self
             .session
-            .get(unload_remote::key(service))
+            .get(unload_remote::key(key))
+            .timeout(self.timeout)
+            .wait()
+            .unwrap();
+        let mut answers = Vec::new();
+        while let Ok(reply) = replies.recv() {
+            if let Ok(sample) = reply.into_result() {
+                answers.push(sample.payload().to_bytes().into_owned());
+            }
+        }
+        answers
+    }
+
+    /// This client, waiting at most `timeout` for each answer.
+    pub fn patience(self, timeout: Duration) -> Self {
+        Self { timeout, ..self }
+    }
+
+    /// The answer (Ok bytes) or refusal code of one request to `key` (under the
+    /// prefix); `Err(None)` when nothing answers in time.
+    pub fn ask(&self, key: &str, payload: Vec<u8>) -> Result<Vec<u8>, Option<Refusal>> {
+        let replies = self
+            .session
+            .get(unload_remote::key(key))
             .payload(payload)
-            .timeout(Duration::from_secs(20))
+            .timeout(self.timeout)
             .wait()
             .unwrap();
         let reply = replies.recv().map_err(|_| None)?;

@@ -65,8 +65,9 @@ pub struct LaunchOptions {
     pub resume_if_present: bool,
     /// The `unload` binary the roles run.
     pub binary: PathBuf,
-    /// Also run a Zenoh bridge for remote actors listening here (e.g. `tcp/0.0.0.0:7447`).
-    pub zenoh_listen: Option<String>,
+    /// Also run a Zenoh bridge for remote actors listening on this link (e.g.
+    /// `tls/0.0.0.0:7447` with the run's credentials).
+    pub zenoh_listen: Option<crate::zenoh_link::ZenohLink>,
     /// Start no learner: the bridge serves a remote one; the run goes on until a
     /// signal stops it.
     pub remote_learner: bool,
@@ -243,16 +244,11 @@ impl Supervisor {
             RoleKind::Launcher | RoleKind::RemoteActor(_) => {
                 unreachable!("{} is not started by the launcher", kind.name())
             }
-            RoleKind::Bridge => vec![
-                "bridge".into(),
-                "--config".into(),
-                config,
-                "--zenoh-listen".into(),
-                o.zenoh_listen.clone().unwrap_or_default(),
-            ]
-            .into_iter()
-            .chain(o.remote_learner.then(|| "--remote-learner".into()))
-            .collect(),
+            RoleKind::Bridge => ["bridge".into(), "--config".into(), config]
+                .into_iter()
+                .chain(o.zenoh_listen.iter().flat_map(|l| l.args("--zenoh-listen")))
+                .chain(o.remote_learner.then(|| "--remote-learner".into()))
+                .collect(),
             RoleKind::Actor(id) => vec![
                 "actor".into(),
                 "--config".into(),

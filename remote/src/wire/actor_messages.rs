@@ -207,6 +207,38 @@ impl<'a> ActorMessage<'a> {
             Self::WeightsRequest(_) => "weights",
         }
     }
+
+    /// The sender's actor id (a weights request names none).
+    pub fn actor_id(&self) -> Option<u32> {
+        match self {
+            Self::Hello(hello) => Some(hello.actor_id),
+            Self::Chunk(chunk) => Some(chunk.header.actor_id),
+            Self::WeightsRequest(_) => None,
+        }
+    }
+
+    /// The key (under [`crate::PREFIX`]) it is sent to: `actor/ID/hello`,
+    /// `actor/ID/chunk` or `weights`; the head's access control lets a certificate
+    /// send only under its own actor id.
+    pub fn key(&self) -> String {
+        match self.actor_id() {
+            Some(id) => actor_key(id, self.service()),
+            None => self.service().to_string(),
+        }
+    }
+}
+
+/// The key of actor `id`'s `service` (`hello` or `chunk`): `actor/ID/SERVICE` (`*`
+/// for every id).
+pub fn actor_key(id: impl std::fmt::Display, service: &str) -> String {
+    format!("actor/{id}/{service}")
+}
+
+/// The actor id in a key `unload/actor/ID/SERVICE` (None: another key).
+pub fn key_actor_id(key: &str) -> Option<u32> {
+    let rest = key.strip_prefix(crate::PREFIX)?.strip_prefix("/actor/")?;
+    let (id, _service) = rest.split_once('/')?;
+    id.parse().ok()
 }
 
 impl ActorMessage<'_> {

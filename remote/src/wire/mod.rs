@@ -16,10 +16,24 @@ mod envelope;
 mod learner_messages;
 mod refusal;
 
-pub use actor_messages::{ActorMessage, Chunk, ChunkHeader, Hello, MAX_CHUNK, WeightsRequest};
+pub use actor_messages::{
+    ActorMessage, Chunk, ChunkHeader, Hello, MAX_CHUNK, WeightsRequest, actor_key, key_actor_id,
+};
 pub use envelope::WIRE_VERSION;
 pub use learner_messages::{
     LearnerLimits, LearnerMessage, LearnerRequest, MAX_WAIT_MS, SampleAsk, decode_batch,
     encode_batch, published_weights,
 };
 pub use refusal::{DecodeError, Refusal};
+
+use unload_launcher::training_config::TrainConfig;
+
+/// The config fingerprint of every message of a run: the replay's (its transport
+/// layout, [`unload_replay::transport::ipc::config_fingerprint`]) and the whole config
+/// a remote role acts and learns with (scene, reward, exploration, network), so a role
+/// with any other config is refused.
+pub fn run_fingerprint(config: &TrainConfig) -> u64 {
+    let text = config.to_toml().unwrap_or_default();
+    let replay = unload_replay::transport::ipc::config_fingerprint(&config.replay);
+    unload_types::fnv1a(format!("{replay:016x}|{text}").as_bytes())
+}

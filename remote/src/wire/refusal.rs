@@ -27,10 +27,13 @@ pub enum Refusal {
     VersionMismatch = 8,
     /// The head serves as many remote actors as its replay has room for (retry later).
     Full = 9,
+    /// The sender asked for what its certificate does not allow (e.g. to send as
+    /// another actor's id).
+    Forbidden = 10,
 }
 
 impl Refusal {
-    const ALL: [Self; 9] = [
+    const ALL: [Self; 10] = [
         Self::ConfigMismatch,
         Self::DuplicateId,
         Self::Malformed,
@@ -40,6 +43,7 @@ impl Refusal {
         Self::OutOfOrder,
         Self::VersionMismatch,
         Self::Full,
+        Self::Forbidden,
     ];
 
     /// The `reason` label of `bridge_refused_total`.
@@ -54,6 +58,7 @@ impl Refusal {
             Self::OutOfOrder => "out_of_order",
             Self::VersionMismatch => "version_mismatch",
             Self::Full => "full",
+            Self::Forbidden => "forbidden",
         }
     }
 
@@ -69,12 +74,17 @@ impl Refusal {
         out
     }
 
-    /// Parses an error reply into its refusal (None if unknown) and text.
+    /// Parses an error reply into its refusal and text; an error that starts with no
+    /// refusal code (one of Zenoh's own, such as "Timeout") is `None` with all its text.
     pub fn parse(bytes: &[u8]) -> (Option<Self>, String) {
         let code = bytes.first().copied().unwrap_or(0);
-        let text = String::from_utf8_lossy(bytes.get(1..).unwrap_or_default()).into_owned();
-        let refusal = Self::ALL.into_iter().find(|r| *r as u8 == code);
-        (refusal, text)
+        match Self::ALL.into_iter().find(|r| *r as u8 == code) {
+            Some(refusal) => (
+                Some(refusal),
+                String::from_utf8_lossy(&bytes[1..]).into_owned(),
+            ),
+            None => (None, String::from_utf8_lossy(bytes).into_owned()),
+        }
     }
 }
 
@@ -116,9 +126,10 @@ impl fmt::Display for DecodeError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Malformed(why) => f.write_str(why),
-            Self::ConfigMismatch { theirs, ours } => write!(
+            // The receiver's own fingerprint is not told.
+            Self::ConfigMismatch { theirs, .. } => write!(
                 f,
-                "config fingerprint {theirs:016x} differs from the head's {ours:016x} (replay, rate limiter, transport sizes or observation layout); a remote role takes its config from the head, so this is another build or another run"
+                "config fingerprint {theirs:016x} is not the head's (the whole run config and the transport layout); a remote role takes its config from the head, so this is another build or another run"
             ),
             Self::VersionMismatch { theirs, ours } => write!(
                 f,
@@ -159,6 +170,13 @@ mod tests {
         for code in [0, Refusal::ALL.len() as u8 + 1] {
             assert_eq!(Refusal::parse(&[code, b'x']).0, None);
         }
+        // Zenoh's own errors keep their whole text.
+        assert_eq!(Refusal::parse(b"Timeout"), (None, "Timeout".to_string()));
+        let mismatch = DecodeError::ConfigMismatch {
+            theirs: 1,
+            ours: 0xabcdef,
+        };
+        assert!(!mismatch.to_string().contains("abcdef"), "{mismatch}");
         assert_eq!(Refusal::parse(&[]).0, None);
         for (error, refusal) in [
             (DecodeError::Malformed("x".into()), Refusal::Malformed),
