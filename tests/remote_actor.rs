@@ -366,3 +366,30 @@ fn a_bridge_killed_with_9_is_restarted_and_the_remote_actor_rejoins() {
     let log = std::fs::read_to_string(dir.join("remote-100.stderr")).unwrap();
     assert!(log.matches("joined the head").count() >= 2, "{log}");
 }
+
+#[test]
+fn a_remote_actor_held_by_the_rate_limiter_stops_within_5_s_of_sigterm() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // 100 updates per env step: the learner samples far slower than the actors step,
+    // so past the replay's warm-up the rate limiter holds the inserts back.
+    let (dir, head_host, port, _head) = run_head_with("held", None, &[], |c| {
+        c.schedule.updates_per_env_step = 100.0;
+        c.replay.rate_limiter.samples_per_insert = 100.0 * c.learner.batch_size as f64;
+        c.replay.rate_limiter.tolerance = 1000.0;
+    });
+    let mut remote = start_remote(&dir, None, head_host, port, 100);
+    wait_for(Duration::from_secs(120), "inserts held", &dir, || {
+        let remote_in = labelled(&dir, "replay", "replay_actor_inserts_total{actor=\"100\"}")?;
+        let held = labelled(
+            &dir,
+            "replay",
+            "replay_rate_limiter_waits_total{side=\"insert\"}",
+        )?;
+        (remote_in > 0.0 && held >= 1.0).then_some(())
+    });
+    let took = stop_within(&mut remote, Duration::from_secs(5));
+    assert!(
+        took.is_some(),
+        "the held remote actor still runs 5 s after SIGTERM"
+    );
+}

@@ -15,7 +15,7 @@ use common::remote;
 
 use remote::{
     Hostile, Netns, Proc, assert_no_malformed_message, assert_ran_on, isolated, labelled, metric,
-    remote_host, run_head_with, still_running, wait_for,
+    remote_host, run_head_with, still_running, stop_within, wait_for,
 };
 use unload_launcher::supervisor::{metric_sum, metrics_address};
 use unload_launcher::training_config::TrainConfig;
@@ -29,7 +29,7 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 /// `unload learner --zenoh-connect` with its own `--out` (resumed when present).
 fn start_learner(dir: &Path, netns: Option<&Netns>, head: &str, port: u16) -> Proc {
     let args = format!(
-        "learner --zenoh-connect tls/{head}:{port} --tls {} --out {} --resume-if-present --metrics-addr {}:0 --wait-s 90",
+        "learner --zenoh-connect quic/{head}:{port} --tls {} --out {} --resume-if-present --metrics-addr {}:0 --wait-s 90",
         dir.join("tls").display(),
         dir.join("learner").display(),
         remote_host(netns)
@@ -214,4 +214,27 @@ fn hostile_learner_messages_are_refused_counted_and_the_head_runs_on() {
     );
     let said = ["another remote learner is connected", "non-finite"];
     assert_ran_on(&mut head, &dir, &said);
+}
+
+#[test]
+fn a_remote_learner_retrying_stops_within_5_s_of_sigterm() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // A head that serves no remote learner: the learner's certificate may ask nothing,
+    // so the learner retries until --wait-s (90 s).
+    let (dir, head_host, port, _head) = run_head_with("learner-retrying", None, &[], |_| {});
+    let mut learner = start_learner(&dir, None, head_host, port);
+    wait_for(
+        Duration::from_secs(120),
+        "the learner retrying",
+        &dir,
+        || {
+            let log = std::fs::read_to_string(dir.join("learner.stderr")).ok()?;
+            log.contains("no bridge answers").then_some(())
+        },
+    );
+    let took = stop_within(&mut learner, Duration::from_secs(5));
+    assert!(
+        took.is_some(),
+        "the retrying learner still runs 5 s after SIGTERM"
+    );
 }

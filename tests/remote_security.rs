@@ -1,5 +1,5 @@
 //! The head's Zenoh link against outsiders, with real processes: a head (`unload train
-//! --zenoh-listen tls/...`) and Zenoh sessions of the test. Only a certificate of the
+//! --zenoh-listen quic/...`, mutual TLS) and Zenoh sessions of the test. Only a certificate of the
 //! run's CA, valid now, gets in; no peer can answer in the head's place; plain TCP off
 //! loopback and bad endpoints are refused before any role starts.
 
@@ -50,24 +50,24 @@ fn only_the_runs_valid_certificates_get_in_and_none_answers_for_the_head() {
 
     let now = SystemTime::now();
     let wait = Duration::from_secs(5);
-    // Plain TCP to the TLS port.
+    // Plain TCP to the head's port (QUIC).
     let plain = Hostile::try_connect(port, "tcp", None, CertRole::Actor(100), wait);
     assert!(plain.is_err(), "plain TCP got a session");
     // Another CA's certificate (the client still trusts the head's CA).
     let stranger = dir.join("stranger");
     actor_credentials(&stranger, None, 101, now - DAY..now + DAY);
     std::fs::copy(tls.join("ca.crt"), stranger.join("ca.crt")).unwrap();
-    let other_ca = Hostile::try_connect(port, "tls", Some(&stranger), CertRole::Actor(101), wait);
+    let other_ca = Hostile::try_connect(port, "quic", Some(&stranger), CertRole::Actor(101), wait);
     assert!(other_ca.is_err(), "another CA's certificate got a session");
     // The run's CA, but expired.
     let expired = dir.join("expired");
     actor_credentials(&expired, Some(&tls), 102, now - 10 * DAY..now - DAY);
-    let stale = Hostile::try_connect(port, "tls", Some(&expired), CertRole::Actor(102), wait);
+    let stale = Hostile::try_connect(port, "quic", Some(&expired), CertRole::Actor(102), wait);
     assert!(stale.is_err(), "an expired certificate got a session");
     // The same CA, valid now: in.
     let fresh = dir.join("fresh");
     actor_credentials(&fresh, Some(&tls), 103, now - DAY..now + DAY);
-    let added = Hostile::try_connect(port, "tls", Some(&fresh), CertRole::Actor(103), wait)
+    let added = Hostile::try_connect(port, "quic", Some(&fresh), CertRole::Actor(103), wait)
         .expect("a valid certificate of the run's CA gets in");
     assert_eq!(added.ask("config", Vec::new()), Ok(served.clone()));
 
@@ -85,7 +85,11 @@ fn only_the_runs_valid_certificates_get_in_and_none_answers_for_the_head() {
 fn plaintext_off_loopback_and_bad_endpoints_are_refused_before_any_role_starts() {
     let dir = common::fresh_dir("link-refused");
     std::fs::write(dir.join("train.toml"), common::small_quick_config(|_| {})).unwrap();
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["train", "--zenoh-listen", "tls/127.0.0.1:7447"],
+            "zenoh#2557",
+        ),
         (
             &["train", "--zenoh-listen", "tcp/0.0.0.0:7447"],
             "unload certs",
@@ -99,14 +103,14 @@ fn plaintext_off_loopback_and_bad_endpoints_are_refused_before_any_role_starts()
             "the port",
         ),
         (
-            &["train", "--zenoh-listen", "tls/0.0.0.0:7447"],
+            &["train", "--zenoh-listen", "quic/0.0.0.0:7447"],
             "--tls DIR",
         ),
         (
             &[
                 "train",
                 "--zenoh-listen",
-                "tls/0.0.0.0:7447",
+                "quic/0.0.0.0:7447",
                 "--tls",
                 "missing",
             ],

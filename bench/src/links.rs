@@ -196,7 +196,7 @@ fn loopback_link(protocol: Protocol, name: &str) -> anyhow::Result<(ZenohLink, T
             false,
             CertRole::Head,
         )?,
-        Protocol::Tls => {
+        Protocol::Quic => {
             let now = SystemTime::now();
             let plan = CertPlan {
                 actors: FIRST_ID..FIRST_ID + SENDERS,
@@ -206,7 +206,7 @@ fn loopback_link(protocol: Protocol, name: &str) -> anyhow::Result<(ZenohLink, T
             };
             make_credentials(&dir, &plan)?;
             ZenohLink::parse(
-                &format!("tls/127.0.0.1:{port}"),
+                &format!("quic/127.0.0.1:{port}"),
                 Some(&dir),
                 false,
                 CertRole::Head,
@@ -308,7 +308,7 @@ fn iceoryx2(
 
 fn protocol_name(protocol: Protocol) -> &'static str {
     match protocol {
-        Protocol::Tls => "mutual TLS",
+        Protocol::Quic => "mutual TLS",
         Protocol::Tcp => "plain TCP",
     }
 }
@@ -332,7 +332,7 @@ fn wire_bytes() -> f64 {
 pub fn measure(ts: Vec<Transition>, window: Duration) -> anyhow::Result<Value> {
     let ts = Arc::new(ts);
     let weights = paper_weights()?;
-    let zenoh_tls = zenoh(&ts, window, &weights, Protocol::Tls)?;
+    let zenoh_tls = zenoh(&ts, window, &weights, Protocol::Quic)?;
     let zenoh = zenoh(&ts, window, &weights, Protocol::Tcp)?;
     let iceoryx2 = iceoryx2(&ts, window, &weights)?;
     let median = |v: &Value| v["fetch_ms"][FETCHES / 2].as_f64();

@@ -31,7 +31,7 @@ spec:
           command: ["/bin/sh", "-c"]
           args:
             - >-
-              exec unload actor --zenoh-connect tls/unload-head:7447 --tls /tls
+              exec unload actor --zenoh-connect quic/unload-head:7447 --tls /tls
               --id $((100 + ${POD_NAME##*-}))
               --seed 0 --state /tmp/actor.json
               --metrics-addr 0.0.0.0:9100 --advertise-host "$POD_IP" --wait-s 600

@@ -3,7 +3,7 @@
 # emptyDir) for iceoryx2. Checkpoints, replay snapshots and actor state live on the
 # PersistentVolumeClaim of the StatefulSet, so a restarted pod resumes
 # (--resume-if-present). Remote actors (actors.yaml) connect to the Service
-# `unload-head` on 7447 over mutual TLS; the NetworkPolicy lets only the run's own pods
+# `unload-head` on 7447 (QUIC over UDP, mutual TLS); the NetworkPolicy lets only the run's own pods
 # (app: unload-actor, unload-learner) reach that port. Requests come from measured RSS
 # and CPU (docs/remote-and-kubernetes.md, "Kubernetes").
 #
@@ -26,7 +26,7 @@ metadata:
 spec:
   selector: { app: unload-head }
   ports:
-    - { name: zenoh, port: 7447, targetPort: zenoh, protocol: TCP }
+    - { name: zenoh, port: 7447, targetPort: zenoh, protocol: UDP }
     - { name: metrics, port: 9101, targetPort: metrics, protocol: TCP }
 ---
 apiVersion: apps/v1
@@ -62,17 +62,17 @@ spec:
             - --metrics-addr
             - 0.0.0.0:9101
             - --zenoh-listen
-            - tls/0.0.0.0:7447
+            - quic/0.0.0.0:7447
             - --tls
             - /tls
           ports:
-            - { name: zenoh, containerPort: 7447, protocol: TCP }
+            - { name: zenoh, containerPort: 7447, protocol: UDP }
             - { name: metrics, containerPort: 9101, protocol: TCP }
           resources:
             requests: { cpu: "2", memory: 3Gi }
             limits: { memory: 8Gi }
           readinessProbe:
-            tcpSocket: { port: zenoh }
+            tcpSocket: { port: metrics }
             periodSeconds: 10
           volumeMounts:
             - { name: runs, mountPath: /runs }
@@ -102,7 +102,7 @@ spec:
         - podSelector: { matchLabels: { app: unload-actor } }
         - podSelector: { matchLabels: { app: unload-learner } }
       ports:
-        - { port: 7447, protocol: TCP }
+        - { port: 7447, protocol: UDP }
     # Metrics: any pod of the namespace (Prometheus).
     - from:
         - podSelector: {}

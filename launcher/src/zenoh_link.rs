@@ -1,7 +1,12 @@
 //! What a role is told about its Zenoh link, checked before any role starts: the
-//! endpoint (`tls/HOST:PORT`, or `tcp/HOST:PORT` on loopback), the run's credentials
-//! (`unload certs`) and each role's certificate in them, and whether plain TCP off
-//! loopback is allowed (`--insecure-plaintext`).
+//! endpoint (`quic/HOST:PORT`: QUIC, whose TLS 1.3 takes the run's certificates both
+//! ways; or `tcp/HOST:PORT` on loopback), the run's credentials (`unload certs`) and
+//! each role's certificate in them, and whether plain TCP off loopback is allowed
+//! (`--insecure-plaintext`).
+//!
+//! Zenoh's `tls/` link is not offered: it reads and writes one rustls stream from two
+//! tasks at once through an `UnsafeCell` (eclipse-zenoh/zenoh#2557), and under load it
+//! corrupted memory here. Its QUIC link keeps a send and a receive stream apart.
 
 use std::net::IpAddr;
 use std::os::unix::fs::PermissionsExt;
@@ -115,8 +120,8 @@ fn check_pem(path: &Path, label: &str, what: &str) -> anyhow::Result<()> {
 /// The transport of an endpoint.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Protocol {
-    /// TLS with client certificates both ways (mutual TLS).
-    Tls,
+    /// QUIC: TLS 1.3 with client certificates both ways (mutual TLS).
+    Quic,
     /// Plain TCP: no authentication, no encryption.
     Tcp,
 }
@@ -124,7 +129,7 @@ pub enum Protocol {
 /// A checked Zenoh endpoint with what its link needs.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ZenohLink {
-    /// The endpoint as Zenoh reads it, e.g. `tls/head:7447`.
+    /// The endpoint as Zenoh reads it, e.g. `quic/head:7447`.
     pub endpoint: String,
     /// Its transport.
     pub protocol: Protocol,
@@ -152,11 +157,16 @@ impl ZenohLink {
             endpoint.len() <= MAX_ENDPOINT,
             "Zenoh endpoint {shown} is longer than {MAX_ENDPOINT} bytes"
         );
-        let usage = "write it as tls/HOST:PORT (or tcp/HOST:PORT on loopback), e.g. tls/head:7447";
+        let usage =
+            "write it as quic/HOST:PORT (or tcp/HOST:PORT on loopback), e.g. quic/head:7447";
         let (protocol, address) = match endpoint.split_once('/') {
-            Some(("tls", address)) => (Protocol::Tls, address),
+            Some(("quic", address)) => (Protocol::Quic, address),
             Some(("tcp", address)) => (Protocol::Tcp, address),
-            _ => anyhow::bail!("Zenoh endpoint {shown} is not tls/ or tcp/: {usage}"),
+            Some(("tls", _)) => anyhow::bail!(
+                "Zenoh endpoint {shown}: Zenoh's tls/ link is unsound (eclipse-zenoh/zenoh#2557); \
+                 use quic/, TLS 1.3 with the same credentials"
+            ),
+            _ => anyhow::bail!("Zenoh endpoint {shown} is not quic/ or tcp/: {usage}"),
         };
         let (host, port) = address
             .rsplit_once(':')
@@ -174,23 +184,23 @@ impl ZenohLink {
             "Zenoh endpoint {shown} has no valid host: {usage}"
         );
         let credentials = match (protocol, tls) {
-            (Protocol::Tls, Some(dir)) => {
+            (Protocol::Quic, Some(dir)) => {
                 let dir = std::path::absolute(dir)?;
                 let credentials = Credentials { dir };
                 credentials.check(role)?;
                 Some(credentials)
             }
-            (Protocol::Tls, None) => anyhow::bail!(
-                "{shown} is a TLS endpoint: pass the run's credentials with --tls DIR; {MAKE_CREDENTIALS}"
+            (Protocol::Quic, None) => anyhow::bail!(
+                "{shown} is a mutual TLS endpoint: pass the run's credentials with --tls DIR; {MAKE_CREDENTIALS}"
             ),
             (Protocol::Tcp, Some(_)) => {
-                anyhow::bail!("--tls is for tls/ endpoints: use tls/{address} instead of {shown}")
+                anyhow::bail!("--tls is for quic/ endpoints: use quic/{address} instead of {shown}")
             }
             (Protocol::Tcp, None) => None,
         };
         anyhow::ensure!(
-            !(insecure_plaintext && protocol == Protocol::Tls),
-            "--insecure-plaintext is for tcp/ endpoints; {shown} is TLS"
+            !(insecure_plaintext && protocol == Protocol::Quic),
+            "--insecure-plaintext is for tcp/ endpoints; {shown} is mutual TLS"
         );
         let link = Self {
             endpoint: endpoint.to_string(),
@@ -201,9 +211,9 @@ impl ZenohLink {
             insecure_plaintext,
         };
         anyhow::ensure!(
-            protocol == Protocol::Tls || link.is_loopback() || insecure_plaintext,
+            protocol == Protocol::Quic || link.is_loopback() || insecure_plaintext,
             "{shown} is plain TCP off loopback: anyone who reaches it could join the run, read \
-             its config and send it data. {MAKE_CREDENTIALS} and use tls/{address} with --tls DIR, \
+             its config and send it data. {MAKE_CREDENTIALS} and use quic/{address} with --tls DIR, \
              or pass --insecure-plaintext on a network you trust"
         );
         Ok(link)
@@ -263,13 +273,14 @@ mod tests {
     #[test]
     fn bad_endpoints_say_what_is_wrong() {
         for (endpoint, says) in [
-            ("udp/127.0.0.1:7447", "not tls/ or tcp/"),
+            ("udp/127.0.0.1:7447", "not quic/ or tcp/"),
+            ("tls/127.0.0.1:7447", "zenoh#2557"),
             ("tcp/127.0.0.1", "no :PORT"),
             ("tcp/127.0.0.1:0", "1..=65535"),
             ("tcp/127.0.0.1:99999", "1..=65535"),
             ("tcp/:7447", "no valid host"),
             ("tcp/a\nb:7447", "no valid host"),
-            ("tls/head:7447", "--tls DIR"),
+            ("quic/head:7447", "--tls DIR"),
         ] {
             let error = parse(endpoint, false).unwrap_err().to_string();
             assert!(error.contains(says), "{endpoint}: {error}");
@@ -287,7 +298,7 @@ mod tests {
     fn credentials_must_be_there_and_keys_private() {
         let dir = std::env::temp_dir().join(format!("unload-link-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let tls = |role| ZenohLink::parse("tls/head:7447", Some(&dir), false, role);
+        let tls = |role| ZenohLink::parse("quic/head:7447", Some(&dir), false, role);
         assert!(
             tls(CertRole::Head)
                 .unwrap_err()

@@ -106,10 +106,10 @@ mod tests {
         let learner = allowed_keys(CertRole::Learner);
         assert_eq!(learner, ["unload/config", "unload/learner/*"]);
         assert!(allowed_keys(CertRole::Head).is_empty());
-        let acl = access_control(Protocol::Tls, 2..4, false);
+        let acl = access_control(Protocol::Quic, 2..4, false);
         assert_eq!(acl["default_permission"], "deny");
         assert_eq!(acl["subjects"].as_array().unwrap().len(), 2);
-        let with_learner = access_control(Protocol::Tls, 2..4, true);
+        let with_learner = access_control(Protocol::Quic, 2..4, true);
         assert_eq!(with_learner["subjects"][2]["id"], "learner");
         let plaintext = access_control(Protocol::Tcp, 2..4, true);
         assert_eq!(plaintext["rules"][0]["permission"], "deny");

@@ -1,4 +1,4 @@
-//! The remote actor process (`unload actor --zenoh-connect tls/HEAD:7447`): takes
+//! The remote actor process (`unload actor --zenoh-connect quic/HEAD:7447`): takes
 //! the run's config from the head, joins it over Zenoh and plays like a local actor
 //! (same [`unload_actors::actor::Actor`]); it never touches shared memory.
 

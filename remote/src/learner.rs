@@ -1,4 +1,4 @@
-//! The remote learner process (`unload learner --zenoh-connect tls/HEAD:7447`, e.g.
+//! The remote learner process (`unload learner --zenoh-connect quic/HEAD:7447`, e.g.
 //! on a GPU node): takes the run's config from the head, trains with the same
 //! [`unload_learner::learning_loop::LearnerLoop`] as a local learner over the head's replay
 //! (through the bridge), publishes its weights to the head, and keeps its own
@@ -32,7 +32,7 @@ pub fn run_remote_learner(
         "learner: got the run's config from the head at {}",
         link.endpoint
     );
-    let ends = LearnerLink::new(link, &config, wait);
+    let ends = LearnerLink::new(link, &config, wait, shutdown.clone());
     let fp32 = config.remote.weights_fp32;
     let connect = || {
         let client = ZenohLearner::new(ends.clone());

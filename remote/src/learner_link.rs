@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use unload_networks::PolicyWeights;
-use unload_replay::{Batch, LearnerReplayClient, SampleKey};
+use unload_replay::{Batch, LearnerReplayClient, SampleKey, Shutdown};
 use zenoh::bytes::ZBytes;
 
 use super::link::{Answer, HeadLink, Pending};
@@ -24,14 +24,21 @@ pub struct LearnerLink {
     token: u64,
     timeout: Duration,
     wait: Duration,
+    shutdown: Shutdown,
 }
 
 impl LearnerLink {
     /// The ends of a learner of the run of `config` over `link`; a head silent for
     /// longer than `wait` is an error.
-    pub fn new(link: Arc<HeadLink>, config: &TrainConfig, wait: Duration) -> Self {
+    pub fn new(
+        link: Arc<HeadLink>,
+        config: &TrainConfig,
+        wait: Duration,
+        shutdown: Shutdown,
+    ) -> Self {
         Self {
             link,
+            shutdown,
             fingerprint: super::wire::run_fingerprint(config),
             token: process_token(),
             timeout: Duration::from_secs(config.remote.request_timeout_s),
@@ -57,7 +64,9 @@ impl LearnerLink {
         let payload = ZBytes::from(payload);
         let started = Instant::now();
         loop {
-            let why = match self.link.request(&service, payload.clone(), timeout) {
+            let answer =
+                (self.link.ask(&service, payload.clone(), timeout)).answer_unless(&self.shutdown);
+            let why = match answer {
                 Answer::Ok(bytes) => return Ok(bytes),
                 Answer::Refused(
                     Some(r @ (Refusal::LearnerTaken | Refusal::ReplayUnavailable)),
@@ -79,6 +88,7 @@ impl LearnerLink {
                 "gave up after {:?}: {why}",
                 self.wait
             );
+            anyhow::ensure!(!self.shutdown.requested(), "stopped while retrying: {why}");
             eprintln!("learner: {why}; retrying");
             std::thread::sleep(Duration::from_millis(500));
         }

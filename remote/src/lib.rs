@@ -74,7 +74,7 @@ fn session_config(
         _ => ("client", "connect/endpoints"),
     };
     let protocol = match link.protocol {
-        Protocol::Tls => "tls",
+        Protocol::Quic => "quic",
         Protocol::Tcp => "tcp",
     };
     let mut settings: Vec<(String, Value)> = [

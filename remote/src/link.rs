@@ -60,7 +60,8 @@ impl HeadLink {
     pub fn fetch_config(&self, wait: Duration, shutdown: &Shutdown) -> anyhow::Result<String> {
         let mut backoff = Backoff::new(wait);
         loop {
-            match self.request("config", ZBytes::default(), Duration::from_secs(5)) {
+            let asked = self.ask("config", ZBytes::default(), Duration::from_secs(5));
+            match asked.answer_unless(shutdown) {
                 Answer::Ok(bytes) => {
                     return String::from_utf8(bytes)
                         .map_err(|_| anyhow::anyhow!("the head's config is not UTF-8"));
@@ -69,7 +70,9 @@ impl HeadLink {
                     anyhow::bail!("the head refused to send its config: {why}")
                 }
                 Answer::Silent => {
-                    backoff.wait(shutdown, &format!("no bridge answers at {}", self.endpoint))?
+                    let why = format!("no bridge answers at {}", self.endpoint);
+                    eprintln!("{why}; retrying");
+                    backoff.wait(shutdown, &why)?
                 }
             }
         }
@@ -94,17 +97,35 @@ impl Pending {
             None => replies.recv().ok(),
             Some(deadline) => replies.recv_deadline(deadline).ok().flatten(),
         };
-        let Some(reply) = reply else {
+        reply.map_or(Answer::Silent, read)
+    }
+
+    /// [`Pending::answer`], silent as soon as `shutdown` is requested (a head whose
+    /// rate limiter holds the chunk back does not keep a stopping actor).
+    pub fn answer_unless(self, shutdown: &Shutdown) -> Answer {
+        let Some(replies) = self.0 else {
             return Answer::Silent;
         };
-        match reply.into_result() {
-            Ok(sample) => Answer::Ok(sample.payload().to_bytes().into_owned()),
-            Err(error) => match Refusal::parse(&error.payload().to_bytes()) {
-                // Zenoh's own reply when no answer came in time.
-                (None, text) if text == "Timeout" => Answer::Silent,
-                (refusal, text) => Answer::Refused(refusal, text),
-            },
+        while !shutdown.requested() {
+            match replies.recv_timeout(Duration::from_millis(100)) {
+                Ok(Some(reply)) => return read(reply),
+                Ok(None) => {}
+                Err(_) => break,
+            }
         }
+        Answer::Silent
+    }
+}
+
+/// What one reply says.
+fn read(reply: Reply) -> Answer {
+    match reply.into_result() {
+        Ok(sample) => Answer::Ok(sample.payload().to_bytes().into_owned()),
+        Err(error) => match Refusal::parse(&error.payload().to_bytes()) {
+            // Zenoh's own reply when no answer came in time.
+            (None, text) if text == "Timeout" => Answer::Silent,
+            (refusal, text) => Answer::Refused(refusal, text),
+        },
     }
 }
 

@@ -43,7 +43,7 @@ struct InFlight {
 }
 
 /// How long a stopping sink waits for the answers of its chunks in flight.
-const DRAIN: Duration = Duration::from_secs(5);
+const DRAIN: Duration = Duration::from_secs(3);
 
 impl ZenohSink {
     /// Joins the head as actor `id` (its `/metrics` at `metrics`, may be empty),
@@ -133,7 +133,8 @@ impl ZenohSink {
     fn settle_oldest(&mut self) -> anyhow::Result<()> {
         loop {
             let oldest = self.in_flight.front_mut().expect("a chunk is in flight");
-            let answer = oldest.answer.take().map_or(Answer::Silent, Pending::answer);
+            let answer =
+                (oldest.answer.take()).map_or(Answer::Silent, |a| a.answer_unless(&self.shutdown));
             match answer {
                 Answer::Ok(_) => {
                     self.in_flight.pop_front();

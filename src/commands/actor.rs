@@ -29,7 +29,7 @@ pub struct Args {
     /// actor continues its episode numbering.
     #[arg(long)]
     state: Option<PathBuf>,
-    /// Join a head over Zenoh at this endpoint (e.g. `tls/head:7447` with `--tls`) as
+    /// Join a head over Zenoh at this endpoint (e.g. `quic/head:7447` with `--tls`) as
     /// a remote actor; the config comes from the head (`--config`/`--preset` are
     /// ignored).
     #[arg(long)]

@@ -18,7 +18,7 @@ pub struct Args {
     /// verbatim to remote actors.
     #[arg(long)]
     config: PathBuf,
-    /// The Zenoh endpoint to listen on, e.g. `tls/0.0.0.0:7447` (with `--tls`).
+    /// The Zenoh endpoint to listen on, e.g. `quic/0.0.0.0:7447` (with `--tls`).
     #[arg(long)]
     zenoh_listen: String,
     #[command(flatten)]

@@ -30,7 +30,7 @@ pub struct Args {
     #[arg(long)]
     resume_if_present: bool,
     /// Learn from the replay of a head over Zenoh at this endpoint (e.g.
-    /// `tls/head:7447` with `--tls`); the config comes from the head
+    /// `quic/head:7447` with `--tls`); the config comes from the head
     /// (`--config`/`--preset` are ignored).
     #[arg(long)]
     zenoh_connect: Option<String>,

@@ -10,7 +10,7 @@ use unload_launcher::zenoh_link::{CertRole, ZenohLink};
 /// The link's credentials or its plaintext allowance.
 #[derive(clap::Args)]
 pub struct LinkArgs {
-    /// The run's credentials for a tls/ endpoint: a directory made by `unload certs`
+    /// The run's credentials for a quic/ endpoint: a directory made by `unload certs`
     /// holding ca.crt and this role's certificate and key.
     #[arg(long, value_name = "DIR")]
     tls: Option<PathBuf>,

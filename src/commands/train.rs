@@ -46,7 +46,7 @@ pub struct Args {
     #[arg(long)]
     metrics_addr: Option<SocketAddr>,
     /// Also accept remote actors (`unload actor --zenoh-connect`) over Zenoh on this
-    /// endpoint, e.g. `tls/0.0.0.0:7447` with `--tls` (multi-process mode only).
+    /// endpoint, e.g. `quic/0.0.0.0:7447` with `--tls` (multi-process mode only).
     #[arg(long, conflicts_with = "single_process")]
     zenoh_listen: Option<String>,
     #[command(flatten)]

@@ -172,12 +172,12 @@ pub fn make_certs(dir: &Path, roles: &[&str]) {
     assert!(status.success(), "unload certs failed");
 }
 
-/// A remote role's link arguments: `tls/HOST:PORT` with the run's credentials.
+/// A remote role's link arguments: `quic/HOST:PORT` with the run's credentials.
 fn tls_args(dir: &Path, head: &str, port: u16) -> String {
-    format!("tls/{head}:{port} --tls {}", dir.join("tls").display())
+    format!("quic/{head}:{port} --tls {}", dir.join("tls").display())
 }
 
-/// `unload train --zenoh-listen tls/HOST:PORT` with the credentials of `dir/tls`, one
+/// `unload train --zenoh-listen quic/HOST:PORT` with the credentials of `dir/tls`, one
 /// local actor, with `extra` arguments.
 pub fn start_head(dir: &Path, host: &str, port: u16, steps: &str, extra: &[&str]) -> Proc {
     let stderr = std::fs::OpenOptions::new()
@@ -202,7 +202,7 @@ pub fn start_head(dir: &Path, host: &str, port: u16, steps: &str, extra: &[&str]
             "--steps",
             steps,
             "--zenoh-listen",
-            &format!("tls/{host}:{port}"),
+            &format!("quic/{host}:{port}"),
             "--tls",
             "tls",
         ])
@@ -336,6 +336,27 @@ pub fn assert_ran_on(head: &mut Proc, dir: &Path, said: &[&str]) {
     }
 }
 
+/// Sends SIGTERM to `proc` and waits at most `limit` for it to exit: how long it took,
+/// or `None` if it still runs.
+pub fn stop_within(proc: &mut Proc, limit: Duration) -> Option<Duration> {
+    let pid = proc.0.id().to_string();
+    let sent = std::time::Instant::now();
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    while sent.elapsed() < limit {
+        if proc.0.try_wait().unwrap().is_some() {
+            return Some(sent.elapsed());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    None
+}
+
 pub fn still_running(head: &mut Proc) -> bool {
     head.0.try_wait().unwrap().is_none()
 }
@@ -363,7 +384,7 @@ impl Hostile {
     /// Connects to the head on loopback `port` as `role`, with its certificate in
     /// `dir/tls`.
     pub fn connect(dir: &Path, port: u16, role: CertRole) -> Self {
-        let endpoint = format!("tls/127.0.0.1:{port}");
+        let endpoint = format!("quic/127.0.0.1:{port}");
         let link = ZenohLink::parse(&endpoint, Some(&dir.join("tls")), false, role).unwrap();
         let session = unload_remote::connect(&link, role, Duration::from_secs(60)).unwrap();
         Self {
@@ -373,7 +394,7 @@ impl Hostile {
     }
 
     /// Connects as `role` to the head on loopback `port` over `link` (with `tls` for a
-    /// `tls/` one), waiting at most `wait`.
+    /// `quic/` one), waiting at most `wait`.
     pub fn try_connect(
         port: u16,
         protocol: &str,

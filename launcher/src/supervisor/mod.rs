@@ -66,7 +66,7 @@ pub struct LaunchOptions {
     /// The `unload` binary the roles run.
     pub binary: PathBuf,
     /// Also run a Zenoh bridge for remote actors listening on this link (e.g.
-    /// `tls/0.0.0.0:7447` with the run's credentials).
+    /// `quic/0.0.0.0:7447` with the run's credentials).
     pub zenoh_listen: Option<crate::zenoh_link::ZenohLink>,
     /// Start no learner: the bridge serves a remote one; the run goes on until a
     /// signal stops it.
