@@ -376,6 +376,8 @@ fn a_remote_actor_held_by_the_rate_limiter_stops_within_5_s_of_sigterm() {
         c.schedule.updates_per_env_step = 100.0;
         c.replay.rate_limiter.samples_per_insert = 100.0 * c.learner.batch_size as f64;
         c.replay.rate_limiter.tolerance = 1000.0;
+        // One chunk on its way at a time: the actor waits on each chunk's answer.
+        c.remote.chunks_in_flight = 1;
     });
     let mut remote = start_remote(&dir, None, head_host, port, 100);
     wait_for(Duration::from_secs(120), "inserts held", &dir, || {

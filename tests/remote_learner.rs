@@ -7,6 +7,7 @@
 //! at a time.
 
 use std::path::Path;
+use std::process::Command;
 use std::sync::Mutex;
 use std::time::Duration;
 
@@ -15,9 +16,9 @@ use common::remote;
 
 use remote::{
     Hostile, Netns, Proc, assert_no_malformed_message, assert_ran_on, isolated, labelled, metric,
-    remote_host, run_head_with, still_running, stop_within, wait_for,
+    remote_host, run_head_with, run_pids, still_running, stop_within, wait_for,
 };
-use unload_launcher::supervisor::{metric_sum, metrics_address};
+use unload_launcher::supervisor::{RoleKind, metric_sum, metrics_address};
 use unload_launcher::training_config::TrainConfig;
 use unload_launcher::zenoh_link::CertRole;
 use unload_learner::Learner;
@@ -217,24 +218,36 @@ fn hostile_learner_messages_are_refused_counted_and_the_head_runs_on() {
 }
 
 #[test]
-fn a_remote_learner_retrying_stops_within_5_s_of_sigterm() {
+fn a_remote_learner_waiting_on_a_silent_head_stops_within_5_s_of_sigterm() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    // A head that serves no remote learner: the learner's certificate may ask nothing,
-    // so the learner retries until --wait-s (90 s).
-    let (dir, head_host, port, _head) = run_head_with("learner-retrying", None, &[], |_| {});
+    let (dir, head_host, port, _head) =
+        run_head_with("learner-silent", None, &["--remote-learner"], |_| {});
     let mut learner = start_learner(&dir, None, head_host, port);
     wait_for(
         Duration::from_secs(120),
-        "the learner retrying",
+        "the learner's first update",
         &dir,
-        || {
-            let log = std::fs::read_to_string(dir.join("learner.stderr")).ok()?;
-            log.contains("no bridge answers").then_some(())
-        },
+        || (updates(&dir)? >= 1.0).then_some(()),
     );
+    // The bridge stops answering (SIGSTOP): the learner's requests wait for
+    // remote.request_timeout_s (20 s) each, then it retries.
+    let bridge = run_pids(&dir, RoleKind::Bridge);
+    assert_eq!(bridge.len(), 1);
+    let signal = |sig: &str| {
+        let pid = bridge[0].to_string();
+        assert!(
+            Command::new("kill")
+                .args([sig, &pid])
+                .status()
+                .unwrap()
+                .success()
+        );
+    };
+    signal("-STOP");
     let took = stop_within(&mut learner, Duration::from_secs(5));
+    signal("-CONT");
     assert!(
         took.is_some(),
-        "the retrying learner still runs 5 s after SIGTERM"
+        "the waiting learner still runs 5 s after SIGTERM"
     );
 }

@@ -1,7 +1,7 @@
 //! The live half of `unload bench transport`: [`SENDERS`] remote senders (the remote
 //! actor's own [`ZenohSink`] and [`ZenohWeightsIn`], each with its own Zenoh session)
 //! over loopback through a real bridge ([`run_bridge`]) into a real replay service
-//! (iceoryx2 [`IpcServer`]), on mutual TLS and on plain TCP, against the same number
+//! (iceoryx2 [`IpcServer`]), on QUIC with mutual TLS and on plain TCP, against the same number
 //! of iceoryx2 senders ([`IpcSink`]) into a fresh replay, in one run: transitions/s, transitions the replay counts
 //! lost, bytes per transition on the wire, and the time to fetch the paper network's
 //! weights. Senders and services are threads of this process; the replay's rate
@@ -33,10 +33,10 @@ pub const SENDERS: u32 = 4;
 const RATE_BAR: f64 = 30_000.0;
 /// Bar of `zenoh_weights_fetch_ms`.
 const FETCH_BAR_MS: f64 = 500.0;
-/// Bar of `tls_over_tcp_transitions_per_s`.
-const TLS_RATE_BAR: f64 = 0.8;
-/// Bar of `tls_over_tcp_weights_fetch_ms`.
-const TLS_FETCH_BAR: f64 = 1.2;
+/// Bar of `quic_over_tcp_transitions_per_s`.
+const QUIC_RATE_BAR: f64 = 0.8;
+/// Bar of `quic_over_tcp_weights_fetch_ms`.
+const QUIC_FETCH_BAR: f64 = 1.2;
 /// Timed weights fetches (after one warm-up).
 const FETCHES: usize = 5;
 /// How long a sender, the bridge or a fetch waits for its peer.
@@ -308,7 +308,7 @@ fn iceoryx2(
 
 fn protocol_name(protocol: Protocol) -> &'static str {
     match protocol {
-        Protocol::Quic => "mutual TLS",
+        Protocol::Quic => "QUIC, mutual TLS",
         Protocol::Tcp => "plain TCP",
     }
 }
@@ -332,23 +332,23 @@ fn wire_bytes() -> f64 {
 pub fn measure(ts: Vec<Transition>, window: Duration) -> anyhow::Result<Value> {
     let ts = Arc::new(ts);
     let weights = paper_weights()?;
-    let zenoh_tls = zenoh(&ts, window, &weights, Protocol::Quic)?;
+    let zenoh_quic = zenoh(&ts, window, &weights, Protocol::Quic)?;
     let zenoh = zenoh(&ts, window, &weights, Protocol::Tcp)?;
     let iceoryx2 = iceoryx2(&ts, window, &weights)?;
     let median = |v: &Value| v["fetch_ms"][FETCHES / 2].as_f64();
     let rate_of = |v: &Value| v["figures"]["transitions_per_s"].as_f64();
     let (rate, fetch) = (rate_of(&zenoh), median(&zenoh));
     let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
-    let tls_rate = ratio(rate_of(&zenoh_tls), rate);
-    let tls_fetch = ratio(median(&zenoh_tls), fetch);
+    let quic_rate = ratio(rate_of(&zenoh_quic), rate);
+    let quic_fetch = ratio(median(&zenoh_quic), fetch);
     Ok(json!({
-        "tls_over_tcp_transitions_per_s": tls_rate,
-        "tls_over_tcp_transitions_per_s_bar": ">= 0.8",
-        "tls_over_tcp_transitions_per_s_met": tls_rate.is_some_and(|r| r >= TLS_RATE_BAR),
-        "tls_over_tcp_weights_fetch_ms": tls_fetch,
-        "tls_over_tcp_weights_fetch_ms_bar": "<= 1.2",
-        "tls_over_tcp_weights_fetch_ms_met": tls_fetch.is_some_and(|r| r <= TLS_FETCH_BAR),
-        "zenoh_tls_lost": zenoh_tls["figures"]["lost"],
+        "quic_over_tcp_transitions_per_s": quic_rate,
+        "quic_over_tcp_transitions_per_s_bar": ">= 0.8",
+        "quic_over_tcp_transitions_per_s_met": quic_rate.is_some_and(|r| r >= QUIC_RATE_BAR),
+        "quic_over_tcp_weights_fetch_ms": quic_fetch,
+        "quic_over_tcp_weights_fetch_ms_bar": "<= 1.2",
+        "quic_over_tcp_weights_fetch_ms_met": quic_fetch.is_some_and(|r| r <= QUIC_FETCH_BAR),
+        "zenoh_quic_lost": zenoh_quic["figures"]["lost"],
         "senders": SENDERS,
         "weights_bytes_fp32": weights.to_bytes().len(),
         "zenoh_transitions_per_s": rate,
@@ -365,7 +365,7 @@ pub fn measure(ts: Vec<Transition>, window: Duration) -> anyhow::Result<Value> {
         "iceoryx2_bytes_per_transition": iceoryx2["bytes_per_transition"],
         "iceoryx2_weights_fetch_ms": median(&iceoryx2),
         "zenoh": zenoh,
-        "zenoh_tls": zenoh_tls,
+        "zenoh_quic": zenoh_quic,
         "iceoryx2": iceoryx2,
     }))
 }

@@ -133,11 +133,13 @@ impl LearnerReplayClient for ZenohLearner {
         out: &mut Batch,
     ) -> anyhow::Result<bool> {
         let prefetched = match self.next.take() {
-            Some((size, pending)) if size == batch_size => match pending.answer() {
-                Answer::Ok(bytes) => Some(bytes),
-                // Asked anew below, with the retries of `request`.
-                _ => None,
-            },
+            Some((size, pending)) if size == batch_size => {
+                match pending.answer_unless(&self.link.shutdown) {
+                    Answer::Ok(bytes) => Some(bytes),
+                    // Asked anew below, with the retries of `request`.
+                    _ => None,
+                }
+            }
             _ => None,
         };
         let bytes = match prefetched {
