@@ -1,4 +1,4 @@
-//! The head's Zenoh access control on TLS links: deny by default; each certificate
+//! The head's Zenoh access control on mutual TLS (QUIC) links: deny by default; each certificate
 //! may query only its own role's services, and no peer may declare a queryable,
 //! publish or subscribe, so no peer can answer in the head's place or relay another.
 //!
@@ -14,11 +14,13 @@
 use serde_json::{Value, json};
 use unload_launcher::zenoh_link::{CertRole, Protocol};
 
+use super::wire::actor_key;
+
 /// The key expressions `role` may query (the head answers on the same keys).
 pub fn allowed_keys(role: CertRole) -> Vec<String> {
     let own = match role {
         CertRole::Head => return Vec::new(),
-        CertRole::Actor(id) => vec![super::key("weights"), super::key(&format!("actor/{id}/*"))],
+        CertRole::Actor(id) => vec![super::key("weights"), super::key(&actor_key(id, "*"))],
         CertRole::Learner => vec![super::key(super::learner_host::LEARNER_KEYS)],
     };
     std::iter::once(super::key("config")).chain(own).collect()
@@ -59,7 +61,7 @@ pub fn access_control(
         .map(CertRole::Actor)
         .chain(remote_learner.then_some(CertRole::Learner));
     // A client routes a query only to a queryable it knows of: every role may learn of
-    // the head's (what it may ask is the rule above).
+    // the head's (what it may ask are its own rules below).
     let mut rules = vec![json!({
         "id": "head-services", "permission": "allow", "flows": ["egress"],
         "messages": ["declare_queryable"], "key_exprs": [super::key("**")],

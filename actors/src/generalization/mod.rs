@@ -67,6 +67,9 @@ pub struct Cell {
     /// Cycle time as cartons picked per hour of simulated time (arm motion and
     /// settling; the policy's own compute not counted).
     pub cases_per_hour: f32,
+    /// Training seeds pooled in it: 1, or the checkpoints of one training family (see
+    /// [`pooled`]).
+    pub seeds: usize,
 }
 
 impl Cell {
@@ -101,8 +104,40 @@ impl Cell {
                     0.0
                 }
             },
+            seeds: 1,
         }
     }
+}
+
+/// The checkpoints of each training family that has several, on one evaluation family,
+/// as one contender `learned, N seeds`: every seed's episodes together, and an IQM
+/// interval from rliable's stratified bootstrap with the held-out episodes as the tasks
+/// and the seeds as the runs (each episode's seeds resampled within it).
+fn pooled(scene: SceneFamily, runs: &[(SceneFamily, Vec<EpisodeSummary>)]) -> Vec<Cell> {
+    let mut families: Vec<SceneFamily> = runs.iter().map(|(f, _)| *f).collect();
+    families.dedup();
+    let mut cells = Vec::new();
+    for family in families {
+        let seeds: Vec<&Vec<EpisodeSummary>> = (runs.iter())
+            .filter(|(f, _)| *f == family)
+            .map(|(_, s)| s)
+            .collect();
+        if seeds.len() < 2 {
+            continue;
+        }
+        let all: Vec<EpisodeSummary> = seeds.iter().flat_map(|s| s.iter().cloned()).collect();
+        let mut cell = Cell::of(&format!("learned, {} seeds", seeds.len()), scene, &all);
+        let episodes = seeds.iter().map(|s| s.len()).min().unwrap_or(0);
+        let strata: Vec<Vec<f64>> = (0..episodes)
+            .map(|i| seeds.iter().map(|s| f64::from(s[i].pick_rate)).collect())
+            .collect();
+        let (low, high) = stats::stratified_bootstrap_ci(&strata, stats::iqm, 0.95, CI_SEED);
+        cell.iqm_ci = [low as f32, high as f32];
+        cell.train_scene = Some(family);
+        cell.seeds = seeds.len();
+        cells.push(cell);
+    }
+    cells
 }
 
 /// Plays every contender on every family of `plan`; `progress` hears of each cell done.
@@ -132,6 +167,7 @@ pub fn run_generalization(
             progress(&cell);
             cells.push(cell);
         }
+        let mut runs = Vec::new();
         for checkpoint in &plan.checkpoints {
             let mut player = CheckpointPlayer::open(checkpoint, Some(scene))?;
             let summaries = seeds
@@ -143,7 +179,47 @@ pub fn run_generalization(
             cell.train_scene = Some(player.state.env.scene);
             progress(&cell);
             cells.push(cell);
+            runs.push((player.state.env.scene, summaries));
+        }
+        runs.sort_by_key(|(family, _)| family.name());
+        for cell in pooled(scene, &runs) {
+            progress(&cell);
+            cells.push(cell);
         }
     }
     Ok(cells)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn episodes(rates: &[f32]) -> Vec<EpisodeSummary> {
+        (rates.iter())
+            .map(|&pick_rate| EpisodeSummary {
+                pick_rate,
+                ..EpisodeSummary::default()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn several_seeds_of_one_family_pool_into_one_contender() {
+        let runs = vec![
+            (SceneFamily::MESSY, episodes(&[0.2, 0.4, 0.6, 0.8])),
+            (SceneFamily::MESSY, episodes(&[0.4, 0.6, 0.8, 1.0])),
+            (SceneFamily::PAPER, episodes(&[1.0, 1.0, 1.0, 1.0])),
+        ];
+        let cells = pooled(SceneFamily::MESSY, &runs);
+        assert_eq!(cells.len(), 1, "one family has two seeds, the other one");
+        let cell = &cells[0];
+        assert_eq!((cell.policy.as_str(), cell.seeds), ("learned, 2 seeds", 2));
+        assert_eq!(cell.pick_rates.len(), 8);
+        assert!((cell.picks - 0.6).abs() < 1e-6, "{}", cell.picks);
+        let [low, high] = cell.iqm_ci;
+        assert!(
+            low > 0.2 && low <= cell.iqm && cell.iqm <= high && high < 1.0,
+            "{cell:?}"
+        );
+    }
 }

@@ -47,7 +47,8 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
     write("generalization.json", serde_json::to_string_pretty(cells)?)?;
 
     let mut groups: Vec<BoxGroup> = Vec::new();
-    for c in cells {
+    // A pooled cell's episodes are in its seeds' box already.
+    for c in cells.iter().filter(|c| c.seeds == 1) {
         let label = match c.train_scene {
             Some(train) => format!("{}: learned/{}", c.eval_scene.name(), train.name()),
             None => format!("{}: {}", c.eval_scene.name(), short(&c.policy)),
