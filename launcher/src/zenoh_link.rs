@@ -211,7 +211,7 @@ impl ZenohLink {
             insecure_plaintext,
         };
         anyhow::ensure!(
-            protocol == Protocol::Quic || link.is_loopback() || insecure_plaintext,
+            !link.is_plaintext_off_loopback() || insecure_plaintext,
             "{shown} is plain TCP off loopback: anyone who reaches it could join the run, read \
              its config and send it data. {MAKE_CREDENTIALS} and use quic/{address} with --tls DIR, \
              or pass --insecure-plaintext on a network you trust"
@@ -238,9 +238,15 @@ impl ZenohLink {
         args
     }
 
+    /// Whether this link is plain TCP to another machine (allowed only with
+    /// `--insecure-plaintext`).
+    pub fn is_plaintext_off_loopback(&self) -> bool {
+        self.protocol == Protocol::Tcp && !self.is_loopback()
+    }
+
     /// Logs, when it is so, that this link is plain TCP off loopback.
     pub fn warn_if_plaintext(&self, role: &str) {
-        if self.protocol == Protocol::Tcp && !self.is_loopback() {
+        if self.is_plaintext_off_loopback() {
             eprintln!(
                 "{role}: WARNING: {} is plain TCP off loopback (--insecure-plaintext): no peer is \
                  authenticated and nothing is encrypted",

@@ -81,18 +81,8 @@ pub fn make_credentials(out: &Path, plan: &CertPlan) -> anyhow::Result<Vec<PathB
         };
         let key = KeyPair::generate()?;
         let cert = leaf.signed_by(&key, &issuer)?;
-        write_new(
-            &credentials.cert(role),
-            cert.pem().as_bytes(),
-            0o644,
-            &mut written,
-        )?;
-        write_new(
-            &credentials.key(role),
-            key.serialize_pem().as_bytes(),
-            0o600,
-            &mut written,
-        )?;
+        let (cert_path, key_path) = (credentials.cert(role), credentials.key(role));
+        write_pair((&cert_path, &cert.pem()), (&key_path, &key), &mut written)?;
     }
     Ok(written)
 }
@@ -119,8 +109,7 @@ fn ca_issuer(
     ca.is_ca = IsCa::Ca(BasicConstraints::Constrained(0));
     ca.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
     let ca_cert = ca.self_signed(&signing_key)?;
-    write_new(&cert, ca_cert.pem().as_bytes(), 0o644, written)?;
-    write_new(&key, signing_key.serialize_pem().as_bytes(), 0o600, written)?;
+    write_pair((&cert, &ca_cert.pem()), (&key, &signing_key), written)?;
     Ok(Issuer::new(ca, signing_key))
 }
 
@@ -143,6 +132,16 @@ fn san(name: &str) -> anyhow::Result<SanType> {
                 .map_err(|e| anyhow::anyhow!("head name {name:?} is not a DNS name: {e}"))?,
         ),
     })
+}
+
+/// Writes a certificate (0644) and its private key (0600) as new files.
+fn write_pair(
+    (cert_path, cert_pem): (&Path, &str),
+    (key_path, key): (&Path, &KeyPair),
+    written: &mut Vec<PathBuf>,
+) -> anyhow::Result<()> {
+    write_new(cert_path, cert_pem.as_bytes(), 0o644, written)?;
+    write_new(key_path, key.serialize_pem().as_bytes(), 0o600, written)
 }
 
 /// Writes a new file with `mode` (never one that exists).

@@ -64,8 +64,10 @@ impl LearnerLink {
         let payload = ZBytes::from(payload);
         let started = Instant::now();
         loop {
-            let answer =
-                (self.link.ask(&service, payload.clone(), timeout)).answer_unless(&self.shutdown);
+            let answer = self
+                .link
+                .ask(&service, payload.clone(), timeout)
+                .answer_unless(&self.shutdown);
             let why = match answer {
                 Answer::Ok(bytes) => return Ok(bytes),
                 Answer::Refused(

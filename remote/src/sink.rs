@@ -133,8 +133,10 @@ impl ZenohSink {
     fn settle_oldest(&mut self) -> anyhow::Result<()> {
         loop {
             let oldest = self.in_flight.front_mut().expect("a chunk is in flight");
-            let answer =
-                (oldest.answer.take()).map_or(Answer::Silent, |a| a.answer_unless(&self.shutdown));
+            let answer = oldest
+                .answer
+                .take()
+                .map_or(Answer::Silent, |a| a.answer_unless(&self.shutdown));
             match answer {
                 Answer::Ok(_) => {
                     self.in_flight.pop_front();
