@@ -8,6 +8,7 @@ use anyhow::Context;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
+use unload_sim::env::ReachCheck;
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, PolicyKind, UnloadEnv};
 
 use crate::metrics::ActorMetrics;
@@ -73,6 +74,8 @@ pub struct Actor<S: TransitionSink, W: WeightsSource> {
     weights: W,
     rng: ChaCha8Rng,
     uniform: Box<dyn Policy>,
+    /// The episode's reach check, when its config has it on.
+    reach: Option<ReachCheck>,
     progress: ActorProgress,
     window: NStepWindow,
     pending: Vec<Transition>,
@@ -96,7 +99,9 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         };
         let uniform = uniform.build(seed, &env.config().episode);
         let metrics = ActorMetrics::for_actor(settings.id);
+        let reach = env.config().episode.reach_check.then(|| env.reach_check());
         Self {
+            reach,
             window: NStepWindow::new(settings.n_step, settings.gamma),
             rng: ChaCha8Rng::seed_from_u64(seed),
             uniform,
@@ -183,7 +188,12 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         if self.progress.env_steps < self.settings.random_steps {
             self.uniform.act(obs).flat() as u16
         } else {
-            self.policy.explore(&obs.rgb, mask, &mut self.rng)
+            match &mut self.reach {
+                Some(reach) => self
+                    .policy
+                    .explore_reachable(obs, mask, &mut self.rng, reach),
+                None => self.policy.explore(&obs.rgb, mask, &mut self.rng),
+            }
         }
     }
 

@@ -5,6 +5,7 @@ use std::path::Path;
 use crate::policy::ActorPolicy;
 use unload_networks::{PolicyWeights, load_policy_weights, read_meta};
 use unload_replay::WorkspaceMask;
+use unload_sim::env::ReachCheck;
 use unload_sim::rollout::run_episode;
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, SceneFamily, StepResult, UnloadEnv};
 
@@ -21,13 +22,41 @@ pub struct Evaluation {
     pub episode_return: f32,
 }
 
-/// The paper's evaluation policy: argmax Mask(min_k Qbar_k(s, .)).
-pub struct GreedyPolicy<'a>(pub &'a mut ActorPolicy);
+/// The paper's evaluation policy: argmax Mask(min_k Qbar_k(s, .)); with the episode's
+/// reach check on, the best of those the arm can reach.
+pub struct GreedyPolicy<'a> {
+    policy: &'a mut ActorPolicy,
+    /// The episode's reach check, made on the first decision that has it on.
+    reach: Option<ReachCheck>,
+}
+
+impl<'a> GreedyPolicy<'a> {
+    /// The greedy policy of `policy`'s network.
+    pub fn new(policy: &'a mut ActorPolicy) -> Self {
+        Self {
+            policy,
+            reach: None,
+        }
+    }
+}
 
 impl Policy for GreedyPolicy<'_> {
     fn act(&mut self, observation: &Observation) -> Action {
         let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
-        Action::from_flat(usize::from(self.0.greedy(&observation.rgb, &mask)))
+        Action::from_flat(usize::from(self.policy.greedy(&observation.rgb, &mask)))
+    }
+
+    fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
+        if !env.config().episode.reach_check {
+            return self.act(observation);
+        }
+        let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
+        let reach = self.reach.get_or_insert_with(|| env.reach_check());
+        Action::from_flat(usize::from(self.policy.greedy_reachable(
+            observation,
+            &mask,
+            reach,
+        )))
     }
 }
 
@@ -127,6 +156,13 @@ impl CheckpointPlayer {
         })
     }
 
+    /// This player with the reach check on or off, whatever its run had
+    /// ([`unload_sim::config::EpisodeConfig::reach_check`]).
+    pub fn with_reach_check(mut self, on: bool) -> anyhow::Result<Self> {
+        self.env = UnloadEnv::new(self.env.config().clone().with_reach_check(on))?;
+        Ok(self)
+    }
+
     /// Plays one greedy episode from `reset(seed)`; `observe` sees the env as in
     /// [`run_episode`]. A failed forward pass is an error, not an argmax of zeros.
     pub fn play(
@@ -136,7 +172,7 @@ impl CheckpointPlayer {
     ) -> anyhow::Result<EpisodeSummary> {
         let summary = run_episode(
             &mut self.env,
-            &mut GreedyPolicy(&mut self.policy),
+            &mut GreedyPolicy::new(&mut self.policy),
             seed,
             observe,
         )?;

@@ -175,7 +175,7 @@ impl EvaluatorState {
         let eval = evaluate(
             &mut self.env,
             &self.seeds,
-            &mut GreedyPolicy(&mut self.policy),
+            &mut GreedyPolicy::new(&mut self.policy),
         )?;
         // A failed forward pass would otherwise play the argmax of zeros.
         if let Some(error) = self.policy.take_error() {

@@ -4,6 +4,8 @@
 use anyhow::{bail, ensure};
 use rand::Rng;
 use tch::{Device, Kind, Tensor};
+use unload_sim::env::ReachCheck;
+use unload_sim::{Action, Observation};
 use unload_types::transition::{NUM_ACTIONS, OBS_BYTES};
 use unload_types::{Transition, WorkspaceMask};
 
@@ -199,6 +201,11 @@ impl ActorPolicy {
         if rng.random::<f64>() < self.epsilon {
             return self.uniform(mask, rng);
         }
+        self.sample_softmax(q, mask, rng)
+    }
+
+    /// A sample of softmax(Mask(q)).
+    fn sample_softmax<R: Rng + ?Sized>(&self, q: &[f32], mask: &WorkspaceMask, rng: &mut R) -> u16 {
         let logits = self.masked(q, mask);
         let top = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let weights: Vec<f64> = logits.iter().map(|&l| ((l - top) as f64).exp()).collect();
@@ -240,6 +247,94 @@ impl ActorPolicy {
     /// argmax of Mask(q) (of q when the mask is off).
     pub fn greedy_from(&self, q: &[f32], mask: &WorkspaceMask) -> u16 {
         argmax(&self.masked(q, mask)) as u16
+    }
+
+    /// [`Self::greedy`] over the actions `check` finds the arm can reach: the best of
+    /// Mask(q) that it passes (the plain argmax when it passes none it tried).
+    pub fn greedy_reachable(
+        &mut self,
+        observation: &Observation,
+        mask: &WorkspaceMask,
+        check: &mut ReachCheck,
+    ) -> u16 {
+        match self.q_values(&observation.rgb) {
+            Ok(q) => self.greedy_reachable_from(&q, mask, observation, check),
+            Err(error) => {
+                self.error = Some(error);
+                self.greedy_from(&vec![0.0; self.actions()], mask)
+            }
+        }
+    }
+
+    /// The best of Mask(q) that `check` passes in `observation` (the argmax when it
+    /// passes none it tried).
+    pub fn greedy_reachable_from(
+        &self,
+        q: &[f32],
+        mask: &WorkspaceMask,
+        observation: &Observation,
+        check: &mut ReachCheck,
+    ) -> u16 {
+        let first = self.greedy_from(q, mask);
+        self.reachable_or(first, q, mask, observation, check)
+    }
+
+    /// [`Self::explore`] where the softmax sample is passed over for the best of Mask(q)
+    /// that `check` finds the arm can reach, when the arm cannot reach it; the epsilon
+    /// share stays uniform in W_I (unchecked: the replay still sees unreachable picks).
+    pub fn explore_reachable<R: Rng + ?Sized>(
+        &mut self,
+        observation: &Observation,
+        mask: &WorkspaceMask,
+        rng: &mut R,
+        check: &mut ReachCheck,
+    ) -> u16 {
+        match self.q_values(&observation.rgb) {
+            Ok(q) => self.explore_reachable_from(&q, mask, observation, rng, check),
+            Err(error) => {
+                self.error = Some(error);
+                self.uniform(mask, rng)
+            }
+        }
+    }
+
+    /// [`Self::explore_reachable`] from Q-values at hand.
+    pub fn explore_reachable_from<R: Rng + ?Sized>(
+        &self,
+        q: &[f32],
+        mask: &WorkspaceMask,
+        observation: &Observation,
+        rng: &mut R,
+        check: &mut ReachCheck,
+    ) -> u16 {
+        if rng.random::<f64>() < self.epsilon {
+            return self.uniform(mask, rng);
+        }
+        let sampled = self.sample_softmax(q, mask, rng);
+        self.reachable_or(sampled, q, mask, observation, check)
+    }
+
+    /// `first` when `check` passes it, else the best of Mask(q) that it passes; `first`
+    /// when it passes none it tried.
+    fn reachable_or(
+        &self,
+        first: u16,
+        q: &[f32],
+        mask: &WorkspaceMask,
+        observation: &Observation,
+        check: &mut ReachCheck,
+    ) -> u16 {
+        let logits = self.masked(q, mask);
+        let mut order: Vec<usize> = (0..logits.len())
+            .filter(|&i| logits[i] > f32::NEG_INFINITY)
+            .collect();
+        order.sort_by(|&a, &b| logits[b].total_cmp(&logits[a]).then(a.cmp(&b)));
+        let candidates = std::iter::once(usize::from(first))
+            .chain(order)
+            .map(Action::from_flat);
+        check
+            .first_reachable(observation, candidates)
+            .map_or(first, |action| action.flat() as u16)
     }
 
     /// Ape-X initial priority of a transition: the loss's priority with this policy's target

@@ -30,6 +30,10 @@ pub struct EnvSettings {
     /// must match), in channel order.
     #[serde(default = "front_only")]
     pub approaches: Vec<Approach>,
+    /// Whether the actors and the evaluator pass over actions the arm cannot reach
+    /// ([`unload_sim::config::EpisodeConfig::reach_check`]).
+    #[serde(default)]
+    pub reach_check: bool,
 }
 
 /// The paper's one approach.
@@ -44,6 +48,7 @@ impl EnvSettings {
             .with_reward(self.reward)
             .with_scene(self.scene)
             .with_approaches(self.approaches.clone())
+            .with_reach_check(self.reach_check)
     }
 }
 

@@ -376,11 +376,7 @@ mod tests {
     }
 
     #[test]
-    fn the_messy_preset_has_one_q_map_per_approach_and_a_mismatch_says_so() {
-        let messy = TrainConfig::preset("messy").unwrap();
-        assert_eq!(messy.env.scene, SceneFamily::MESSY);
-        assert_eq!(messy.env.approaches, unload_sim::Approach::ALL.to_vec());
-        assert_eq!(messy.learner.network.q_maps, 3);
+    fn a_q_map_count_that_does_not_match_the_approaches_says_so() {
         let fewer = "extends = \"messy\"\n[env]\napproaches = [\"front\", \"top\"]\n";
         let error = format!("{:#}", TrainConfig::from_toml(fewer).unwrap_err());
         assert!(
@@ -396,15 +392,26 @@ mod tests {
     }
 
     #[test]
-    fn scene_presets_extend_quick_and_change_only_the_scene() {
+    fn scene_presets_extend_quick_with_their_scene_the_approaches_and_the_reach_check() {
         let quick = TrainConfig::preset("quick").unwrap();
-        for (name, scene) in [("mixed", SceneFamily::MIXED), ("blend", SceneFamily::BLEND)] {
+        for (name, scene) in [
+            ("mixed", SceneFamily::MIXED),
+            ("messy", SceneFamily::MESSY),
+            ("blend", SceneFamily::BLEND),
+        ] {
             let preset = TrainConfig::preset(name).unwrap();
             assert_eq!(preset.env.scene, scene);
+            assert_eq!(preset.env.approaches, unload_sim::Approach::ALL.to_vec());
+            assert_eq!(preset.learner.network.q_maps, 3);
+            assert!(preset.env.reach_check, "{name}");
             let mut back = preset.clone();
             back.env.scene = quick.env.scene;
+            back.env.approaches = quick.env.approaches.clone();
+            back.env.reach_check = quick.env.reach_check;
+            back.learner.network.q_maps = quick.learner.network.q_maps;
             assert_eq!(back.to_toml().unwrap(), quick.to_toml().unwrap(), "{name}");
         }
+        assert!(!quick.env.reach_check);
         // A file's own keys win over the preset's, table by table.
         let own = TrainConfig::from_toml(
             "extends = \"quick\"\n[schedule]\nenv_steps = 77\n[env]\nscene = \"messy\"\n",

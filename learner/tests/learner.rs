@@ -234,6 +234,56 @@ fn masked_exploration_stays_in_the_workspace_at_the_implied_rate() {
 }
 
 #[test]
+fn with_the_reach_check_greedy_and_exploring_pass_over_picks_the_arm_cannot_reach() {
+    use unload_sim::{Approach, EnvConfig, SceneFamily, UnloadEnv, seeds::held_out};
+    let config = small_config();
+    let learner = Learner::new(config.clone()).unwrap();
+    let policy = ActorPolicy::new(&config, &learner.policy_weights().unwrap()).unwrap();
+    let env_config = EnvConfig::default()
+        .with_scene(SceneFamily::MESSY)
+        .with_approaches(vec![Approach::Front])
+        .with_reach_check(true);
+    let mut env = UnloadEnv::new(env_config).unwrap();
+    let observation = env.reset(held_out(SceneFamily::MESSY, 0));
+    let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
+    let mut check = env.reach_check();
+    let verdict = |check: &mut unload_sim::env::ReachCheck, i: usize| {
+        check.reachable(&observation, unload_sim::Action::from_flat(i))
+    };
+    let inside: Vec<usize> = (0..NUM_ACTIONS).filter(|&i| mask.contains(i)).collect();
+    let refused = *inside.iter().find(|&&i| !verdict(&mut check, i)).unwrap();
+    let passed = *inside.iter().find(|&&i| verdict(&mut check, i)).unwrap();
+    // The refused pick is the argmax, the passed one second.
+    let mut q = vec![0.0f32; NUM_ACTIONS];
+    q[refused] = 10.0;
+    q[passed] = 5.0;
+    assert_eq!(usize::from(policy.greedy_from(&q, &mask)), refused);
+    let taken = policy.greedy_reachable_from(&q, &mask, &observation, &mut check);
+    assert_eq!(usize::from(taken), passed);
+    // Exploring: the softmax's mass lies on the refused pick; the check passes over it
+    // (the epsilon share is uniform in W_I, unchecked, and rarely lands on it).
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let samples = 200;
+    let count = |taken: Vec<u16>, i: usize| taken.iter().filter(|&&a| usize::from(a) == i).count();
+    let plain: Vec<u16> = (0..samples)
+        .map(|_| policy.explore_from(&q, &mask, &mut rng))
+        .collect();
+    assert!(count(plain, refused) > samples * 3 / 4);
+    let checked: Vec<u16> = (0..samples)
+        .map(|_| policy.explore_reachable_from(&q, &mask, &observation, &mut rng, &mut check))
+        .collect();
+    assert!(
+        count(checked.clone(), refused) <= 2,
+        "took the refused pick"
+    );
+    assert!(count(checked, passed) > samples * 3 / 4);
+    // A reachable argmax is kept.
+    q[passed] = 20.0;
+    let taken = policy.greedy_reachable_from(&q, &mask, &observation, &mut check);
+    assert_eq!(usize::from(taken), passed);
+}
+
+#[test]
 fn greedy_picks_the_masked_argmax() {
     let config = small_config();
     let learner = Learner::new(config.clone()).unwrap();

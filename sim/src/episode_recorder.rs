@@ -1,12 +1,16 @@
 //! Writes an episode for people to look at: the 64 x 64 observation before every
 //! decision and after the last as PNG, the full 720 x 1280 frame of the first step as
-//! PNG, and the observations as an animated GIF.
+//! PNG, every pick that touched a parcel as the full frame before it with the pad drawn
+//! where it pressed (cups that sealed green, the others red), and the observations as an
+//! animated GIF.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
+use crate::camera::Frame;
 use crate::env::UnloadEnv;
+use crate::pick_picture::pick_picture;
 use crate::recording::{EpisodeGif, save_png};
 
 /// Frames per second of the saved episode GIFs.
@@ -19,6 +23,8 @@ pub struct EpisodeRecorder {
     episode: usize,
     gif: Option<EpisodeGif>,
     frames: usize,
+    /// The full frame of the scene the next decision is taken in.
+    before: Option<Frame>,
 }
 
 impl EpisodeRecorder {
@@ -29,6 +35,7 @@ impl EpisodeRecorder {
             episode,
             gif: None,
             frames: 0,
+            before: None,
         }
     }
 
@@ -36,8 +43,21 @@ impl EpisodeRecorder {
     /// starts the GIF) and after every step.
     pub fn record(&mut self, env: &UnloadEnv) -> Result<()> {
         let Some(dir) = &self.dir else { return Ok(()) };
+        let full = env.render_full().context("no scene to render")?;
+        if let (Some(before), Some((approach, contact)), Some(scene)) =
+            (self.before.take(), env.last_contact(), env.scene())
+        {
+            let picture = pick_picture(before, env.camera(), scene.grip().pad(), contact);
+            save_png(
+                &dir.join(format!(
+                    "episode{:03}_pick{:03}_{approach}.png",
+                    self.episode,
+                    self.frames - 1
+                )),
+                &picture,
+            )?;
+        }
         if self.gif.is_none() {
-            let full = env.render_full().context("no scene to render")?;
             save_png(
                 &dir.join(format!("episode{:03}_full.png", self.episode)),
                 &full,
@@ -59,6 +79,7 @@ impl EpisodeRecorder {
             gif.push(frame)?;
         }
         self.frames += 1;
+        self.before = Some(full);
         Ok(())
     }
 

@@ -18,6 +18,7 @@ pub mod env;
 pub mod episode_recorder;
 pub mod kinematics;
 pub mod physics;
+pub mod pick_picture;
 pub mod planner;
 pub mod policy;
 pub mod recording;

@@ -1,6 +1,7 @@
 //! The approaches as channels of the action: the surface normal the observation gives,
 //! a top pick lifting a carton off a heap, a pick along the normal of a front face, and
-//! the errors of a channel or an approach list the episode does not have.
+//! the errors of a channel or an approach list the episode does not have, and the picture
+//! of a pick with its sealed cups.
 
 mod common;
 
@@ -131,4 +132,61 @@ fn a_channel_or_an_approach_list_the_episode_does_not_have_is_a_clear_error() {
     );
     let twice = EpisodeConfig::from_toml_str(&with("[\"top\", \"top\"]")).unwrap_err();
     assert!(format!("{twice:#}").contains("twice"), "{twice:#}");
+}
+
+/// Pixels of `frame` that are mostly green and mostly red.
+fn green_and_red(frame: &unload_sim::camera::Frame) -> (usize, usize) {
+    let (mut green, mut red) = (0, 0);
+    for c in frame.rgb.chunks(3) {
+        let [r, g, b] = [c[0], c[1], c[2]].map(i32::from);
+        green += usize::from(g > r + 80 && g > b + 80);
+        red += usize::from(r > g + 80 && r > b + 80);
+    }
+    (green, red)
+}
+
+#[test]
+fn a_pick_picture_fills_the_sealed_cups_green_and_the_others_red() {
+    let mut env = env_with(SceneFamily::MIXED, &[Approach::Front]);
+    let observation = env.reset(held_out(SceneFamily::MIXED, 0));
+    let mut scripted = unload_sim::policy::ScriptedPolicy::for_episode(&env.config().episode);
+    let action = unload_sim::Policy::act(&mut scripted, &observation);
+    let info = env.step(action).unwrap().info;
+    let (approach, contact) = env
+        .last_contact()
+        .expect("the scripted pick touched a carton");
+    assert_eq!(approach, Approach::Front);
+    assert_eq!(info.success, !contact.sealed.is_empty(), "{info:?}");
+    let pad = env.scene().unwrap().grip().pad().clone();
+    assert!(pad.cups.len() > 1);
+    // On a plain grey frame every green or red pixel is the drawing's.
+    let full = env.render_full().unwrap();
+    let grey = unload_sim::camera::Frame {
+        rgb: vec![128; full.rgb.len()],
+        ..full
+    };
+    let draw = |sealed: &[[f32; 2]]| {
+        let contact = unload_sim::planner::Contact {
+            tool: contact.tool,
+            sealed: sealed.to_vec(),
+        };
+        unload_sim::pick_picture::pick_picture(grey.clone(), env.camera(), &pad, &contact)
+    };
+    let (green, red) = green_and_red(&draw(&[]));
+    assert!(
+        green == 0 && red > 100,
+        "no cup sealed: {green} green, {red} red pixels"
+    );
+    let (green, red) = green_and_red(&draw(&pad.cups));
+    assert!(
+        green > 100 && red == 0,
+        "all sealed: {green} green, {red} red pixels"
+    );
+    let half = &pad.cups[..pad.cups.len() / 2];
+    let (green, red) = green_and_red(&draw(half));
+    let share = green as f32 / (green + red) as f32;
+    assert!(
+        (0.3..0.7).contains(&share),
+        "half sealed: {green} green, {red} red pixels"
+    );
 }

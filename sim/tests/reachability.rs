@@ -1,5 +1,6 @@
 //! The reachability map of the initial wall: every front-face pixel inside W_I is
-//! pickable, except in the reach holes this test names.
+//! pickable, except in the reach holes this test names; the reach check refuses only
+//! picks that fail unreachable, and the heuristic with it on passes over them.
 
 mod common;
 
@@ -83,4 +84,94 @@ fn the_map_shows_where_on_a_face_the_pad_seals_and_the_paper_cup_seals_anywhere(
         "{all_cups} of {sealing}"
     );
     assert!(few > 0, "no pickable pixel seals 1-4 cups");
+}
+
+fn messy_env(reach_check: bool) -> unload_sim::UnloadEnv {
+    use unload_sim::{Approach, EnvConfig, SceneFamily};
+    let config = EnvConfig::default()
+        .with_scene(SceneFamily::MESSY)
+        .with_approaches(Approach::ALL.to_vec())
+        .with_reach_check(reach_check);
+    unload_sim::UnloadEnv::new(config).unwrap()
+}
+
+#[test]
+fn a_pick_the_reach_check_refuses_fails_unreachable_and_one_it_passes_plans() {
+    use unload_sim::{Action, SceneFamily, seeds::held_out};
+    let mut env = messy_env(true);
+    let seed = held_out(SceneFamily::MESSY, 0);
+    let observation = env.reset(seed);
+    let mut check = env.reach_check();
+    let in_wi = |i: usize| observation.workspace_mask[i];
+    // Front and top (channels 0 and 1): no normal to be missing.
+    let verdicts: Vec<(Action, bool)> = (0..2)
+        .flat_map(|c| {
+            (0..64 * 64)
+                .step_by(7)
+                .filter(|&i| in_wi(i))
+                .map(move |i| Action::at(c, i))
+        })
+        .map(|a| (a, check.reachable(&observation, a)))
+        .collect();
+    let refused: Vec<Action> = verdicts
+        .iter()
+        .filter(|(_, ok)| !ok)
+        .map(|(a, _)| *a)
+        .collect();
+    let passed = verdicts.len() - refused.len();
+    assert!(
+        !refused.is_empty() && passed > 0,
+        "{} refused, {passed} passed of {}",
+        refused.len(),
+        verdicts.len()
+    );
+    // Picks the check refuses fail in the simulator before the arm moves.
+    for &action in refused.iter().step_by((refused.len() / 5).max(1)).take(5) {
+        env.reset(seed);
+        let info = env.step(action).unwrap().info;
+        let failure = info.failure.clone().unwrap_or_default();
+        assert!(
+            !info.success && failure.contains("unreachable"),
+            "refused {action:?} did: {info:?}"
+        );
+    }
+}
+
+#[test]
+fn the_heuristic_with_the_reach_check_passes_over_picks_the_arm_cannot_reach() {
+    use unload_sim::policy::HeuristicPolicy;
+    use unload_sim::{Approach, Policy, SceneFamily, seeds::held_out};
+    let mut env = messy_env(true);
+    let mut check = env.reach_check();
+    let mut passed_over = 0;
+    for i in 0..3 {
+        let mut observation = env.reset(held_out(SceneFamily::MESSY, i));
+        let mut checked = HeuristicPolicy::new(&Approach::ALL);
+        while !env.is_done() {
+            let plain = checked.act(&observation);
+            let taken = checked.act_in(&env, &observation);
+            if !check.reachable(&observation, plain) {
+                // Kept only when no other candidate within the budget passes.
+                if taken != plain {
+                    passed_over += 1;
+                    assert!(
+                        check.reachable(&observation, taken),
+                        "took a refused {taken:?}"
+                    );
+                }
+            } else {
+                assert_eq!(
+                    taken,
+                    plain,
+                    "decision {}: passed over a reachable pick",
+                    env.t()
+                );
+            }
+            observation = env.step(taken).unwrap().observation;
+        }
+    }
+    assert!(
+        passed_over > 0,
+        "no decision of 3 episodes passed over a refused first choice"
+    );
 }

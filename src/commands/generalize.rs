@@ -39,6 +39,11 @@ pub struct Args {
         value_parser = super::approach()
     )]
     approaches: Vec<Approach>,
+    /// The heuristic and the checkpoints check each action against the arm's reach and
+    /// pass over those the arm cannot reach (without it, the checkpoints keep their run's
+    /// setting).
+    #[arg(long)]
+    reach_check: bool,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]
     episodes: u64,
@@ -59,6 +64,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         episodes: args.episodes,
         first_seed: args.seed,
         approaches: args.approaches,
+        reach_check: args.reach_check,
     };
     let cells = run_generalization(&plan, |cell| {
         let trained = cell

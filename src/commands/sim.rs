@@ -52,6 +52,10 @@ pub struct Args {
     /// the list in assets/episode.toml).
     #[arg(long, value_delimiter = ',', value_parser = super::approach())]
     pub approaches: Option<Vec<Approach>>,
+    /// The heuristic checks each action against the arm's reach and passes over those
+    /// the arm cannot reach (default: `reach_check` in assets/episode.toml).
+    #[arg(long)]
+    pub reach_check: bool,
 }
 
 /// Runs `unload sim`.
@@ -66,6 +70,9 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(approaches) = &args.approaches {
         check_approaches("--approaches", approaches)?;
         config = config.with_approaches(approaches.clone());
+    }
+    if args.reach_check {
+        config = config.with_reach_check(true);
     }
     if let Some(dir) = &args.save_frames {
         std::fs::create_dir_all(dir)

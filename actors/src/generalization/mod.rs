@@ -33,6 +33,10 @@ pub struct GeneralizationPlan {
     /// The approaches the baselines pick with, in channel order (the checkpoints keep
     /// their own).
     pub approaches: Vec<Approach>,
+    /// Whether the contenders that see only the observation (the heuristic, the
+    /// checkpoints) check the arm's reach, whatever the checkpoints' runs had
+    /// ([`unload_sim::config::EpisodeConfig::reach_check`]).
+    pub reach_check: bool,
 }
 
 /// The bootstrap's seed: the intervals repeat from run to run.
@@ -153,7 +157,8 @@ pub fn run_generalization(
             .collect();
         let config = EnvConfig::default()
             .with_scene(scene)
-            .with_approaches(plan.approaches.clone());
+            .with_approaches(plan.approaches.clone())
+            .with_reach_check(plan.reach_check);
         let mut env = UnloadEnv::new(config.clone())?;
         for &kind in &plan.baselines {
             let summaries = seeds
@@ -170,6 +175,9 @@ pub fn run_generalization(
         let mut runs = Vec::new();
         for checkpoint in &plan.checkpoints {
             let mut player = CheckpointPlayer::open(checkpoint, Some(scene))?;
+            if plan.reach_check {
+                player = player.with_reach_check(true)?;
+            }
             let summaries = seeds
                 .iter()
                 .map(|&seed| player.play(seed, |_, _| Ok(())))

@@ -85,6 +85,11 @@ pub struct EpisodeConfig {
     /// The approaches an action chooses from, one Q-map channel each, in channel order.
     #[serde(default = "front_only")]
     pub approaches: Vec<Approach>,
+    /// Whether the observation-only policies (learned, heuristic) check an action against
+    /// the arm's reach before taking it ([`crate::env::ReachCheck`]), passing over those
+    /// the arm cannot reach.
+    #[serde(default)]
+    pub reach_check: bool,
 }
 
 /// The paper's one approach.

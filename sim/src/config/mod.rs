@@ -68,6 +68,12 @@ impl EnvConfig {
         self
     }
 
+    /// Returns the config with the reach check on or off ([`EpisodeConfig::reach_check`]).
+    pub fn with_reach_check(mut self, on: bool) -> Self {
+        self.episode.reach_check = on;
+        self
+    }
+
     /// Returns the config with the given scene family.
     pub fn with_scene(mut self, family: SceneFamily) -> Self {
         self.scene.family = family;

@@ -1,12 +1,14 @@
 //! The unloading environment: episodes of the paper's rules over the physics scene, the
 //! arm's side picks and the camera.
 
+mod reach_check;
 mod reachability;
 mod surface_normal;
 mod types;
 mod unload_env;
 mod workspace;
 
+pub use reach_check::ReachCheck;
 pub use reachability::{Reach, ReachMap};
 pub use types::{
     Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings,

@@ -1,12 +1,13 @@
 //! [`UnloadEnv`]: reset / step over the physics scene, the arm and the camera.
 
 use super::{
-    Action, EpisodeSummary, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings, Workspace,
+    Action, EpisodeSummary, OBS_SIDE, Observation, ReachCheck, StepInfo, StepResult, StepTimings,
+    Workspace,
 };
 use crate::camera::{Camera, Frame, SceneBox};
 use crate::config::{Approach, EnvConfig};
 use crate::physics::{Grip, PhysicsScene, SceneLayout};
-use crate::planner::{PickAxis, PickFailure, PickOutcome, Robot};
+use crate::planner::{Contact, PickAxis, PickFailure, PickOutcome, Robot};
 use anyhow::{Result, bail, ensure};
 use nalgebra::Point3;
 use rand::SeedableRng;
@@ -34,6 +35,9 @@ pub struct UnloadEnv {
     done: bool,
     summary: EpisodeSummary,
     timings: StepTimings,
+    /// The last step's approach, where its tool pressed on a parcel and the cups that
+    /// sealed.
+    contact: Option<(Approach, Contact)>,
 }
 
 impl UnloadEnv {
@@ -53,6 +57,7 @@ impl UnloadEnv {
             done: false,
             summary: EpisodeSummary::default(),
             timings: StepTimings::default(),
+            contact: None,
         })
     }
 
@@ -66,6 +71,7 @@ impl UnloadEnv {
     /// still comes from the seed alone.
     pub fn reset(&mut self, seed: u64) -> Observation {
         self.robot.reset();
+        self.contact = None;
         let start = Instant::now();
         let mut best: Option<(PhysicsScene, SceneLayout, usize, f32)> = None;
         let mut retries = 0;
@@ -160,11 +166,17 @@ impl UnloadEnv {
         let (mut grasped_other, mut arm_contacts, mut arm_below_floor) = (false, 0, 0.0);
         let mut exempt = Vec::new();
         let start = Instant::now();
+        self.contact = None;
         if in_workspace {
             let [x, y, z] = pick_point.map(f64::from);
             let p = Point3::new(x, y, z);
-            let outcome = match pick_axis(&self.config, &self.camera, observation, action, approach)
-            {
+            let outcome = match pick_axis(
+                &self.config,
+                self.camera.position().into(),
+                observation,
+                action,
+                approach,
+            ) {
                 Some(axis) => self.robot.pick(scene, p, &axis),
                 None => PickOutcome::not_tried(PickFailure::NoNormal),
             };
@@ -175,6 +187,7 @@ impl UnloadEnv {
             arm_contacts = outcome.log.touched.len();
             arm_below_floor = outcome.log.below_floor as f32;
             exempt.extend(placed);
+            self.contact = outcome.contact.map(|c| (approach, c));
         } else {
             self.summary.out_of_workspace += 1;
         }
@@ -275,6 +288,23 @@ impl UnloadEnv {
             .map(|s| self.camera.render_full(&s.scene_boxes()))
     }
 
+    /// The last step's approach, where its tool pressed on a parcel and which cups
+    /// sealed (None: the pick touched no parcel, or no step since the reset).
+    pub fn last_contact(&self) -> Option<(Approach, &Contact)> {
+        self.contact.as_ref().map(|(a, c)| (*a, c))
+    }
+
+    /// A check of actions against the arm's reach in this environment's episodes
+    /// ([`ReachCheck`]).
+    pub fn reach_check(&self) -> ReachCheck {
+        ReachCheck::new(
+            self.config.clone(),
+            self.camera.position().into(),
+            self.workspace,
+            self.robot.clone(),
+        )
+    }
+
     /// The config the environment was built from.
     pub fn config(&self) -> &EnvConfig {
         &self.config
@@ -329,9 +359,9 @@ impl UnloadEnv {
 
 /// How the pick of `action` comes in with `approach`; `None` for the normal approach
 /// where the observation gives no surface normal.
-fn pick_axis(
+pub(super) fn pick_axis(
     config: &EnvConfig,
-    camera: &Camera,
+    viewer: [f32; 3],
     observation: &Observation,
     action: Action,
     approach: Approach,
@@ -340,7 +370,7 @@ fn pick_axis(
         Approach::Front => PickAxis::front(&config.robot.planner),
         Approach::Top => PickAxis::top(),
         Approach::Normal => {
-            let normal = observation.surface_normal(action.index(), camera.position().into())?;
+            let normal = observation.surface_normal(action.index(), viewer)?;
             PickAxis::along(-normal.map(f64::from))
         }
     })

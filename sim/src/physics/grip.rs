@@ -52,6 +52,11 @@ impl Grip {
         }
     }
 
+    /// The pad (or the paper's single cup) this tool has.
+    pub fn pad(&self) -> &PadConfig {
+        &self.pad
+    }
+
     /// How many cups the tool has.
     pub fn cups(&self) -> usize {
         self.pad.cups.len()

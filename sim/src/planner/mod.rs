@@ -6,7 +6,7 @@ mod pick;
 mod transit_log;
 
 pub use motion::{MotionEnd, MotionError};
-pub use pick::{PickAxis, PickFailure, PickOutcome, PickPlan};
+pub use pick::{Contact, PickAxis, PickFailure, PickOutcome, PickPlan};
 pub use transit_log::TransitLog;
 
 use crate::config::{ControllerConfig, IkConfig, JOINTS, PlannerConfig, RobotConfig, SceneConfig};
@@ -42,6 +42,8 @@ pub struct Robot {
     log: TransitLog,
     /// The parcel the running pick's cup took hold of.
     grasped: Option<u32>,
+    /// Where the running pick's tool pressed on a parcel, and the cups that sealed.
+    contact: Option<Contact>,
 }
 
 impl Robot {
@@ -81,6 +83,7 @@ impl Robot {
             clock: 0.0,
             log: TransitLog::default(),
             grasped: None,
+            contact: None,
         };
         let plan = &config.planner;
         let down = |p: [f64; 3]| ToolOrientation::Down.pose(Point3::from(p));

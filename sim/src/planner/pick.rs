@@ -8,6 +8,7 @@ use crate::config::{PlannerConfig, PostPickPath};
 use crate::kinematics::{IkError, JointVector, ToolOrientation};
 use crate::physics::{Aabb, PhysicsScene};
 use nalgebra::{Point3, Vector3};
+use rapier3d::math::Pose;
 
 /// A pick point is a rendered surface point: it lies within this of its parcel's box (m).
 const ON_SURFACE: f32 = 0.01;
@@ -103,6 +104,15 @@ impl PickAxis {
     }
 }
 
+/// Where a pick's tool pressed on a parcel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contact {
+    /// The tool's pose (its x axis the cup axis) when the suction came on.
+    pub tool: Pose,
+    /// Centres of the cups that sealed, in the pad plane (tool y, tool z), m.
+    pub sealed: Vec<[f32; 2]>,
+}
+
 /// A planned pick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PickPlan {
@@ -124,6 +134,9 @@ pub struct PickOutcome {
     pub under: Option<u32>,
     /// The parcel the cup took hold of (None: it touched none).
     pub grasped: Option<u32>,
+    /// Where the tool pressed on the parcel it touched, and which cups sealed there
+    /// (None: it touched none).
+    pub contact: Option<Contact>,
     /// Whether the arm went back out of the camera's view along the line from the place
     /// (false: that move or the pick failed, and a joint move took it to its rest).
     pub returned: bool,
@@ -139,6 +152,7 @@ impl PickOutcome {
             failure: Some(failure),
             under: None,
             grasped: None,
+            contact: None,
             returned: true,
             log: TransitLog::default(),
         }
@@ -157,6 +171,7 @@ impl Robot {
         scene.start_arm();
         self.log = TransitLog::default();
         self.grasped = None;
+        self.contact = None;
         let under = scene.parcel_at(to_vector(p), ON_SURFACE).map(|(id, _)| id);
         let result = self.pick_and_place(scene, p, axis);
         // The pick is scored when the parcel is placed; the way back out of the camera's
@@ -186,6 +201,7 @@ impl Robot {
             failure,
             under,
             grasped: self.grasped,
+            contact: self.contact.take(),
             returned,
             log: std::mem::take(&mut self.log),
         }
@@ -239,6 +255,12 @@ impl Robot {
         }
         self.ik_time += timer.elapsed();
         result.ok_or_else(|| last.expect("at least the current state was tried"))
+    }
+
+    /// Plans the pick at `p` along `axis` with no pull-out: the path that the arm's
+    /// kinematics alone decide (see [`Self::plan_pick`]). Moves nothing.
+    pub fn plan_path(&mut self, p: Point3<f64>, axis: &PickAxis) -> Result<PickPlan, IkError> {
+        self.plan_pick(p, axis, 0.0)
     }
 
     /// Plans the pick at `p` along `axis` in the scene as it is: the pull-out distance
@@ -331,7 +353,13 @@ impl Robot {
         let MotionEnd::Contact(id) = end else {
             return Err(PickFailure::NoContact);
         };
-        if scene.attach(id, &self.poses()).is_empty() {
+        let tool = self.poses().tool;
+        let hold = scene.attach(id, &self.poses());
+        self.contact = Some(Contact {
+            tool,
+            sealed: hold.cups.clone(),
+        });
+        if hold.is_empty() {
             return Err(PickFailure::NoSeal);
         }
         self.grasped = Some(id);

@@ -22,10 +22,13 @@
 //!    mean y), as the scripted policy's default order.
 //! 5. The action is the face's pixel nearest to its centroid (u, v), on its approach's
 //!    channel.
+//! 6. With the episode's reach check on, an action the arm cannot reach is passed over
+//!    for the next: the same face by its other approaches, then the other faces, highest
+//!    first.
 
 use super::Policy;
 use crate::config::Approach;
-use crate::env::{Action, NUM_ACTIONS, OBS_SIDE, Observation};
+use crate::env::{Action, NUM_ACTIONS, OBS_SIDE, Observation, ReachCheck, UnloadEnv};
 
 /// Largest step along x (front) or z (top) between neighbouring points of one face (m).
 const FLAT: f32 = 0.03;
@@ -42,6 +45,8 @@ const TIE: f32 = 0.03;
 #[derive(Debug, Clone)]
 pub struct HeuristicPolicy {
     approaches: Vec<Approach>,
+    /// The episode's reach check, made on the first decision that has it on.
+    reach: Option<ReachCheck>,
 }
 
 impl Default for HeuristicPolicy {
@@ -84,8 +89,8 @@ struct Face {
     pixels: Vec<usize>,
     top: f32,
     y: f32,
-    /// The channel of the approach it is picked with.
-    channel: usize,
+    /// The channels of the approaches that pick it, best first.
+    channels: Vec<usize>,
 }
 
 fn point(observation: &Observation, i: usize) -> [f32; 3] {
@@ -125,6 +130,7 @@ impl HeuristicPolicy {
     pub fn new(approaches: &[Approach]) -> Self {
         Self {
             approaches: approaches.to_vec(),
+            reach: None,
         }
     }
 
@@ -151,12 +157,14 @@ impl HeuristicPolicy {
             .collect()
     }
 
-    /// The channel that picks a face of `facing`, if the episode has an approach for it.
-    fn channel(&self, facing: Facing) -> Option<usize> {
+    /// The channels that pick a face of `facing`, best first: the episode's approaches
+    /// for it.
+    fn channels(&self, facing: Facing) -> Vec<usize> {
         facing
             .approaches()
             .iter()
-            .find_map(|a| self.approaches.iter().position(|b| b == a))
+            .filter_map(|a| self.approaches.iter().position(|b| b == a))
+            .collect()
     }
 
     /// Steps 2 to 4: the faces of at least `MIN_PIXELS` pixels that an approach picks.
@@ -168,9 +176,10 @@ impl HeuristicPolicy {
             let Some(kind) = facing[start] else {
                 continue;
             };
-            let Some(channel) = self.channel(kind) else {
+            let channels = self.channels(kind);
+            if channels.is_empty() {
                 continue;
-            };
+            }
             if seen[start] {
                 continue;
             }
@@ -209,7 +218,7 @@ impl HeuristicPolicy {
                     pixels,
                     top,
                     y,
-                    channel,
+                    channels,
                 });
             }
         }
@@ -217,27 +226,61 @@ impl HeuristicPolicy {
     }
 }
 
-impl Policy for HeuristicPolicy {
-    fn act(&mut self, observation: &Observation) -> Action {
-        let faces = self.faces(observation);
+impl HeuristicPolicy {
+    /// The actions by preference (steps 4 and 6): the winner of step 4 first, then every
+    /// face's other approaches and the other faces, highest first. Empty with no face.
+    fn ranked(&self, observation: &Observation) -> Vec<Action> {
+        let mut faces = self.faces(observation);
         let highest = faces
             .iter()
             .map(|f| f.top)
             .fold(f32::NEG_INFINITY, f32::max);
-        let Some(face) = faces
+        let tied = |f: &Face| f.top >= highest - TIE;
+        faces.sort_by(|a, b| {
+            tied(b)
+                .cmp(&tied(a))
+                .then_with(|| match tied(a) {
+                    true => a.channels[0].cmp(&b.channels[0]),
+                    false => b.top.total_cmp(&a.top),
+                })
+                .then(a.y.total_cmp(&b.y))
+        });
+        faces
             .iter()
-            .filter(|f| f.top >= highest - TIE)
-            .min_by(|a, b| a.channel.cmp(&b.channel).then(a.y.total_cmp(&b.y)))
-        else {
-            // No face in sight: any pixel in W_I, else the first (the episode then
-            // removes the top parcel).
-            let safe = observation
-                .workspace_mask
-                .iter()
-                .position(|&m| m)
-                .unwrap_or(0);
-            return Action::from_index(safe);
-        };
-        Action::at(face.channel, super::aim_at_face(&face.pixels, 0.0).index())
+            .flat_map(|face| {
+                let aim = super::aim_at_face(&face.pixels, 0.0).index();
+                face.channels.iter().map(move |&c| Action::at(c, aim))
+            })
+            .collect()
+    }
+}
+
+impl Policy for HeuristicPolicy {
+    fn act(&mut self, observation: &Observation) -> Action {
+        self.ranked(observation)
+            .first()
+            .copied()
+            .unwrap_or_else(|| {
+                // No face in sight: any pixel in W_I, else the first (the episode then
+                // removes the top parcel).
+                let safe = observation
+                    .workspace_mask
+                    .iter()
+                    .position(|&m| m)
+                    .unwrap_or(0);
+                Action::from_index(safe)
+            })
+    }
+
+    fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
+        if !env.config().episode.reach_check {
+            return self.act(observation);
+        }
+        let ranked = self.ranked(observation);
+        let reach = self.reach.get_or_insert_with(|| env.reach_check());
+        match reach.first_reachable(observation, ranked) {
+            Some(action) => action,
+            None => self.act(observation),
+        }
     }
 }

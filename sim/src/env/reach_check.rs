@@ -1,0 +1,113 @@
+//! The reach check: whether the arm can reach an action's pick path, judged from the
+//! observation alone (the pixel's point, the approach, the surface normal the depth image
+//! gives) and the arm's own kinematics: the contact pose, the lift and the line to the
+//! post-pick waypoint, and the pre-pick waypoint, within the joint limits and above the
+//! floor. The parcel's depth behind the face is not seen, so the pull-out is taken as
+//! none: a pick the check passes can still fail, but one it refuses would have failed as
+//! "pre-pick: unreachable". Verdicts are kept per approach and 2 cm cell of the point
+//! (and 0.1 of the normal's components for the normal approach).
+
+use super::unload_env::pick_axis;
+use super::{Action, Observation, Workspace};
+use crate::config::{Approach, EnvConfig};
+use crate::planner::Robot;
+use nalgebra::Point3;
+use std::collections::HashMap;
+
+/// The cell side of the kept verdicts (m).
+const CELL: f32 = 0.02;
+/// The cell side of the normal's components in the kept verdicts.
+const NORMAL_CELL: f32 = 0.1;
+
+/// Most fresh plans [`ReachCheck::first_reachable`] makes for one decision (verdicts
+/// already kept are free): each refused one costs every seed's inverse kinematics.
+pub const MAX_PLANS: usize = 12;
+
+/// Checks actions against the arm's reach; built by [`super::UnloadEnv::reach_check`].
+#[derive(Debug, Clone)]
+pub struct ReachCheck {
+    config: EnvConfig,
+    /// Where the camera stands (the normal approach's normals face it).
+    viewer: [f32; 3],
+    workspace: Workspace,
+    robot: Robot,
+    verdicts: HashMap<(u8, [i32; 3], [i32; 3]), bool>,
+    /// Fresh plans made so far.
+    plans: usize,
+}
+
+impl ReachCheck {
+    pub(super) fn new(
+        config: EnvConfig,
+        viewer: [f32; 3],
+        workspace: Workspace,
+        robot: Robot,
+    ) -> Self {
+        Self {
+            config,
+            viewer,
+            workspace,
+            robot,
+            verdicts: HashMap::new(),
+            plans: 0,
+        }
+    }
+
+    /// Whether the arm reaches the pick path of `action` in `observation`: false for a
+    /// channel the episode lacks, a pixel outside W_I or seeing nothing, and the normal
+    /// approach where the observation gives no normal.
+    pub fn reachable(&mut self, observation: &Observation, action: Action) -> bool {
+        let Some(&approach) = self
+            .config
+            .episode
+            .approaches
+            .get(usize::from(action.channel))
+        else {
+            return false;
+        };
+        let p = observation.point(action);
+        if !self.workspace.contains(p) {
+            return false;
+        }
+        let Some(axis) = pick_axis(&self.config, self.viewer, observation, action, approach) else {
+            return false;
+        };
+        let cell = p.map(|c| (c / CELL).round() as i32);
+        let normal = match approach {
+            Approach::Normal => {
+                let d = axis.direction;
+                [d.x, d.y, d.z].map(|c| (c as f32 / NORMAL_CELL).round() as i32)
+            }
+            _ => [0; 3],
+        };
+        let key = (action.channel, cell, normal);
+        if let Some(&verdict) = self.verdicts.get(&key) {
+            return verdict;
+        }
+        self.robot.reset();
+        let [x, y, z] = p.map(f64::from);
+        let verdict = self.robot.plan_path(Point3::new(x, y, z), &axis).is_ok();
+        self.verdicts.insert(key, verdict);
+        self.plans += 1;
+        verdict
+    }
+
+    /// The first of `candidates` (best first) the arm reaches, trying at most
+    /// [`MAX_PLANS`] fresh plans; None when none of those tried is reachable.
+    pub fn first_reachable(
+        &mut self,
+        observation: &Observation,
+        candidates: impl IntoIterator<Item = Action>,
+    ) -> Option<Action> {
+        let budget = self.plans + MAX_PLANS;
+        for action in candidates {
+            if self.plans >= budget {
+                break;
+            }
+            if self.reachable(observation, action) {
+                return Some(action);
+            }
+        }
+        None
+    }
+}
