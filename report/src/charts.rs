@@ -47,6 +47,16 @@ pub struct BoxGroup {
     pub color: [u8; 3],
 }
 
+/// Line colours for series that are told apart by colour alone (seeds, roles).
+pub const PALETTE: [[u8; 3]; 6] = [
+    [31, 119, 180],
+    [214, 39, 40],
+    [44, 160, 44],
+    [255, 127, 14],
+    [148, 103, 189],
+    [140, 86, 75],
+];
+
 const FONT: &str = "sans-serif";
 
 /// Writes the line charts side by side, each `panel` = (width, height) pixels.

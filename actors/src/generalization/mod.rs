@@ -8,7 +8,7 @@ mod report;
 pub use report::write_report;
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use unload_report::stats;
@@ -74,6 +74,35 @@ pub struct Cell {
     /// Training seeds pooled in it: 1, or the checkpoints of one training family (see
     /// [`pooled`]).
     pub seeds: usize,
+    /// The evaluations of the checkpoint's training run (learned only, where its
+    /// `metrics.csv` lies beside the checkpoint).
+    pub training: Option<TrainingEvals>,
+}
+
+/// What a training run's own evaluations say of its stability: its curve, the last
+/// evaluation and the best.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainingEvals {
+    /// (env steps, mean picks) of every evaluation, in order.
+    pub curve: Vec<(u64, f32)>,
+    /// The last evaluation's picks.
+    pub last: f32,
+    /// The best evaluation's picks.
+    pub best: f32,
+}
+
+impl TrainingEvals {
+    /// The evaluations in `run/metrics.csv`; None where it is missing, unreadable or
+    /// empty (a checkpoint copied without its run).
+    pub fn of_run(run: &Path) -> Option<Self> {
+        let rows = unload_report::training_log::read_rows(&run.join("metrics.csv")).ok()?;
+        let curve: Vec<(u64, f32)> = rows.iter().map(|r| (r.env_steps, r.eval_picks)).collect();
+        Some(Self {
+            last: curve.last()?.1,
+            best: curve.iter().map(|p| p.1).fold(f32::NEG_INFINITY, f32::max),
+            curve,
+        })
+    }
 }
 
 impl Cell {
@@ -109,6 +138,7 @@ impl Cell {
                 }
             },
             seeds: 1,
+            training: None,
         }
     }
 }
@@ -184,6 +214,7 @@ pub fn run_generalization(
                 .collect::<anyhow::Result<Vec<_>>>()?;
             let mut cell = Cell::of("learned", scene, &summaries);
             cell.checkpoint = Some(checkpoint.clone());
+            cell.training = checkpoint.parent().and_then(TrainingEvals::of_run);
             cell.train_scene = Some(player.state.env.scene);
             progress(&cell);
             cells.push(cell);

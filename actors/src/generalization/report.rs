@@ -1,17 +1,19 @@
-//! The generalization table as CSV and JSON, and a box plot of the per-episode pick rates
-//! (learned checkpoints of one training family pooled into one box).
+//! The generalization table as CSV and JSON, a box plot of the per-episode pick rates
+//! (learned checkpoints of one training family pooled into one box), and the training
+//! curves of the checkpoints' runs, one panel per training family.
 
 use std::fmt::Write;
 use std::path::Path;
 
 use anyhow::Context;
 
-use super::Cell;
-use unload_report::charts::{BoxGroup, save_box_plot};
+use super::{Cell, TrainingEvals};
+use unload_report::charts::{BoxGroup, Chart, PALETTE, Series, save_box_plot, save_line_charts};
 
-const HEADER: &str = "policy,train_scene,eval_scene,checkpoint,episodes,picks,picks_min,picks_max,iqm,iqm_low,iqm_high,outside_wi,fallen,cases_per_hour,failures";
+const HEADER: &str = "policy,train_scene,eval_scene,checkpoint,episodes,picks,picks_min,picks_max,iqm,iqm_low,iqm_high,outside_wi,fallen,cases_per_hour,training_last_eval,training_best_eval,failures";
 
-/// Writes `generalization.{csv,json,png}` into `out`.
+/// Writes `generalization.{csv,json,png}` into `out`, and `generalization-curves.png`
+/// when a checkpoint's run left its evaluations.
 pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut csv = format!("{HEADER}\n");
@@ -19,9 +21,14 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
         let extreme = |f: fn(f32, f32) -> f32, start| c.pick_rates.iter().copied().fold(start, f);
         let failures: Vec<String> = c.failures.iter().map(|(k, n)| format!("{k}={n}")).collect();
         let checkpoint = c.checkpoint.as_ref().map(|p| p.display().to_string());
+        let training = |f: fn(&TrainingEvals) -> f32| {
+            c.training
+                .as_ref()
+                .map_or(String::new(), |t| format!("{:.4}", f(t)))
+        };
         writeln!(
             csv,
-            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.2},{:.0},{}",
+            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.2},{:.0},{},{},{}",
             quoted(&c.policy),
             c.train_scene.map_or("", |f| f.name()),
             c.eval_scene.name(),
@@ -36,6 +43,8 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
             c.outside_wi,
             c.fallen,
             c.cases_per_hour,
+            training(|t| t.last),
+            training(|t| t.best),
             quoted(&failures.join("; "))
         )?;
     }
@@ -70,7 +79,54 @@ pub fn write_report(out: &Path, cells: &[Cell]) -> anyhow::Result<()> {
         (0.0, 1.0),
         &groups,
         ((150 * groups.len()).max(480) as u32, 420),
-    )
+    )?;
+    save_training_curves(&out.join("generalization-curves.png"), cells)
+}
+
+/// One panel per training family: each of its checkpoints' runs' evaluations against
+/// env steps (the first evaluation family's cells only: the runs are the same on every
+/// family). Nothing is written when no run left its evaluations.
+fn save_training_curves(path: &Path, cells: &[Cell]) -> anyhow::Result<()> {
+    let Some(first) = cells.first().map(|c| c.eval_scene) else {
+        return Ok(());
+    };
+    let mut charts: Vec<Chart> = Vec::new();
+    for c in cells.iter().filter(|c| c.eval_scene == first) {
+        let (Some(train), Some(evals)) = (c.train_scene, &c.training) else {
+            continue;
+        };
+        let title = format!("trained on {}: evaluations in training", train.name());
+        let chart = match charts.iter_mut().find(|chart| chart.title == title) {
+            Some(chart) => chart,
+            None => {
+                charts.push(Chart {
+                    title,
+                    x_label: "env steps".into(),
+                    y_range: Some((0.0, 1.0)),
+                    series: Vec::new(),
+                });
+                charts.last_mut().expect("just pushed")
+            }
+        };
+        let run = c.checkpoint.as_ref().and_then(|p| p.parent());
+        let label = run
+            .and_then(|r| r.file_name())
+            .map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
+        chart.series.push(Series {
+            label,
+            points: evals
+                .curve
+                .iter()
+                .map(|&(x, y)| (x as f64, f64::from(y)))
+                .collect(),
+            band: Vec::new(),
+            color: PALETTE[chart.series.len() % PALETTE.len()],
+        });
+    }
+    if charts.is_empty() {
+        return Ok(());
+    }
+    save_line_charts(path, &charts, (560, 380))
 }
 
 /// A CSV text field: quoted, inner quotes doubled.

@@ -20,8 +20,10 @@ const CELL: f32 = 0.02;
 const NORMAL_CELL: f32 = 0.1;
 
 /// Most fresh plans [`ReachCheck::first_reachable`] makes for one decision (verdicts
-/// already kept are free): each refused one costs every seed's inverse kinematics.
-pub const MAX_PLANS: usize = 12;
+/// already kept are free): each refused one costs every seed's inverse kinematics. On
+/// held-out messy heaps 12 left a trained policy a third of its unreachable picks (every
+/// one tried refused), 48 as few as 200.
+pub const MAX_PLANS: usize = 48;
 
 /// Checks actions against the arm's reach; built by [`super::UnloadEnv::reach_check`].
 #[derive(Debug, Clone)]

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 use unload_launcher::supervisor::RoleKind;
-use unload_report::charts::{Chart, Series, save_line_charts};
+use unload_report::charts::{Chart, PALETTE, Series, save_line_charts};
 
 /// One sample: every process of the faulted run, and the IPC file counts.
 #[derive(Clone, Debug)]
@@ -106,15 +106,6 @@ pub fn write_png(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
     ];
     save_line_charts(path, &charts, (520, 380))
 }
-
-const PALETTE: [[u8; 3]; 6] = [
-    [31, 119, 180],
-    [214, 39, 40],
-    [44, 160, 44],
-    [255, 127, 14],
-    [148, 103, 189],
-    [140, 86, 75],
-];
 
 /// The growth of one role's memory and descriptors after the warm-up.
 #[derive(Clone, Debug, serde::Serialize)]
