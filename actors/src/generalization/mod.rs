@@ -261,4 +261,42 @@ mod tests {
             "{cell:?}"
         );
     }
+
+    #[test]
+    fn a_checkpoint_s_run_gives_its_last_and_best_evaluation_and_its_curves_are_drawn() {
+        use unload_report::training_log::{LogRow, TrainingLog};
+        let dir = std::env::temp_dir().join(format!("unload-gen-curves-{}", std::process::id()));
+        let run = dir.join("run");
+        std::fs::create_dir_all(run.join("checkpoint")).unwrap();
+        let mut log = TrainingLog::open(&run).unwrap();
+        for (env_steps, eval_picks) in [(100, 0.3), (200, 0.9), (300, 0.7)] {
+            log.push(LogRow {
+                env_steps,
+                eval_picks,
+                ..LogRow::default()
+            })
+            .unwrap();
+        }
+        let evals = TrainingEvals::of_run(&run).unwrap();
+        assert_eq!(evals.curve, vec![(100, 0.3), (200, 0.9), (300, 0.7)]);
+        assert_eq!((evals.last, evals.best), (0.7, 0.9));
+        assert!(TrainingEvals::of_run(&dir.join("elsewhere")).is_none());
+
+        let mut learned = Cell::of("learned", SceneFamily::MESSY, &episodes(&[0.5]));
+        learned.train_scene = Some(SceneFamily::MESSY);
+        learned.checkpoint = Some(run.join("checkpoint"));
+        let plain = Cell::of("heuristic", SceneFamily::MESSY, &episodes(&[0.5]));
+        let out = dir.join("report");
+        write_report(&out, std::slice::from_ref(&plain)).unwrap();
+        assert!(
+            !out.join("generalization-curves.png").exists(),
+            "no run, no curves"
+        );
+        learned.training = Some(evals);
+        write_report(&out, &[plain, learned]).unwrap();
+        assert!(out.join("generalization-curves.png").exists());
+        let csv = std::fs::read_to_string(out.join("generalization.csv")).unwrap();
+        assert!(csv.contains(",0.7000,0.9000,"), "{csv}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -19,6 +19,10 @@ const CELL: f32 = 0.02;
 /// The cell side of the normal's components in the kept verdicts.
 const NORMAL_CELL: f32 = 0.1;
 
+/// Verdicts kept at most; beyond, they are forgotten and planned again (a long run's
+/// memory stays bounded: a few MB).
+const MAX_VERDICTS: usize = 100_000;
+
 /// Most fresh plans [`ReachCheck::first_reachable`] makes for one decision (verdicts
 /// already kept are free): each refused one costs every seed's inverse kinematics. On
 /// held-out messy heaps 12 left a trained policy a third of its unreachable picks (every
@@ -89,6 +93,9 @@ impl ReachCheck {
         self.robot.reset();
         let [x, y, z] = p.map(f64::from);
         let verdict = self.robot.plan_path(Point3::new(x, y, z), &axis).is_ok();
+        if self.verdicts.len() >= MAX_VERDICTS {
+            self.verdicts.clear();
+        }
         self.verdicts.insert(key, verdict);
         self.plans += 1;
         verdict
