@@ -29,7 +29,8 @@ pub struct Args {
     /// One JSON object per episode, then the mean.
     #[arg(long)]
     json: bool,
-    /// Write every observation as PNG, the first full frame, and a GIF per episode here.
+    /// Write every observation as PNG, the first full frame, each pick with the cups that
+    /// sealed (`episodeNNN_pickTTT_APPROACH.png`), and a GIF per episode here.
     #[arg(long)]
     save_frames: Option<PathBuf>,
 }

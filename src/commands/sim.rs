@@ -32,7 +32,8 @@ pub struct Args {
     /// per decision of one episode.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["policy", "episodes"])]
     pub actions: Option<PathBuf>,
-    /// Write every observation and the first full frame as PNG and each episode as a GIF.
+    /// Write every observation and the first full frame as PNG, each pick with the cups
+    /// that sealed (`episodeNNN_pickTTT_APPROACH.png`), and each episode as a GIF.
     #[arg(long, value_name = "DIR")]
     pub save_frames: Option<PathBuf>,
     /// Write the reachability map of each episode's initial wall as
