@@ -102,6 +102,16 @@ fn a_pick_the_reach_check_refuses_fails_unreachable_and_one_it_passes_plans() {
     let seed = held_out(SceneFamily::MESSY, 0);
     let observation = env.reset(seed);
     let mut check = env.reach_check();
+    // A pixel outside the image or a channel the episode lacks is refused, not a panic.
+    assert!(!check.reachable(
+        &observation,
+        Action {
+            channel: 0,
+            u: 200,
+            v: 200
+        }
+    ));
+    assert!(!check.reachable(&observation, Action::at(3, 100)));
     let in_wi = |i: usize| observation.workspace_mask[i];
     // Front and top (channels 0 and 1): no normal to be missing.
     let verdicts: Vec<(Action, bool)> = (0..2)

@@ -33,8 +33,9 @@ pub struct GeneralizationPlan {
     /// The approaches the baselines pick with, in channel order (the checkpoints keep
     /// their own).
     pub approaches: Vec<Approach>,
-    /// Whether the contenders that see only the observation (the heuristic, the
-    /// checkpoints) check the arm's reach, whatever the checkpoints' runs had
+    /// True: the contenders that see only the observation (the heuristic, the
+    /// checkpoints) check the arm's reach; false: the heuristic does not and the
+    /// checkpoints keep their runs' setting
     /// ([`unload_sim::config::EpisodeConfig::reach_check`]).
     pub reach_check: bool,
 }
@@ -214,7 +215,10 @@ pub fn run_generalization(
                 .collect::<anyhow::Result<Vec<_>>>()?;
             let mut cell = Cell::of("learned", scene, &summaries);
             cell.checkpoint = Some(checkpoint.clone());
-            cell.training = checkpoint.parent().and_then(TrainingEvals::of_run);
+            cell.training = checkpoint
+                .parent()
+                .filter(|run| !run.as_os_str().is_empty())
+                .and_then(TrainingEvals::of_run);
             cell.train_scene = Some(player.state.env.scene);
             progress(&cell);
             cells.push(cell);

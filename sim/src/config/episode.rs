@@ -87,7 +87,8 @@ pub struct EpisodeConfig {
     pub approaches: Vec<Approach>,
     /// Whether the observation-only policies (learned, heuristic) check an action against
     /// the arm's reach before taking it ([`crate::env::ReachCheck`]), passing over those
-    /// the arm cannot reach.
+    /// the arm cannot reach: where they act through `Policy::act_in` (`unload sim`,
+    /// `eval`, `generalize`, the actors and the evaluator; not the Python package).
     #[serde(default)]
     pub reach_check: bool,
 }

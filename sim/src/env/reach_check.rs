@@ -3,9 +3,12 @@
 //! gives) and the arm's own kinematics: the contact pose, the lift and the line to the
 //! post-pick waypoint, and the pre-pick waypoint, within the joint limits and above the
 //! floor. The parcel's depth behind the face is not seen, so the pull-out is taken as
-//! none: a pick the check passes can still fail, but one it refuses would have failed as
-//! "pre-pick: unreachable". Verdicts are kept per approach and 2 cm cell of the point
-//! (and 0.1 of the normal's components for the normal approach).
+//! none, and the arm is planned from its rest: a pick the check passes can still fail,
+//! and one it refuses usually fails as "pre-pick: unreachable". Verdicts are kept per
+//! approach and 2 cm cell of the point (and 0.1 of the normal's components for the
+//! normal approach), planned at the first point asked in the cell, for the life of the
+//! check: one episode in `unload eval` and `unload generalize`, one evaluation in the
+//! evaluator, the whole run in an actor.
 
 use super::unload_env::pick_axis;
 use super::{Action, Observation, Workspace};
@@ -60,9 +63,12 @@ impl ReachCheck {
     }
 
     /// Whether the arm reaches the pick path of `action` in `observation`: false for a
-    /// channel the episode lacks, a pixel outside W_I or seeing nothing, and the normal
-    /// approach where the observation gives no normal.
+    /// pixel outside the image, a channel the episode lacks, a pixel outside W_I or
+    /// seeing nothing, and the normal approach where the observation gives no normal.
     pub fn reachable(&mut self, observation: &Observation, action: Action) -> bool {
+        if !action.is_valid() {
+            return false;
+        }
         let Some(&approach) = self
             .config
             .episode

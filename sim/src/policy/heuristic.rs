@@ -23,8 +23,8 @@
 //! 5. The action is the face's pixel nearest to its centroid (u, v), on its approach's
 //!    channel.
 //! 6. With the episode's reach check on, an action the arm cannot reach is passed over
-//!    for the next: the same face by its other approaches, then the other faces, highest
-//!    first.
+//!    for the next: the same face by its other approaches, then the other faces (the
+//!    tied ones in step 4's order, then the rest highest first).
 
 use super::Policy;
 use crate::config::Approach;

@@ -86,8 +86,8 @@ pub trait Policy {
     fn act(&mut self, observation: &Observation) -> Action;
 
     /// The action to take in `observation` of `env`'s running episode: what
-    /// [`crate::rollout::run_episode`] asks. Only a policy that searches the simulator
-    /// (the oracle) looks at `env`.
+    /// [`crate::rollout::run_episode`] asks. The oracle searches `env`'s simulator; the
+    /// heuristic and the learned policy read its config for the reach check.
     fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
         let _ = env;
         self.act(observation)
