@@ -163,6 +163,13 @@ impl CheckpointPlayer {
         Ok(self)
     }
 
+    /// This player with the seal aim on or off, whatever its run had
+    /// ([`unload_sim::config::EpisodeConfig::seal_aim`]; on needs the reach check).
+    pub fn with_seal_aim(mut self, on: bool) -> anyhow::Result<Self> {
+        self.env = UnloadEnv::new(self.env.config().clone().with_seal_aim(on))?;
+        Ok(self)
+    }
+
     /// Plays one greedy episode from `reset(seed)`; `observe` sees the env as in
     /// [`run_episode`]. A failed forward pass is an error, not an argmax of zeros.
     pub fn play(

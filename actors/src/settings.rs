@@ -34,6 +34,10 @@ pub struct EnvSettings {
     /// ([`unload_sim::config::EpisodeConfig::reach_check`]).
     #[serde(default)]
     pub reach_check: bool,
+    /// Whether they also move each action to where the observation shows most cups
+    /// sealing ([`unload_sim::config::EpisodeConfig::seal_aim`]; needs `reach_check`).
+    #[serde(default)]
+    pub seal_aim: bool,
 }
 
 /// The paper's one approach.
@@ -49,6 +53,7 @@ impl EnvSettings {
             .with_scene(self.scene)
             .with_approaches(self.approaches.clone())
             .with_reach_check(self.reach_check)
+            .with_seal_aim(self.seal_aim)
     }
 }
 

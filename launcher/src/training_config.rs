@@ -281,6 +281,7 @@ impl TrainConfig {
             self.replay.service.max_actors
         );
         unload_sim::config::check_approaches("env.approaches", &self.env.approaches)?;
+        self.env.env_config().validate().context("in [env]")?;
         ensure!(
             self.learner.network.q_maps == self.env.approaches.len(),
             "learner.network.q_maps = {} but env.approaches lists {} ({:?}): the network needs \
@@ -389,6 +390,18 @@ mod tests {
         let unknown = "extends = \"quick\"\n[env]\napproaches = [\"side\"]\n";
         let error = format!("{:#}", TrainConfig::from_toml(unknown).unwrap_err());
         assert!(error.contains("side") && error.contains("front"), "{error}");
+    }
+
+    #[test]
+    fn the_seal_aim_without_the_reach_check_says_to_set_both() {
+        let text = "extends = \"quick\"\n[env]\nseal_aim = true\n";
+        let error = format!("{:#}", TrainConfig::from_toml(text).unwrap_err());
+        assert!(
+            error.contains("[env]") && error.contains("needs reach_check = true"),
+            "{error}"
+        );
+        let both = "extends = \"mixed\"\n[env]\nseal_aim = true\n";
+        assert!(TrainConfig::from_toml(both).unwrap().env.seal_aim);
     }
 
     #[test]

@@ -44,6 +44,11 @@ pub struct Args {
     /// setting).
     #[arg(long)]
     reach_check: bool,
+    /// With --reach-check: they also move each action to the pixel nearby on the same
+    /// face where the observation shows most cups sealing (without it, the checkpoints
+    /// keep their run's setting).
+    #[arg(long, requires = "reach_check")]
+    seal_aim: bool,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]
     episodes: u64,
@@ -65,6 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         first_seed: args.seed,
         approaches: args.approaches,
         reach_check: args.reach_check,
+        seal_aim: args.seal_aim,
     };
     let cells = run_generalization(&plan, |cell| {
         let trained = cell

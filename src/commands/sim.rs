@@ -57,6 +57,11 @@ pub struct Args {
     /// the arm cannot reach (default: `reach_check` in assets/episode.toml).
     #[arg(long)]
     pub reach_check: bool,
+    /// With --reach-check: the heuristic also moves each action to the pixel nearby on
+    /// the same face where the observation shows most cups sealing (default: `seal_aim`
+    /// in assets/episode.toml).
+    #[arg(long, requires = "reach_check")]
+    pub seal_aim: bool,
 }
 
 /// Runs `unload sim`.
@@ -74,6 +79,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if args.reach_check {
         config = config.with_reach_check(true);
+    }
+    if args.seal_aim {
+        config = config.with_seal_aim(true);
     }
     if let Some(dir) = &args.save_frames {
         std::fs::create_dir_all(dir)

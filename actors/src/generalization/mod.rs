@@ -38,6 +38,10 @@ pub struct GeneralizationPlan {
     /// checkpoints keep their runs' setting
     /// ([`unload_sim::config::EpisodeConfig::reach_check`]).
     pub reach_check: bool,
+    /// True: those contenders also aim where most cups seal (needs `reach_check`);
+    /// false: the heuristic does not and the checkpoints keep their runs' setting
+    /// ([`unload_sim::config::EpisodeConfig::seal_aim`]).
+    pub seal_aim: bool,
 }
 
 /// The bootstrap's seed: the intervals repeat from run to run.
@@ -189,7 +193,8 @@ pub fn run_generalization(
         let config = EnvConfig::default()
             .with_scene(scene)
             .with_approaches(plan.approaches.clone())
-            .with_reach_check(plan.reach_check);
+            .with_reach_check(plan.reach_check)
+            .with_seal_aim(plan.seal_aim);
         let mut env = UnloadEnv::new(config.clone())?;
         for &kind in &plan.baselines {
             let summaries = seeds
@@ -208,6 +213,9 @@ pub fn run_generalization(
             let mut player = CheckpointPlayer::open(checkpoint, Some(scene))?;
             if plan.reach_check {
                 player = player.with_reach_check(true)?;
+            }
+            if plan.seal_aim {
+                player = player.with_seal_aim(true)?;
             }
             let summaries = seeds
                 .iter()

@@ -91,6 +91,11 @@ pub struct EpisodeConfig {
     /// `eval`, `generalize`, the actors and the evaluator; not the Python package).
     #[serde(default)]
     pub reach_check: bool,
+    /// With the reach check on, whether those policies also move each action to the
+    /// pixel nearby on the same face where the observation shows most cups sealing
+    /// ([`crate::env::SealAim`]) before checking it.
+    #[serde(default)]
+    pub seal_aim: bool,
 }
 
 /// The paper's one approach.
@@ -118,6 +123,10 @@ impl EpisodeConfig {
             "scripted.height_tolerance",
             self.scripted.height_tolerance.into(),
         )?;
+        ensure!(
+            self.reach_check || !self.seal_aim,
+            "seal_aim = true needs reach_check = true (the aim is tried through the reach check): set both, or seal_aim = false"
+        );
         ensure!(
             (0..3).all(|i| min[i] < max[i]),
             "workspace.min {min:?} must be below workspace.max {max:?} on every axis"

@@ -74,6 +74,12 @@ impl EnvConfig {
         self
     }
 
+    /// Returns the config with the seal aim on or off ([`EpisodeConfig::seal_aim`]).
+    pub fn with_seal_aim(mut self, on: bool) -> Self {
+        self.episode.seal_aim = on;
+        self
+    }
+
     /// Returns the config with the given scene family.
     pub fn with_scene(mut self, family: SceneFamily) -> Self {
         self.scene.family = family;

@@ -3,6 +3,7 @@
 
 mod reach_check;
 mod reachability;
+mod seal_aim;
 mod surface_normal;
 mod types;
 mod unload_env;
@@ -10,6 +11,7 @@ mod workspace;
 
 pub use reach_check::ReachCheck;
 pub use reachability::{Reach, ReachMap};
+pub use seal_aim::{AIM_RADIUS, SealAim};
 pub use types::{
     Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings,
 };

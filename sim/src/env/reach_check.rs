@@ -11,7 +11,7 @@
 //! evaluator, the whole run in an actor.
 
 use super::unload_env::pick_axis;
-use super::{Action, Observation, Workspace};
+use super::{Action, Observation, SealAim, Workspace};
 use crate::config::{Approach, EnvConfig};
 use crate::planner::Robot;
 use nalgebra::Point3;
@@ -40,6 +40,8 @@ pub struct ReachCheck {
     viewer: [f32; 3],
     workspace: Workspace,
     robot: Robot,
+    /// The seal aim, where the episode has it on.
+    seal_aim: Option<SealAim>,
     verdicts: HashMap<(u8, [i32; 3], [i32; 3]), bool>,
     /// Fresh plans made so far.
     plans: usize,
@@ -51,8 +53,10 @@ impl ReachCheck {
         viewer: [f32; 3],
         workspace: Workspace,
         robot: Robot,
+        seal_aim: Option<SealAim>,
     ) -> Self {
         Self {
+            seal_aim,
             config,
             viewer,
             workspace,
@@ -108,7 +112,8 @@ impl ReachCheck {
     }
 
     /// The first of `candidates` (best first) the arm reaches, trying at most
-    /// [`MAX_PLANS`] fresh plans; None when none of those tried is reachable.
+    /// [`MAX_PLANS`] fresh plans; None when none of those tried is reachable. With the
+    /// seal aim on, each candidate is tried at its aim ([`SealAim::aim`]) first.
     pub fn first_reachable(
         &mut self,
         observation: &Observation,
@@ -116,13 +121,23 @@ impl ReachCheck {
     ) -> Option<Action> {
         let budget = self.plans + MAX_PLANS;
         for action in candidates {
-            if self.plans >= budget {
-                break;
-            }
-            if self.reachable(observation, action) {
-                return Some(action);
+            let aimed = self.aim(observation, action);
+            for tried in [aimed, action] {
+                if self.plans >= budget {
+                    return None;
+                }
+                if self.reachable(observation, tried) {
+                    return Some(tried);
+                }
             }
         }
         None
+    }
+
+    /// `action` moved by the seal aim where the episode has it on, else `action`.
+    pub fn aim(&self, observation: &Observation, action: Action) -> Action {
+        self.seal_aim
+            .as_ref()
+            .map_or(action, |aim| aim.aim(observation, action))
     }
 }

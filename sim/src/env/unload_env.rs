@@ -1,8 +1,8 @@
 //! [`UnloadEnv`]: reset / step over the physics scene, the arm and the camera.
 
 use super::{
-    Action, EpisodeSummary, OBS_SIDE, Observation, ReachCheck, StepInfo, StepResult, StepTimings,
-    Workspace,
+    Action, EpisodeSummary, OBS_SIDE, Observation, ReachCheck, SealAim, StepInfo, StepResult,
+    StepTimings, Workspace,
 };
 use crate::camera::{Camera, Frame, SceneBox};
 use crate::config::{Approach, EnvConfig};
@@ -302,7 +302,14 @@ impl UnloadEnv {
             self.camera.position().into(),
             self.workspace,
             self.robot.clone(),
+            self.config.episode.seal_aim.then(|| self.seal_aim()),
         )
+    }
+
+    /// The seal estimate and aim of this environment's pad and camera ([`SealAim`]).
+    pub fn seal_aim(&self) -> SealAim {
+        let grip = Grip::new(&self.config.robot.tool, self.config.scene.family);
+        SealAim::new(self.config.clone(), self.camera.clone(), grip.pad())
     }
 
     /// The config the environment was built from.
