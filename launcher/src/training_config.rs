@@ -513,6 +513,9 @@ mod tests {
             TrainConfig::from_toml(&unknown_learner).unwrap_err()
         );
         assert!(error.contains("tua"), "{error}");
+        let big_shift = "extends = \"mixed\"\n[learner]\nrandom_shift = 17\n";
+        let error = format!("{:#}", TrainConfig::from_toml(big_shift).unwrap_err());
+        assert!(error.contains("random_shift must be in 0..=16"), "{error}");
         let bad_replay = preset_text("quick")
             .unwrap()
             .replace("capacity = 10000", "capacity = -3");

@@ -11,6 +11,8 @@ use unload_networks::losses::{self, Loss};
 use unload_networks::{Architecture, LearnerConfig, PolicyWeights, Runtime};
 
 use crate::adam::Adam;
+use crate::random_shift::random_shift;
+use rand::SeedableRng;
 
 /// What one update did.
 #[derive(Clone, Debug, PartialEq)]
@@ -155,6 +157,18 @@ impl Learner {
     /// A non-finite loss or gradient is an error and leaves every weight, the Adam
     /// state and the update counter as they were.
     pub fn update(&mut self, batch: &Batch) -> anyhow::Result<UpdateStats> {
+        let shifted;
+        let batch = match self.config.random_shift {
+            0 => batch,
+            pad => {
+                // The draw depends on the seed and the update alone: a resumed run repeats it.
+                let stream =
+                    self.config.seed ^ (self.updates + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(stream);
+                shifted = random_shift(batch, pad, &mut rng);
+                &shifted
+            }
+        };
         let (t, y, q) = self.td_pass(batch)?;
         let loss = self.loss.loss(&q, &y, &t.weights)?;
         let loss_value = loss.f_double_value(&[])?;

@@ -9,6 +9,7 @@ mod checkpoint;
 pub mod learning;
 pub mod learning_loop;
 pub mod metrics;
+pub mod random_shift;
 
 pub use adam::Adam;
 pub use learning::{Learner, UpdateStats};

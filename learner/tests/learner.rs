@@ -826,3 +826,23 @@ fn one_q_map_per_approach_trains_acts_and_travels_as_weights() {
     // A one-map policy refuses two-map weights.
     assert!(ActorPolicy::new(&small_config(), &weights).is_err());
 }
+
+#[test]
+fn the_random_shift_changes_what_an_update_sees_and_repeats_with_the_seed() {
+    let shifted = || {
+        let mut config = small_config();
+        config.random_shift = 4;
+        Learner::new(config).unwrap()
+    };
+    let b = batch(4, 5);
+    let plain = Learner::new(small_config()).unwrap().update(&b).unwrap();
+    let (first, again) = (shifted().update(&b).unwrap(), shifted().update(&b).unwrap());
+    assert_eq!(
+        first, again,
+        "the same seed and update draw the same shifts"
+    );
+    assert_ne!(
+        first.loss, plain.loss,
+        "the shift changed nothing the loss sees"
+    );
+}

@@ -82,6 +82,11 @@ pub struct LearnerConfig {
     /// consecutive), so the replay's memory roughly doubles for n > 1.
     #[serde(default = "one_step")]
     pub n_step: usize,
+    /// DrQ's random shift of the sampled images, in pixels along each axis (0 = off, the
+    /// paper; at most [`MAX_SHIFT`]): the learner moves s with its action and s' with its
+    /// mask, a fresh draw per image and update.
+    #[serde(default)]
+    pub random_shift: usize,
     /// Precision of the passes.
     pub precision: Precision,
     /// Device of the networks.
@@ -93,6 +98,9 @@ pub struct LearnerConfig {
     /// Network shape.
     pub network: NetworkConfig,
 }
+
+/// Largest `random_shift` (pixels of the 64 x 64 image).
+pub const MAX_SHIFT: usize = 16;
 
 fn one_step() -> usize {
     1
@@ -136,6 +144,12 @@ impl LearnerConfig {
         }
         if !(self.epsilon.is_finite() && (0.0..=1.0).contains(&self.epsilon)) {
             bail!("epsilon must be in [0, 1], got {}", self.epsilon);
+        }
+        if self.random_shift > MAX_SHIFT {
+            bail!(
+                "random_shift must be in 0..={MAX_SHIFT} pixels, got {}",
+                self.random_shift
+            );
         }
         if !(1..=10).contains(&self.n_step) {
             bail!("n_step must be in 1..=10, got {}", self.n_step);
