@@ -393,6 +393,30 @@ mod tests {
     }
 
     #[test]
+    fn every_lever_config_parses_and_changes_the_mixed_preset() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/train/levers");
+        let mixed = TrainConfig::from_toml(preset_text("mixed").unwrap()).unwrap();
+        let mut files = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let text = std::fs::read_to_string(&path).unwrap();
+            let lever = TrainConfig::from_toml(&text)
+                .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+            let (a, b) = (
+                toml::to_string(&lever).unwrap(),
+                toml::to_string(&mixed).unwrap(),
+            );
+            assert_ne!(a, b, "{} changes nothing", path.display());
+            files += 1;
+        }
+        assert!(
+            files >= 3,
+            "only {files} lever configs in {}",
+            dir.display()
+        );
+    }
+
+    #[test]
     fn the_seal_aim_without_the_reach_check_says_to_set_both() {
         let text = "extends = \"quick\"\n[env]\nseal_aim = true\n";
         let error = format!("{:#}", TrainConfig::from_toml(text).unwrap_err());

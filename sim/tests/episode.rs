@@ -180,8 +180,55 @@ fn observation_mask_matches_the_workspace_and_rewards_follow_the_kind() {
     assert!(observation.workspace_mask.iter().filter(|&&m| m).count() > 500);
 
     let binary = EnvConfig::default().with_reward(RewardKind::Binary);
-    assert_eq!(binary.episode.reward(true, 1.5), 1.0);
+    assert_eq!(binary.episode.reward(true, 1.5, 1.2), 1.0);
     let vertical = EnvConfig::default();
-    assert_eq!(vertical.episode.reward(true, 1.5), 1.0 + 2.0 * 1.5);
-    assert_eq!(vertical.episode.reward(false, 1.5), 0.0);
+    assert_eq!(vertical.episode.reward(true, 1.5, 1.2), 1.0 + 2.0 * 1.5);
+    assert_eq!(vertical.episode.reward(false, 1.5, 1.2), 0.0);
+    let centre = EnvConfig::default().with_reward(RewardKind::ParcelCentre);
+    assert_eq!(centre.episode.reward(true, 1.5, 1.2), 1.0 + 2.0 * 1.2);
+    assert_eq!(centre.episode.reward(false, 1.5, 1.2), 0.0);
+}
+
+#[test]
+fn the_parcel_centre_reward_counts_the_picked_parcels_height_not_the_aims() {
+    use unload_sim::SceneFamily;
+    use unload_sim::seeds::held_out;
+    let config = EnvConfig::default()
+        .with_scene(SceneFamily::MIXED)
+        .with_reward(RewardKind::ParcelCentre);
+    let mut policy = ScriptedPolicy::new(config.episode.scripted.clone());
+    let mut env = UnloadEnv::new(config).unwrap();
+    let mut observation = env.reset(held_out(SceneFamily::MIXED, 1));
+    let mut checked = 0;
+    while !env.is_done() && checked < 3 {
+        let scene = env.scene().unwrap();
+        let centres: Vec<(u32, f32)> = scene
+            .parcels()
+            .iter()
+            .map(|p| (p.id, scene.center(p.id).unwrap().z))
+            .collect();
+        let step = env.step(policy.act(&observation)).unwrap();
+        observation = step.observation;
+        let info = step.info;
+        if !info.success {
+            assert_eq!(info.reward, 0.0);
+            continue;
+        }
+        let scene = env.scene().unwrap();
+        let (_, z) = centres
+            .iter()
+            .find(|(id, _)| scene.center(*id).is_none())
+            .expect("the picked parcel left the scene");
+        assert!(
+            (info.reward - (1.0 + 2.0 * z)).abs() < 1e-5,
+            "{} vs centre {z}",
+            info.reward
+        );
+        assert!(
+            (z - info.pick_point[2]).abs() > 1e-3,
+            "aim and centre at one height"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 3, "three successful picks checked");
 }

@@ -42,8 +42,9 @@ pub struct Args {
     /// its counts, instead of running the episodes.
     #[arg(long, value_name = "DIR", conflicts_with = "actions")]
     pub reach_map: Option<PathBuf>,
-    /// Reward of a successful pick: binary (R_b = 1) or vertical (R_v = 1 + 2 z_pick);
-    /// default: the one in assets/episode.toml.
+    /// Reward of a successful pick: binary (R_b = 1), vertical (R_v = 1 + 2 z_pick) or
+    /// parcel_centre (R_c = 1 + 2 z of the picked parcel's centre); default: the one in
+    /// assets/episode.toml.
     #[arg(long)]
     pub reward: Option<RewardKind>,
     /// Scene family (default: the one in assets/scene.toml).

@@ -59,10 +59,7 @@ impl Variant {
 
     /// Legend text, e.g. `mask + R_v`.
     pub fn label(self) -> String {
-        let reward = match self.reward {
-            RewardKind::Binary => "R_b",
-            RewardKind::Vertical => "R_v",
-        };
+        let reward = self.reward.symbol();
         format!("{} {reward}", if self.mask { "mask +" } else { "no mask," })
     }
 
@@ -79,11 +76,9 @@ fn on_off(flag: bool) -> &'static str {
     if flag { "on" } else { "off" }
 }
 
-fn reward_name(reward: RewardKind) -> &'static str {
-    match reward {
-        RewardKind::Binary => "rb",
-        RewardKind::Vertical => "rv",
-    }
+/// `rb`, `rv`, `rc`.
+fn reward_name(reward: RewardKind) -> String {
+    reward.symbol().replace('_', "").to_lowercase()
 }
 
 /// What one (variant, seed) run gave: a row of `ablation.csv`.

@@ -133,6 +133,7 @@ fn color(variant: Variant) -> [u8; 3] {
         (false, unload_sim::RewardKind::Vertical) => [230, 140, 30],
         (true, unload_sim::RewardKind::Binary) => [40, 90, 210],
         (true, unload_sim::RewardKind::Vertical) => [200, 40, 40],
+        (_, unload_sim::RewardKind::ParcelCentre) => [40, 160, 90],
     }
 }
 

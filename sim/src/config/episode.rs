@@ -14,6 +14,22 @@ pub enum RewardKind {
     Binary,
     /// R_v: 1 + lambda * z_pick on success (higher picks are worth more).
     Vertical,
+    /// R_c: 1 + lambda * z of the picked parcel's centre before the pick, on success:
+    /// higher parcels are worth more, a higher aim on one face is not (with a pad, an aim
+    /// at a face's top edge seals half the cups).
+    #[serde(rename = "parcel_centre")]
+    ParcelCentre,
+}
+
+impl RewardKind {
+    /// The symbol: `R_b`, `R_v` or `R_c`.
+    pub fn symbol(self) -> &'static str {
+        match self {
+            Self::Binary => "R_b",
+            Self::Vertical => "R_v",
+            Self::ParcelCentre => "R_c",
+        }
+    }
 }
 
 impl std::str::FromStr for RewardKind {
@@ -24,9 +40,10 @@ impl std::str::FromStr for RewardKind {
         match s {
             "binary" => Ok(Self::Binary),
             "vertical" => Ok(Self::Vertical),
+            "parcel_centre" => Ok(Self::ParcelCentre),
             _ => anyhow::bail!(
-                "unknown reward {s:?}: use \"binary\" (R_b = 1 per pick) or \"vertical\" \
-                 (R_v = 1 + 2 z_pick)"
+                "unknown reward {s:?}: use \"binary\" (R_b = 1 per pick), \"vertical\" \
+                 (R_v = 1 + 2 z_pick) or \"parcel_centre\" (R_c = 1 + 2 z of the parcel's centre)"
             ),
         }
     }
@@ -134,12 +151,14 @@ impl EpisodeConfig {
         Ok(())
     }
 
-    /// The reward of a pick at height `z_pick` that succeeded or not.
-    pub fn reward(&self, success: bool, z_pick: f32) -> f32 {
+    /// The reward of a pick at height `z_pick` of a parcel whose centre stood at
+    /// `z_parcel` that succeeded or not.
+    pub fn reward(&self, success: bool, z_pick: f32, z_parcel: f32) -> f32 {
         match (success, self.reward) {
             (false, _) => 0.0,
             (true, RewardKind::Binary) => 1.0,
             (true, RewardKind::Vertical) => 1.0 + self.lambda * z_pick,
+            (true, RewardKind::ParcelCentre) => 1.0 + self.lambda * z_parcel,
         }
     }
 }

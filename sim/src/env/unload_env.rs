@@ -214,7 +214,11 @@ impl UnloadEnv {
         let success = placed.is_some();
         let removed = before.len() - scene.parcels().len();
         let remaining = scene.parcels().len();
-        let reward = self.config.episode.reward(success, pick_point[2]);
+        let z_parcel = before
+            .iter()
+            .find(|(id, _)| Some(*id) == placed)
+            .map_or(0.0, |(_, centre)| centre.z);
+        let reward = self.config.episode.reward(success, pick_point[2], z_parcel);
         let info = StepInfo {
             t: self.t,
             action,
