@@ -45,9 +45,9 @@ impl Simulator {
 #[pymethods]
 impl Simulator {
     /// A simulator of scene family `scene` ("paper", "mixed", "messy", "blend") with
-    /// reward `reward` ("binary", "vertical"; None: the asset's `episode.toml`) and the
-    /// approaches `approaches` (names, one channel each; None: the asset's), whose
-    /// observations also carry depth and world points when asked.
+    /// reward `reward` ("binary", "vertical", "parcel_centre"; None: the asset's
+    /// `episode.toml`) and the approaches `approaches` (names, one channel each; None:
+    /// the asset's), whose observations also carry depth and world points when asked.
     #[new]
     #[pyo3(signature = (scene = "paper", reward = None, depth = false, points = false, approaches = None))]
     fn new(

@@ -12,7 +12,8 @@ class UnloadEnv(gym.Env):
 
     Keywords:
       scene: "paper" (the paper's 7 x 6 wall), "mixed", "messy" or "blend".
-      reward: "vertical" (R_v = 1 + 2 z_pick per pick) or "binary" (R_b = 1); None takes
+      reward: "vertical" (R_v = 1 + 2 z_pick per pick), "binary" (R_b = 1) or
+        "parcel_centre" (R_c = 1 + 2 z of the picked parcel's centre); None takes
         the simulator's default (vertical).
       observation: the planes to observe: "rgb" (a Box of uint8, the agent's input), or
         several of "rgb", "depth", "points", "mask" (a Dict).
