@@ -6,14 +6,19 @@
 
 use rand::Rng;
 use unload_networks::config::MAX_SHIFT;
-use unload_types::Batch;
 use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES, OBS_SIDE};
+use unload_types::{Batch, mask_bit};
 
 /// `batch` with each image of s and s' moved by a uniform draw in -pad..=pad along each
-/// axis (see the module docs); `pad` = 0 returns it unchanged.
+/// axis (see the module docs); `pad` = 0, or a batch whose arrays do not match its
+/// length (which the learner then refuses with an error), returns it unchanged.
 pub fn random_shift<R: Rng + ?Sized>(batch: &Batch, pad: usize, rng: &mut R) -> Batch {
     let mut out = batch.clone();
-    if pad == 0 {
+    let n = batch.len();
+    let sized = batch.obs.len() == n * OBS_BYTES
+        && batch.next_obs.len() == n * OBS_BYTES
+        && batch.next_mask.len() == n * MASK_WORDS;
+    if pad == 0 || !sized {
         return out;
     }
     let pad = pad.min(MAX_SHIFT) as i64;
@@ -76,8 +81,7 @@ fn shift_mask(from: &[u64], to: &mut [u64], du: i64, dv: i64) {
     to.fill(0);
     for v in 0..OBS_SIDE {
         for u in 0..OBS_SIDE {
-            let s = source(u, v, du, dv);
-            if from[s / 64] >> (s % 64) & 1 == 1 {
+            if mask_bit(from, source(u, v, du, dv)) {
                 let d = v * OBS_SIDE + u;
                 to[d / 64] |= 1 << (d % 64);
             }
@@ -161,9 +165,12 @@ mod tests {
     }
 
     #[test]
-    fn no_shift_leaves_the_batch_as_it_was() {
+    fn no_shift_and_a_malformed_batch_leave_the_batch_as_it_was() {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let before = batch(4, &mut rng);
         assert_eq!(random_shift(&before, 0, &mut rng), before);
+        let mut short = before.clone();
+        short.next_obs.truncate(OBS_BYTES);
+        assert_eq!(random_shift(&short, 4, &mut rng), short);
     }
 }

@@ -1,11 +1,15 @@
-//! The seal aim: on held-out mixed walls, the cups it estimates from the observation
-//! rarely exceed what the simulator's own rule seals, moving a front pick to its aim
-//! seals more cups, and the aim is taken through the reach check only where the episode
+//! The seal aim: on the pickable front-face pixels of held-out mixed walls, the cups it
+//! estimates from the observation rarely exceed by more than 2 what the simulator's own
+//! rule seals, and moving a front pick to its aim seals more cups (counted at the aimed
+//! pixel, planned or not), and the aim is taken through the reach check only where the episode
 //! has it on.
 
 use unload_sim::env::Reach;
 use unload_sim::seeds::held_out;
 use unload_sim::{Action, EnvConfig, SceneFamily, UnloadEnv};
+
+/// Cups of the generated families' pad (assets/robot.toml).
+const CUPS: usize = 16;
 
 fn mixed_env() -> UnloadEnv {
     let config = EnvConfig::default()
@@ -24,6 +28,7 @@ fn front_face_pixels() -> Vec<(usize, usize, usize)> {
     for i in 0..3 {
         let observation = env.reset(held_out(SceneFamily::MIXED, i));
         let map = env.reach_map().unwrap();
+        assert_eq!(map.cups, CUPS);
         for (p, reach) in map.pixels.iter().enumerate() {
             if *reach == Reach::Pickable {
                 let action = Action::at(0, p);
@@ -46,14 +51,14 @@ fn the_estimate_rarely_promises_cups_the_face_does_not_seal() {
     let rows = front_face_pixels();
     let over = rows
         .iter()
-        .filter(|(truth, est, _)| *est >= 12 && *truth < 8);
-    let over = over.count();
+        .filter(|(truth, est, _)| *est > truth + 2)
+        .count();
     assert!(
-        over * 100 <= rows.len(),
-        "{over} of {} pixels estimated at 12+ cups where fewer than 8 seal",
+        over * 100 <= 3 * rows.len(),
+        "{over} of {} pixels estimated at 3+ cups more than seal",
         rows.len()
     );
-    let full = rows.iter().filter(|(_, est, _)| *est == 16).count();
+    let full = rows.iter().filter(|(_, est, _)| *est == CUPS).count();
     assert!(full > 0, "the estimate never sees a whole pad sealing");
 }
 

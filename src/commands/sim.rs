@@ -58,10 +58,10 @@ pub struct Args {
     /// the arm cannot reach (default: `reach_check` in assets/episode.toml).
     #[arg(long)]
     pub reach_check: bool,
-    /// With --reach-check: the heuristic also moves each action to the pixel nearby on
-    /// the same face where the observation shows most cups sealing (default: `seal_aim`
-    /// in assets/episode.toml).
-    #[arg(long, requires = "reach_check")]
+    /// With the reach check on: the heuristic also moves each action to the pixel nearby
+    /// on the same face where the observation shows most cups sealing (default:
+    /// `seal_aim` in assets/episode.toml).
+    #[arg(long)]
     pub seal_aim: bool,
 }
 

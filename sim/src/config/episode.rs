@@ -35,7 +35,7 @@ impl RewardKind {
 impl std::str::FromStr for RewardKind {
     type Err = anyhow::Error;
 
-    /// `binary` or `vertical`, as in `assets/episode.toml`.
+    /// `binary`, `vertical` or `parcel_centre`, as in `assets/episode.toml`.
     fn from_str(s: &str) -> Result<Self> {
         match s {
             "binary" => Ok(Self::Binary),
@@ -89,7 +89,7 @@ pub struct ScriptedConfig {
 pub struct EpisodeConfig {
     /// Reward of a successful pick.
     pub reward: RewardKind,
-    /// The lambda of R_v (per metre of pick height).
+    /// The lambda of R_v and R_c (per metre of height).
     pub lambda: f32,
     /// A parcel other than the picked one whose centre moves further is "disturbed".
     pub disturbed_distance: f32,

@@ -29,7 +29,8 @@ const MAX_VERDICTS: usize = 100_000;
 /// Most fresh plans [`ReachCheck::first_reachable`] makes for one decision (verdicts
 /// already kept are free): each refused one costs every seed's inverse kinematics. On
 /// held-out messy heaps 12 left a trained policy a third of its unreachable picks (every
-/// one tried refused), 48 as few as 200.
+/// one tried refused), 48 as few as 200 (without the seal aim; with it, a candidate's aim
+/// and the candidate itself share the budget).
 pub const MAX_PLANS: usize = 48;
 
 /// Checks actions against the arm's reach; built by [`super::UnloadEnv::reach_check`].
@@ -122,7 +123,8 @@ impl ReachCheck {
         let budget = self.plans + MAX_PLANS;
         for action in candidates {
             let aimed = self.aim(observation, action);
-            for tried in [aimed, action] {
+            let tries = if aimed == action { 1 } else { 2 };
+            for tried in [aimed, action].into_iter().take(tries) {
                 if self.plans >= budget {
                     return None;
                 }

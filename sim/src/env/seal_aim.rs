@@ -10,9 +10,12 @@
 //! carton's face) does not.
 //!
 //! [`SealAim::aim`] moves an action to the pixel within [`AIM_RADIUS`] on the same face
-//! (its point within [`PLANE`] of the action's plane, its colour within [`EDGE`]) where the
-//! estimate is highest, the nearest of those tied: the policy chooses the face, the aim
-//! where on it the pad goes.
+//! (4-connected to the action's through pixels whose points lie within [`PLANE`] of its
+//! plane, in a colour within [`EDGE`] of its) where the estimate is highest, the nearest
+//! of those tied: the policy chooses the face, the aim where on it the pad goes.
+//!
+//! The pad is the one of the environment's family; on the blend, whose paper walls are
+//! picked with the paper's single cup, those walls are estimated with the pad too.
 
 use super::unload_env::pick_axis;
 use super::{Action, OBS_SIDE, Observation};
@@ -54,6 +57,9 @@ impl SealAim {
     /// Cups of the pad whose lip the observation shows on the face at `action`'s pixel
     /// (see the module docs); 0 where the pixel sees nothing or the action has no axis.
     pub fn sealed(&self, observation: &Observation, action: Action) -> usize {
+        if !action.is_valid() {
+            return 0;
+        }
         match self.axis(observation, action) {
             Some(axis) => self.sealed_along(observation, action, &axis),
             None => 0,
@@ -89,18 +95,20 @@ impl SealAim {
         let (along_y, along_z) = (rotation * Vector3::y(), rotation * Vector3::z());
         let color = color(observation, i);
         let r = self.cup_radius;
-        let on_face = |q: Vector3<f32>| {
+        let lies_on_face = |q: Vector3<f32>| {
             let Some((u, v)) = self.camera.project_observation(Point3::from(q)) else {
                 return false;
             };
             if !(0.0..OBS_SIDE as f32).contains(&u) || !(0.0..OBS_SIDE as f32).contains(&v) {
                 return false;
             }
-            let j = v as usize * OBS_SIDE + u as usize;
-            let seen = Vector3::from(observation.point(Action::from_index(j)));
-            seen.iter().all(|c| c.is_finite())
-                && (seen - p).dot(&normal).abs() <= PLANE
-                && difference(color, self::color(observation, j)) <= EDGE
+            on_face(
+                observation,
+                v as usize * OBS_SIDE + u as usize,
+                p,
+                normal,
+                color,
+            )
         };
         self.cups
             .iter()
@@ -108,7 +116,7 @@ impl SealAim {
                 let centre = p + along_y * y + along_z * z;
                 [(0.0, 0.0), (r, 0.0), (-r, 0.0), (0.0, r), (0.0, -r)]
                     .iter()
-                    .all(|&(dy, dz)| on_face(centre + along_y * dy + along_z * dz))
+                    .all(|&(dy, dz)| lies_on_face(centre + along_y * dy + along_z * dz))
             })
             .count()
     }
@@ -129,12 +137,7 @@ impl SealAim {
         let normal = axis.direction.cast::<f32>();
         let color = color(observation, action.index());
         let (u0, v0) = (usize::from(action.u), usize::from(action.v));
-        let same_face = |a: Action| {
-            let q = Vector3::from(observation.point(a));
-            q.iter().all(|c| c.is_finite())
-                && (q - p).dot(&normal).abs() <= PLANE
-                && difference(color, self::color(observation, a.index())) <= EDGE
-        };
+        let same_face = |a: Action| on_face(observation, a.index(), p, normal, color);
         let inside = |c: usize, c0: usize| c.abs_diff(c0) <= AIM_RADIUS;
         let mut best = (self.sealed_along(observation, action, &axis), 0, action);
         // The face: the pixels of the window 4-connected to the action's through the face.
@@ -171,6 +174,21 @@ impl SealAim {
         }
         best.2
     }
+}
+
+/// Whether pixel `i` sees a point within [`PLANE`] of the plane through `p` across
+/// `normal`, in a colour within [`EDGE`] of `color`: the same flat face.
+fn on_face(
+    observation: &Observation,
+    i: usize,
+    p: Vector3<f32>,
+    normal: Vector3<f32>,
+    color: [f32; 3],
+) -> bool {
+    let q = Vector3::from(observation.point(Action::from_index(i)));
+    q.iter().all(|c| c.is_finite())
+        && (q - p).dot(&normal).abs() <= PLANE
+        && difference(color, self::color(observation, i)) <= EDGE
 }
 
 /// The 4-neighbours of pixel `i` in the image.
