@@ -7,7 +7,9 @@ use unload_networks::{PolicyWeights, load_policy_weights, read_meta};
 use unload_replay::WorkspaceMask;
 use unload_sim::env::ReachCheck;
 use unload_sim::rollout::run_episode;
-use unload_sim::{Action, EpisodeSummary, Observation, Policy, SceneFamily, StepResult, UnloadEnv};
+use unload_sim::{
+    Action, EpisodeSummary, Observation, PickAim, Policy, SceneFamily, StepResult, UnloadEnv,
+};
 
 use crate::run_state::RunState;
 
@@ -163,10 +165,17 @@ impl CheckpointPlayer {
         Ok(self)
     }
 
-    /// This player with the seal aim on or off, whatever its run had
-    /// ([`unload_sim::config::EpisodeConfig::seal_aim`]; on needs the reach check).
-    pub fn with_seal_aim(mut self, on: bool) -> anyhow::Result<Self> {
-        self.env = UnloadEnv::new(self.env.config().clone().with_seal_aim(on))?;
+    /// This player with `aim`, whatever its run had
+    /// ([`unload_sim::config::EpisodeConfig::aim`]; other than none needs the reach check).
+    pub fn with_aim(mut self, aim: PickAim) -> anyhow::Result<Self> {
+        self.env = UnloadEnv::new(self.env.config().clone().with_aim(aim))?;
+        Ok(self)
+    }
+
+    /// This player with the failed faces masked or not, whatever its run had
+    /// ([`unload_sim::config::EpisodeConfig::mask_failed`]).
+    pub fn with_mask_failed(mut self, on: bool) -> anyhow::Result<Self> {
+        self.env = UnloadEnv::new(self.env.config().clone().with_mask_failed(on))?;
         Ok(self)
     }
 

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 use unload_networks::LearnerConfig;
-use unload_sim::{Approach, EnvConfig, RewardKind, SceneFamily};
+use unload_sim::{Approach, EnvConfig, PickAim, RewardKind, SceneFamily};
 
 /// The parts of a run's config that acting, evaluating and learning depend on.
 #[derive(Clone, Copy, Debug)]
@@ -34,10 +34,14 @@ pub struct EnvSettings {
     /// ([`unload_sim::config::EpisodeConfig::reach_check`]).
     #[serde(default)]
     pub reach_check: bool,
-    /// Whether they also move each action to where the observation shows most cups
-    /// sealing ([`unload_sim::config::EpisodeConfig::seal_aim`]; needs `reach_check`).
+    /// Where on its face they aim each action
+    /// ([`unload_sim::config::EpisodeConfig::aim`]; other than none needs `reach_check`).
     #[serde(default)]
-    pub seal_aim: bool,
+    pub aim: PickAim,
+    /// Whether the mask leaves out the faces of failed picks until one succeeds
+    /// ([`unload_sim::config::EpisodeConfig::mask_failed`]).
+    #[serde(default)]
+    pub mask_failed: bool,
 }
 
 /// The paper's one approach.
@@ -53,7 +57,8 @@ impl EnvSettings {
             .with_scene(self.scene)
             .with_approaches(self.approaches.clone())
             .with_reach_check(self.reach_check)
-            .with_seal_aim(self.seal_aim)
+            .with_aim(self.aim)
+            .with_mask_failed(self.mask_failed)
     }
 }
 

@@ -417,15 +417,21 @@ mod tests {
     }
 
     #[test]
-    fn the_seal_aim_without_the_reach_check_says_to_set_both() {
-        let text = "extends = \"quick\"\n[env]\nseal_aim = true\n";
+    fn an_aim_without_the_reach_check_says_to_set_both() {
+        let text = "extends = \"quick\"\n[env]\naim = \"face_centre\"\n";
         let error = format!("{:#}", TrainConfig::from_toml(text).unwrap_err());
         assert!(
             error.contains("[env]") && error.contains("needs reach_check = true"),
             "{error}"
         );
-        let both = "extends = \"mixed\"\n[env]\nseal_aim = true\n";
-        assert!(TrainConfig::from_toml(both).unwrap().env.seal_aim);
+        let both = "extends = \"mixed\"\n[env]\naim = \"seal\"\n";
+        assert_eq!(
+            TrainConfig::from_toml(both).unwrap().env.aim,
+            unload_sim::PickAim::Seal
+        );
+        let unknown = "extends = \"mixed\"\n[env]\naim = \"middle\"\n";
+        let error = format!("{:#}", TrainConfig::from_toml(unknown).unwrap_err());
+        assert!(error.contains("face_centre"), "{error}");
     }
 
     #[test]

@@ -26,7 +26,7 @@ pub mod registry;
 pub mod rollout;
 pub mod seeds;
 
-pub use config::{Approach, EnvConfig, RewardKind, SceneFamily};
+pub use config::{Approach, EnvConfig, PickAim, RewardKind, SceneFamily};
 pub use env::{
     Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, StepInfo, StepResult, StepTimings,
     UnloadEnv, Workspace,

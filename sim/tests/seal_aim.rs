@@ -6,7 +6,7 @@
 
 use unload_sim::env::Reach;
 use unload_sim::seeds::held_out;
-use unload_sim::{Action, EnvConfig, SceneFamily, UnloadEnv};
+use unload_sim::{Action, EnvConfig, PickAim, SceneFamily, UnloadEnv};
 
 /// Cups of the generated families' pad (assets/robot.toml).
 const CUPS: usize = 16;
@@ -15,7 +15,7 @@ fn mixed_env() -> UnloadEnv {
     let config = EnvConfig::default()
         .with_scene(SceneFamily::MIXED)
         .with_reach_check(true)
-        .with_seal_aim(true);
+        .with_aim(PickAim::Seal);
     UnloadEnv::new(config).expect("the mixed environment builds")
 }
 
@@ -94,7 +94,7 @@ fn the_reach_check_takes_the_aim_only_where_the_episode_has_it_on() {
     let taken = check.first_reachable(&observation, [moved]);
     assert_eq!(taken, Some(aim.aim(&observation, moved)));
 
-    let config = env.config().clone().with_seal_aim(false);
+    let config = env.config().clone().with_aim(PickAim::None);
     let plain = UnloadEnv::new(config).unwrap();
     let mut check = plain.reach_check();
     assert_eq!(check.first_reachable(&observation, [moved]), Some(moved));
@@ -102,10 +102,10 @@ fn the_reach_check_takes_the_aim_only_where_the_episode_has_it_on() {
 
 #[test]
 fn the_seal_aim_without_the_reach_check_is_an_error_that_names_both() {
-    let config = EnvConfig::default().with_seal_aim(true);
+    let config = EnvConfig::default().with_aim(PickAim::Seal);
     let error = UnloadEnv::new(config).err().expect("refused").to_string();
     assert!(
-        error.contains("seal_aim") && error.contains("reach_check"),
+        error.contains("aim = \"seal\"") && error.contains("reach_check"),
         "{error}"
     );
 }

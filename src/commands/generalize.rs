@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use unload_actors::generalization::{GeneralizationPlan, run_generalization, write_report};
-use unload_sim::{Approach, PolicyKind, SceneFamily};
+use unload_sim::{Approach, PickAim, PolicyKind, SceneFamily};
 
 /// Arguments of `unload generalize`.
 #[derive(clap::Args)]
@@ -44,11 +44,14 @@ pub struct Args {
     /// setting).
     #[arg(long)]
     reach_check: bool,
-    /// With --reach-check: they also move each action to the pixel nearby on the same
-    /// face where the observation shows most cups sealing (without it, the checkpoints
-    /// keep their run's setting).
-    #[arg(long, requires = "reach_check")]
-    seal_aim: bool,
+    /// With --reach-check: where on its face they aim each action (without it, the
+    /// heuristic aims at none and the checkpoints keep their run's setting).
+    #[arg(long, requires = "reach_check", value_parser = super::pick_aim())]
+    aim: Option<PickAim>,
+    /// Every contender's mask leaves out the faces where picks failed until one succeeds
+    /// (without it, the baselines' does not and the checkpoints keep their run's setting).
+    #[arg(long)]
+    mask_failed: bool,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]
     episodes: u64,
@@ -70,7 +73,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         first_seed: args.seed,
         approaches: args.approaches,
         reach_check: args.reach_check,
-        seal_aim: args.seal_aim,
+        aim: args.aim,
+        mask_failed: args.mask_failed,
     };
     let cells = run_generalization(&plan, |cell| {
         let trained = cell

@@ -19,7 +19,7 @@ pub mod soak;
 pub mod train;
 
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser, ValueParser};
-use unload_sim::{Approach, PolicyKind, SceneFamily};
+use unload_sim::{Approach, PickAim, PolicyKind, SceneFamily};
 
 /// `--scene`: the registered scene families, each with its line of help.
 pub fn scene_family() -> ValueParser {
@@ -35,6 +35,14 @@ pub fn approach() -> ValueParser {
         .into_iter()
         .map(|a| PossibleValue::new(a.name()).help(a.about()));
     ValueParser::new(PossibleValuesParser::new(values).try_map(|s| s.parse::<Approach>()))
+}
+
+/// `--aim`: the pick aims, each with its line of help.
+pub fn pick_aim() -> ValueParser {
+    let values = PickAim::ALL
+        .into_iter()
+        .map(|a| PossibleValue::new(a.name()).help(a.about()));
+    ValueParser::new(PossibleValuesParser::new(values).try_map(|s| s.parse::<PickAim>()))
 }
 
 /// `--policy`: the registered policies, each with its line of help.

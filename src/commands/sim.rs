@@ -8,8 +8,8 @@ use unload_sim::config::check_approaches;
 use unload_sim::episode_recorder::EpisodeRecorder;
 use unload_sim::rollout::run_episode;
 use unload_sim::{
-    Action, Approach, EnvConfig, EpisodeSummary, OBS_SIDE, PolicyKind, RewardKind, SceneFamily,
-    StepResult, UnloadEnv,
+    Action, Approach, EnvConfig, EpisodeSummary, OBS_SIDE, PickAim, PolicyKind, RewardKind,
+    SceneFamily, StepResult, UnloadEnv,
 };
 
 /// Arguments of `unload sim`.
@@ -58,11 +58,14 @@ pub struct Args {
     /// the arm cannot reach (default: `reach_check` in assets/episode.toml).
     #[arg(long)]
     pub reach_check: bool,
-    /// With the reach check on: the heuristic also moves each action to the pixel nearby
-    /// on the same face where the observation shows most cups sealing (default:
-    /// `seal_aim` in assets/episode.toml).
+    /// With the reach check on: where on its face the heuristic aims each action
+    /// (default: `aim` in assets/episode.toml).
+    #[arg(long, value_parser = super::pick_aim())]
+    pub aim: Option<PickAim>,
+    /// The mask also leaves out the faces where picks failed until one succeeds (default:
+    /// `mask_failed` in assets/episode.toml).
     #[arg(long)]
-    pub seal_aim: bool,
+    pub mask_failed: bool,
 }
 
 /// Runs `unload sim`.
@@ -81,8 +84,11 @@ pub fn run(args: Args) -> Result<()> {
     if args.reach_check {
         config = config.with_reach_check(true);
     }
-    if args.seal_aim {
-        config = config.with_seal_aim(true);
+    if args.mask_failed {
+        config = config.with_mask_failed(true);
+    }
+    if let Some(aim) = args.aim {
+        config = config.with_aim(aim);
     }
     if let Some(dir) = &args.save_frames {
         std::fs::create_dir_all(dir)

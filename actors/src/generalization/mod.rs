@@ -14,7 +14,9 @@ use serde::Serialize;
 use unload_report::stats;
 use unload_sim::rollout::run_episode;
 use unload_sim::seeds::held_out;
-use unload_sim::{Approach, EnvConfig, EpisodeSummary, PolicyKind, SceneFamily, UnloadEnv};
+use unload_sim::{
+    Approach, EnvConfig, EpisodeSummary, PickAim, PolicyKind, SceneFamily, UnloadEnv,
+};
 
 use crate::evaluation::CheckpointPlayer;
 
@@ -38,10 +40,14 @@ pub struct GeneralizationPlan {
     /// checkpoints keep their runs' setting
     /// ([`unload_sim::config::EpisodeConfig::reach_check`]).
     pub reach_check: bool,
-    /// True: those contenders also aim where most cups seal (needs `reach_check`);
-    /// false: the heuristic does not and the checkpoints keep their runs' setting
-    /// ([`unload_sim::config::EpisodeConfig::seal_aim`]).
-    pub seal_aim: bool,
+    /// Some: those contenders aim each action so on its face (needs `reach_check`);
+    /// None: the heuristic does not and the checkpoints keep their runs' setting
+    /// ([`unload_sim::config::EpisodeConfig::aim`]).
+    pub aim: Option<PickAim>,
+    /// True: every contender's mask leaves out the faces of failed picks until one
+    /// succeeds; false: the baselines' does not and the checkpoints keep their runs'
+    /// setting ([`unload_sim::config::EpisodeConfig::mask_failed`]).
+    pub mask_failed: bool,
 }
 
 /// The bootstrap's seed: the intervals repeat from run to run.
@@ -194,7 +200,8 @@ pub fn run_generalization(
             .with_scene(scene)
             .with_approaches(plan.approaches.clone())
             .with_reach_check(plan.reach_check)
-            .with_seal_aim(plan.seal_aim);
+            .with_aim(plan.aim.unwrap_or_default())
+            .with_mask_failed(plan.mask_failed);
         let mut env = UnloadEnv::new(config.clone())?;
         for &kind in &plan.baselines {
             let summaries = seeds
@@ -214,8 +221,11 @@ pub fn run_generalization(
             if plan.reach_check {
                 player = player.with_reach_check(true)?;
             }
-            if plan.seal_aim {
-                player = player.with_seal_aim(true)?;
+            if let Some(aim) = plan.aim {
+                player = player.with_aim(aim)?;
+            }
+            if plan.mask_failed {
+                player = player.with_mask_failed(true)?;
             }
             let summaries = seeds
                 .iter()

@@ -1,6 +1,7 @@
 //! Episode config: the workspace W_I, the reward and the scripted policy (`assets/episode.toml`).
 
 use super::approach::{Approach, check_approaches};
+use super::pick_aim::PickAim;
 use super::toml_file::toml_config;
 use super::{finite, non_negative, positive};
 use anyhow::{Result, ensure};
@@ -108,11 +109,16 @@ pub struct EpisodeConfig {
     /// `eval`, `generalize`, the actors and the evaluator; not the Python package).
     #[serde(default)]
     pub reach_check: bool,
-    /// With the reach check on, whether those policies also move each action to the
-    /// pixel nearby on the same face where the observation shows most cups sealing
-    /// ([`crate::env::SealAim`]) before checking it.
+    /// With the reach check on, where on its face those policies aim each action before
+    /// checking it ([`PickAim`]).
     #[serde(default)]
-    pub seal_aim: bool,
+    pub aim: PickAim,
+    /// Whether the observation's mask also leaves out the faces where picks failed since
+    /// the last successful one (each face as [`crate::env::faces`] finds it at the failed
+    /// pick's pixel), so that no policy repeats a failed pick on a scene that barely
+    /// changed; never a mask left empty by it.
+    #[serde(default)]
+    pub mask_failed: bool,
 }
 
 /// The paper's one approach.
@@ -141,8 +147,9 @@ impl EpisodeConfig {
             self.scripted.height_tolerance.into(),
         )?;
         ensure!(
-            self.reach_check || !self.seal_aim,
-            "seal_aim = true needs reach_check = true (the aim is tried through the reach check): set both, or seal_aim = false"
+            self.reach_check || self.aim == PickAim::None,
+            "aim = \"{}\" needs reach_check = true (the aim is tried through the reach check): set both, or aim = \"none\"",
+            self.aim
         );
         ensure!(
             (0..3).all(|i| min[i] < max[i]),

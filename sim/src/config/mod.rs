@@ -7,6 +7,7 @@
 mod approach;
 mod cartons;
 mod episode;
+mod pick_aim;
 mod robot;
 mod scene;
 mod toml_file;
@@ -16,6 +17,7 @@ pub use crate::registry::families::SceneFamily;
 pub use approach::{Approach, check_approaches, parse_approaches};
 pub use cartons::{CartonConfig, orientations};
 pub use episode::{ColumnOrder, EpisodeConfig, RewardKind, ScriptedConfig, WorkspaceConfig};
+pub use pick_aim::PickAim;
 pub use robot::{
     Axis, BaseConfig, ControllerConfig, IkConfig, JOINTS, JointConfig, PlannerConfig, PostPickPath,
     RobotConfig,
@@ -74,9 +76,16 @@ impl EnvConfig {
         self
     }
 
-    /// Returns the config with the seal aim on or off ([`EpisodeConfig::seal_aim`]).
-    pub fn with_seal_aim(mut self, on: bool) -> Self {
-        self.episode.seal_aim = on;
+    /// Returns the config with the given aim ([`EpisodeConfig::aim`]).
+    pub fn with_aim(mut self, aim: PickAim) -> Self {
+        self.episode.aim = aim;
+        self
+    }
+
+    /// Returns the config with the failed faces masked or not
+    /// ([`EpisodeConfig::mask_failed`]).
+    pub fn with_mask_failed(mut self, on: bool) -> Self {
+        self.episode.mask_failed = on;
         self
     }
 

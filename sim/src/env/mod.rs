@@ -1,6 +1,7 @@
 //! The unloading environment: episodes of the paper's rules over the physics scene, the
 //! arm's side picks and the camera.
 
+pub(crate) mod faces;
 mod reach_check;
 mod reachability;
 mod seal_aim;
@@ -9,6 +10,7 @@ mod types;
 mod unload_env;
 mod workspace;
 
+pub use faces::face_centre;
 pub use reach_check::ReachCheck;
 pub use reachability::{Reach, ReachMap};
 pub use seal_aim::{AIM_RADIUS, SealAim};

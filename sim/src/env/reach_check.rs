@@ -11,6 +11,7 @@
 //! evaluator, the whole run in an actor.
 
 use super::unload_env::pick_axis;
+use super::faces::face_centre;
 use super::{Action, Observation, SealAim, Workspace};
 use crate::config::{Approach, EnvConfig};
 use crate::planner::Robot;
@@ -41,8 +42,8 @@ pub struct ReachCheck {
     viewer: [f32; 3],
     workspace: Workspace,
     robot: Robot,
-    /// The seal aim, where the episode has it on.
-    seal_aim: Option<SealAim>,
+    /// The episode's aim, where it has one.
+    aim: Option<Aim>,
     verdicts: HashMap<(u8, [i32; 3], [i32; 3]), bool>,
     /// Fresh plans made so far.
     plans: usize,
@@ -54,10 +55,10 @@ impl ReachCheck {
         viewer: [f32; 3],
         workspace: Workspace,
         robot: Robot,
-        seal_aim: Option<SealAim>,
+        aim: Option<Aim>,
     ) -> Self {
         Self {
-            seal_aim,
+            aim,
             config,
             viewer,
             workspace,
@@ -113,8 +114,8 @@ impl ReachCheck {
     }
 
     /// The first of `candidates` (best first) the arm reaches, trying at most
-    /// [`MAX_PLANS`] fresh plans; None when none of those tried is reachable. With the
-    /// seal aim on, each candidate is tried at its aim ([`SealAim::aim`]) first.
+    /// [`MAX_PLANS`] fresh plans; None when none of those tried is reachable. With an
+    /// aim on, each candidate is tried at its aim ([`Self::aim`]) first.
     pub fn first_reachable(
         &mut self,
         observation: &Observation,
@@ -136,10 +137,21 @@ impl ReachCheck {
         None
     }
 
-    /// `action` moved by the seal aim where the episode has it on, else `action`.
+    /// `action` moved by the episode's aim where it has one, else `action`.
     pub fn aim(&self, observation: &Observation, action: Action) -> Action {
-        self.seal_aim
-            .as_ref()
-            .map_or(action, |aim| aim.aim(observation, action))
+        match &self.aim {
+            None => action,
+            Some(Aim::Seal(seal)) => seal.aim(observation, action),
+            Some(Aim::FaceCentre) => face_centre(observation, action),
+        }
     }
+}
+
+/// How a reach check moves each action before checking it ([`crate::config::PickAim`]).
+#[derive(Debug, Clone)]
+pub(super) enum Aim {
+    /// [`SealAim::aim`].
+    Seal(SealAim),
+    /// [`face_centre`].
+    FaceCentre,
 }

@@ -17,6 +17,7 @@
 //! The pad is the one of the environment's family; on the blend, whose paper walls are
 //! picked with the paper's single cup, those walls are estimated with the pad too.
 
+use super::faces::{color, neighbours};
 use super::unload_env::pick_axis;
 use super::{Action, OBS_SIDE, Observation};
 use crate::camera::Camera;
@@ -188,25 +189,7 @@ fn on_face(
     let q = Vector3::from(observation.point(Action::from_index(i)));
     q.iter().all(|c| c.is_finite())
         && (q - p).dot(&normal).abs() <= PLANE
-        && difference(color, self::color(observation, i)) <= EDGE
-}
-
-/// The 4-neighbours of pixel `i` in the image.
-fn neighbours(i: usize) -> impl Iterator<Item = usize> {
-    let (u, v) = (i % OBS_SIDE, i / OBS_SIDE);
-    [
-        (u > 0).then(|| i - 1),
-        (v > 0).then(|| i - OBS_SIDE),
-        (u + 1 < OBS_SIDE).then_some(i + 1),
-        (v + 1 < OBS_SIDE).then_some(i + OBS_SIDE),
-    ]
-    .into_iter()
-    .flatten()
-}
-
-/// The colour of pixel `i`.
-fn color(observation: &Observation, i: usize) -> [f32; 3] {
-    std::array::from_fn(|c| f32::from(observation.rgb[3 * i + c]))
+        && difference(color, super::faces::color(observation, i)) <= EDGE
 }
 
 /// Sum of the channels' absolute differences.

@@ -1,11 +1,13 @@
 //! [`UnloadEnv`]: reset / step over the physics scene, the arm and the camera.
 
+use super::faces;
+use super::reach_check::Aim;
 use super::{
-    Action, EpisodeSummary, OBS_SIDE, Observation, ReachCheck, SealAim, StepInfo, StepResult,
+    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, ReachCheck, SealAim, StepInfo, StepResult,
     StepTimings, Workspace,
 };
 use crate::camera::{Camera, Frame, SceneBox};
-use crate::config::{Approach, EnvConfig};
+use crate::config::{Approach, EnvConfig, PickAim};
 use crate::physics::{Grip, PhysicsScene, SceneLayout};
 use crate::planner::{Contact, PickAxis, PickFailure, PickOutcome, Robot};
 use anyhow::{Result, bail, ensure};
@@ -38,6 +40,9 @@ pub struct UnloadEnv {
     /// The last step's approach, where its tool pressed on a parcel and the cups that
     /// sealed.
     contact: Option<(Approach, Contact)>,
+    /// Per pixel, whether it lies on a face where a pick failed since the last success
+    /// ([`crate::config::EpisodeConfig::mask_failed`]).
+    failed: Vec<bool>,
 }
 
 impl UnloadEnv {
@@ -58,6 +63,7 @@ impl UnloadEnv {
             summary: EpisodeSummary::default(),
             timings: StepTimings::default(),
             contact: None,
+            failed: vec![false; NUM_ACTIONS],
         })
     }
 
@@ -72,6 +78,7 @@ impl UnloadEnv {
     pub fn reset(&mut self, seed: u64) -> Observation {
         self.robot.reset();
         self.contact = None;
+        self.failed.fill(false);
         let start = Instant::now();
         let mut best: Option<(PhysicsScene, SceneLayout, usize, f32)> = None;
         let mut retries = 0;
@@ -154,6 +161,8 @@ impl UnloadEnv {
         };
         let pick_point = observation.point(action);
         let in_workspace = self.workspace.contains(pick_point);
+        let face = (self.config.episode.mask_failed && in_workspace)
+            .then(|| faces::face_at(observation, action.index()));
         let before: Vec<(u32, Vector)> = scene
             .parcels()
             .iter()
@@ -212,6 +221,12 @@ impl UnloadEnv {
         self.timings.ik += ik;
         self.timings.physics += start.elapsed().saturating_sub(ik);
         let success = placed.is_some();
+        if success {
+            self.failed.fill(false);
+        }
+        for i in face.into_iter().flatten().filter(|_| !success) {
+            self.failed[i] = true;
+        }
         let removed = before.len() - scene.parcels().len();
         let remaining = scene.parcels().len();
         let z_parcel = before
@@ -306,7 +321,11 @@ impl UnloadEnv {
             self.camera.position().into(),
             self.workspace,
             self.robot.clone(),
-            self.config.episode.seal_aim.then(|| self.seal_aim()),
+            match self.config.episode.aim {
+                PickAim::None => None,
+                PickAim::Seal => Some(Aim::Seal(self.seal_aim())),
+                PickAim::FaceCentre => Some(Aim::FaceCentre),
+            },
         )
     }
 
@@ -360,7 +379,13 @@ impl UnloadEnv {
             .unwrap_or_default();
         let frame = self.camera.render_observation(&boxes);
         let workspace = self.workspace;
-        let observation = Observation::from_frame(&frame, |p| workspace.contains(p));
+        let mut observation = Observation::from_frame(&frame, |p| workspace.contains(p));
+        let kept: Vec<bool> = (observation.workspace_mask.iter().zip(&self.failed))
+            .map(|(&inside, &failed)| inside && !failed)
+            .collect();
+        if kept.contains(&true) {
+            observation.workspace_mask = kept;
+        }
         self.timings.render += start.elapsed();
         self.frame = Some(frame);
         self.observation = Some(observation.clone());

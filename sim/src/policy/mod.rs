@@ -12,7 +12,8 @@ pub use oracle::{OracleCost, SearchOracle};
 pub use random::{RandomPolicy, SafeRandomPolicy};
 pub use scripted::ScriptedPolicy;
 
-use crate::env::{Action, OBS_SIDE, Observation, UnloadEnv};
+use crate::env::faces::aim_at_face;
+use crate::env::{Action, Observation, UnloadEnv};
 use std::collections::BTreeMap;
 
 /// The visible front face of every parcel in `observation`, by parcel id: the pixels of
@@ -60,24 +61,6 @@ fn nearest_faces(
         pixels.retain(|&i| depth_of(i) <= nearest + tolerance);
     }
     parcels
-}
-
-/// The pixel of a face (pixel indices, at least one) nearest to its centroid raised by
-/// `rows_above` rows: the aim itself when it lies on the face.
-fn aim_at_face(pixels: &[usize], rows_above: f32) -> Action {
-    let n = pixels.len() as f32;
-    let u = pixels.iter().map(|&i| (i % OBS_SIDE) as f32).sum::<f32>() / n;
-    let v = pixels.iter().map(|&i| (i / OBS_SIDE) as f32).sum::<f32>() / n - rows_above;
-    let distance = |i: usize| {
-        let (du, dv) = ((i % OBS_SIDE) as f32 - u, (i / OBS_SIDE) as f32 - v);
-        du * du + dv * dv
-    };
-    let best = pixels
-        .iter()
-        .copied()
-        .min_by(|&a, &b| distance(a).total_cmp(&distance(b)).then(a.cmp(&b)))
-        .unwrap_or(0);
-    Action::from_index(best)
 }
 
 /// Chooses a pixel from an observation.
