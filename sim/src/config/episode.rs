@@ -115,8 +115,8 @@ pub struct EpisodeConfig {
     pub aim: PickAim,
     /// Whether the observation's mask also leaves out the faces where picks failed since
     /// the last successful one (each face as [`crate::env::faces`] finds it at the failed
-    /// pick's pixel), so that no policy repeats a failed pick on a scene that barely
-    /// changed; never a mask left empty by it.
+    /// pick's pixel, within [`crate::env::FAILED_RADIUS`] of it), so that no policy repeats a
+    /// failed pick on a scene that barely changed; never a mask left empty by it.
     #[serde(default)]
     pub mask_failed: bool,
 }

@@ -163,6 +163,22 @@ pub(crate) fn aim_at_face(pixels: &[usize], rows_above: f32) -> Action {
     Action::from_index(best)
 }
 
+/// Rows and columns on each side of a failed pick's pixel that [`failed_pixels`] covers.
+pub const FAILED_RADIUS: usize = 4;
+
+/// The pixels of the face at `i` within [`FAILED_RADIUS`] rows and columns of it: what a
+/// failed pick there leaves out of the mask where `mask_failed` is on (a face can span
+/// flush cartons of one colour; the window keeps their neighbours in).
+pub(crate) fn failed_pixels(observation: &Observation, i: usize) -> Vec<usize> {
+    let near = |j: usize| {
+        (j % OBS_SIDE).abs_diff(i % OBS_SIDE) <= FAILED_RADIUS
+            && (j / OBS_SIDE).abs_diff(i / OBS_SIDE) <= FAILED_RADIUS
+    };
+    let mut face = face_at(observation, i);
+    face.retain(|&j| near(j));
+    face
+}
+
 /// The face the observation shows at pixel `i` (grown as in the module docs from it);
 /// empty outside W_I.
 pub(crate) fn face_at(observation: &Observation, i: usize) -> Vec<usize> {

@@ -10,7 +10,7 @@ mod types;
 mod unload_env;
 mod workspace;
 
-pub use faces::face_centre;
+pub use faces::{FAILED_RADIUS, face_centre};
 pub use reach_check::ReachCheck;
 pub use reachability::{Reach, ReachMap};
 pub use seal_aim::{AIM_RADIUS, SealAim};

@@ -162,7 +162,7 @@ impl UnloadEnv {
         let pick_point = observation.point(action);
         let in_workspace = self.workspace.contains(pick_point);
         let face = (self.config.episode.mask_failed && in_workspace)
-            .then(|| faces::face_at(observation, action.index()));
+            .then(|| faces::failed_pixels(observation, action.index()));
         let before: Vec<(u32, Vector)> = scene
             .parcels()
             .iter()
