@@ -393,18 +393,20 @@ mod tests {
     }
 
     #[test]
-    fn every_lever_config_parses_and_changes_the_mixed_preset() {
+    fn every_lever_config_parses_and_changes_the_preset_it_extends() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/train/levers");
-        let mixed = TrainConfig::from_toml(preset_text("mixed").unwrap()).unwrap();
         let mut files = 0;
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
             let text = std::fs::read_to_string(&path).unwrap();
             let lever = TrainConfig::from_toml(&text)
                 .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+            let table: toml::Table = toml::from_str(&text).unwrap();
+            let base = table["extends"].as_str().expect("a lever extends a preset");
+            let preset = TrainConfig::from_toml(preset_text(base).unwrap()).unwrap();
             let (a, b) = (
                 toml::to_string(&lever).unwrap(),
-                toml::to_string(&mixed).unwrap(),
+                toml::to_string(&preset).unwrap(),
             );
             assert_ne!(a, b, "{} changes nothing", path.display());
             files += 1;
