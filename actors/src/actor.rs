@@ -8,7 +8,7 @@ use anyhow::Context;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
-use unload_sim::env::ReachCheck;
+use unload_sim::env::{ReachCheck, Reached};
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, PolicyKind, UnloadEnv};
 
 use crate::metrics::ActorMetrics;
@@ -126,10 +126,10 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         for step in (0u16..).take_while(|_| !empty) {
             self.refresh_weights();
             let mask = WorkspaceMask::from_bools(&obs.workspace_mask);
-            let action = self.choose(&obs, &mask);
+            let choice = self.choose(&obs, &mask);
             let result = self
                 .env
-                .step(Action::from_flat(usize::from(action)))
+                .step(choice.taken)
                 .context("simulator step failed")?;
             let transition = Transition {
                 obs: rgb_array(&obs)?,
@@ -138,7 +138,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
                 reward: result.reward,
                 discount: if result.done { 0.0 } else { 1.0 },
                 priority: f32::NAN,
-                action,
+                action: choice.chosen.flat() as u16,
                 step,
                 actor_id: self.settings.id,
                 episode_id: self.progress.episodes,
@@ -184,15 +184,19 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         self.policy.version()
     }
 
-    fn choose(&mut self, obs: &Observation, mask: &WorkspaceMask) -> u16 {
+    /// The action to store and the pick to take for it: they differ where the episode
+    /// aims its picks ([`unload_sim::config::EpisodeConfig::aim`]).
+    fn choose(&mut self, obs: &Observation, mask: &WorkspaceMask) -> Reached {
         if self.progress.env_steps < self.settings.random_steps {
-            self.uniform.act(obs).flat() as u16
-        } else {
-            match &mut self.reach {
-                Some(reach) => self
-                    .policy
-                    .explore_reachable(obs, mask, &mut self.rng, reach),
-                None => self.policy.explore(&obs.rgb, mask, &mut self.rng),
+            return Reached::as_is(self.uniform.act(obs));
+        }
+        match &mut self.reach {
+            Some(reach) => self
+                .policy
+                .explore_reachable(obs, mask, &mut self.rng, reach),
+            None => {
+                let action = self.policy.explore(&obs.rgb, mask, &mut self.rng);
+                Reached::as_is(Action::from_flat(usize::from(action)))
             }
         }
     }

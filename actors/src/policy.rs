@@ -4,7 +4,7 @@
 use anyhow::{bail, ensure};
 use rand::Rng;
 use tch::{Device, Kind, Tensor};
-use unload_sim::env::ReachCheck;
+use unload_sim::env::{ReachCheck, Reached};
 use unload_sim::{Action, Observation};
 use unload_types::transition::{NUM_ACTIONS, OBS_BYTES};
 use unload_types::{Transition, WorkspaceMask};
@@ -276,24 +276,27 @@ impl ActorPolicy {
         check: &mut ReachCheck,
     ) -> u16 {
         let first = self.greedy_from(q, mask);
-        self.reachable_or(first, q, mask, observation, check)
+        let reached = self.reachable_or(first, q, mask, observation, check);
+        reached.taken.flat() as u16
     }
 
     /// [`Self::explore`] where the softmax sample is passed over for the best of Mask(q)
     /// that `check` finds the arm can reach, when the arm cannot reach it; the epsilon
     /// share stays uniform in W_I (unchecked: the replay still sees unreachable picks).
+    /// The choice (what the replay stores) and the pick taken for it (its aim, where the
+    /// episode has one: the aim is part of how a choice is carried out).
     pub fn explore_reachable<R: Rng + ?Sized>(
         &mut self,
         observation: &Observation,
         mask: &WorkspaceMask,
         rng: &mut R,
         check: &mut ReachCheck,
-    ) -> u16 {
+    ) -> Reached {
         match self.q_values(&observation.rgb) {
             Ok(q) => self.explore_reachable_from(&q, mask, observation, rng, check),
             Err(error) => {
                 self.error = Some(error);
-                self.uniform(mask, rng)
+                Reached::as_is(Action::from_flat(usize::from(self.uniform(mask, rng))))
             }
         }
     }
@@ -306,16 +309,16 @@ impl ActorPolicy {
         observation: &Observation,
         rng: &mut R,
         check: &mut ReachCheck,
-    ) -> u16 {
+    ) -> Reached {
         if rng.random::<f64>() < self.epsilon {
-            return self.uniform(mask, rng);
+            return Reached::as_is(Action::from_flat(usize::from(self.uniform(mask, rng))));
         }
         let sampled = self.sample_softmax(q, mask, rng);
         self.reachable_or(sampled, q, mask, observation, check)
     }
 
     /// `first` when `check` passes it, else the best of Mask(q) that it passes; `first`
-    /// when it passes none it tried.
+    /// when it passes none it tried; with the pick taken for it.
     fn reachable_or(
         &self,
         first: u16,
@@ -323,7 +326,7 @@ impl ActorPolicy {
         mask: &WorkspaceMask,
         observation: &Observation,
         check: &mut ReachCheck,
-    ) -> u16 {
+    ) -> Reached {
         let logits = self.masked(q, mask);
         let mut order: Vec<usize> = (0..logits.len())
             .filter(|&i| logits[i] > f32::NEG_INFINITY)
@@ -333,8 +336,8 @@ impl ActorPolicy {
             .chain(order)
             .map(Action::from_flat);
         check
-            .first_reachable(observation, candidates)
-            .map_or(first, |action| action.flat() as u16)
+            .first_reached(observation, candidates)
+            .unwrap_or(Reached::as_is(Action::from_flat(usize::from(first))))
     }
 
     /// Ape-X initial priority of a transition: the loss's priority with this policy's target

@@ -36,7 +36,7 @@ pub struct EnvSettings {
     pub reach_check: bool,
     /// Where on its face they aim each action
     /// ([`unload_sim::config::EpisodeConfig::aim`]; other than none needs `reach_check`).
-    #[serde(default)]
+    #[serde(default, alias = "seal_aim")]
     pub aim: PickAim,
     /// Whether the mask leaves out the faces of failed picks until one succeeds
     /// ([`unload_sim::config::EpisodeConfig::mask_failed`]).

@@ -431,6 +431,12 @@ mod tests {
             TrainConfig::from_toml(both).unwrap().env.aim,
             unload_sim::PickAim::Seal
         );
+        let earlier = "extends = \"mixed\"\n[env]\nseal_aim = true\n";
+        assert_eq!(
+            TrainConfig::from_toml(earlier).unwrap().env.aim,
+            unload_sim::PickAim::Seal,
+            "the seal_aim of earlier runs reads as the seal aim"
+        );
         let unknown = "extends = \"mixed\"\n[env]\naim = \"middle\"\n";
         let error = format!("{:#}", TrainConfig::from_toml(unknown).unwrap_err());
         assert!(error.contains("face_centre"), "{error}");

@@ -270,7 +270,15 @@ fn with_the_reach_check_greedy_and_exploring_pass_over_picks_the_arm_cannot_reac
         .collect();
     assert!(count(plain, refused) > samples * 3 / 4);
     let checked: Vec<u16> = (0..samples)
-        .map(|_| policy.explore_reachable_from(&q, &mask, &observation, &mut rng, &mut check))
+        .map(|_| {
+            let reached =
+                policy.explore_reachable_from(&q, &mask, &observation, &mut rng, &mut check);
+            assert_eq!(
+                reached.chosen, reached.taken,
+                "no aim: the choice is taken as it is"
+            );
+            reached.taken.flat() as u16
+        })
         .collect();
     assert!(
         count(checked.clone(), refused) <= 2,
@@ -281,6 +289,48 @@ fn with_the_reach_check_greedy_and_exploring_pass_over_picks_the_arm_cannot_reac
     q[passed] = 20.0;
     let taken = policy.greedy_reachable_from(&q, &mask, &observation, &mut check);
     assert_eq!(usize::from(taken), passed);
+}
+
+#[test]
+fn with_an_aim_exploring_stores_the_choice_and_takes_its_aim() {
+    use unload_sim::env::face_centre;
+    use unload_sim::{
+        Action, Approach, EnvConfig, PickAim, SceneFamily, UnloadEnv, seeds::held_out,
+    };
+    let config = small_config();
+    let learner = Learner::new(config.clone()).unwrap();
+    let policy = ActorPolicy::new(&config, &learner.policy_weights().unwrap()).unwrap();
+    let env_config = EnvConfig::default()
+        .with_scene(SceneFamily::MIXED)
+        .with_approaches(vec![Approach::Front])
+        .with_reach_check(true)
+        .with_aim(PickAim::FaceCentre);
+    let mut env = UnloadEnv::new(env_config).unwrap();
+    let observation = env.reset(held_out(SceneFamily::MIXED, 0));
+    let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
+    let mut check = env.reach_check();
+    let moved = (0..NUM_ACTIONS)
+        .filter(|&i| mask.contains(i))
+        .map(Action::from_flat)
+        .find(|&a| {
+            let aim = face_centre(&observation, a);
+            aim != a && check.reachable(&observation, aim)
+        })
+        .expect("a pixel off its face's centre, whose centre the arm reaches");
+    let mut q = vec![0.0f32; NUM_ACTIONS];
+    q[moved.flat()] = 10.0;
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let choices: Vec<_> = (0..100)
+        .map(|_| policy.explore_reachable_from(&q, &mask, &observation, &mut rng, &mut check))
+        .filter(|reached| reached.chosen == moved)
+        .collect();
+    assert!(
+        choices.len() > 75,
+        "{} of 100 chose the peak",
+        choices.len()
+    );
+    let aim = face_centre(&observation, moved);
+    assert!(choices.iter().all(|reached| reached.taken == aim));
 }
 
 #[test]

@@ -110,13 +110,14 @@ pub struct EpisodeConfig {
     #[serde(default)]
     pub reach_check: bool,
     /// With the reach check on, where on its face those policies aim each action before
-    /// checking it ([`PickAim`]).
-    #[serde(default)]
+    /// checking it ([`PickAim`]; `seal_aim = true` of earlier configs reads as `"seal"`).
+    #[serde(default, alias = "seal_aim")]
     pub aim: PickAim,
     /// Whether the observation's mask also leaves out the faces where picks failed since
-    /// the last successful one (each face as [`crate::env::faces`] finds it at the failed
-    /// pick's pixel, within [`crate::env::FAILED_RADIUS`] of it), so that no policy repeats a
-    /// failed pick on a scene that barely changed; never a mask left empty by it.
+    /// the last successful one (each face as [`crate::env::face_centre`] grows it from the
+    /// failed pick's pixel, within [`crate::env::FAILED_RADIUS`] of it, while those pixels
+    /// still see what they saw), so that no policy repeats a failed pick on a scene that
+    /// barely changed; never a mask left empty by it.
     #[serde(default)]
     pub mask_failed: bool,
 }

@@ -2,10 +2,10 @@
 //! One list, [`PickAim::ALL`], gives the config names, the help text and the errors.
 
 use anyhow::{Result, bail};
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
 /// How an action's pixel is moved on its face before the reach check takes it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Deserialize, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PickAim {
     /// The action's own pixel (the paper's).
@@ -44,6 +44,23 @@ impl PickAim {
     /// The names of every aim, comma-separated.
     pub fn names() -> String {
         Self::ALL.map(Self::name).join(", ")
+    }
+}
+
+impl<'de> Deserialize<'de> for PickAim {
+    /// A name of [`PickAim::ALL`]; or the boolean of the earlier key `seal_aim` (true: the
+    /// seal aim), so that the configs and checkpoints of earlier runs still load.
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Written {
+            Name(String),
+            SealAim(bool),
+        }
+        match Written::deserialize(deserializer)? {
+            Written::Name(name) => name.parse().map_err(serde::de::Error::custom),
+            Written::SealAim(on) => Ok(if on { Self::Seal } else { Self::None }),
+        }
     }
 }
 

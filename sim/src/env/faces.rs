@@ -166,6 +166,15 @@ pub(crate) fn aim_at_face(pixels: &[usize], rows_above: f32) -> Action {
 /// Rows and columns on each side of a failed pick's pixel that [`failed_pixels`] covers.
 pub const FAILED_RADIUS: usize = 4;
 
+/// A left-out pixel of a failed face comes back once its point moves further than this
+/// from the one it saw (m): the parcel behind it is another.
+const FAILED_MOVE: f32 = 0.03;
+
+/// Whether a pixel that saw `before` still sees it at `now` (within [`FAILED_MOVE`]).
+pub(crate) fn still_sees(before: [f32; 3], now: [f32; 3]) -> bool {
+    (0..3).map(|k| (before[k] - now[k]).powi(2)).sum::<f32>() <= FAILED_MOVE * FAILED_MOVE
+}
+
 /// The pixels of the face at `i` within [`FAILED_RADIUS`] rows and columns of it: what a
 /// failed pick there leaves out of the mask where `mask_failed` is on (a face can span
 /// flush cartons of one colour; the window keeps their neighbours in).

@@ -11,7 +11,7 @@ mod unload_env;
 mod workspace;
 
 pub use faces::{FAILED_RADIUS, face_centre};
-pub use reach_check::ReachCheck;
+pub use reach_check::{ReachCheck, Reached};
 pub use reachability::{Reach, ReachMap};
 pub use seal_aim::{AIM_RADIUS, SealAim};
 pub use types::{

@@ -10,8 +10,8 @@
 //! check: one episode in `unload eval` and `unload generalize`, one evaluation in the
 //! evaluator, the whole run in an actor.
 
-use super::unload_env::pick_axis;
 use super::faces::face_centre;
+use super::unload_env::pick_axis;
 use super::{Action, Observation, SealAim, Workspace};
 use crate::config::{Approach, EnvConfig};
 use crate::planner::Robot;
@@ -30,8 +30,8 @@ const MAX_VERDICTS: usize = 100_000;
 /// Most fresh plans [`ReachCheck::first_reachable`] makes for one decision (verdicts
 /// already kept are free): each refused one costs every seed's inverse kinematics. On
 /// held-out messy heaps 12 left a trained policy a third of its unreachable picks (every
-/// one tried refused), 48 as few as 200 (without the seal aim; with it, a candidate's aim
-/// and the candidate itself share the budget).
+/// one tried refused), 48 as few as 200 (without an aim; with one, a candidate's aim and
+/// the candidate itself share the budget).
 pub const MAX_PLANS: usize = 48;
 
 /// Checks actions against the arm's reach; built by [`super::UnloadEnv::reach_check`].
@@ -69,7 +69,8 @@ impl ReachCheck {
     }
 
     /// Whether the arm reaches the pick path of `action` in `observation`: false for a
-    /// pixel outside the image, a channel the episode lacks, a pixel outside W_I or
+    /// pixel outside the image, a channel the episode lacks, a pixel outside W_I (or the
+    /// observation's mask, which can leave out more) or
     /// seeing nothing, and the normal approach where the observation gives no normal.
     pub fn reachable(&mut self, observation: &Observation, action: Action) -> bool {
         if !action.is_valid() {
@@ -84,7 +85,7 @@ impl ReachCheck {
             return false;
         };
         let p = observation.point(action);
-        if !self.workspace.contains(p) {
+        if !self.workspace.contains(p) || !observation.workspace_mask[action.index()] {
             return false;
         }
         let Some(axis) = pick_axis(&self.config, self.viewer, observation, action, approach) else {
@@ -113,14 +114,25 @@ impl ReachCheck {
         verdict
     }
 
-    /// The first of `candidates` (best first) the arm reaches, trying at most
-    /// [`MAX_PLANS`] fresh plans; None when none of those tried is reachable. With an
-    /// aim on, each candidate is tried at its aim ([`Self::aim`]) first.
+    /// The pick taken for the first of `candidates` (best first) the arm reaches
+    /// ([`Self::first_reached`]).
     pub fn first_reachable(
         &mut self,
         observation: &Observation,
         candidates: impl IntoIterator<Item = Action>,
     ) -> Option<Action> {
+        self.first_reached(observation, candidates)
+            .map(|reached| reached.taken)
+    }
+
+    /// The first of `candidates` (best first) the arm reaches and the pick taken for it,
+    /// trying at most [`MAX_PLANS`] fresh plans; None when none of those tried is
+    /// reachable. With an aim on, each candidate is tried at its aim ([`Self::aim`]) first.
+    pub fn first_reached(
+        &mut self,
+        observation: &Observation,
+        candidates: impl IntoIterator<Item = Action>,
+    ) -> Option<Reached> {
         let budget = self.plans + MAX_PLANS;
         for action in candidates {
             let aimed = self.aim(observation, action);
@@ -130,7 +142,10 @@ impl ReachCheck {
                     return None;
                 }
                 if self.reachable(observation, tried) {
-                    return Some(tried);
+                    return Some(Reached {
+                        chosen: action,
+                        taken: tried,
+                    });
                 }
             }
         }
@@ -143,6 +158,26 @@ impl ReachCheck {
             None => action,
             Some(Aim::Seal(seal)) => seal.aim(observation, action),
             Some(Aim::FaceCentre) => face_centre(observation, action),
+        }
+    }
+}
+
+/// A candidate the arm reaches and the pick taken for it ([`ReachCheck::first_reached`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Reached {
+    /// The candidate as given: the policy's choice, what the replay stores.
+    pub chosen: Action,
+    /// The pick taken for it: its aim, or the candidate itself where the aim is out of
+    /// reach or the episode has none.
+    pub taken: Action,
+}
+
+impl Reached {
+    /// A choice taken as it is.
+    pub fn as_is(action: Action) -> Self {
+        Self {
+            chosen: action,
+            taken: action,
         }
     }
 }

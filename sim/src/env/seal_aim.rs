@@ -148,6 +148,7 @@ impl SealAim {
             for j in neighbours(i) {
                 let a = Action::at(usize::from(action.channel), j);
                 if seen.contains(&j)
+                    || !observation.workspace_mask[j]
                     || !inside(usize::from(a.u), u0)
                     || !inside(usize::from(a.v), v0)
                     || !same_face(a)

@@ -3,8 +3,8 @@
 use super::faces;
 use super::reach_check::Aim;
 use super::{
-    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, ReachCheck, SealAim, StepInfo, StepResult,
-    StepTimings, Workspace,
+    Action, EpisodeSummary, NUM_ACTIONS, OBS_SIDE, Observation, ReachCheck, SealAim, StepInfo,
+    StepResult, StepTimings, Workspace,
 };
 use crate::camera::{Camera, Frame, SceneBox};
 use crate::config::{Approach, EnvConfig, PickAim};
@@ -40,9 +40,9 @@ pub struct UnloadEnv {
     /// The last step's approach, where its tool pressed on a parcel and the cups that
     /// sealed.
     contact: Option<(Approach, Contact)>,
-    /// Per pixel, whether it lies on a face where a pick failed since the last success
-    /// ([`crate::config::EpisodeConfig::mask_failed`]).
-    failed: Vec<bool>,
+    /// Per pixel on a face where a pick failed since the last success, the point it saw
+    /// then ([`crate::config::EpisodeConfig::mask_failed`]).
+    failed: Vec<Option<[f32; 3]>>,
 }
 
 impl UnloadEnv {
@@ -63,7 +63,7 @@ impl UnloadEnv {
             summary: EpisodeSummary::default(),
             timings: StepTimings::default(),
             contact: None,
-            failed: vec![false; NUM_ACTIONS],
+            failed: vec![None; NUM_ACTIONS],
         })
     }
 
@@ -78,7 +78,7 @@ impl UnloadEnv {
     pub fn reset(&mut self, seed: u64) -> Observation {
         self.robot.reset();
         self.contact = None;
-        self.failed.fill(false);
+        self.failed.fill(None);
         let start = Instant::now();
         let mut best: Option<(PhysicsScene, SceneLayout, usize, f32)> = None;
         let mut retries = 0;
@@ -161,8 +161,6 @@ impl UnloadEnv {
         };
         let pick_point = observation.point(action);
         let in_workspace = self.workspace.contains(pick_point);
-        let face = (self.config.episode.mask_failed && in_workspace)
-            .then(|| faces::failed_pixels(observation, action.index()));
         let before: Vec<(u32, Vector)> = scene
             .parcels()
             .iter()
@@ -221,12 +219,6 @@ impl UnloadEnv {
         self.timings.ik += ik;
         self.timings.physics += start.elapsed().saturating_sub(ik);
         let success = placed.is_some();
-        if success {
-            self.failed.fill(false);
-        }
-        for i in face.into_iter().flatten().filter(|_| !success) {
-            self.failed[i] = true;
-        }
         let removed = before.len() - scene.parcels().len();
         let remaining = scene.parcels().len();
         let z_parcel = before
@@ -271,6 +263,7 @@ impl UnloadEnv {
         s.pick_rate = s.picks as f32 / parcels;
         s.out_of_workspace_rate = s.out_of_workspace as f32 / parcels;
         self.timings.decisions += 1;
+        self.remember_failure(action, success, in_workspace);
         let observation = self.render();
         Ok(StepResult {
             observation,
@@ -370,6 +363,23 @@ impl UnloadEnv {
     }
 
     /// Renders the observation of the current scene and keeps it for the next step.
+    /// Forgets the failed faces after a success; with `mask_failed` on, remembers the face
+    /// of a pick tried in W_I that failed (from the observation it was chosen in).
+    fn remember_failure(&mut self, action: Action, success: bool, tried: bool) {
+        if success {
+            self.failed.fill(None);
+            return;
+        }
+        let Some(observation) = self.observation.as_ref() else {
+            return;
+        };
+        if self.config.episode.mask_failed && tried {
+            for i in faces::failed_pixels(observation, action.index()) {
+                self.failed[i] = Some(faces::point(observation, i));
+            }
+        }
+    }
+
     fn render(&mut self) -> Observation {
         let start = Instant::now();
         let boxes: Vec<SceneBox> = self
@@ -380,8 +390,12 @@ impl UnloadEnv {
         let frame = self.camera.render_observation(&boxes);
         let workspace = self.workspace;
         let mut observation = Observation::from_frame(&frame, |p| workspace.contains(p));
-        let kept: Vec<bool> = (observation.workspace_mask.iter().zip(&self.failed))
-            .map(|(&inside, &failed)| inside && !failed)
+        let kept: Vec<bool> = (0..NUM_ACTIONS)
+            .map(|i| {
+                let now = faces::point(&observation, i);
+                observation.workspace_mask[i]
+                    && !self.failed[i].is_some_and(|then| faces::still_sees(then, now))
+            })
             .collect();
         if kept.contains(&true) {
             observation.workspace_mask = kept;

@@ -3,7 +3,7 @@
 //! segmentation, no ground truth), picked with the approach that fits the face.
 //!
 //! How it works:
-//! 1. The faces the observation shows, as [`crate::env::faces`] finds them: pixels of
+//! 1. The faces the observation shows (`crate::env::faces`): pixels of
 //!    W_I grown by the way the surface looks (front, top, tilted) until a step in depth
 //!    or in colour, of at least its fewest pixels.
 //! 2. A face is picked with the approach that fits it, where the episode has it: a front
