@@ -186,7 +186,7 @@ impl Reached {
 #[derive(Debug, Clone)]
 pub(super) enum Aim {
     /// [`SealAim::aim`].
-    Seal(SealAim),
+    Seal(Box<SealAim>),
     /// [`face_centre`].
     FaceCentre,
 }

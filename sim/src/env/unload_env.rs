@@ -316,7 +316,7 @@ impl UnloadEnv {
             self.robot.clone(),
             match self.config.episode.aim {
                 PickAim::None => None,
-                PickAim::Seal => Some(Aim::Seal(self.seal_aim())),
+                PickAim::Seal => Some(Aim::Seal(Box::new(self.seal_aim()))),
                 PickAim::FaceCentre => Some(Aim::FaceCentre),
             },
         )
