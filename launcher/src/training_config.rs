@@ -443,7 +443,9 @@ mod tests {
     }
 
     #[test]
-    fn scene_presets_extend_quick_with_their_scene_the_approaches_and_the_reach_check() {
+    fn scene_presets_extend_quick_with_their_scene_the_approaches_the_reach_check_and_messy_its_aim()
+     {
+        use unload_sim::PickAim;
         let quick = TrainConfig::preset("quick").unwrap();
         for (name, scene) in [
             ("mixed", SceneFamily::MIXED),
@@ -455,10 +457,20 @@ mod tests {
             assert_eq!(preset.env.approaches, unload_sim::Approach::ALL.to_vec());
             assert_eq!(preset.learner.network.q_maps, 3);
             assert!(preset.env.reach_check, "{name}");
+            let messy = name == "messy";
+            assert_eq!(preset.env.mask_failed, messy, "{name}");
+            let aim = if messy {
+                PickAim::FaceCentre
+            } else {
+                PickAim::None
+            };
+            assert_eq!(preset.env.aim, aim, "{name}");
             let mut back = preset.clone();
             back.env.scene = quick.env.scene;
             back.env.approaches = quick.env.approaches.clone();
             back.env.reach_check = quick.env.reach_check;
+            back.env.aim = quick.env.aim;
+            back.env.mask_failed = quick.env.mask_failed;
             back.learner.network.q_maps = quick.learner.network.q_maps;
             assert_eq!(back.to_toml().unwrap(), quick.to_toml().unwrap(), "{name}");
         }
