@@ -390,15 +390,17 @@ impl UnloadEnv {
         let frame = self.camera.render_observation(&boxes);
         let workspace = self.workspace;
         let mut observation = Observation::from_frame(&frame, |p| workspace.contains(p));
-        let kept: Vec<bool> = (0..NUM_ACTIONS)
-            .map(|i| {
-                let now = faces::point(&observation, i);
-                observation.workspace_mask[i]
-                    && !self.failed[i].is_some_and(|then| faces::still_sees(then, now))
-            })
-            .collect();
-        if kept.contains(&true) {
-            observation.workspace_mask = kept;
+        if self.failed.iter().any(Option::is_some) {
+            let kept: Vec<bool> = (0..NUM_ACTIONS)
+                .map(|i| {
+                    let now = faces::point(&observation, i);
+                    observation.workspace_mask[i]
+                        && !self.failed[i].is_some_and(|then| faces::still_sees(then, now))
+                })
+                .collect();
+            if kept.contains(&true) {
+                observation.workspace_mask = kept;
+            }
         }
         self.timings.render += start.elapsed();
         self.frame = Some(frame);
