@@ -10,7 +10,9 @@ use std::time::Duration;
 use unload_launcher::supervisor::RoleKind;
 use unload_launcher::training_config::TrainConfig;
 use unload_launcher::zenoh_link::CertRole;
-use unload_remote::wire::{ActorMessage, Chunk, Hello, Refusal, WeightsRequest, run_fingerprint};
+use unload_remote::wire::{
+    ActorMessage, Chunk, Hello, Refusal, WIRE_VERSION, WeightsRequest, run_fingerprint,
+};
 use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};
 
 mod common;
@@ -151,7 +153,7 @@ fn hostile_peers_are_refused_counted_and_the_head_runs_on() {
     assert_eq!(answer, Err(Some(Refusal::ConfigMismatch)));
     // Another build's wire version (bytes 4..6 of the header).
     let mut other_build = hello_bytes(fingerprint, &hello(1));
-    other_build[4..6].copy_from_slice(&2u16.to_le_bytes());
+    other_build[4..6].copy_from_slice(&(WIRE_VERSION + 1).to_le_bytes());
     assert_eq!(
         peer.ask(HELLO, other_build),
         Err(Some(Refusal::VersionMismatch))

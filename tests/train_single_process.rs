@@ -17,7 +17,7 @@ mod common;
 /// as long together as one after the other: the tests run one at a time.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Picks of the random-in-W_I policy on seeds the run never saw: (pixel-major RGB,
+/// Picks of the random-in-W_I policy on seeds the run never saw: (the frame,
 /// action index, whether the pick succeeded).
 fn probe_picks(seeds: std::ops::Range<u64>, per_episode: usize) -> Vec<(Vec<u8>, usize, bool)> {
     let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
@@ -28,7 +28,11 @@ fn probe_picks(seeds: std::ops::Range<u64>, per_episode: usize) -> Vec<(Vec<u8>,
         for _ in 0..per_episode {
             let action = policy.act(&observation);
             let step = env.step(action).unwrap();
-            picks.push((observation.rgb, action.index(), step.info.success));
+            picks.push((
+                observation.frame().unwrap().to_vec(),
+                action.index(),
+                step.info.success,
+            ));
             observation = step.observation;
             if step.done {
                 break;
@@ -41,8 +45,8 @@ fn probe_picks(seeds: std::ops::Range<u64>, per_episode: usize) -> Vec<(Vec<u8>,
 /// The probability that the learner's Q (min over critics) of a random successful
 /// probe pick exceeds that of a random failed one (ROC AUC; 0.5 = no signal).
 fn success_auc(learner: &Learner, probes: &[(Vec<u8>, usize, bool)]) -> f64 {
-    let rgb: Vec<u8> = probes.iter().flat_map(|(rgb, _, _)| rgb.clone()).collect();
-    let maps = learner.online_q(&rgb, probes.len()).unwrap();
+    let frames: Vec<u8> = probes.iter().flat_map(|(f, _, _)| f.clone()).collect();
+    let maps = learner.online_q(&frames, probes.len()).unwrap();
     let q: Vec<f32> = probes
         .iter()
         .enumerate()

@@ -123,17 +123,19 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         self.window = NStepWindow::new(self.settings.n_step, self.settings.gamma);
         // A scene with no parcel left in W_I after settling is over before it starts.
         let empty = self.env.is_done();
+        let mut frame = obs.frame()?;
         for step in (0u16..).take_while(|_| !empty) {
             self.refresh_weights();
             let mask = WorkspaceMask::from_bools(&obs.workspace_mask);
-            let choice = self.choose(&obs, &mask);
+            let choice = self.choose(&obs, &frame, &mask);
             let result = self
                 .env
                 .step(choice.taken)
                 .context("simulator step failed")?;
+            let next_frame = result.observation.frame()?;
             let transition = Transition {
-                obs: rgb_array(&obs)?,
-                next_obs: rgb_array(&result.observation)?,
+                obs: frame,
+                next_obs: next_frame,
                 next_mask: WorkspaceMask::from_bools(&result.observation.workspace_mask),
                 reward: result.reward,
                 discount: if result.done { 0.0 } else { 1.0 },
@@ -167,6 +169,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
                 break;
             }
             obs = result.observation;
+            frame = next_frame;
         }
         self.progress.episodes += 1;
         let summary = self.env.summary().clone();
@@ -186,7 +189,12 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
 
     /// The action to store and the pick to take for it: they differ where the episode
     /// aims its picks ([`unload_sim::config::EpisodeConfig::aim`]).
-    fn choose(&mut self, obs: &Observation, mask: &WorkspaceMask) -> Reached {
+    fn choose(
+        &mut self,
+        obs: &Observation,
+        frame: &[u8; OBS_BYTES],
+        mask: &WorkspaceMask,
+    ) -> Reached {
         if self.progress.env_steps < self.settings.random_steps {
             return Reached::as_is(self.uniform.act(obs));
         }
@@ -195,7 +203,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
                 .policy
                 .explore_reachable(obs, mask, &mut self.rng, reach),
             None => {
-                let action = self.policy.explore(&obs.rgb, mask, &mut self.rng);
+                let action = self.policy.explore(frame, mask, &mut self.rng);
                 Reached::as_is(Action::from_flat(usize::from(action)))
             }
         }
@@ -227,13 +235,4 @@ pub fn episode_seed(seed: u64, actor: u32, episode: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     unload_sim::seeds::training(z ^ (z >> 31))
-}
-
-fn rgb_array(obs: &Observation) -> anyhow::Result<[u8; OBS_BYTES]> {
-    obs.rgb.as_slice().try_into().map_err(|_| {
-        anyhow::anyhow!(
-            "observation has {} bytes, expected {OBS_BYTES}",
-            obs.rgb.len()
-        )
-    })
 }

@@ -45,7 +45,7 @@ impl<'a> GreedyPolicy<'a> {
 impl Policy for GreedyPolicy<'_> {
     fn act(&mut self, observation: &Observation) -> Action {
         let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
-        Action::from_flat(usize::from(self.policy.greedy(&observation.rgb, &mask)))
+        Action::from_flat(usize::from(self.policy.greedy_observed(observation, &mask)))
     }
 
     fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
@@ -83,8 +83,8 @@ struct Compare<'a> {
 impl Policy for Compare<'_> {
     fn act(&mut self, observation: &Observation) -> Action {
         let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
-        let picked = self.acting.greedy(&observation.rgb, &mask);
-        let theirs = self.other.greedy(&observation.rgb, &mask);
+        let picked = self.acting.greedy_observed(observation, &mask);
+        let theirs = self.other.greedy_observed(observation, &mask);
         let a = &mut self.agreement;
         a.decisions += 1;
         if picked == theirs {

@@ -109,11 +109,7 @@ impl ActorPolicy {
         let ours = self.arch.config();
         ensure!(
             theirs == ours,
-            "policy weights are for K = {}, width divisor {}; this policy has K = {}, width divisor {}",
-            theirs.critics,
-            theirs.width_divisor,
-            ours.critics,
-            ours.width_divisor
+            "policy weights are for a network with {theirs}; this policy has {ours}"
         );
         Ok(())
     }
@@ -134,28 +130,28 @@ impl ActorPolicy {
         self.version
     }
 
-    /// min_k Qbar_k(s, a) for all 4096 pixel actions of one HWC RGB image (no Mask).
-    pub fn q_values(&mut self, rgb: &[u8]) -> anyhow::Result<Vec<f32>> {
-        if let Some((_, q)) = self.cache.iter().find(|(image, _)| **image == *rgb) {
+    /// min_k Qbar_k(s, a) for every action of one HWC frame (no Mask).
+    pub fn q_values(&mut self, frame: &[u8]) -> anyhow::Result<Vec<f32>> {
+        if let Some((_, q)) = self.cache.iter().find(|(image, _)| **image == *frame) {
             return Ok(q.clone());
         }
-        if rgb.len() != OBS_BYTES {
+        if frame.len() != OBS_BYTES {
             bail!(
-                "policy needs one 64x64 RGB image ({OBS_BYTES} bytes), got {} bytes",
-                rgb.len()
+                "policy needs one 64x64 frame ({OBS_BYTES} bytes), got {} bytes",
+                frame.len()
             );
         }
         let q = {
             let _guard = tch::no_grad_guard();
             let maps = self
                 .arch
-                .forward(&self.params, &self.runtime.images(rgb, 1)?)?;
+                .forward(&self.params, &self.arch.input(&self.runtime, frame, 1)?)?;
             to_vec(&losses::min_over_critics(&maps)?.f_view([-1])?)?
         };
         if self.cache.len() == self.cache_states {
             self.cache.remove(0);
         }
-        self.cache.push((rgb.into(), q.clone()));
+        self.cache.push((frame.into(), q.clone()));
         Ok(q)
     }
 
@@ -174,14 +170,14 @@ impl ActorPolicy {
         self.error.take()
     }
 
-    /// The exploration policy on an image: see [`ActorPolicy::explore_from`].
+    /// The exploration policy on a frame: see [`ActorPolicy::explore_from`].
     pub fn explore<R: Rng + ?Sized>(
         &mut self,
-        rgb: &[u8],
+        frame: &[u8],
         mask: &WorkspaceMask,
         rng: &mut R,
     ) -> u16 {
-        match self.q_values(rgb) {
+        match self.q_values(frame) {
             Ok(q) => self.explore_from(&q, mask, rng),
             Err(error) => {
                 self.error = Some(error);
@@ -233,15 +229,31 @@ impl ActorPolicy {
             .unwrap_or(0) as u16
     }
 
-    /// argmax Mask(min_k Qbar_k(s, .)) on an image (evaluation).
-    pub fn greedy(&mut self, rgb: &[u8], mask: &WorkspaceMask) -> u16 {
-        match self.q_values(rgb) {
+    /// argmax Mask(min_k Qbar_k(s, .)) on a frame (evaluation).
+    pub fn greedy(&mut self, frame: &[u8], mask: &WorkspaceMask) -> u16 {
+        let q = self.q_values(frame);
+        self.greedy_or_keep_error(q, mask)
+    }
+
+    /// [`Self::greedy`] on `observation`'s frame.
+    pub fn greedy_observed(&mut self, observation: &Observation, mask: &WorkspaceMask) -> u16 {
+        let q = self.observed_q(observation);
+        self.greedy_or_keep_error(q, mask)
+    }
+
+    fn greedy_or_keep_error(&mut self, q: anyhow::Result<Vec<f32>>, mask: &WorkspaceMask) -> u16 {
+        match q {
             Ok(q) => self.greedy_from(&q, mask),
             Err(error) => {
                 self.error = Some(error);
                 self.greedy_from(&vec![0.0; self.actions()], mask)
             }
         }
+    }
+
+    /// [`Self::q_values`] of `observation`'s frame.
+    fn observed_q(&mut self, observation: &Observation) -> anyhow::Result<Vec<f32>> {
+        self.q_values(&observation.frame()?)
     }
 
     /// argmax of Mask(q) (of q when the mask is off).
@@ -257,7 +269,7 @@ impl ActorPolicy {
         mask: &WorkspaceMask,
         check: &mut ReachCheck,
     ) -> u16 {
-        match self.q_values(&observation.rgb) {
+        match self.observed_q(observation) {
             Ok(q) => self.greedy_reachable_from(&q, mask, observation, check),
             Err(error) => {
                 self.error = Some(error);
@@ -292,7 +304,7 @@ impl ActorPolicy {
         rng: &mut R,
         check: &mut ReachCheck,
     ) -> Reached {
-        match self.q_values(&observation.rgb) {
+        match self.observed_q(observation) {
             Ok(q) => self.explore_reachable_from(&q, mask, observation, rng, check),
             Err(error) => {
                 self.error = Some(error);

@@ -1,9 +1,8 @@
 //! Transitions for benchmarks, tests and fuzz seeds: real ones (random picks in W_I on
 //! the paper wall) and synthetic ones whose bytes say where they came from.
 
-use anyhow::Context;
 use unload_replay::{OBS_BYTES, Transition, WorkspaceMask};
-use unload_sim::{EnvConfig, Observation, PolicyKind, UnloadEnv};
+use unload_sim::{EnvConfig, PolicyKind, UnloadEnv};
 
 /// The transitions of `episodes` random-in-W_I episodes (seeds 0, 1, ...), as actor 0 of
 /// weights version 0 with priority 1 would send them.
@@ -11,9 +10,6 @@ pub fn random_safe(episodes: u64) -> anyhow::Result<Vec<Transition>> {
     let config = EnvConfig::default();
     let mut env = UnloadEnv::new(config.clone())?;
     let mut policy = PolicyKind::RANDOM_SAFE.build(0, &config.episode);
-    let frame = |o: &Observation| -> anyhow::Result<[u8; OBS_BYTES]> {
-        o.rgb.as_slice().try_into().context("observation size")
-    };
     let mut out = Vec::new();
     for episode in 0..episodes {
         let mut obs = env.reset(episode);
@@ -21,8 +17,8 @@ pub fn random_safe(episodes: u64) -> anyhow::Result<Vec<Transition>> {
             let action = policy.act(&obs);
             let result = env.step(action)?;
             out.push(Transition {
-                obs: frame(&obs)?,
-                next_obs: frame(&result.observation)?,
+                obs: obs.frame()?,
+                next_obs: result.observation.frame()?,
                 next_mask: WorkspaceMask::from_bools(&result.observation.workspace_mask),
                 reward: result.reward,
                 discount: if result.done { 0.0 } else { 1.0 },

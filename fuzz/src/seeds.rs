@@ -114,6 +114,9 @@ pub fn write_all(corpus: &Path) -> anyhow::Result<()> {
     let presets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/train");
     for entry in std::fs::read_dir(&presets)? {
         let path = entry?.path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
         let name = path
             .file_stem()
             .context("a preset file name")?

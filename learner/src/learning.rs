@@ -231,10 +231,10 @@ impl Learner {
         Ok((t, y, q))
     }
 
-    /// The K online Q maps of `n` HWC images, fp32 on the CPU, `[n, 4096]` each.
+    /// The K online Q maps of `n` HWC frames, fp32 on the CPU, `[n, 4096]` each.
     pub fn online_q(&self, obs: &[u8], n: usize) -> anyhow::Result<Vec<Tensor>> {
         let _guard = tch::no_grad_guard();
-        let maps = self.maps(&self.online, &self.runtime.images(obs, n)?)?;
+        let maps = self.maps(&self.online, &self.arch.input(&self.runtime, obs, n)?)?;
         maps.iter()
             .map(|m| Ok(m.f_to_device(tch::Device::Cpu)?))
             .collect()
@@ -320,10 +320,13 @@ impl Learner {
             None
         };
         Ok(BatchTensors {
-            obs: self.runtime.images(&batch.obs, n).context("batch obs")?,
+            obs: self
+                .arch
+                .input(&self.runtime, &batch.obs, n)
+                .context("batch obs")?,
             next_obs: self
-                .runtime
-                .images(&batch.next_obs, n)
+                .arch
+                .input(&self.runtime, &batch.next_obs, n)
                 .context("batch next_obs")?,
             actions: Tensor::f_from_slice(&actions)?.f_to_device(device)?,
             rewards: floats(&batch.rewards)?,

@@ -6,7 +6,7 @@
 
 use rand::Rng;
 use unload_networks::config::MAX_SHIFT;
-use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES, OBS_SIDE};
+use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES, OBS_CHANNELS, OBS_SIDE};
 use unload_types::{Batch, mask_bit};
 
 /// `batch` with each image of s and s' moved by a uniform draw in -pad..=pad along each
@@ -70,8 +70,9 @@ fn source(u: usize, v: usize, du: i64, dv: i64) -> usize {
 fn shift_image(from: &[u8], to: &mut [u8], du: i64, dv: i64) {
     for v in 0..OBS_SIDE {
         for u in 0..OBS_SIDE {
-            let (s, d) = (3 * source(u, v, du, dv), 3 * (v * OBS_SIDE + u));
-            to[d..d + 3].copy_from_slice(&from[s..s + 3]);
+            let c = OBS_CHANNELS;
+            let (s, d) = (c * source(u, v, du, dv), c * (v * OBS_SIDE + u));
+            to[d..d + c].copy_from_slice(&from[s..s + c]);
         }
     }
 }
@@ -115,9 +116,9 @@ mod tests {
         }
     }
 
-    fn rgb(images: &[u8], item: usize, pixel: usize) -> &[u8] {
-        let at = item * OBS_BYTES + 3 * pixel;
-        &images[at..at + 3]
+    fn pixel_bytes(images: &[u8], item: usize, pixel: usize) -> &[u8] {
+        let at = item * OBS_BYTES + OBS_CHANNELS * pixel;
+        &images[at..at + OBS_CHANNELS]
     }
 
     #[test]
@@ -139,14 +140,18 @@ mod tests {
             );
             assert!(du.abs() <= 4 && dv.abs() <= 4, "moved by ({du}, {dv})");
             moved += usize::from(pa != pb);
-            assert_eq!(rgb(&after.obs, item, pb), rgb(&before.obs, item, pa));
+            assert_eq!(
+                pixel_bytes(&after.obs, item, pb),
+                pixel_bytes(&before.obs, item, pa)
+            );
             // s' moved by its own draw: find it from the image, then check the mask.
             let found = (-4i64..=4)
                 .flat_map(|u| (-4i64..=4).map(move |v| (u, v)))
                 .filter(|&(du, dv)| {
                     (0..NUM_ACTIONS).step_by(37).all(|p| {
                         let s = source(p % OBS_SIDE, p / OBS_SIDE, du, dv);
-                        rgb(&after.next_obs, item, p) == rgb(&before.next_obs, item, s)
+                        pixel_bytes(&after.next_obs, item, p)
+                            == pixel_bytes(&before.next_obs, item, s)
                     })
                 })
                 .collect::<Vec<_>>();

@@ -11,7 +11,7 @@ use unload_networks::{
     Architecture, EncodedWeights, LearnerConfig, NetworkConfig, PolicyWeights, Precision,
     checkpoint_exists, load_policy_weights, read_meta,
 };
-use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES};
+use unload_types::transition::{MASK_WORDS, NUM_ACTIONS, OBS_BYTES, OBS_CHANNELS};
 use unload_types::{Batch, Transition, WorkspaceMask};
 
 /// The quick preset's learner on width / 16, batch 4, fp32 (`networks/tests/small_learner.toml`).
@@ -121,6 +121,7 @@ fn parameter_count_matches_the_architecture() {
             critics: 2,
             width_divisor,
             q_maps: 1,
+            height_input: false,
         })
         .param_count()
     };
@@ -895,4 +896,32 @@ fn the_random_shift_changes_what_an_update_sees_and_repeats_with_the_seed() {
         first.loss, plain.loss,
         "the shift changed nothing the loss sees"
     );
+}
+
+#[test]
+fn only_a_height_input_network_reads_the_height_channel() {
+    let mut frame = random_images(&mut ChaCha8Rng::seed_from_u64(9), 1);
+    let mut taller = frame.clone();
+    for pixel in taller.chunks_exact_mut(OBS_CHANNELS) {
+        pixel[3] = pixel[3].wrapping_add(50);
+    }
+    for height_input in [false, true] {
+        let mut config = small_config();
+        config.network.height_input = height_input;
+        let learner = Learner::new(config.clone()).unwrap();
+        let weights =
+            PolicyWeights::from_bytes(&learner.policy_weights().unwrap().to_bytes()).unwrap();
+        assert_eq!(weights.network.height_input, height_input);
+        let mut policy = ActorPolicy::new(&config, &weights).unwrap();
+        let (q, q_taller) = (
+            policy.q_values(&frame).unwrap(),
+            policy.q_values(&taller).unwrap(),
+        );
+        assert_eq!(q != q_taller, height_input, "height_input = {height_input}");
+        let online = |f: &[u8]| values(&learner.online_q(f, 1).unwrap()[0]);
+        assert_eq!(online(&frame) != online(&taller), height_input);
+        // The colour is read either way.
+        frame[0] = frame[0].wrapping_add(128);
+        assert_ne!(policy.q_values(&frame).unwrap(), q);
+    }
 }

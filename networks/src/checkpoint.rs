@@ -136,13 +136,10 @@ pub fn load(dir: &Path, network: NetworkConfig) -> anyhow::Result<(CheckpointMet
     let (found, meta) = open(dir)?;
     ensure!(
         meta.config.network == network,
-        "checkpoint {} holds a network with K = {}, width divisor {}, but the config asks for \
-         K = {}, width divisor {}: resume with the run's own config",
+        "checkpoint {} holds a network with {}, but the config asks for {network}: resume \
+         with the run's own config",
         found.display(),
-        meta.config.network.critics,
-        meta.config.network.width_divisor,
-        network.critics,
-        network.width_divisor
+        meta.config.network,
     );
     let arch = Architecture::new(network);
     let [online, target, m, v] = PARTS.map(|part| read_part(&found, &meta, part, &arch));

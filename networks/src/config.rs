@@ -40,6 +40,10 @@ pub struct NetworkConfig {
     /// most [`MAX_CHANNELS`]): action = map * 4096 + pixel.
     #[serde(default = "one_map")]
     pub q_maps: usize,
+    /// Whether the network also reads each pixel's height, the frame's fourth channel
+    /// (4 input channels); false = the paper's RGB.
+    #[serde(default)]
+    pub height_input: bool,
 }
 
 /// The paper's one Q map.
@@ -170,6 +174,11 @@ impl LearnerConfig {
 pub const MAX_CRITICS: usize = 16;
 
 impl NetworkConfig {
+    /// Channels of the network's input: RGB, and the height where it reads it.
+    pub fn input_channels(&self) -> usize {
+        if self.height_input { 4 } else { 3 }
+    }
+
     /// Checks K and the width divisor.
     pub fn validate(&self) -> anyhow::Result<()> {
         if !(1..=MAX_CRITICS).contains(&self.critics) {
@@ -191,5 +200,22 @@ impl NetworkConfig {
             );
         }
         Ok(())
+    }
+}
+
+impl std::fmt::Display for NetworkConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "K = {}, width divisor {}, {} Q map(s), {} input",
+            self.critics,
+            self.width_divisor,
+            self.q_maps,
+            if self.height_input {
+                "RGB + height"
+            } else {
+                "RGB"
+            }
+        )
     }
 }

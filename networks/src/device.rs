@@ -6,6 +6,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::config::{DeviceChoice, LearnerConfig, Precision};
 use crate::networks::SIDE;
+use unload_types::{OBS_BYTES, OBS_CHANNELS};
 
 /// Resolved execution settings shared by the learner and the policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -109,20 +110,23 @@ impl Runtime {
         layout.strides(size)
     }
 
-    /// Observations (`n` HWC u8 images, 64x64x3) as the network input
-    /// `[n, 3, 64, 64]`: x/255 - 0.5 in fp32, then cast to the compute kind.
-    pub fn images(&self, obs: &[u8], n: usize) -> anyhow::Result<Tensor> {
-        let expected = n * (SIDE * SIDE * 3) as usize;
-        if obs.len() != expected {
+    /// `n` HWC u8 frames ([`OBS_BYTES`] each) as a network input `[n, channels, 64, 64]`
+    /// of their first `channels` channels: x/255 - 0.5 in fp32, then cast to the compute
+    /// kind.
+    pub fn images(&self, frames: &[u8], n: usize, channels: usize) -> anyhow::Result<Tensor> {
+        let expected = n * OBS_BYTES;
+        if frames.len() != expected {
             bail!(
-                "expected {n} RGB 64x64 images ({expected} bytes), got {} bytes",
-                obs.len()
+                "expected {n} 64x64 frames ({expected} bytes), got {} bytes",
+                frames.len()
             );
         }
-        let hwc = Tensor::f_from_slice(obs)?
-            .f_view([n as i64, SIDE, SIDE, 3])?
+        let hwc = Tensor::f_from_slice(frames)?
+            .f_view([n as i64, SIDE, SIDE, OBS_CHANNELS as i64])?
+            .f_narrow(3, 0, channels.min(OBS_CHANNELS) as i64)?
             .f_to_device(self.device)?
-            .f_to_kind(Kind::Float)?;
+            .f_to_kind(Kind::Float)?
+            .f_contiguous()?;
         let scaled = (hwc / 255.0 - 0.5).f_to_kind(self.compute)?;
         // HWC data permuted to NCHW is already channels-last.
         let nchw = scaled.f_permute([0, 3, 1, 2])?;

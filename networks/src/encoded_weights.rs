@@ -71,6 +71,7 @@ impl<'a> EncodedWeights<'a> {
             critics: r.u64()? as usize,
             width_divisor: r.u64()? as usize,
             q_maps: 1,
+            height_input: false,
         };
         network.validate()?;
         let count = r.u64()? as usize;
@@ -101,8 +102,10 @@ impl<'a> EncodedWeights<'a> {
             });
         }
         r.finish()?;
-        // The format predates the Q maps: their number is the last tensor's (the output
-        // bias) length; the layout check below holds it to the whole network.
+        // The format predates the Q maps and the height input: their number is the last
+        // tensor's (the output bias) length, and the height is read where the first (the
+        // stem's weight) takes 4 input channels; the layout check below holds both to
+        // the whole network.
         if let Some(maps) = tensors
             .last()
             .and_then(|t| (t.shape.len() == 1).then(|| t.shape[0]))
@@ -110,6 +113,9 @@ impl<'a> EncodedWeights<'a> {
             network.q_maps = maps;
             network.validate()?;
         }
+        network.height_input = tensors
+            .first()
+            .is_some_and(|t| t.shape.len() == 4 && t.shape[1] == 4);
         check_layout(
             network,
             tensors

@@ -1,5 +1,6 @@
 //! The ResNet43-8s critics: one shared encoder and K decoders, each mapping a 64x64 RGB
-//! image to a 64x64 map of Q-values (one per pixel action).
+//! image (with each pixel's height, where the config says so) to a 64x64 map of
+//! Q-values per approach (one per pixel action).
 //!
 //! The network is a pure function of a flat, ordered list of parameter tensors
 //! ([`Architecture::param_specs`]), so the same code runs the online network (fp32
@@ -12,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use tch::Tensor;
 
 use crate::config::NetworkConfig;
+use crate::device::Runtime;
 
 /// Side of the input image and of each Q map.
 pub const SIDE: i64 = 64;
@@ -51,7 +53,7 @@ struct Block {
 
 #[derive(Clone, Debug)]
 enum Layer {
-    /// conv3x3 3 -> c, then ReLU.
+    /// conv3x3 input channels -> c, then ReLU.
     Stem(i64),
     Block(Block),
     /// x2 bilinear upsampling (half-pixel centres, as Keras' `UpSampling2D`).
@@ -133,9 +135,10 @@ impl Architecture {
     /// Every parameter in forward order: the encoder, then decoder 0, 1, ...
     pub fn param_specs(&self) -> Vec<ParamSpec> {
         let mut specs = Vec::new();
-        layer_specs("encoder", &self.encoder, &mut specs);
+        let inputs = self.config.input_channels() as i64;
+        layer_specs("encoder", &self.encoder, inputs, &mut specs);
         for k in 0..self.config.critics {
-            layer_specs(&format!("decoder{k}"), &self.decoder, &mut specs);
+            layer_specs(&format!("decoder{k}"), &self.decoder, inputs, &mut specs);
         }
         specs
     }
@@ -169,7 +172,13 @@ impl Architecture {
             .collect()
     }
 
-    /// Maps `x` `[B, 3, 64, 64]` (already scaled to x/255 - 0.5) to K Q maps
+    /// `n` HWC frames ([`unload_types::OBS_BYTES`] each) as this network's input on
+    /// `runtime`: the channels it reads.
+    pub fn input(&self, runtime: &Runtime, frames: &[u8], n: usize) -> anyhow::Result<Tensor> {
+        runtime.images(frames, n, self.config.input_channels())
+    }
+
+    /// Maps `x` `[B, input channels, 64, 64]` (already scaled to x/255 - 0.5) to K Q maps
     /// `[B, q_maps * 4096]` (index = map * 4096 + row * 64 + col), in the kind of
     /// `params`.
     pub fn forward(&self, params: &[Tensor], x: &Tensor) -> anyhow::Result<Vec<Tensor>> {
@@ -209,11 +218,12 @@ fn conv_specs(
     });
 }
 
-fn layer_specs(prefix: &str, layers: &[Layer], out: &mut Vec<ParamSpec>) {
+/// The parameters of `layers`, whose stem reads `inputs` channels.
+fn layer_specs(prefix: &str, layers: &[Layer], inputs: i64, out: &mut Vec<ParamSpec>) {
     let mut block_index = 0;
     for layer in layers {
         match layer {
-            Layer::Stem(c) => conv_specs(&format!("{prefix}.stem"), 3, *c, 3, out),
+            Layer::Stem(c) => conv_specs(&format!("{prefix}.stem"), inputs, *c, 3, out),
             Layer::Block(block) => {
                 let p = format!("{prefix}.block{block_index}");
                 let [c1, c2, c3] = block.filters;

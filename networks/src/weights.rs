@@ -245,10 +245,8 @@ pub(crate) fn check_layout<'a>(
     let specs = Architecture::new(network).param_specs();
     ensure!(
         specs.len() == tensors.len(),
-        "weights hold {} tensors, the network (K = {}, width divisor {}) has {}",
+        "weights hold {} tensors, the network ({network}) has {}",
         tensors.len(),
-        network.critics,
-        network.width_divisor,
         specs.len()
     );
     for (spec, (name, shape, values)) in specs.iter().zip(tensors) {
@@ -328,11 +326,15 @@ mod tests {
     use crate::encoded_weights::EncodedWeights;
 
     fn weights() -> PolicyWeights {
-        let network = NetworkConfig {
+        weights_of(NetworkConfig {
             critics: 2,
             width_divisor: 16,
             q_maps: 1,
-        };
+            height_input: false,
+        })
+    }
+
+    fn weights_of(network: NetworkConfig) -> PolicyWeights {
         let tensors = Architecture::new(network)
             .param_specs()
             .into_iter()
@@ -375,6 +377,22 @@ mod tests {
                 assert_eq!(y.to_bits(), u32::from(to_bf16(*x)) << 16);
                 assert!((x - y).abs() <= x.abs() / 256.0, "{x} -> {y}");
             }
+        }
+    }
+
+    #[test]
+    fn the_q_maps_and_the_height_input_are_read_from_the_shapes() {
+        for (q_maps, height_input) in [(1, false), (3, false), (1, true), (3, true)] {
+            let network = NetworkConfig {
+                q_maps,
+                height_input,
+                ..weights().network
+            };
+            let w = weights_of(network);
+            assert_eq!(
+                PolicyWeights::from_bytes(&w.to_bytes()).unwrap().network,
+                network
+            );
         }
     }
 

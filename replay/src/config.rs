@@ -337,7 +337,7 @@ impl ReplayParams {
 
     /// Estimated bytes of a full replay: per transition one frame (s' shared with the
     /// next s), its reference count and a slot, plus three f64 trees over the leaves
-    /// (rounded up to a power of two); about 12.9 kB per transition.
+    /// (rounded up to a power of two); about 17.0 kB per transition.
     pub fn memory_bytes(&self) -> u64 {
         let per_transition = (size_of::<Frame>() + 4 + size_of::<Slot>()) as u64;
         let tree = self.capacity.max(1).next_power_of_two() as u64 * 2 * 3 * 8;
@@ -419,9 +419,9 @@ mod tests {
     fn defaults_are_valid() {
         let config = ReplayConfig::default();
         config.validate().unwrap();
-        // About 12.9 kB per transition, as the crate docs say.
+        // About 17.0 kB per transition, as the crate docs say.
         let per = config.replay.memory_bytes() / config.replay.capacity as u64;
-        assert!((12_800..13_000).contains(&per), "{per}");
+        assert!((16_900..17_100).contains(&per), "{per}");
         config.service.check_shared_memory_against(1 << 30).unwrap();
     }
 

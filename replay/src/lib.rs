@@ -12,9 +12,9 @@
 //!
 //! Memory: s and s' frames are stored once each and shared when an actor's next
 //! transition starts where its previous one ended, so one stored transition costs one
-//! 12,288-byte frame + 4 bytes of reference count + a 560-byte slot (mask, scalars,
-//! frame indices) + 48 bytes of tree per leaf (rounded up to a power of two): about
-//! 12.9 kB instead of the 25,128 bytes of a [`Transition`].
+//! 16,384-byte frame (RGB and height) + 4 bytes of reference count + a 560-byte slot
+//! (mask, scalars, frame indices) + 48 bytes of tree per leaf (rounded up to a power of
+//! two): about 17.0 kB instead of the 33,320 bytes of a [`Transition`].
 
 pub mod config;
 mod cow_chunks;

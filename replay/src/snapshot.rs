@@ -23,8 +23,8 @@ use crate::transition::{TransitionError, check_stored};
 use crate::{MASK_WORDS, OBS_BYTES, WorkspaceMask};
 
 const MAGIC: &[u8; 8] = b"UNLOADRP";
-/// Format version written and the only one read.
-pub const SNAPSHOT_VERSION: u32 = 2;
+/// Format version written and the only one read (3: frames of RGB and height).
+pub const SNAPSHOT_VERSION: u32 = 3;
 const HEADER_BYTES: u64 = 8 + 4 + 8;
 const SLOT_BYTES: u64 = 4 + 4 + 8 + MASK_WORDS as u64 * 8 + 4 + 4 + 2 + 2 + 4 + 8 + 8 + 8;
 

@@ -178,6 +178,19 @@ fn observation_mask_matches_the_workspace_and_rewards_follow_the_kind() {
         "floor pixels are outside W_I"
     );
     assert!(observation.workspace_mask.iter().filter(|&&m| m).count() > 500);
+    let frame = observation.frame().unwrap();
+    let pixel = |f: usize| &frame[4 * f..4 * f + 4];
+    let wall = (0..64 * 64)
+        .find(|&f| observation.workspace_mask[f])
+        .unwrap();
+    let z = observation.xyz[3 * wall + 2];
+    assert_eq!(pixel(wall)[..3], observation.rgb[3 * wall..3 * wall + 3]);
+    assert_eq!(
+        pixel(wall)[3],
+        (z / unload_sim::env::HEIGHT_STEP_M).round() as u8
+    );
+    assert!(pixel(wall)[3] > 20, "a wall pixel above the floor");
+    assert!(pixel(floor.index())[3] <= 1, "the floor is at height 0");
 
     let binary = EnvConfig::default().with_reward(RewardKind::Binary);
     assert_eq!(binary.episode.reward(true, 1.5, 1.2), 1.0);

@@ -19,8 +19,8 @@ pub use fnv1a::{Fnv1a, fnv1a};
 pub use le_reader::{LeReader, ReadLe};
 pub use shown::Shown;
 pub use transition::{
-    MASK_WORDS, MAX_ABS_REWARD, MAX_CHANNELS, MAX_PRIORITY, NUM_ACTIONS, OBS_BYTES, OBS_SIDE,
-    Transition, TransitionError, WorkspaceMask, check_stored, mask_bit,
+    MASK_WORDS, MAX_ABS_REWARD, MAX_CHANNELS, MAX_PRIORITY, NUM_ACTIONS, OBS_BYTES, OBS_CHANNELS,
+    OBS_SIDE, Transition, TransitionError, WorkspaceMask, check_stored, mask_bit,
 };
 
 #[cfg(feature = "iceoryx2")]

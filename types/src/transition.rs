@@ -2,8 +2,11 @@
 
 /// Side of the square observation, in pixels.
 pub const OBS_SIDE: usize = 64;
-/// Bytes of one RGB observation, row-major `[row][col][rgb]` (HWC), u8.
-pub const OBS_BYTES: usize = OBS_SIDE * OBS_SIDE * 3;
+/// Bytes per pixel of a stored frame: red, green, blue, then the height of the point the
+/// pixel sees (`unload_sim::Observation::frame`). The paper's network reads the first 3.
+pub const OBS_CHANNELS: usize = 4;
+/// Bytes of one frame, row-major `[row][col][channel]` (HWC), u8.
+pub const OBS_BYTES: usize = OBS_SIDE * OBS_SIDE * OBS_CHANNELS;
 /// Number of discrete actions: one per pixel, index = `row * 64 + col`.
 pub const NUM_ACTIONS: usize = OBS_SIDE * OBS_SIDE;
 /// u64 words holding one bit per action (the workspace mask).
@@ -53,7 +56,7 @@ pub fn mask_bit(words: &[u64], index: usize) -> bool {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C)]
 pub struct Transition {
-    /// Observation s: RGB, HWC, [`OBS_BYTES`] bytes.
+    /// Observation s: the frame (RGB and height), HWC, [`OBS_BYTES`] bytes.
     pub obs: [u8; OBS_BYTES],
     /// Observation s' after the action.
     pub next_obs: [u8; OBS_BYTES],

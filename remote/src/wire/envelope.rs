@@ -8,8 +8,8 @@ use super::refusal::DecodeError;
 
 /// First bytes of every message.
 const MAGIC: [u8; 4] = *b"UNLZ";
-/// Wire format version; a peer with another is refused.
-pub const WIRE_VERSION: u16 = 1;
+/// Wire format version; a peer with another is refused (2: frames of RGB and height).
+pub const WIRE_VERSION: u16 = 2;
 /// Bytes of the header.
 pub(super) const HEADER_BYTES: usize = 16;
 
@@ -128,7 +128,10 @@ mod tests {
         other_build[4] = 9;
         assert_eq!(
             open(&other_build, 7).unwrap_err(),
-            DecodeError::VersionMismatch { theirs: 9, ours: 1 }
+            DecodeError::VersionMismatch {
+                theirs: 9,
+                ours: WIRE_VERSION
+            }
         );
         // Kind::ALL holds every kind from 1 up.
         for code in 1..=Kind::ALL.len() as u16 {

@@ -2,6 +2,7 @@
 //! arm's side picks and the camera.
 
 pub(crate) mod faces;
+mod frame;
 mod reach_check;
 mod reachability;
 mod seal_aim;
@@ -11,6 +12,7 @@ mod unload_env;
 mod workspace;
 
 pub use faces::{FAILED_RADIUS, face_centre};
+pub use frame::HEIGHT_STEP_M;
 pub use reach_check::{ReachCheck, Reached};
 pub use reachability::{Reach, ReachMap};
 pub use seal_aim::{AIM_RADIUS, SealAim};
