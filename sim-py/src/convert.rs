@@ -11,16 +11,20 @@ use unload_sim::{
 };
 
 /// The simulator's config for a scene family, a reward and the approaches (`None`: the
-/// asset's defaults), or a `ValueError` that says what is wrong.
+/// asset's defaults), with the failed-face mask where asked, or a `ValueError` that says
+/// what is wrong.
 pub fn env_config(
     scene: &str,
     reward: Option<&str>,
     approaches: Option<Vec<String>>,
+    mask_failed: bool,
 ) -> PyResult<EnvConfig> {
     let family: SceneFamily = scene
         .parse()
         .map_err(|e: anyhow::Error| PyValueError::new_err(e.to_string()))?;
-    let mut config = EnvConfig::default().with_scene(family);
+    let mut config = EnvConfig::default()
+        .with_scene(family)
+        .with_mask_failed(mask_failed);
     if let Some(reward) = reward {
         let reward: RewardKind = reward
             .parse()

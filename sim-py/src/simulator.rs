@@ -47,17 +47,19 @@ impl Simulator {
     /// A simulator of scene family `scene` ("paper", "mixed", "messy", "blend") with
     /// reward `reward` ("binary", "vertical", "parcel_centre"; None: the asset's
     /// `episode.toml`) and the approaches `approaches` (names, one channel each; None:
-    /// the asset's), whose observations also carry depth and world points when asked.
+    /// the asset's), whose observations also carry depth and world points when asked,
+    /// and whose mask leaves out the faces of failed picks with `mask_failed`.
     #[new]
-    #[pyo3(signature = (scene = "paper", reward = None, depth = false, points = false, approaches = None))]
+    #[pyo3(signature = (scene = "paper", reward = None, depth = false, points = false, approaches = None, mask_failed = false))]
     fn new(
         scene: &str,
         reward: Option<&str>,
         depth: bool,
         points: bool,
         approaches: Option<Vec<String>>,
+        mask_failed: bool,
     ) -> PyResult<Self> {
-        let config = convert::env_config(scene, reward, approaches)?;
+        let config = convert::env_config(scene, reward, approaches, mask_failed)?;
         Ok(Self {
             env: UnloadEnv::new(config).map_err(convert::runtime)?,
             observation: None,

@@ -226,9 +226,10 @@ impl VectorSimulator {
 #[pymethods]
 impl VectorSimulator {
     /// `num_envs` simulators, each as `Simulator(scene, reward, depth, points,
-    /// approaches)`.
+    /// approaches, mask_failed)`.
     #[new]
-    #[pyo3(signature = (num_envs, scene = "paper", reward = None, depth = false, points = false, approaches = None))]
+    #[pyo3(signature = (num_envs, scene = "paper", reward = None, depth = false, points = false, approaches = None, mask_failed = false))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
         scene: &str,
@@ -236,11 +237,12 @@ impl VectorSimulator {
         depth: bool,
         points: bool,
         approaches: Option<Vec<String>>,
+        mask_failed: bool,
     ) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1, got 0"));
         }
-        let config = convert::env_config(scene, reward, approaches)?;
+        let config = convert::env_config(scene, reward, approaches, mask_failed)?;
         let (done_tx, results) = crossbeam_channel::unbounded();
         let (mut commands, mut workers) = (Vec::new(), Vec::new());
         for id in 0..num_envs {

@@ -102,6 +102,27 @@ class Options(unittest.TestCase):
         np.testing.assert_array_equal(a[0], b[0])
         self.assertEqual(a[1], b[1])
 
+    def test_the_failed_face_mask_only_ever_narrows_the_mask_after_failed_picks(self):
+        # The same seed and actions with and without the mask: the masked env's mask is
+        # the plain one's with pixels left out, after some failed pick.
+        plain = make(scene="mixed", observation=("rgb", "mask"))
+        masked = make(scene="mixed", observation=("rgb", "mask"), mask_failed=True)
+        (a, _), (b, _) = plain.reset(seed=3), masked.reset(seed=3)
+        rng = np.random.default_rng(0)
+        narrowed, terminated = 0, False
+        while not terminated:
+            self.assertTrue(np.all(b["mask"] <= a["mask"]))
+            narrowed += int(np.any(b["mask"] < a["mask"]))
+            inside = np.flatnonzero(b["mask"])
+            # W_I can empty before the last parcel is gone: any pixel then.
+            action = int(rng.choice(inside)) if inside.size else 0
+            a, _, done_a, _, _ = plain.step(action)
+            b, _, terminated, _, _ = masked.step(action)
+            self.assertEqual(done_a, terminated)
+        self.assertGreater(narrowed, 0)
+        with self.assertRaisesRegex(TypeError, "mask_failed"):
+            make(mask_failed=1)
+
     def test_rgb_array_renders_the_full_picture(self):
         env = make(render_mode="rgb_array")
         env.reset(seed=0)

@@ -67,6 +67,26 @@ class Vector(unittest.TestCase):
 
         self.assertEqual(seeds_after_episodes(), seeds_after_episodes())
 
+    def test_the_failed_face_mask_reaches_the_sub_environments(self):
+        planes = ("rgb", "mask")
+        vec = make_vec(1, scene="mixed", observation=planes, mask_failed=True)
+        masked = UnloadEnv(scene="mixed", observation=planes, mask_failed=True)
+        plain = UnloadEnv(scene="mixed", observation=planes)
+        obs = vec.reset(seed=3)[0]["mask"][0]
+        a, b = plain.reset(seed=3)[0]["mask"], masked.reset(seed=3)[0]["mask"]
+        rng = np.random.default_rng(0)
+        narrowed, terminated = 0, False
+        while not terminated:
+            np.testing.assert_array_equal(obs, b)
+            narrowed += int(np.any(b < a))
+            inside = np.flatnonzero(b)
+            action = int(rng.choice(inside)) if inside.size else 0
+            obs = vec.step(np.array([action]))[0]["mask"][0]
+            a = plain.step(action)[0]["mask"]
+            b, _, terminated, _, _ = masked.step(action)
+            b = b["mask"]
+        self.assertGreater(narrowed, 0)
+
     def test_bad_actions_are_clear_errors_and_leave_the_vector_usable(self):
         vec = make_vec(2)
         vec.reset(seed=0)

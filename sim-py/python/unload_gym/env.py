@@ -21,6 +21,8 @@ class UnloadEnv(gym.Env):
         "multi-discrete" ((v, u), or (approach, v, u) with several approaches).
       approaches: the approaches an action chooses from, one channel each, in order, of
         "front", "top", "normal"; None takes the simulator's default (["front"]).
+      mask_failed: after a failed pick, the mask ("mask" plane, action_masks()) leaves
+        out the face it failed on until a pick succeeds (default False).
       render_mode: None or "rgb_array" (the camera's full 720 x 1280 picture).
 
     An episode ends (``terminated``) when no parcel is left; every decision removes at
@@ -39,6 +41,7 @@ class UnloadEnv(gym.Env):
         action: str = "discrete",
         render_mode: str | None = None,
         approaches=None,
+        mask_failed: bool = False,
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r}: use None or 'rgb_array'")
@@ -50,6 +53,7 @@ class UnloadEnv(gym.Env):
             depth="depth" in planes,
             points="points" in planes,
             approaches=spaces.approach_names(approaches),
+            mask_failed=spaces.flag(mask_failed, "mask_failed"),
         )
         #: The approaches, one channel of the action each, in channel order.
         self.approaches = tuple(self.simulator.approaches)

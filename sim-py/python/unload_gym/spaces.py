@@ -85,6 +85,13 @@ def integer(value, what: str) -> int:
     return int(value)
 
 
+def flag(value, what: str) -> bool:
+    """A bool from a Python or NumPy bool, else a TypeError."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{what} must be True or False, got {type(value).__name__} {value!r}")
+    return bool(value)
+
+
 def action_index(action, kind: str, channels: int = 1) -> int:
     """The flat index (approach * 4096 + v * 64 + u) of one action of the space `kind`
     over `channels` approaches, or a clear TypeError/ValueError."""

@@ -39,6 +39,7 @@ class UnloadVectorEnv(VectorEnv):
         action: str = "discrete",
         batch_size: int | None = None,
         approaches=None,
+        mask_failed: bool = False,
     ):
         num_envs = spaces.integer(num_envs, "num_envs")
         if num_envs < 1:
@@ -51,6 +52,7 @@ class UnloadVectorEnv(VectorEnv):
             depth="depth" in planes,
             points="points" in planes,
             approaches=spaces.approach_names(approaches),
+            mask_failed=spaces.flag(mask_failed, "mask_failed"),
         )
         #: The approaches, one channel of the action each, in channel order.
         self.approaches = tuple(simulator.approaches)
