@@ -426,12 +426,12 @@ mod tests {
             error.contains("[env]") && error.contains("needs reach_check = true"),
             "{error}"
         );
-        let both = "extends = \"mixed\"\n[env]\naim = \"seal\"\n";
+        let both = "extends = \"quick\"\n[env]\nreach_check = true\naim = \"seal\"\n";
         assert_eq!(
             TrainConfig::from_toml(both).unwrap().env.aim,
             unload_sim::PickAim::Seal
         );
-        let earlier = "extends = \"mixed\"\n[env]\nseal_aim = true\n";
+        let earlier = "extends = \"quick\"\n[env]\nreach_check = true\nseal_aim = true\n";
         assert_eq!(
             TrainConfig::from_toml(earlier).unwrap().env.aim,
             unload_sim::PickAim::Seal,
@@ -443,28 +443,28 @@ mod tests {
     }
 
     #[test]
-    fn scene_presets_extend_quick_with_their_scene_the_approaches_the_reach_check_and_messy_its_aim()
-     {
+    fn scene_presets_extend_quick_with_their_scene_the_approaches_the_reach_check_and_what_won() {
         use unload_sim::PickAim;
         let quick = TrainConfig::preset("quick").unwrap();
-        for (name, scene) in [
-            ("mixed", SceneFamily::MIXED),
-            ("messy", SceneFamily::MESSY),
-            ("blend", SceneFamily::BLEND),
+        // (preset, scene, the face-centre aim and the failed-face mask, the height input)
+        for (name, scene, aim_and_mask, height) in [
+            ("mixed", SceneFamily::MIXED, true, true),
+            ("messy", SceneFamily::MESSY, true, false),
+            ("blend", SceneFamily::BLEND, false, false),
         ] {
             let preset = TrainConfig::preset(name).unwrap();
             assert_eq!(preset.env.scene, scene);
             assert_eq!(preset.env.approaches, unload_sim::Approach::ALL.to_vec());
             assert_eq!(preset.learner.network.q_maps, 3);
             assert!(preset.env.reach_check, "{name}");
-            let messy = name == "messy";
-            assert_eq!(preset.env.mask_failed, messy, "{name}");
-            let aim = if messy {
+            assert_eq!(preset.env.mask_failed, aim_and_mask, "{name}");
+            let aim = if aim_and_mask {
                 PickAim::FaceCentre
             } else {
                 PickAim::None
             };
             assert_eq!(preset.env.aim, aim, "{name}");
+            assert_eq!(preset.learner.network.height_input, height, "{name}");
             let mut back = preset.clone();
             back.env.scene = quick.env.scene;
             back.env.approaches = quick.env.approaches.clone();
@@ -472,6 +472,7 @@ mod tests {
             back.env.aim = quick.env.aim;
             back.env.mask_failed = quick.env.mask_failed;
             back.learner.network.q_maps = quick.learner.network.q_maps;
+            back.learner.network.height_input = quick.learner.network.height_input;
             assert_eq!(back.to_toml().unwrap(), quick.to_toml().unwrap(), "{name}");
         }
         assert!(!quick.env.reach_check);
