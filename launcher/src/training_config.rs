@@ -450,7 +450,7 @@ mod tests {
         for (name, scene, aim_and_mask, height) in [
             ("mixed", SceneFamily::MIXED, true, true),
             ("messy", SceneFamily::MESSY, true, false),
-            ("blend", SceneFamily::BLEND, false, false),
+            ("blend", SceneFamily::BLEND, true, true),
         ] {
             let preset = TrainConfig::preset(name).unwrap();
             assert_eq!(preset.env.scene, scene);
