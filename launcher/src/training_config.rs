@@ -449,7 +449,7 @@ mod tests {
         // (preset, scene, the face-centre aim and the failed-face mask, the height input)
         for (name, scene, aim_and_mask, height) in [
             ("mixed", SceneFamily::MIXED, true, true),
-            ("messy", SceneFamily::MESSY, true, false),
+            ("messy", SceneFamily::MESSY, true, true),
             ("blend", SceneFamily::BLEND, true, true),
         ] {
             let preset = TrainConfig::preset(name).unwrap();
