@@ -2,7 +2,7 @@
 //! per codec and chunk size, on real simulator transitions (random-safe episodes):
 //! bytes, encode and decode time, and the transitions per second a 1 and a 10 Gbit/s
 //! link carry (the smaller of what the link and one head core decoding allow). The
-//! baseline is the raw `Transition` (25,128 bytes) in the same run. Then the live
+//! baseline is the raw `Transition` (33,320 bytes) in the same run. Then the live
 //! links ([`crate::links`]): remote senders over Zenoh through a real bridge
 //! into a real replay, against iceoryx2 senders, side by side.
 

@@ -66,7 +66,7 @@ fn source(u: usize, v: usize, du: i64, dv: i64) -> usize {
     sv * OBS_SIDE + su
 }
 
-/// One HWC RGB image moved by `(du, dv)`.
+/// One HWC frame (all its channels) moved by `(du, dv)`.
 fn shift_image(from: &[u8], to: &mut [u8], du: i64, dv: i64) {
     for v in 0..OBS_SIDE {
         for u in 0..OBS_SIDE {

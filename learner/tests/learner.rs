@@ -900,11 +900,13 @@ fn the_random_shift_changes_what_an_update_sees_and_repeats_with_the_seed() {
 
 #[test]
 fn only_a_height_input_network_reads_the_height_channel() {
-    let mut frame = random_images(&mut ChaCha8Rng::seed_from_u64(9), 1);
+    let frame = random_images(&mut ChaCha8Rng::seed_from_u64(9), 1);
     let mut taller = frame.clone();
     for pixel in taller.chunks_exact_mut(OBS_CHANNELS) {
         pixel[3] = pixel[3].wrapping_add(50);
     }
+    let mut recoloured = frame.clone();
+    recoloured[0] = recoloured[0].wrapping_add(128);
     for height_input in [false, true] {
         let mut config = small_config();
         config.network.height_input = height_input;
@@ -921,7 +923,6 @@ fn only_a_height_input_network_reads_the_height_channel() {
         let online = |f: &[u8]| values(&learner.online_q(f, 1).unwrap()[0]);
         assert_eq!(online(&frame) != online(&taller), height_input);
         // The colour is read either way.
-        frame[0] = frame[0].wrapping_add(128);
-        assert_ne!(policy.q_values(&frame).unwrap(), q);
+        assert_ne!(policy.q_values(&recoloured).unwrap(), q);
     }
 }

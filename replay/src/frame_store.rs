@@ -5,7 +5,7 @@
 use crate::OBS_BYTES;
 use crate::cow_chunks::CowChunks;
 
-/// One stored RGB observation.
+/// One stored frame (RGB and height, [`OBS_BYTES`]).
 pub type Frame = [u8; OBS_BYTES];
 
 /// Frames with reference counts and a free list of reusable indices.
