@@ -201,7 +201,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         match &mut self.reach {
             Some(reach) => self
                 .policy
-                .explore_reachable(obs, mask, &mut self.rng, reach),
+                .explore_reachable(obs, frame, mask, &mut self.rng, reach),
             None => {
                 let action = self.policy.explore(frame, mask, &mut self.rng);
                 Reached::as_is(Action::from_flat(usize::from(action)))

@@ -296,15 +296,17 @@ impl ActorPolicy {
     /// that `check` finds the arm can reach, when the arm cannot reach it; the epsilon
     /// share stays uniform in W_I (unchecked: the replay still sees unreachable picks).
     /// The choice (what the replay stores) and the pick taken for it (its aim, where the
-    /// episode has one: the aim is part of how a choice is carried out).
+    /// episode has one: the aim is part of how a choice is carried out). `frame` is
+    /// `observation`'s ([`Observation::frame`]), which the actor has already built.
     pub fn explore_reachable<R: Rng + ?Sized>(
         &mut self,
         observation: &Observation,
+        frame: &[u8],
         mask: &WorkspaceMask,
         rng: &mut R,
         check: &mut ReachCheck,
     ) -> Reached {
-        match self.observed_q(observation) {
+        match self.q_values(frame) {
             Ok(q) => self.explore_reachable_from(&q, mask, observation, rng, check),
             Err(error) => {
                 self.error = Some(error);
