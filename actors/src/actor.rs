@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use crate::policy::ActorPolicy;
 use anyhow::Context;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
 use unload_sim::env::{ReachCheck, Reached};
@@ -28,6 +28,9 @@ pub struct ActorSettings {
     /// actor's first this many environment steps: its share of the paper's first 500
     /// ([`crate::settings::Schedule::random_steps_of`]).
     pub random_steps: u64,
+    /// Share of those steps that take the heuristic's pick instead
+    /// ([`crate::settings::Schedule::heuristic_warmup`]).
+    pub heuristic_warmup: f64,
     /// Whether the uniform phase draws only in-workspace pixels (the safety mask on).
     pub mask: bool,
     /// Transitions sent per message to the replay.
@@ -47,6 +50,7 @@ impl ActorSettings {
             id,
             seed,
             random_steps: config.schedule.random_steps_of(id),
+            heuristic_warmup: config.schedule.heuristic_warmup,
             mask: config.learner.mask,
             send_batch: config.schedule.send_batch,
             resume,
@@ -74,6 +78,7 @@ pub struct Actor<S: TransitionSink, W: WeightsSource> {
     weights: W,
     rng: ChaCha8Rng,
     uniform: Box<dyn Policy>,
+    heuristic: Box<dyn Policy>,
     /// The episode's reach check, when its config has it on.
     reach: Option<ReachCheck>,
     progress: ActorProgress,
@@ -98,6 +103,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             PolicyKind::RANDOM
         };
         let uniform = uniform.build(seed, &env.config().episode);
+        let heuristic = PolicyKind::HEURISTIC.build(seed, &env.config().episode);
         let metrics = ActorMetrics::for_actor(settings.id);
         let reach = env.config().episode.reach_check.then(|| env.reach_check());
         Self {
@@ -105,6 +111,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             window: NStepWindow::new(settings.n_step, settings.gamma),
             rng: ChaCha8Rng::seed_from_u64(seed),
             uniform,
+            heuristic,
             progress: settings.resume,
             settings,
             env,
@@ -196,6 +203,11 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         mask: &WorkspaceMask,
     ) -> Reached {
         if self.progress.env_steps < self.settings.random_steps {
+            // The draw only where the share is set: the paper's phase keeps its stream.
+            let share = self.settings.heuristic_warmup;
+            if share > 0.0 && self.rng.random_bool(share) {
+                return Reached::as_is(self.heuristic.act_in(&self.env, obs));
+            }
             return Reached::as_is(self.uniform.act(obs));
         }
         match &mut self.reach {

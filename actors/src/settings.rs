@@ -95,6 +95,11 @@ pub struct Schedule {
     /// to 0.4^8), a single actor `learner.epsilon`.
     #[serde(default)]
     pub exploration: Exploration,
+    /// Share of the random phase's steps that take the observation-only heuristic's
+    /// pick instead of a uniform one (0 = the paper's uniform phase; in [0, 1]): its
+    /// picks seed the replay with what a short rule already gets right.
+    #[serde(default)]
+    pub heuristic_warmup: f64,
 }
 
 /// How the actors' exploration rates are set.

@@ -265,6 +265,11 @@ impl TrainConfig {
         );
         ensure!(s.send_batch > 0, "schedule.send_batch must be > 0");
         ensure!(
+            s.heuristic_warmup.is_finite() && (0.0..=1.0).contains(&s.heuristic_warmup),
+            "schedule.heuristic_warmup must be a share in [0, 1], got {}",
+            s.heuristic_warmup
+        );
+        ensure!(
             s.checkpoint_every_updates > 0,
             "schedule.checkpoint_every_updates must be > 0"
         );
@@ -567,6 +572,13 @@ mod tests {
         let big_shift = "extends = \"mixed\"\n[learner]\nrandom_shift = 17\n";
         let error = format!("{:#}", TrainConfig::from_toml(big_shift).unwrap_err());
         assert!(error.contains("random_shift must be in 0..=16"), "{error}");
+        let keep_all =
+            "extends = \"mixed\"\n[learner]\nreset_every_updates = 500\nreset_keep = 1.0\n";
+        let error = format!("{:#}", TrainConfig::from_toml(keep_all).unwrap_err());
+        assert!(error.contains("reset_keep must be in [0, 1)"), "{error}");
+        let too_much = "extends = \"mixed\"\n[schedule]\nheuristic_warmup = 1.5\n";
+        let error = format!("{:#}", TrainConfig::from_toml(too_much).unwrap_err());
+        assert!(error.contains("schedule.heuristic_warmup"), "{error}");
         let bad_replay = preset_text("quick")
             .unwrap()
             .replace("capacity = 10000", "capacity = -3");

@@ -196,6 +196,7 @@ impl Learner {
         self.adam.step(&mut self.online)?;
         self.polyak()?;
         self.updates += 1;
+        self.reset_if_due()?;
         let q_min = losses::min_over_critics(&q)?;
         Ok(UpdateStats {
             updates: self.updates,

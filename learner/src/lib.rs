@@ -10,6 +10,7 @@ pub mod learning;
 pub mod learning_loop;
 pub mod metrics;
 pub mod random_shift;
+mod reset;
 
 pub use adam::Adam;
 pub use learning::{Learner, UpdateStats};

@@ -926,3 +926,42 @@ fn only_a_height_input_network_reads_the_height_channel() {
         assert_ne!(policy.q_values(&recoloured).unwrap(), q);
     }
 }
+
+#[test]
+fn a_reset_shrinks_the_online_critics_on_its_update_and_leaves_the_target() {
+    let resetting = |every: u64| {
+        let mut config = small_config();
+        config.reset_every_updates = every;
+        Learner::new(config).unwrap()
+    };
+    let flat = |ts: &[Tensor]| ts.iter().flat_map(values).collect::<Vec<f32>>();
+    let b = batch(4, 5);
+    let mut learners = [resetting(0), resetting(2), resetting(2)];
+    let [plain, reset, again] = &mut learners;
+    for learner in [&mut *plain, &mut *reset, &mut *again] {
+        learner.update(&b).unwrap();
+    }
+    assert_eq!(
+        flat(reset.online_params()),
+        flat(plain.online_params()),
+        "nothing is reset before the second update"
+    );
+    for learner in [&mut *plain, &mut *reset, &mut *again] {
+        learner.update(&b).unwrap();
+    }
+    assert_ne!(flat(reset.online_params()), flat(plain.online_params()));
+    assert_eq!(flat(reset.online_params()), flat(again.online_params()));
+    assert_eq!(
+        flat(reset.target_params()),
+        flat(plain.target_params()),
+        "the reset moved the target critics"
+    );
+    // Fresh biases are zero: a reset keeping half leaves half of each trained bias.
+    for (shrunk, trained) in reset.online_params().iter().zip(plain.online_params()) {
+        if trained.dim() == 1 {
+            for (s, t) in values(shrunk).iter().zip(values(trained)) {
+                assert!((s - 0.5 * t).abs() <= 1e-6 * t.abs().max(1.0), "{s} {t}");
+            }
+        }
+    }
+}

@@ -91,6 +91,16 @@ pub struct LearnerConfig {
     /// mask, a fresh draw per image and update.
     #[serde(default)]
     pub random_shift: usize,
+    /// BBF's periodic resets: every this many updates (0 = never, the paper) the online
+    /// critics shrink toward a fresh initialisation (see `reset_keep`) and Adam's state
+    /// is cleared; the target critics, which the actors play, follow by their Polyak
+    /// steps as before.
+    #[serde(default)]
+    pub reset_every_updates: u64,
+    /// Share of the trained weights a reset keeps: online <- keep x online + (1 - keep)
+    /// x fresh, in [0, 1) (shrink and perturb; BBF keeps 0.5 of its encoder).
+    #[serde(default = "half")]
+    pub reset_keep: f64,
     /// Precision of the passes.
     pub precision: Precision,
     /// Device of the networks.
@@ -108,6 +118,10 @@ pub const MAX_SHIFT: usize = 16;
 
 fn one_step() -> usize {
     1
+}
+
+fn half() -> f64 {
+    0.5
 }
 
 impl LearnerConfig {
@@ -154,6 +168,9 @@ impl LearnerConfig {
                 "random_shift must be in 0..={MAX_SHIFT} pixels, got {}",
                 self.random_shift
             );
+        }
+        if !(self.reset_keep.is_finite() && (0.0..1.0).contains(&self.reset_keep)) {
+            bail!("reset_keep must be in [0, 1), got {}", self.reset_keep);
         }
         if !(1..=10).contains(&self.n_step) {
             bail!("n_step must be in 1..=10, got {}", self.n_step);
