@@ -41,6 +41,23 @@ use unload_types::Shown;
 /// Room for Zenoh's own headers in a message of the largest valid size.
 const ZENOH_OVERHEAD: usize = 64 << 10;
 
+/// Refuses a run whose largest batch, `replay.service.max_batch`, would not travel to
+/// a remote learner in one message; the error says the largest that does.
+pub fn check_batches_fit(max_batch: usize) -> anyhow::Result<()> {
+    let fits =
+        |n: usize| super::wire::batch_answer_bytes(n) + ZENOH_OVERHEAD <= super::MAX_MESSAGE_BYTES;
+    if fits(max_batch) {
+        return Ok(());
+    }
+    let largest = (1..max_batch).rev().find(|&n| fits(n)).unwrap_or(0);
+    anyhow::bail!(
+        "replay.service.max_batch = {max_batch}: a batch that large ({} bytes) does not fit \
+         one message to a remote learner ({} bytes); set max_batch to at most {largest}",
+        super::wire::batch_answer_bytes(max_batch),
+        super::MAX_MESSAGE_BYTES
+    )
+}
+
 /// What the bridge did, printed when it stops.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct BridgeSummary {
@@ -69,6 +86,9 @@ pub fn run_bridge(
     wait: Duration,
 ) -> anyhow::Result<BridgeSummary> {
     let config = TrainConfig::from_toml(&config_text)?;
+    if remote_learner {
+        check_batches_fit(config.replay.service.max_batch)?;
+    }
     let (local, max_actors) = (config.schedule.actors, config.replay.service.max_actors);
     // Any id a certificate can name; the peer table admits at most max_actors less
     // the local ones at a time.
@@ -355,5 +375,20 @@ impl WeightsCache {
         };
         WEIGHTS_SERVED.inc();
         reply_ok(query, encoded.as_ref().clone());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_head_refuses_batches_too_large_for_a_remote_learner() {
+        check_batches_fit(256).unwrap();
+        let error = check_batches_fit(4096).unwrap_err().to_string();
+        let largest: usize = error.rsplit(' ').next().unwrap().parse().unwrap();
+        assert!(error.contains("replay.service.max_batch = 4096"), "{error}");
+        check_batches_fit(largest).unwrap();
+        assert!(check_batches_fit(largest + 1).is_err());
     }
 }

@@ -17,6 +17,15 @@ use super::refusal::DecodeError;
 pub const MAX_WAIT_MS: u32 = 5_000;
 /// Bytes of one transition in a packed batch (before compression).
 const BATCH_ITEM_BYTES: usize = 2 * OBS_BYTES + MASK_WORDS * 8 + 2 + 3 * 4 + 4 + 8;
+/// Bytes before the body of a batch answer: count, progress (2 x u64), lz4 flag, length.
+const BATCH_HEAD_BYTES: usize = 4 + 2 * 8 + 1 + 4;
+
+/// The most bytes [`encode_batch`] writes for `batch_size` transitions: lz4's worst
+/// case on incompressible frames included.
+pub fn batch_answer_bytes(batch_size: usize) -> usize {
+    let body = batch_size * BATCH_ITEM_BYTES;
+    BATCH_HEAD_BYTES + body + body / 255 + 16
+}
 
 /// A request of the remote learner whose process token is `token`.
 #[derive(Clone, Debug, PartialEq)]
@@ -226,7 +235,7 @@ pub fn encode_batch(batch: &Batch, lz4: bool) -> Vec<u8> {
     } else {
         body
     };
-    let mut out = Vec::with_capacity(29 + body.len());
+    let mut out = Vec::with_capacity(BATCH_HEAD_BYTES + body.len());
     out.extend_from_slice(&(n as u32).to_le_bytes());
     out.extend_from_slice(&batch.progress.inserts.to_le_bytes());
     out.extend_from_slice(&batch.progress.episodes.to_le_bytes());
@@ -336,6 +345,35 @@ mod tests {
                 inserts: 11,
                 episodes: 2,
             },
+        }
+    }
+
+    #[test]
+    fn a_batch_answer_never_exceeds_its_bound() {
+        // Frames and masks of xorshift noise: what lz4 cannot shrink.
+        let mut state = 0x9E37_79B9_7F4A_7C15_u64;
+        let mut noise = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state as u8
+        };
+        for n in [1, 16] {
+            let mut noisy = batch(n);
+            noisy.obs.iter_mut().for_each(|b| *b = noise());
+            noisy.next_obs.iter_mut().for_each(|b| *b = noise());
+            noisy
+                .next_mask
+                .iter_mut()
+                .for_each(|w| *w = u64::from(noise()) << 56 | u64::from(noise()));
+            for lz4 in [false, true] {
+                let bytes = encode_batch(&noisy, lz4).len();
+                assert!(bytes <= batch_answer_bytes(n), "{n} {lz4}: {bytes}");
+                assert!(
+                    bytes + 2 * OBS_BYTES > batch_answer_bytes(n),
+                    "{n} {lz4}: {bytes}"
+                );
+            }
         }
     }
 

@@ -21,8 +21,8 @@ pub use actor_messages::{
 };
 pub use envelope::WIRE_VERSION;
 pub use learner_messages::{
-    LearnerLimits, LearnerMessage, LearnerRequest, MAX_WAIT_MS, SampleAsk, decode_batch,
-    encode_batch, published_weights,
+    LearnerLimits, LearnerMessage, LearnerRequest, MAX_WAIT_MS, SampleAsk, batch_answer_bytes,
+    decode_batch, encode_batch, published_weights,
 };
 pub use refusal::{DecodeError, Refusal};
 
