@@ -13,7 +13,7 @@ impl Learner {
     /// update count alone, so a resumed run repeats it.
     pub(crate) fn reset_if_due(&mut self) -> anyhow::Result<()> {
         let every = self.config.reset_every_updates;
-        if every == 0 || self.updates == 0 || self.updates % every != 0 {
+        if every == 0 || self.updates == 0 || !self.updates.is_multiple_of(every) {
             return Ok(());
         }
         let stream = self.config.seed.wrapping_add(self.updates) ^ 0xB8F0_5E75_0000_0000;
