@@ -6,25 +6,38 @@ use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyDict};
 use unload_sim::config::check_approaches;
 use unload_sim::{
-    Action, Approach, EnvConfig, EpisodeSummary, NUM_ACTIONS, Observation, RewardKind, SceneFamily,
-    StepInfo, seeds,
+    Action, Approach, EnvConfig, EpisodeSummary, NUM_ACTIONS, Observation, PickAim, RewardKind,
+    SceneFamily, StepInfo, seeds,
 };
 
+/// The keywords of a simulator that shape how its picks are taken.
+#[derive(Debug, Clone, Copy)]
+pub struct PickKeywords<'a> {
+    /// The failed-face mask ([`EnvConfig::with_mask_failed`]).
+    pub mask_failed: bool,
+    /// The reach check: `reachable()` answers, and an aim is taken where it is reachable.
+    pub reach_check: bool,
+    /// The aim's name ([`PickAim`]).
+    pub aim: &'a str,
+}
+
 /// The simulator's config for a scene family, a reward and the approaches (`None`: the
-/// asset's defaults), with the failed-face mask where asked, or a `ValueError` that says
-/// what is wrong.
+/// asset's defaults), with the failed-face mask, the reach check and the aim asked for,
+/// or a `ValueError` that says what is wrong.
 pub fn env_config(
     scene: &str,
     reward: Option<&str>,
     approaches: Option<Vec<String>>,
-    mask_failed: bool,
+    picks: PickKeywords<'_>,
 ) -> PyResult<EnvConfig> {
-    let family: SceneFamily = scene
-        .parse()
-        .map_err(|e: anyhow::Error| PyValueError::new_err(e.to_string()))?;
+    let value_error = |e: anyhow::Error| PyValueError::new_err(e.to_string());
+    let family: SceneFamily = scene.parse().map_err(value_error)?;
+    let aim: PickAim = picks.aim.parse().map_err(value_error)?;
     let mut config = EnvConfig::default()
         .with_scene(family)
-        .with_mask_failed(mask_failed);
+        .with_mask_failed(picks.mask_failed)
+        .with_reach_check(picks.reach_check)
+        .with_aim(aim);
     if let Some(reward) = reward {
         let reward: RewardKind = reward
             .parse()
@@ -40,6 +53,7 @@ pub fn env_config(
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         config = config.with_approaches(approaches);
     }
+    config.episode.validate().map_err(value_error)?;
     Ok(config)
 }
 

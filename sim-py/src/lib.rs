@@ -12,6 +12,7 @@
 
 #![warn(missing_docs)]
 
+mod aim;
 mod convert;
 mod policy;
 mod simulator;

@@ -1,6 +1,7 @@
 //! [`Simulator`]: one unloading environment, driven from Python.
 
-use crate::convert::{self, PlaneBuffers, Planes};
+use crate::aim::Reach;
+use crate::convert::{self, PickKeywords, PlaneBuffers, Planes};
 use crate::worker;
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
@@ -16,6 +17,7 @@ pub struct Simulator {
     env: UnloadEnv,
     observation: Option<Observation>,
     planes: Planes,
+    reach: Reach,
 }
 
 impl Simulator {
@@ -48,9 +50,12 @@ impl Simulator {
     /// reward `reward` ("binary", "vertical", "parcel_centre"; None: the asset's
     /// `episode.toml`) and the approaches `approaches` (names, one channel each; None:
     /// the asset's), whose observations also carry depth and world points when asked,
-    /// and whose mask leaves out the faces of failed picks with `mask_failed`.
+    /// whose mask leaves out the faces of failed picks with `mask_failed`, which answers
+    /// `reachable()` with `reach_check`, and which takes each action's `aim` ("none",
+    /// "seal", "face_centre"; not "none" needs `reach_check`) where the arm reaches it.
     #[new]
-    #[pyo3(signature = (scene = "paper", reward = None, depth = false, points = false, approaches = None, mask_failed = false))]
+    #[pyo3(signature = (scene = "paper", reward = None, depth = false, points = false, approaches = None, mask_failed = false, reach_check = false, aim = "none"))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         scene: &str,
         reward: Option<&str>,
@@ -58,10 +63,19 @@ impl Simulator {
         points: bool,
         approaches: Option<Vec<String>>,
         mask_failed: bool,
+        reach_check: bool,
+        aim: &str,
     ) -> PyResult<Self> {
-        let config = convert::env_config(scene, reward, approaches, mask_failed)?;
+        let picks = PickKeywords {
+            mask_failed,
+            reach_check,
+            aim,
+        };
+        let config = convert::env_config(scene, reward, approaches, picks)?;
+        let env = UnloadEnv::new(config).map_err(convert::runtime)?;
         Ok(Self {
-            env: UnloadEnv::new(config).map_err(convert::runtime)?,
+            reach: Reach::of(&env),
+            env,
             observation: None,
             planes: Planes { depth, points },
         })
@@ -91,11 +105,32 @@ impl Simulator {
                 "the episode has ended: call reset() before stepping again",
             ));
         }
-        let env = &mut self.env;
-        let result = py.detach(|| env.step(action)).map_err(convert::runtime)?;
+        let (env, reach, observation) = (&mut self.env, &mut self.reach, &self.observation);
+        let result = py
+            .detach(|| {
+                let taken = observation
+                    .as_ref()
+                    .map_or(action, |o| reach.taken(o, action));
+                env.step(taken)
+            })
+            .map_err(convert::runtime)?;
         self.observation = Some(result.observation);
         let info = convert::info(py, self.env.summary(), Some(&result.info))?;
         Ok((self.planes(py)?, result.reward, result.done, info))
+    }
+
+    /// Whether the arm reaches the whole pick path of `action` in the current observation
+    /// (as the actors' reach check plans it); needs `reach_check`.
+    fn reachable(&mut self, py: Python<'_>, action: i64) -> PyResult<bool> {
+        let action = convert::action(action, self.env.config().episode.approaches.len())?;
+        let observation = self.observation()?.clone();
+        let reach = &mut self.reach;
+        py.detach(|| reach.reachable(&observation, action))
+            .ok_or_else(|| {
+                PyRuntimeError::new_err(
+                    "reachable() needs the reach check: make the env with reach_check=True",
+                )
+            })
     }
 
     /// The episode so far as the info dict (without a "step" entry).

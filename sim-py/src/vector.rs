@@ -226,9 +226,9 @@ impl VectorSimulator {
 #[pymethods]
 impl VectorSimulator {
     /// `num_envs` simulators, each as `Simulator(scene, reward, depth, points,
-    /// approaches, mask_failed)`.
+    /// approaches, mask_failed, reach_check, aim)`.
     #[new]
-    #[pyo3(signature = (num_envs, scene = "paper", reward = None, depth = false, points = false, approaches = None, mask_failed = false))]
+    #[pyo3(signature = (num_envs, scene = "paper", reward = None, depth = false, points = false, approaches = None, mask_failed = false, reach_check = false, aim = "none"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
@@ -238,11 +238,18 @@ impl VectorSimulator {
         points: bool,
         approaches: Option<Vec<String>>,
         mask_failed: bool,
+        reach_check: bool,
+        aim: &str,
     ) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1, got 0"));
         }
-        let config = convert::env_config(scene, reward, approaches, mask_failed)?;
+        let picks = convert::PickKeywords {
+            mask_failed,
+            reach_check,
+            aim,
+        };
+        let config = convert::env_config(scene, reward, approaches, picks)?;
         let (done_tx, results) = crossbeam_channel::unbounded();
         let (mut commands, mut workers) = (Vec::new(), Vec::new());
         for id in 0..num_envs {

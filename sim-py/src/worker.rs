@@ -1,6 +1,7 @@
 //! The thread behind each simulator of a vector: it owns the simulator, takes commands
 //! (reset, step) one at a time and hands back what each gave.
 
+use crate::aim::Reach;
 use crossbeam_channel::{Receiver, Sender};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -46,6 +47,9 @@ pub struct Outcome {
 /// One simulator and its stream of autoreset seeds.
 struct Slot {
     env: UnloadEnv,
+    reach: Reach,
+    /// The observation the next decision is taken in (the aim reads it).
+    observation: Option<Observation>,
     /// Seeds of the episodes after the first (training seeds), seeded by the reset seed.
     seeds: ChaCha8Rng,
     /// Whether the last step ended the episode: the next step resets instead.
@@ -84,7 +88,11 @@ impl Slot {
                 (0.0, false, None, self.reset(seed))
             }
             Command::Step(action) => {
-                let result = self.env.step(action)?;
+                let taken = match &self.observation {
+                    Some(observation) => self.reach.taken(observation, action),
+                    None => action,
+                };
+                let result = self.env.step(taken)?;
                 self.ended = result.done;
                 (
                     result.reward,
@@ -94,6 +102,7 @@ impl Slot {
                 )
             }
         };
+        self.observation = Some(observation.clone());
         let depth = match (self.depth, self.env.frame()) {
             (true, Some(frame)) => frame.depth.clone(),
             _ => Vec::new(),
@@ -120,6 +129,8 @@ pub fn run(
     results: Sender<Done>,
 ) {
     let mut slot = Slot {
+        reach: Reach::of(&env),
+        observation: None,
         env,
         seeds: ChaCha8Rng::seed_from_u64(0),
         ended: false,

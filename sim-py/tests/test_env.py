@@ -123,6 +123,54 @@ class Options(unittest.TestCase):
         with self.assertRaisesRegex(TypeError, "mask_failed"):
             make(mask_failed=1)
 
+    def test_the_face_centre_aim_takes_the_centre_where_the_arm_reaches_it(self):
+        # The same seed and choices with and without the aim: the aimed env picks
+        # elsewhere than chosen at some step, and only where the arm reaches it.
+        keys = dict(scene="mixed", observation=("rgb", "mask"), approaches=["front", "top"])
+        plain = make(**keys)
+        aimed = make(**keys, reach_check=True, aim="face_centre")
+        (a, _), (b, _) = plain.reset(seed=3), aimed.reset(seed=3)
+        rng = np.random.default_rng(1)
+        moved = 0
+        for _ in range(8):
+            inside = np.flatnonzero(b["mask"])
+            if not inside.size:
+                break
+            action = int(rng.choice(inside))
+            b, _, done, _, info = aimed.step(action)
+            taken = info["step"]["action"]
+            if taken != action:
+                moved += 1
+                self.assertEqual(taken // 4096, action // 4096, "the aim keeps the approach")
+            a, _, _, _, plain_info = plain.step(action)
+            self.assertEqual(plain_info["step"]["action"], action)
+            if done:
+                break
+        self.assertGreater(moved, 0)
+
+    def test_reachable_plans_the_pick_with_the_reach_check_only(self):
+        env = make(scene="mixed", reach_check=True)
+        env.reset(seed=3)
+        reachable = env.unwrapped.reachable
+        self.assertFalse(reachable(0), "the top-left corner sees nothing to pick")
+        self.assertTrue(reachable(Policy("scripted").act(env)))
+        with self.assertRaisesRegex(ValueError, "outside Discrete"):
+            reachable(4096)
+        plain = make()
+        plain.reset(seed=0)
+        with self.assertRaisesRegex(RuntimeError, "reach_check=True"):
+            plain.unwrapped.reachable(0)
+
+    def test_an_aim_needs_the_reach_check_and_a_known_name(self):
+        with self.assertRaisesRegex(ValueError, "needs reach_check"):
+            make(aim="face_centre")
+        with self.assertRaisesRegex(ValueError, "face_centre"):
+            make(reach_check=True, aim="middle")
+        with self.assertRaisesRegex(TypeError, "aim"):
+            make(reach_check=True, aim=1)
+        with self.assertRaisesRegex(TypeError, "reach_check"):
+            make(reach_check="yes")
+
     def test_rgb_array_renders_the_full_picture(self):
         env = make(render_mode="rgb_array")
         env.reset(seed=0)

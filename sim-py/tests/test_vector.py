@@ -67,6 +67,30 @@ class Vector(unittest.TestCase):
 
         self.assertEqual(seeds_after_episodes(), seeds_after_episodes())
 
+    def test_the_aim_reaches_the_sub_environments(self):
+        keys = dict(scene="mixed", observation=("rgb", "mask"), reach_check=True, aim="face_centre")
+        vec = make_vec(1, **keys)
+        aimed = UnloadEnv(**keys)
+        plain = UnloadEnv(scene="mixed", observation=("rgb", "mask"))
+        obs = vec.reset(seed=3)[0]
+        b = aimed.reset(seed=3)[0]
+        plain.reset(seed=3)
+        rng = np.random.default_rng(1)
+        differs = 0
+        for _ in range(6):
+            np.testing.assert_array_equal(obs["rgb"][0], b["rgb"])
+            inside = np.flatnonzero(b["mask"])
+            if not inside.size:
+                break
+            action = int(rng.choice(inside))
+            obs, _, done, _, _ = vec.step(np.array([action]))
+            b, _, terminated, _, _ = aimed.step(action)
+            a = plain.step(action)[0]
+            differs += int(np.any(a["rgb"] != b["rgb"]))
+            if terminated:
+                break
+        self.assertGreater(differs, 0)
+
     def test_the_failed_face_mask_reaches_the_sub_environments(self):
         planes = ("rgb", "mask")
         vec = make_vec(1, scene="mixed", observation=planes, mask_failed=True)

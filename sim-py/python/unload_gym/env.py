@@ -23,6 +23,15 @@ class UnloadEnv(gym.Env):
         "front", "top", "normal"; None takes the simulator's default (["front"]).
       mask_failed: after a failed pick, the mask ("mask" plane, action_masks()) leaves
         out the face it failed on until a pick succeeds (default False).
+      reach_check: plan an action's whole path before it is taken, as the actors do:
+        reachable(action) answers whether the arm reaches it (default False).
+      aim: where on the chosen face the pad goes: "none" (the chosen pixel, the
+        paper's), "face_centre" (the centre of the face seen there) or "seal" (the
+        nearby pixel where most cups look sealed); an aim other than "none" needs
+        reach_check=True and is taken where the arm reaches it, else the chosen pixel
+        (info["step"]["action"] says which was taken).
+      With reach_check, ``env.unwrapped.reachable(action)`` answers whether the arm
+      reaches the whole path of a pick (``gymnasium.make``'s wrappers do not forward it).
       render_mode: None or "rgb_array" (the camera's full 720 x 1280 picture).
 
     An episode ends (``terminated``) when no parcel is left; every decision removes at
@@ -42,6 +51,8 @@ class UnloadEnv(gym.Env):
         render_mode: str | None = None,
         approaches=None,
         mask_failed: bool = False,
+        reach_check: bool = False,
+        aim: str = "none",
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r}: use None or 'rgb_array'")
@@ -54,6 +65,8 @@ class UnloadEnv(gym.Env):
             points="points" in planes,
             approaches=spaces.approach_names(approaches),
             mask_failed=spaces.flag(mask_failed, "mask_failed"),
+            reach_check=spaces.flag(reach_check, "reach_check"),
+            aim=spaces.name(aim, "aim"),
         )
         #: The approaches, one channel of the action each, in channel order.
         self.approaches = tuple(self.simulator.approaches)
@@ -91,6 +104,12 @@ class UnloadEnv(gym.Env):
             return None
         rgb, height, width = full
         return np.frombuffer(rgb, np.uint8).reshape(height, width, 3)
+
+    def reachable(self, action) -> bool:
+        """Whether the arm reaches the whole pick path of ``action`` (in the env's action
+        format) in the current observation; needs ``reach_check=True``."""
+        index = spaces.action_index(action, self._action, len(self.approaches))
+        return bool(self.simulator.reachable(index))
 
     def action_masks(self) -> np.ndarray:
         """Which Discrete actions pick inside the workspace W_I: bool, 4096 per approach

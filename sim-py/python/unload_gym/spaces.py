@@ -92,6 +92,13 @@ def flag(value, what: str) -> bool:
     return bool(value)
 
 
+def name(value, what: str) -> str:
+    """A str, else a TypeError (the simulator checks which names it takes)."""
+    if not isinstance(value, str):
+        raise TypeError(f"{what} must be a name (str), got {type(value).__name__} {value!r}")
+    return value
+
+
 def action_index(action, kind: str, channels: int = 1) -> int:
     """The flat index (approach * 4096 + v * 64 + u) of one action of the space `kind`
     over `channels` approaches, or a clear TypeError/ValueError."""

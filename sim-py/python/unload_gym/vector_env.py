@@ -12,7 +12,8 @@ from . import _core, spaces
 class UnloadVectorEnv(VectorEnv):
     """``num_envs`` simulators, one Rust thread each, stepped with the GIL released.
 
-    Takes the keywords of :class:`unload_gym.UnloadEnv` (but render_mode). Autoreset is
+    Takes the keywords of :class:`unload_gym.UnloadEnv` (but render_mode; its aim applies,
+    ``reachable`` is the single env's). Autoreset is
     Gymnasium 1.x's next-step mode: the step after a sub-environment terminates resets it
     (its action is ignored, its reward is 0). ``reset(seed=s)`` seeds sub-environment i
     with ``s + i`` (or ``seed[i]`` from a list); the episodes after the first take
@@ -40,6 +41,8 @@ class UnloadVectorEnv(VectorEnv):
         batch_size: int | None = None,
         approaches=None,
         mask_failed: bool = False,
+        reach_check: bool = False,
+        aim: str = "none",
     ):
         num_envs = spaces.integer(num_envs, "num_envs")
         if num_envs < 1:
@@ -53,6 +56,8 @@ class UnloadVectorEnv(VectorEnv):
             points="points" in planes,
             approaches=spaces.approach_names(approaches),
             mask_failed=spaces.flag(mask_failed, "mask_failed"),
+            reach_check=spaces.flag(reach_check, "reach_check"),
+            aim=spaces.name(aim, "aim"),
         )
         #: The approaches, one channel of the action each, in channel order.
         self.approaches = tuple(simulator.approaches)
