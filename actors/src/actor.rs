@@ -9,6 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unload_replay::{OBS_BYTES, Transition, TransitionSink, WorkspaceMask};
 use unload_sim::env::{ReachCheck, Reached};
+use unload_sim::policy::HeuristicPolicy;
 use unload_sim::{Action, EpisodeSummary, Observation, Policy, PolicyKind, UnloadEnv};
 
 use crate::metrics::ActorMetrics;
@@ -78,7 +79,7 @@ pub struct Actor<S: TransitionSink, W: WeightsSource> {
     weights: W,
     rng: ChaCha8Rng,
     uniform: Box<dyn Policy>,
-    heuristic: Box<dyn Policy>,
+    heuristic: HeuristicPolicy,
     /// The episode's reach check, when its config has it on.
     reach: Option<ReachCheck>,
     progress: ActorProgress,
@@ -103,7 +104,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             PolicyKind::RANDOM
         };
         let uniform = uniform.build(seed, &env.config().episode);
-        let heuristic = PolicyKind::HEURISTIC.build(seed, &env.config().episode);
+        let heuristic = HeuristicPolicy::new(&env.config().episode.approaches);
         let metrics = ActorMetrics::for_actor(settings.id);
         let reach = env.config().episode.reach_check.then(|| env.reach_check());
         Self {
@@ -206,7 +207,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             // The draw only where the share is set: the paper's phase keeps its stream.
             let share = self.settings.heuristic_warmup;
             if share > 0.0 && self.rng.random_bool(share) {
-                return Reached::as_is(self.heuristic.act_in(&self.env, obs));
+                return self.heuristic_pick(obs);
             }
             return Reached::as_is(self.uniform.act(obs));
         }
@@ -219,6 +220,17 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
                 Reached::as_is(Action::from_flat(usize::from(action)))
             }
         }
+    }
+
+    /// The heuristic's pick: with the reach check, its first candidate the arm reaches
+    /// (the candidate stored, its aim taken), as the learned policy's picks are.
+    fn heuristic_pick(&mut self, obs: &Observation) -> Reached {
+        let ranked = self.heuristic.ranked(obs);
+        let reached = match &mut self.reach {
+            Some(reach) => reach.first_reached(obs, ranked),
+            None => ranked.first().copied().map(Reached::as_is),
+        };
+        reached.unwrap_or_else(|| Reached::as_is(self.heuristic.act(obs)))
     }
 
     /// Loads newer weights if there are any. Weights that cannot be read or loaded are

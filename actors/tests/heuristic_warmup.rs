@@ -9,7 +9,7 @@ use unload_actors::weights_broadcast::WeightsBroadcast;
 use unload_networks::{Architecture, LearnerConfig, PolicyWeights};
 use unload_replay::{Transition, TransitionSink};
 use unload_sim::policy::HeuristicPolicy;
-use unload_sim::{Action, EnvConfig, Observation, Policy, UnloadEnv};
+use unload_sim::{Action, EnvConfig, Observation, PickAim, Policy, PolicyKind, UnloadEnv};
 
 /// Keeps the actions of every transition it is sent.
 struct Collected(Arc<Mutex<Vec<u16>>>);
@@ -22,10 +22,10 @@ impl TransitionSink for Collected {
     }
 }
 
-/// The heuristic, noting every pick it makes.
-struct Noted(HeuristicPolicy, Vec<u16>);
+/// A policy, noting every pick it makes.
+struct Noted<P>(P, Vec<u16>);
 
-impl Policy for Noted {
+impl<P: std::ops::DerefMut<Target: Policy>> Policy for Noted<P> {
     fn act(&mut self, observation: &Observation) -> Action {
         let action = self.0.act(observation);
         self.1.push(action.flat() as u16);
@@ -38,6 +38,11 @@ const SEED: u64 = 7;
 /// The stored actions of actor 0's first episode on the paper's wall, all of it in the
 /// random phase, with `share` of its steps the heuristic's.
 fn first_episode_actions(share: f64) -> Vec<u16> {
+    first_episode_actions_in(EnvConfig::default(), share)
+}
+
+/// The same in episodes of `env`.
+fn first_episode_actions_in(env: EnvConfig, share: f64) -> Vec<u16> {
     let config: LearnerConfig =
         toml::from_str(include_str!("../../networks/tests/small_learner.toml")).unwrap();
     let arch = Architecture::new(config.network);
@@ -57,7 +62,7 @@ fn first_episode_actions(share: f64) -> Vec<u16> {
     let actions = Arc::new(Mutex::new(Vec::new()));
     let mut actor = Actor::new(
         settings,
-        UnloadEnv::new(EnvConfig::default()).unwrap(),
+        UnloadEnv::new(env).unwrap(),
         ActorPolicy::new(&config, &weights).unwrap(),
         Collected(actions.clone()),
         WeightsBroadcast::default(),
@@ -69,14 +74,67 @@ fn first_episode_actions(share: f64) -> Vec<u16> {
 #[test]
 fn the_warm_up_takes_the_heuristics_picks_in_its_share_of_the_random_phase() {
     let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
-    let mut heuristic = Noted(HeuristicPolicy::default(), Vec::new());
+    let mut heuristic = Noted(Box::new(HeuristicPolicy::default()), Vec::new());
     let seed = episode_seed(SEED, 0, 0);
     unload_sim::rollout::run_episode(&mut env, &mut heuristic, seed, |_, _| Ok(())).unwrap();
     let expected = heuristic.1;
     assert!(expected.len() > 10, "{expected:?}");
     assert_eq!(first_episode_actions(1.0), expected);
     let (uniform, half) = (first_episode_actions(0.0), first_episode_actions(0.5));
+    // Share 0 is the paper's phase: the uniform policy of the actor's seed, as before.
+    let mut env = UnloadEnv::new(EnvConfig::default()).unwrap();
+    let mut random = Noted(
+        PolicyKind::RANDOM_SAFE.build(SEED, &env.config().episode),
+        Vec::new(),
+    );
+    unload_sim::rollout::run_episode(&mut env, &mut random, seed, |_, _| Ok(())).unwrap();
+    assert_eq!(uniform, random.1);
     assert_ne!(uniform, expected);
     assert_ne!(half, expected, "half the steps are uniform");
     assert_ne!(half, uniform, "half the steps are the heuristic's");
+}
+
+/// The heuristic's candidates in each state of its own episode, and the pick it took.
+struct Ranked(HeuristicPolicy, Vec<(Vec<u16>, u16)>);
+
+impl Policy for Ranked {
+    fn act(&mut self, observation: &Observation) -> Action {
+        self.0.act(observation)
+    }
+
+    fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
+        let ranked = self.0.ranked(observation);
+        let taken = self.0.act_in(env, observation);
+        let flat = |a: Action| a.flat() as u16;
+        self.1
+            .push((ranked.into_iter().map(flat).collect(), flat(taken)));
+        taken
+    }
+}
+
+#[test]
+fn with_an_aim_the_warm_up_stores_the_heuristics_candidate_and_takes_its_aim() {
+    let env = EnvConfig::default()
+        .with_scene(unload_sim::SceneFamily::MIXED)
+        .with_approaches(vec![unload_sim::Approach::Front, unload_sim::Approach::Top])
+        .with_reach_check(true)
+        .with_aim(PickAim::Seal);
+    let mut sim = UnloadEnv::new(env.clone()).unwrap();
+    let mut heuristic = Ranked(HeuristicPolicy::new(&env.episode.approaches), Vec::new());
+    let seed = episode_seed(SEED, 0, 0);
+    unload_sim::rollout::run_episode(&mut sim, &mut heuristic, seed, |_, _| Ok(())).unwrap();
+    let stored = first_episode_actions_in(env, 1.0);
+    assert_eq!(stored.len(), heuristic.1.len());
+    let mut aimed = 0;
+    for (action, (ranked, taken)) in stored.iter().zip(&heuristic.1) {
+        assert!(
+            ranked.contains(action),
+            "{action} is none of the candidates {ranked:?}"
+        );
+        aimed += usize::from(action != taken);
+    }
+    assert!(
+        aimed > 0,
+        "no pick was aimed away from its candidate: the test shows nothing"
+    );
 }

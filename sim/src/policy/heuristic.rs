@@ -105,7 +105,7 @@ impl HeuristicPolicy {
 impl HeuristicPolicy {
     /// The actions by preference (steps 3 and 5): the winner of step 3 first, then every
     /// face's other approaches and the other faces, highest first. Empty with no face.
-    fn ranked(&self, observation: &Observation) -> Vec<Action> {
+    pub fn ranked(&self, observation: &Observation) -> Vec<Action> {
         let mut found = self.faces(observation);
         let highest = found
             .iter()
