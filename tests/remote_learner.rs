@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::process::Command;
 use std::sync::Mutex;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 mod common;
 use common::remote;
@@ -249,5 +249,34 @@ fn a_remote_learner_waiting_on_a_silent_head_stops_within_5_s_of_sigterm() {
     assert!(
         took.is_some(),
         "the waiting learner still runs 5 s after SIGTERM"
+    );
+}
+
+#[test]
+fn a_head_refuses_a_max_batch_a_remote_learner_could_not_receive_before_it_starts() {
+    let (dir, _, _, mut head) = run_head_with("learner-batch", None, &["--remote-learner"], |c| {
+        c.replay.service.max_batch = 4096;
+        c.replay.rate_limiter.tolerance = 4096.0;
+    });
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(status) = head.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the head ran with an unsendable max_batch"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let stderr = std::fs::read_to_string(dir.join("head.stderr")).unwrap();
+    assert!(!status.success(), "{stderr}");
+    assert!(
+        stderr.contains("replay.service.max_batch = 4096") && stderr.contains("at most"),
+        "{stderr}"
+    );
+    assert!(
+        !dir.join("run/logs").exists(),
+        "roles were started: {stderr}"
     );
 }

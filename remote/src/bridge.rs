@@ -38,21 +38,21 @@ use unload_launcher::weights_ipc::IpcWeightsIn;
 use unload_launcher::zenoh_link::ZenohLink;
 use unload_types::Shown;
 
-/// Room for Zenoh's own headers in a message of the largest valid size.
-const ZENOH_OVERHEAD: usize = 64 << 10;
-
 /// Refuses a run whose largest batch, `replay.service.max_batch`, would not travel to
-/// a remote learner in one message; the error says the largest that does.
+/// a remote learner in one message; the error says the largest that does. `unload train
+/// --remote-learner` and `unload bridge --remote-learner` check it before they start.
 pub fn check_batches_fit(max_batch: usize) -> anyhow::Result<()> {
-    let fits =
-        |n: usize| super::wire::batch_answer_bytes(n) + ZENOH_OVERHEAD <= super::MAX_MESSAGE_BYTES;
+    let fits = |n: usize| {
+        super::wire::batch_answer_bytes(n) + super::ZENOH_OVERHEAD <= super::MAX_MESSAGE_BYTES
+    };
     if fits(max_batch) {
         return Ok(());
     }
     let largest = (1..max_batch).rev().find(|&n| fits(n)).unwrap_or(0);
     anyhow::bail!(
         "replay.service.max_batch = {max_batch}: a batch that large ({} bytes) does not fit \
-         one message to a remote learner ({} bytes); set max_batch to at most {largest}",
+         one message to a remote learner ({} bytes); set max_batch (and learner.batch_size) to \
+         at most {largest}",
         super::wire::batch_answer_bytes(max_batch),
         super::MAX_MESSAGE_BYTES
     )
@@ -86,9 +86,6 @@ pub fn run_bridge(
     wait: Duration,
 ) -> anyhow::Result<BridgeSummary> {
     let config = TrainConfig::from_toml(&config_text)?;
-    if remote_learner {
-        check_batches_fit(config.replay.service.max_batch)?;
-    }
     let (local, max_actors) = (config.schedule.actors, config.replay.service.max_actors);
     // Any id a certificate can name; the peer table admits at most max_actors less
     // the local ones at a time.
@@ -98,7 +95,7 @@ pub fn run_bridge(
     let largest = if remote_learner {
         super::MAX_MESSAGE_BYTES
     } else {
-        ActorMessage::largest("chunk").unwrap_or_default() + ZENOH_OVERHEAD
+        ActorMessage::largest("chunk").unwrap_or_default() + super::ZENOH_OVERHEAD
     };
     let session = super::listen(link, largest, access)?;
     let head = Arc::new(Head {

@@ -62,6 +62,10 @@ fn open(config: zenoh::Config, what: &str) -> anyhow::Result<Session> {
 /// blob); the head takes at most its largest valid message.
 pub const MAX_MESSAGE_BYTES: usize = 64 << 20;
 
+/// Room for Zenoh's own headers in a message of the largest valid size (its limit is on
+/// a whole message).
+const ZENOH_OVERHEAD: usize = 64 << 10;
+
 /// The Zenoh config of `role` on `link`: no scouting, only the link's protocol, a
 /// message size limit, and on TLS the run's CA and `role`'s certificate both ways.
 fn session_config(
@@ -148,7 +152,7 @@ mod tests {
         let learner = unload_learner::Learner::new(config.learner).unwrap();
         let bytes = learner.policy_weights().unwrap().to_bytes().len();
         assert!(
-            bytes + (64 << 10) < super::MAX_MESSAGE_BYTES,
+            bytes + super::ZENOH_OVERHEAD <= super::MAX_MESSAGE_BYTES,
             "{bytes} bytes"
         );
     }

@@ -7,8 +7,9 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use unload_launcher::start_failure::start_failed;
 use unload_launcher::zenoh_link::CertRole;
-use unload_remote::bridge::run_bridge;
+use unload_remote::bridge::{check_batches_fit, run_bridge};
 use unload_replay::Shutdown;
 
 /// Arguments of `unload bridge`.
@@ -38,9 +39,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let shutdown = Shutdown::on_signals()?;
     crate::metrics_server::serve_if_asked(args.metrics_addr)?;
     let text = unload_types::config_text::read_config_text(&args.config, "config")?;
-    let wait = unload_launcher::training_config::TrainConfig::from_toml(&text)?
-        .launcher
-        .connect_timeout_s;
+    let config = unload_launcher::training_config::TrainConfig::from_toml(&text)?;
+    if args.remote_learner {
+        check_batches_fit(config.replay.service.max_batch).map_err(start_failed)?;
+    }
+    let wait = config.launcher.connect_timeout_s;
     let summary = run_bridge(
         text,
         &link,

@@ -116,6 +116,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.resume.is_none(),
             "--resume is for --single-process; a multi-process run continues with --resume-if-present"
         );
+        if args.remote_learner {
+            unload_remote::bridge::check_batches_fit(config.replay.service.max_batch)?;
+        }
         let metrics = args
             .metrics_addr
             .unwrap_or_else(|| SocketAddr::from(([127, 0, 0, 1], 0)));
