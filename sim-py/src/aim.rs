@@ -1,6 +1,6 @@
-//! Picks taken from Python with the episode's aim: the action's aim where the arm
-//! reaches it, else the action itself (what the actors' reach check takes for one
-//! candidate).
+//! Picks taken from Python with the episode's reach check and aim, by the actors' rule
+//! for one candidate ([`ReachCheck::first_reached`]): the action's aim where the arm
+//! reaches it, else the action itself.
 
 use unload_sim::env::ReachCheck;
 use unload_sim::{Action, Observation, UnloadEnv};
@@ -14,23 +14,26 @@ impl Reach {
         Self(env.config().episode.reach_check.then(|| env.reach_check()))
     }
 
-    /// The pick taken for `action` in `observation`: its aim where the episode has one
-    /// and the arm reaches it, else `action` (a pick without an aim plans nothing).
+    /// Whether the reach check is on (the aim needs the observation then).
+    pub fn is_on(&self) -> bool {
+        self.0.is_some()
+    }
+
+    /// The pick taken for `action` in `observation` (an action its aim leaves in place
+    /// plans nothing).
     pub fn taken(&mut self, observation: &Observation, action: Action) -> Action {
-        let Some(reach) = &mut self.0 else {
-            return action;
-        };
-        let aimed = reach.aim(observation, action);
-        if aimed != action && reach.reachable(observation, aimed) {
-            aimed
-        } else {
-            action
+        match &mut self.0 {
+            Some(reach) if reach.aim(observation, action) != action => reach
+                .first_reached(observation, [action])
+                .map_or(action, |reached| reached.taken),
+            _ => action,
         }
     }
 
-    /// Whether the arm reaches the pick path of `action` in `observation`; None without
-    /// the reach check.
+    /// Whether the arm reaches the pick taken for `action` in `observation` (its aim or
+    /// itself, as the actors accept a candidate); None without the reach check.
     pub fn reachable(&mut self, observation: &Observation, action: Action) -> Option<bool> {
-        Some(self.0.as_mut()?.reachable(observation, action))
+        let reach = self.0.as_mut()?;
+        Some(reach.first_reached(observation, [action]).is_some())
     }
 }

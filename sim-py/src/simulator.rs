@@ -119,13 +119,14 @@ impl Simulator {
         Ok((self.planes(py)?, result.reward, result.done, info))
     }
 
-    /// Whether the arm reaches the whole pick path of `action` in the current observation
-    /// (as the actors' reach check plans it); needs `reach_check`.
+    /// Whether the arm reaches the whole path of the pick taken for `action` (its aim or
+    /// itself) in the current observation, as the actors' reach check accepts a
+    /// candidate; needs `reach_check`.
     fn reachable(&mut self, py: Python<'_>, action: i64) -> PyResult<bool> {
         let action = convert::action(action, self.env.config().episode.approaches.len())?;
-        let observation = self.observation()?.clone();
-        let reach = &mut self.reach;
-        py.detach(|| reach.reachable(&observation, action))
+        self.observation()?;
+        let (reach, observation) = (&mut self.reach, &self.observation);
+        py.detach(|| reach.reachable(observation.as_ref()?, action))
             .ok_or_else(|| {
                 PyRuntimeError::new_err(
                     "reachable() needs the reach check: make the env with reach_check=True",

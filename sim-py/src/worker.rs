@@ -48,7 +48,8 @@ pub struct Outcome {
 struct Slot {
     env: UnloadEnv,
     reach: Reach,
-    /// The observation the next decision is taken in (the aim reads it).
+    /// The observation the next decision is taken in, kept with the reach check on (the
+    /// aim reads it).
     observation: Option<Observation>,
     /// Seeds of the episodes after the first (training seeds), seeded by the reset seed.
     seeds: ChaCha8Rng,
@@ -102,7 +103,9 @@ impl Slot {
                 )
             }
         };
-        self.observation = Some(observation.clone());
+        if self.reach.is_on() {
+            self.observation = Some(observation.clone());
+        }
         let depth = match (self.depth, self.env.frame()) {
             (true, Some(frame)) => frame.depth.clone(),
             _ => Vec::new(),

@@ -126,27 +126,30 @@ class Options(unittest.TestCase):
     def test_the_face_centre_aim_takes_the_centre_where_the_arm_reaches_it(self):
         # The same seed and choices with and without the aim: the aimed env picks
         # elsewhere than chosen at some step, and only where the arm reaches it.
-        keys = dict(scene="mixed", observation=("rgb", "mask"), approaches=["front", "top"])
+        keys = dict(scene="mixed", approaches=["front", "top"])
         plain = make(**keys)
         aimed = make(**keys, reach_check=True, aim="face_centre")
-        (a, _), (b, _) = plain.reset(seed=3), aimed.reset(seed=3)
+        plain.reset(seed=3)
+        aimed.reset(seed=3)
         rng = np.random.default_rng(1)
-        moved = 0
+        moved, approaches = 0, set()
         for _ in range(8):
-            inside = np.flatnonzero(b["mask"])
+            inside = np.flatnonzero(aimed.unwrapped.action_masks())
             if not inside.size:
                 break
             action = int(rng.choice(inside))
-            b, _, done, _, info = aimed.step(action)
+            approaches.add(action // 4096)
+            _, _, done, _, info = aimed.step(action)
             taken = info["step"]["action"]
             if taken != action:
                 moved += 1
                 self.assertEqual(taken // 4096, action // 4096, "the aim keeps the approach")
-            a, _, _, _, plain_info = plain.step(action)
+            _, _, plain_done, _, plain_info = plain.step(action)
             self.assertEqual(plain_info["step"]["action"], action)
-            if done:
+            if done or plain_done:
                 break
         self.assertGreater(moved, 0)
+        self.assertEqual(approaches, {0, 1}, "both approaches were tried")
 
     def test_reachable_plans_the_pick_with_the_reach_check_only(self):
         env = make(scene="mixed", reach_check=True)

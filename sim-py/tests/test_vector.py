@@ -85,9 +85,9 @@ class Vector(unittest.TestCase):
             action = int(rng.choice(inside))
             obs, _, done, _, _ = vec.step(np.array([action]))
             b, _, terminated, _, _ = aimed.step(action)
-            a = plain.step(action)[0]
+            a, _, plain_done, _, _ = plain.step(action)
             differs += int(np.any(a["rgb"] != b["rgb"]))
-            if terminated:
+            if terminated or plain_done:
                 break
         self.assertGreater(differs, 0)
 
