@@ -68,7 +68,8 @@ impl EnvSettings {
 pub struct Schedule {
     /// Environment steps to train for (the paper: 1e5).
     pub env_steps: u64,
-    /// Uniformly random actions for the first this many steps (the paper: 500).
+    /// Random actions for the first this many steps (the paper: 500): uniform, or the
+    /// heuristic's where `heuristic_warmup` draws it.
     pub random_steps: u64,
     /// Evaluate after every this many actor episodes (the paper: 10).
     pub eval_every_episodes: u64,
@@ -95,9 +96,9 @@ pub struct Schedule {
     /// to 0.4^8), a single actor `learner.epsilon`.
     #[serde(default)]
     pub exploration: Exploration,
-    /// Share of the random phase's steps that take the observation-only heuristic's
-    /// pick instead of a uniform one (0 = the paper's uniform phase; in [0, 1]): its
-    /// picks seed the replay with what a short rule already gets right.
+    /// Probability that a step of the random phase takes the observation-only
+    /// heuristic's pick instead of a uniform one (0 = the paper's uniform phase; in [0,
+    /// 1]): its picks seed the replay with what a short rule already gets right.
     #[serde(default)]
     pub heuristic_warmup: f64,
 }
@@ -122,7 +123,7 @@ fn default_updates_per_env_step() -> f64 {
 }
 
 impl Schedule {
-    /// The uniformly random steps actor `id` of `actors` takes: `random_steps` split
+    /// The random-phase steps actor `id` of `actors` takes: `random_steps` split
     /// as evenly as possible, so the whole system takes `random_steps`.
     pub fn random_steps_of(&self, id: u32) -> u64 {
         let n = u64::from(self.actors.max(1));

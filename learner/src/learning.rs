@@ -153,7 +153,8 @@ impl Learner {
     }
 
     /// One step: TD targets from the target critics at s', the loss of the online
-    /// critics at (s, a), backward, Adam, then target <- lerp(target, online, tau).
+    /// critics at (s, a), backward, Adam, then target <- lerp(target, online, tau), and
+    /// a reset where one is due (`reset_every_updates`).
     /// A non-finite loss or gradient is an error and leaves every weight, the Adam
     /// state and the update counter as they were.
     pub fn update(&mut self, batch: &Batch) -> anyhow::Result<UpdateStats> {

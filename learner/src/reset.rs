@@ -2,8 +2,9 @@
 //! the online critics shrink toward a fresh initialisation, `online <- keep x online +
 //! (1 - keep) x fresh` (shrink and perturb, Ash and Adams, 2020), and Adam starts
 //! again. BBF resets its last layers fully and shrinks its encoder by half; here one
-//! share, `reset_keep`, applies to every layer. The target critics are left alone, so
-//! the actors keep playing the trained policy while the online critics recover.
+//! share, `reset_keep`, applies to every layer. The reset leaves the target critics
+//! (which the actors play) as they are; their Polyak steps then carry them toward the
+//! shrunk online critics (with tau = 0.01, about 63 % of the way in 100 updates).
 
 use crate::learning::Learner;
 
