@@ -266,7 +266,13 @@ impl TrainConfig {
         ensure!(s.send_batch > 0, "schedule.send_batch must be > 0");
         ensure!(
             s.heuristic_warmup.is_finite() && (0.0..=1.0).contains(&s.heuristic_warmup),
-            "schedule.heuristic_warmup must be a share in [0, 1], got {}",
+            "schedule.heuristic_warmup must be a probability in [0, 1], got {}",
+            s.heuristic_warmup
+        );
+        ensure!(
+            s.heuristic_warmup == 0.0 || s.random_steps > 0,
+            "schedule.heuristic_warmup = {} does nothing with schedule.random_steps = 0: \
+             give the warm-up steps, or set heuristic_warmup = 0",
             s.heuristic_warmup
         );
         ensure!(
@@ -579,6 +585,10 @@ mod tests {
         let too_much = "extends = \"mixed\"\n[schedule]\nheuristic_warmup = 1.5\n";
         let error = format!("{:#}", TrainConfig::from_toml(too_much).unwrap_err());
         assert!(error.contains("schedule.heuristic_warmup"), "{error}");
+        let no_warm_up =
+            "extends = \"mixed\"\n[schedule]\nheuristic_warmup = 0.5\nrandom_steps = 0\n";
+        let error = format!("{:#}", TrainConfig::from_toml(no_warm_up).unwrap_err());
+        assert!(error.contains("random_steps = 0"), "{error}");
         let bad_replay = preset_text("quick")
             .unwrap()
             .replace("capacity = 10000", "capacity = -3");

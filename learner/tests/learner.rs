@@ -956,12 +956,47 @@ fn a_reset_shrinks_the_online_critics_on_its_update_and_leaves_the_target() {
         flat(plain.target_params()),
         "the reset moved the target critics"
     );
-    // Fresh biases are zero: a reset keeping half leaves half of each trained bias.
-    for (shrunk, trained) in reset.online_params().iter().zip(plain.online_params()) {
-        if trained.dim() == 1 {
-            for (s, t) in values(shrunk).iter().zip(values(trained)) {
+    // Fresh biases are zero: a reset keeping half leaves half of each trained bias. The
+    // weights moved halfway toward a fresh Xavier draw, not toward the run's first one.
+    let initial = reset.architecture().init_params(reset.config().seed);
+    let layers = reset.online_params().iter().zip(plain.online_params());
+    for ((shrunk, trained), initial) in layers.zip(&initial) {
+        let shape = trained.size();
+        let (shrunk, trained, initial) = (values(shrunk), values(trained), values(initial));
+        if shape.len() == 1 {
+            for (s, t) in shrunk.iter().zip(&trained) {
                 assert!((s - 0.5 * t).abs() <= 1e-6 * t.abs().max(1.0), "{s} {t}");
             }
+            continue;
         }
+        let fresh: Vec<f32> = shrunk
+            .iter()
+            .zip(&trained)
+            .map(|(s, t)| 2.0 * s - t)
+            .collect();
+        let receptive = shape[2] * shape[3];
+        let bound = (6.0 / ((shape[0] + shape[1]) * receptive) as f32).sqrt();
+        let largest = fresh.iter().fold(0f32, |m, v| m.max(v.abs()));
+        assert!(
+            largest <= bound + 1e-5,
+            "not a Xavier draw: {largest} > {bound}"
+        );
+        let same = fresh
+            .iter()
+            .zip(&initial)
+            .filter(|(f, i)| (*f - *i).abs() < 1e-4)
+            .count();
+        assert!(
+            same * 10 <= fresh.len(),
+            "the reset shrank toward the first draw: {same} of {}",
+            fresh.len()
+        );
     }
+    // Adam starts again: its step count is 0 after the reset.
+    let dir = temp_dir("reset-adam");
+    reset
+        .save_checkpoint(&dir, serde_json::Value::Null)
+        .unwrap();
+    let meta = unload_networks::checkpoint::read_meta(&dir).unwrap();
+    assert_eq!((meta.updates, meta.adam_step), (2, 0));
 }
