@@ -179,6 +179,13 @@ impl CheckpointPlayer {
         Ok(self)
     }
 
+    /// This player with the approaches fitted to the surface or not, whatever its run had
+    /// ([`unload_sim::config::EpisodeConfig::fit_approach`]; needs the reach check).
+    pub fn with_fit_approach(mut self, on: bool) -> anyhow::Result<Self> {
+        self.env = UnloadEnv::new(self.env.config().clone().with_fit_approach(on))?;
+        Ok(self)
+    }
+
     /// Plays one greedy episode from `reset(seed)`; `observe` sees the env as in
     /// [`run_episode`]. A failed forward pass is an error, not an argmax of zeros.
     pub fn play(

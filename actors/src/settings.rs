@@ -42,6 +42,10 @@ pub struct EnvSettings {
     /// ([`unload_sim::config::EpisodeConfig::mask_failed`]).
     #[serde(default)]
     pub mask_failed: bool,
+    /// Whether the reach check also refuses approaches that do not fit the surface
+    /// ([`unload_sim::config::EpisodeConfig::fit_approach`]; needs `reach_check`).
+    #[serde(default)]
+    pub fit_approach: bool,
 }
 
 /// The paper's one approach.
@@ -59,6 +63,7 @@ impl EnvSettings {
             .with_reach_check(self.reach_check)
             .with_aim(self.aim)
             .with_mask_failed(self.mask_failed)
+            .with_fit_approach(self.fit_approach)
     }
 }
 

@@ -185,3 +185,47 @@ fn the_heuristic_with_the_reach_check_passes_over_picks_the_arm_cannot_reach() {
         "no decision of 3 episodes passed over a refused first choice"
     );
 }
+
+#[test]
+fn fitting_the_approach_refuses_front_and_top_picks_on_the_other_faces_only() {
+    use unload_sim::{Action, SceneFamily, seeds::held_out};
+    let plain_env = messy_env(true);
+    let fitted_env =
+        unload_sim::UnloadEnv::new(plain_env.config().clone().with_fit_approach(true)).unwrap();
+    let mut env = messy_env(true);
+    let observation = env.reset(held_out(SceneFamily::MESSY, 0));
+    let (mut plain, mut fitted) = (plain_env.reach_check(), fitted_env.reach_check());
+    let pixels: Vec<usize> = (0..64 * 64)
+        .step_by(5)
+        .filter(|&i| observation.workspace_mask[i])
+        .collect();
+    let mut refused = [0; 3];
+    for &i in &pixels {
+        let verdict = |check: &mut unload_sim::env::ReachCheck, c: usize| {
+            check.reachable(&observation, Action::at(c, i))
+        };
+        let fits: Vec<bool> = (0..3).map(|c| verdict(&mut fitted, c)).collect();
+        for c in 0..3 {
+            let passes = verdict(&mut plain, c);
+            assert!(passes || !fits[c], "fitting passed a refused pick");
+            refused[c] += usize::from(passes && !fits[c]);
+        }
+        assert!(
+            !(fits[0] && fits[1]),
+            "pixel {i} fits both the front and the top"
+        );
+    }
+    assert!(
+        refused[0] > 0 && refused[1] > 0,
+        "refused per channel: {refused:?}"
+    );
+    assert_eq!(refused[2], 0, "the normal approach fits every face");
+    let error = unload_sim::EnvConfig::default()
+        .with_fit_approach(true)
+        .validate()
+        .unwrap_err();
+    assert!(
+        format!("{error:#}").contains("needs reach_check = true"),
+        "{error:#}"
+    );
+}

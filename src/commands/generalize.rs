@@ -52,6 +52,11 @@ pub struct Args {
     /// (without it, the baselines' does not and the checkpoints keep their run's setting).
     #[arg(long)]
     mask_failed: bool,
+    /// With --reach-check: it also refuses an approach that does not fit the surface at
+    /// the pixel (without it, the heuristic's does not and the checkpoints keep their
+    /// run's setting).
+    #[arg(long, requires = "reach_check")]
+    fit_approach: bool,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]
     episodes: u64,
@@ -75,6 +80,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         reach_check: args.reach_check,
         aim: args.aim,
         mask_failed: args.mask_failed,
+        fit_approach: args.fit_approach,
     };
     let cells = run_generalization(&plan, |cell| {
         let trained = cell

@@ -66,6 +66,10 @@ pub struct Args {
     /// `mask_failed` in assets/episode.toml).
     #[arg(long)]
     pub mask_failed: bool,
+    /// With the reach check on: it also refuses an approach that does not fit the
+    /// surface at the pixel (default: `fit_approach` in assets/episode.toml).
+    #[arg(long)]
+    pub fit_approach: bool,
 }
 
 /// Runs `unload sim`.
@@ -86,6 +90,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if args.mask_failed {
         config = config.with_mask_failed(true);
+    }
+    if args.fit_approach {
+        config = config.with_fit_approach(true);
     }
     if let Some(aim) = args.aim {
         config = config.with_aim(aim);

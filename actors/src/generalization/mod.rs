@@ -48,6 +48,11 @@ pub struct GeneralizationPlan {
     /// succeeds; false: the baselines' does not and the checkpoints keep their runs'
     /// setting ([`unload_sim::config::EpisodeConfig::mask_failed`]).
     pub mask_failed: bool,
+    /// True: the reach check of those contenders also refuses approaches that do not fit
+    /// the surface (needs `reach_check`); false: the heuristic's does not and the
+    /// checkpoints keep their runs' setting
+    /// ([`unload_sim::config::EpisodeConfig::fit_approach`]).
+    pub fit_approach: bool,
 }
 
 /// The bootstrap's seed: the intervals repeat from run to run.
@@ -201,7 +206,8 @@ pub fn run_generalization(
             .with_approaches(plan.approaches.clone())
             .with_reach_check(plan.reach_check)
             .with_aim(plan.aim.unwrap_or_default())
-            .with_mask_failed(plan.mask_failed);
+            .with_mask_failed(plan.mask_failed)
+            .with_fit_approach(plan.fit_approach);
         let mut env = UnloadEnv::new(config.clone())?;
         for &kind in &plan.baselines {
             let summaries = seeds
@@ -226,6 +232,9 @@ pub fn run_generalization(
             }
             if plan.mask_failed {
                 player = player.with_mask_failed(true)?;
+            }
+            if plan.fit_approach {
+                player = player.with_fit_approach(true)?;
             }
             let summaries = seeds
                 .iter()

@@ -120,6 +120,12 @@ pub struct EpisodeConfig {
     /// barely changed; never a mask left empty by it.
     #[serde(default)]
     pub mask_failed: bool,
+    /// With the reach check on, whether it also refuses an approach that does not fit
+    /// the surface the observation shows at the action's pixel (`front` on a face
+    /// toward the robot, `top` on an upward one, `normal` on either or a tilted one: the
+    /// heuristic's rule, [`crate::env::faces`]): the safety mask per channel.
+    #[serde(default)]
+    pub fit_approach: bool,
 }
 
 /// The paper's one approach.
@@ -151,6 +157,11 @@ impl EpisodeConfig {
             self.reach_check || self.aim == PickAim::None,
             "aim = \"{}\" needs reach_check = true (the aim is tried through the reach check): set both, or aim = \"none\"",
             self.aim
+        );
+        ensure!(
+            self.reach_check || !self.fit_approach,
+            "fit_approach = true needs reach_check = true (the fit is checked with the reach): \
+             set both, or fit_approach = false"
         );
         ensure!(
             (0..3).all(|i| min[i] < max[i]),

@@ -89,6 +89,13 @@ impl EnvConfig {
         self
     }
 
+    /// Returns the config with the approaches fitted to the surface or not
+    /// ([`EpisodeConfig::fit_approach`]).
+    pub fn with_fit_approach(mut self, on: bool) -> Self {
+        self.episode.fit_approach = on;
+        self
+    }
+
     /// Returns the config with the given scene family.
     pub fn with_scene(mut self, family: SceneFamily) -> Self {
         self.scene.family = family;

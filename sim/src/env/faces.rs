@@ -89,25 +89,34 @@ pub(crate) fn neighbours(i: usize) -> impl Iterator<Item = usize> {
 
 /// Step 1: which way the surface at each pixel inside W_I looks.
 pub(crate) fn facing(observation: &Observation) -> Vec<Option<Facing>> {
-    let flat_along = |i: usize, k: usize| {
+    (0..NUM_ACTIONS)
+        .map(|i| facing_at(observation, i))
+        .collect()
+}
+
+/// Step 1 at pixel `i`: None outside W_I.
+fn facing_at(observation: &Observation, i: usize) -> Option<Facing> {
+    let flat_along = |k: usize| {
         forward_neighbours(i).all(|j| {
             let (p, q) = (point(observation, i), point(observation, j));
             !q[0].is_finite() || (p[k] - q[k]).abs() <= FLAT
         })
     };
-    (0..NUM_ACTIONS)
-        .map(|i| {
-            observation.workspace_mask[i].then(|| {
-                if flat_along(i, 0) {
-                    Facing::Front
-                } else if flat_along(i, 2) {
-                    Facing::Top
-                } else {
-                    Facing::Tilted
-                }
-            })
-        })
-        .collect()
+    observation.workspace_mask[i].then(|| {
+        if flat_along(0) {
+            Facing::Front
+        } else if flat_along(2) {
+            Facing::Top
+        } else {
+            Facing::Tilted
+        }
+    })
+}
+
+/// Whether `approach` picks the surface the observation shows at pixel `i` (step 1's
+/// facing there; never outside W_I).
+pub(crate) fn fits(observation: &Observation, i: usize, approach: Approach) -> bool {
+    facing_at(observation, i).is_some_and(|f| f.approaches().contains(&approach))
 }
 
 /// Step 2: the face grown from pixel `start` (of kind `facing[start]`, not yet `seen`)

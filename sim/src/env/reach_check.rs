@@ -10,7 +10,7 @@
 //! check: one episode in `unload eval` and `unload generalize`, one evaluation in the
 //! evaluator, the whole run in an actor.
 
-use super::faces::face_centre;
+use super::faces::{self, face_centre};
 use super::unload_env::pick_axis;
 use super::{Action, Observation, SealAim, Workspace};
 use crate::config::{Approach, EnvConfig};
@@ -70,7 +70,8 @@ impl ReachCheck {
 
     /// Whether the arm reaches the pick path of `action` in `observation`: false for a
     /// pixel outside the image, a channel the episode lacks, a pixel outside W_I (or the
-    /// observation's mask, which can leave out more) or
+    /// observation's mask, which can leave out more), an approach that does not fit the
+    /// surface there where the episode asks ([`crate::config::EpisodeConfig::fit_approach`]) or
     /// seeing nothing, and the normal approach where the observation gives no normal.
     pub fn reachable(&mut self, observation: &Observation, action: Action) -> bool {
         if !action.is_valid() {
@@ -86,6 +87,9 @@ impl ReachCheck {
         };
         let p = observation.point(action);
         if !self.workspace.contains(p) || !observation.workspace_mask[action.index()] {
+            return false;
+        }
+        if self.config.episode.fit_approach && !faces::fits(observation, action.index(), approach) {
             return false;
         }
         let Some(axis) = pick_axis(&self.config, self.viewer, observation, action, approach) else {
