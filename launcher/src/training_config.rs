@@ -587,7 +587,10 @@ mod tests {
         assert!(error.contains("schedule.heuristic_warmup"), "{error}");
         let unfitted = "extends = \"quick\"\n[env]\nfit_approach = true\n";
         let error = format!("{:#}", TrainConfig::from_toml(unfitted).unwrap_err());
-        assert!(error.contains("fit_approach = true needs reach_check"), "{error}");
+        assert!(
+            error.contains("fit_approach = true needs reach_check"),
+            "{error}"
+        );
         let no_warm_up =
             "extends = \"mixed\"\n[schedule]\nheuristic_warmup = 0.5\nrandom_steps = 0\n";
         let error = format!("{:#}", TrainConfig::from_toml(no_warm_up).unwrap_err());
