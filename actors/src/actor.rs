@@ -225,12 +225,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
     /// The heuristic's pick: with the reach check, its first candidate the arm reaches
     /// (the candidate stored, its aim taken), as the learned policy's picks are.
     fn heuristic_pick(&mut self, obs: &Observation) -> Reached {
-        let ranked = self.heuristic.ranked(obs);
-        let reached = match &mut self.reach {
-            Some(reach) => reach.first_reached(obs, ranked),
-            None => ranked.first().copied().map(Reached::as_is),
-        };
-        reached.unwrap_or_else(|| Reached::as_is(self.heuristic.act(obs)))
+        self.heuristic.reached(obs, self.reach.as_mut())
     }
 
     /// Loads newer weights if there are any. Weights that cannot be read or loaded are

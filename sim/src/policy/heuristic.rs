@@ -21,7 +21,7 @@
 use super::Policy;
 use crate::config::Approach;
 use crate::env::faces::{self, Facing};
-use crate::env::{Action, NUM_ACTIONS, Observation, ReachCheck, UnloadEnv};
+use crate::env::{Action, NUM_ACTIONS, Observation, ReachCheck, Reached, UnloadEnv};
 
 /// Faces whose tops lie within this of the highest count as equally high (m).
 const TIE: f32 = 0.03;
@@ -131,32 +131,44 @@ impl HeuristicPolicy {
     }
 }
 
+impl HeuristicPolicy {
+    /// Step 5 with `reach` (none: the first action of step 3): the first ranked action
+    /// the arm reaches, as chosen and as taken (its aim); with none reachable, or no
+    /// face, [`Policy::act`]'s, as it is.
+    pub fn reached(&self, observation: &Observation, reach: Option<&mut ReachCheck>) -> Reached {
+        let ranked = self.ranked(observation);
+        let first = first_or_safe(&ranked, observation);
+        reach
+            .and_then(|reach| reach.first_reached(observation, ranked))
+            .unwrap_or(Reached::as_is(first))
+    }
+}
+
+/// The first of `ranked`; with none (no face in sight), any pixel in W_I, else the first
+/// (the episode then removes the top parcel).
+fn first_or_safe(ranked: &[Action], observation: &Observation) -> Action {
+    ranked.first().copied().unwrap_or_else(|| {
+        let safe = observation
+            .workspace_mask
+            .iter()
+            .position(|&m| m)
+            .unwrap_or(0);
+        Action::from_index(safe)
+    })
+}
+
 impl Policy for HeuristicPolicy {
     fn act(&mut self, observation: &Observation) -> Action {
-        self.ranked(observation)
-            .first()
-            .copied()
-            .unwrap_or_else(|| {
-                // No face in sight: any pixel in W_I, else the first (the episode then
-                // removes the top parcel).
-                let safe = observation
-                    .workspace_mask
-                    .iter()
-                    .position(|&m| m)
-                    .unwrap_or(0);
-                Action::from_index(safe)
-            })
+        first_or_safe(&self.ranked(observation), observation)
     }
 
     fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
         if !env.config().episode.reach_check {
             return self.act(observation);
         }
-        let ranked = self.ranked(observation);
-        let reach = self.reach.get_or_insert_with(|| env.reach_check());
-        match reach.first_reachable(observation, ranked) {
-            Some(action) => action,
-            None => self.act(observation),
-        }
+        let mut reach = self.reach.take().unwrap_or_else(|| env.reach_check());
+        let reached = self.reached(observation, Some(&mut reach));
+        self.reach = Some(reach);
+        reached.taken
     }
 }
