@@ -25,14 +25,14 @@ pub struct ActorSettings {
     /// Seed of this actor's episodes and exploration; episode `e` is reset with a seed
     /// derived from (seed, id, e), so runs are reproducible.
     pub seed: u64,
-    /// Uniformly random actions (among in-workspace pixels when the mask is on) for this
+    /// Uniformly random actions (in the pick mask when the mask is on) for this
     /// actor's first this many environment steps: its share of the paper's first 500
     /// ([`crate::settings::Schedule::random_steps_of`]).
     pub random_steps: u64,
     /// Share of those steps that take the heuristic's pick instead
     /// ([`crate::settings::Schedule::heuristic_warmup`]).
     pub heuristic_warmup: f64,
-    /// Whether the uniform phase draws only in-workspace pixels (the safety mask on).
+    /// Whether the uniform phase draws only in the pick mask (the safety mask on).
     pub mask: bool,
     /// Transitions sent per message to the replay.
     pub send_batch: usize,
@@ -134,7 +134,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
         let mut frame = obs.frame()?;
         for step in (0u16..).take_while(|_| !empty) {
             self.refresh_weights();
-            let mask = WorkspaceMask::from_bools(&obs.workspace_mask);
+            let mask = WorkspaceMask::from_bools(&self.env.pick_mask(&obs));
             let choice = self.choose(&obs, &frame, &mask);
             let result = self
                 .env
@@ -144,7 +144,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             let transition = Transition {
                 obs: frame,
                 next_obs: next_frame,
-                next_mask: WorkspaceMask::from_bools(&result.observation.workspace_mask),
+                next_mask: WorkspaceMask::from_bools(&self.env.pick_mask(&result.observation)),
                 reward: result.reward,
                 discount: if result.done { 0.0 } else { 1.0 },
                 priority: f32::NAN,
@@ -209,7 +209,7 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             if share > 0.0 && self.rng.random_bool(share) {
                 return self.heuristic_pick(obs);
             }
-            return Reached::as_is(self.uniform.act(obs));
+            return Reached::as_is(self.uniform.act_in(&self.env, obs));
         }
         match &mut self.reach {
             Some(reach) => self

@@ -49,10 +49,10 @@ impl Policy for GreedyPolicy<'_> {
     }
 
     fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
+        let mask = WorkspaceMask::from_bools(&env.pick_mask(observation));
         if !env.config().episode.reach_check {
-            return self.act(observation);
+            return Action::from_flat(usize::from(self.policy.greedy_observed(observation, &mask)));
         }
-        let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
         let reach = self.reach.get_or_insert_with(|| env.reach_check());
         Action::from_flat(usize::from(self.policy.greedy_reachable(
             observation,
@@ -183,6 +183,13 @@ impl CheckpointPlayer {
     /// ([`unload_sim::config::EpisodeConfig::fit_approach`]; needs the reach check).
     pub fn with_fit_approach(mut self, on: bool) -> anyhow::Result<Self> {
         self.env = UnloadEnv::new(self.env.config().clone().with_fit_approach(on))?;
+        Ok(self)
+    }
+
+    /// This player picking among face centres or not, whatever its run had
+    /// ([`unload_sim::config::EpisodeConfig::mask_centres`]).
+    pub fn with_mask_centres(mut self, on: bool) -> anyhow::Result<Self> {
+        self.env = UnloadEnv::new(self.env.config().clone().with_mask_centres(on))?;
         Ok(self)
     }
 

@@ -46,6 +46,10 @@ pub struct EnvSettings {
     /// ([`unload_sim::config::EpisodeConfig::fit_approach`]; needs `reach_check`).
     #[serde(default)]
     pub fit_approach: bool,
+    /// Whether the actors and the evaluator pick among face centres only
+    /// ([`unload_sim::config::EpisodeConfig::mask_centres`]).
+    #[serde(default)]
+    pub mask_centres: bool,
 }
 
 /// The paper's one approach.
@@ -64,6 +68,7 @@ impl EnvSettings {
             .with_aim(self.aim)
             .with_mask_failed(self.mask_failed)
             .with_fit_approach(self.fit_approach)
+            .with_mask_centres(self.mask_centres)
     }
 }
 

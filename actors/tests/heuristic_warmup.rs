@@ -1,5 +1,5 @@
-//! The heuristic warm-up: the random phase's picks are the heuristic's where its share
-//! says so, and uniform otherwise.
+//! The warm-up: the random phase's picks are the heuristic's where its share says so,
+//! and uniform in the episode's pick mask otherwise.
 
 use std::sync::{Arc, Mutex};
 
@@ -7,17 +7,17 @@ use unload_actors::actor::{Actor, ActorProgress, ActorSettings, episode_seed};
 use unload_actors::policy::ActorPolicy;
 use unload_actors::weights_broadcast::WeightsBroadcast;
 use unload_networks::{Architecture, LearnerConfig, PolicyWeights};
-use unload_replay::{Transition, TransitionSink};
+use unload_replay::{Transition, TransitionSink, WorkspaceMask};
 use unload_sim::policy::HeuristicPolicy;
 use unload_sim::{Action, EnvConfig, Observation, PickAim, Policy, PolicyKind, UnloadEnv};
 
-/// Keeps the actions of every transition it is sent.
-struct Collected(Arc<Mutex<Vec<u16>>>);
+/// Keeps the action and the next state's mask of every transition it is sent.
+struct Collected(Arc<Mutex<Vec<(u16, WorkspaceMask)>>>);
 
 impl TransitionSink for Collected {
     fn send(&mut self, transitions: &[Transition]) -> anyhow::Result<()> {
-        let mut actions = self.0.lock().unwrap();
-        actions.extend(transitions.iter().map(|t| t.action));
+        let mut kept = self.0.lock().unwrap();
+        kept.extend(transitions.iter().map(|t| (t.action, t.next_mask)));
         Ok(())
     }
 }
@@ -43,6 +43,14 @@ fn first_episode_actions(share: f64) -> Vec<u16> {
 
 /// The same in episodes of `env`.
 fn first_episode_actions_in(env: EnvConfig, share: f64) -> Vec<u16> {
+    first_episode_in(env, share)
+        .into_iter()
+        .map(|t| t.0)
+        .collect()
+}
+
+/// The stored (action, next mask) of that episode.
+fn first_episode_in(env: EnvConfig, share: f64) -> Vec<(u16, WorkspaceMask)> {
     let config: LearnerConfig =
         toml::from_str(include_str!("../../networks/tests/small_learner.toml")).unwrap();
     let arch = Architecture::new(config.network);
@@ -137,4 +145,33 @@ fn with_an_aim_the_warm_up_stores_the_heuristics_candidate_and_takes_its_aim() {
         aimed > 0,
         "no pick was aimed away from its candidate: the test shows nothing"
     );
+}
+
+#[test]
+fn the_uniform_warm_up_draws_among_face_centres_where_the_episode_masks_to_them() {
+    let env = EnvConfig::default().with_scene(unload_sim::SceneFamily::MIXED);
+    let mut sim = UnloadEnv::new(env.clone().with_mask_centres(true)).unwrap();
+    let first = sim.reset(episode_seed(SEED, 0, 0));
+    let mut mask = WorkspaceMask::from_bools(&sim.pick_mask(&first));
+    let inside = first.workspace_mask.iter().filter(|&&m| m).count() as u32;
+    assert!(mask.count() * 10 < inside, "{} of {inside}", mask.count());
+    let stored = first_episode_in(env.with_mask_centres(true), 0.0);
+    let steps = stored.len();
+    assert!(steps > 5, "{steps}");
+    for (step, (action, next)) in stored.into_iter().enumerate() {
+        let pixel = Action::from_flat(usize::from(action)).index();
+        // An empty mask (nothing in W_I) leaves every action.
+        assert!(
+            mask.count() == 0 || mask.contains(pixel),
+            "step {step}: {action} outside the pick mask"
+        );
+        // The last state may show no face: its mask is then W_I's.
+        let last = step + 1 == steps;
+        assert!(
+            last || next.count() * 10 < inside,
+            "step {step}: next mask of {}",
+            next.count()
+        );
+        mask = next;
+    }
 }

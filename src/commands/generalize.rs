@@ -57,6 +57,10 @@ pub struct Args {
     /// run's setting).
     #[arg(long, requires = "reach_check")]
     fit_approach: bool,
+    /// The checkpoints and the random baseline pick among face centres only (without it,
+    /// the random baseline does not and the checkpoints keep their run's setting).
+    #[arg(long)]
+    mask_centres: bool,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]
     episodes: u64,
@@ -81,6 +85,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         aim: args.aim,
         mask_failed: args.mask_failed,
         fit_approach: args.fit_approach,
+        mask_centres: args.mask_centres,
     };
     let cells = run_generalization(&plan, |cell| {
         let trained = cell

@@ -70,6 +70,10 @@ pub struct Args {
     /// surface at the pixel (default: `fit_approach` in assets/episode.toml).
     #[arg(long)]
     pub fit_approach: bool,
+    /// The random policy picks among face centres only (default: `mask_centres` in
+    /// assets/episode.toml).
+    #[arg(long)]
+    pub mask_centres: bool,
 }
 
 /// Runs `unload sim`.
@@ -93,6 +97,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if args.fit_approach {
         config = config.with_fit_approach(true);
+    }
+    if args.mask_centres {
+        config = config.with_mask_centres(true);
     }
     if let Some(aim) = args.aim {
         config = config.with_aim(aim);

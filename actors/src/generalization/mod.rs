@@ -53,6 +53,10 @@ pub struct GeneralizationPlan {
     /// checkpoints keep their runs' setting
     /// ([`unload_sim::config::EpisodeConfig::fit_approach`]).
     pub fit_approach: bool,
+    /// True: the checkpoints and the random baseline pick among face centres only;
+    /// false: the random baseline does not and the checkpoints keep their runs' setting
+    /// ([`unload_sim::config::EpisodeConfig::mask_centres`]).
+    pub mask_centres: bool,
 }
 
 /// The bootstrap's seed: the intervals repeat from run to run.
@@ -207,7 +211,8 @@ pub fn run_generalization(
             .with_reach_check(plan.reach_check)
             .with_aim(plan.aim.unwrap_or_default())
             .with_mask_failed(plan.mask_failed)
-            .with_fit_approach(plan.fit_approach);
+            .with_fit_approach(plan.fit_approach)
+            .with_mask_centres(plan.mask_centres);
         let mut env = UnloadEnv::new(config.clone())?;
         for &kind in &plan.baselines {
             let summaries = seeds
@@ -235,6 +240,9 @@ pub fn run_generalization(
             }
             if plan.fit_approach {
                 player = player.with_fit_approach(true)?;
+            }
+            if plan.mask_centres {
+                player = player.with_mask_centres(true)?;
             }
             let summaries = seeds
                 .iter()

@@ -126,6 +126,12 @@ pub struct EpisodeConfig {
     /// heuristic's rule, [`crate::env::faces`]): the safety mask per channel.
     #[serde(default)]
     pub fit_approach: bool,
+    /// Whether the mask a policy picks in keeps only one pixel of each face the
+    /// observation shows, the one nearest its centroid ([`crate::env::face_centres`]):
+    /// a choice among faces and approaches instead of among pixels. The observation's
+    /// W_I mask is unchanged ([`crate::UnloadEnv::pick_mask`]).
+    #[serde(default)]
+    pub mask_centres: bool,
 }
 
 /// The paper's one approach.

@@ -96,6 +96,13 @@ impl EnvConfig {
         self
     }
 
+    /// This config with the mask a policy picks in kept to face centres or not
+    /// ([`EpisodeConfig::mask_centres`]).
+    pub fn with_mask_centres(mut self, on: bool) -> Self {
+        self.episode.mask_centres = on;
+        self
+    }
+
     /// Returns the config with the given scene family.
     pub fn with_scene(mut self, family: SceneFamily) -> Self {
         self.scene.family = family;

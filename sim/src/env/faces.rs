@@ -172,6 +172,30 @@ pub(crate) fn aim_at_face(pixels: &[usize], rows_above: f32) -> Action {
     Action::from_index(best)
 }
 
+/// One pixel per face the observation shows (of at least [`MIN_PIXELS`], any facing),
+/// the one nearest its centroid, as one bool per pixel: the pick mask of `mask_centres`
+/// ([`crate::config::EpisodeConfig::mask_centres`]). The W_I mask itself where no face is
+/// seen, so that a policy always has pixels to pick from.
+pub fn face_centres(observation: &Observation) -> Vec<bool> {
+    let facing = facing(observation);
+    let mut seen = vec![false; NUM_ACTIONS];
+    let mut centres = vec![false; NUM_ACTIONS];
+    for start in 0..NUM_ACTIONS {
+        if seen[start] {
+            continue;
+        }
+        let face = grow(observation, &facing, start, &mut seen);
+        if face.len() >= MIN_PIXELS {
+            centres[aim_at_face(&face, 0.0).index()] = true;
+        }
+    }
+    if centres.contains(&true) {
+        centres
+    } else {
+        observation.workspace_mask.clone()
+    }
+}
+
 /// Rows and columns on each side of a failed pick's pixel that [`failed_pixels`] covers.
 pub const FAILED_RADIUS: usize = 4;
 

@@ -11,7 +11,7 @@ mod types;
 mod unload_env;
 mod workspace;
 
-pub use faces::{FAILED_RADIUS, face_centre};
+pub use faces::{FAILED_RADIUS, face_centre, face_centres};
 pub use frame::HEIGHT_STEP_M;
 pub use reach_check::{ReachCheck, Reached};
 pub use reachability::{Reach, ReachMap};

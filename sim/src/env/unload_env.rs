@@ -328,6 +328,17 @@ impl UnloadEnv {
         SealAim::new(self.config.clone(), self.camera.clone(), grip.pad())
     }
 
+    /// The pixels a policy picks among in `observation`, one bool per pixel (on every
+    /// channel): its W_I mask, or with `mask_centres` on the centre of each face it
+    /// shows ([`faces::face_centres`]).
+    pub fn pick_mask(&self, observation: &Observation) -> Vec<bool> {
+        if self.config.episode.mask_centres {
+            faces::face_centres(observation)
+        } else {
+            observation.workspace_mask.clone()
+        }
+    }
+
     /// The config the environment was built from.
     pub fn config(&self) -> &EnvConfig {
         &self.config

@@ -2,7 +2,7 @@
 //! W_I (on every channel).
 
 use super::Policy;
-use crate::env::{Action, NUM_ACTIONS, Observation};
+use crate::env::{Action, NUM_ACTIONS, Observation, UnloadEnv};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -34,8 +34,9 @@ impl Policy for RandomPolicy {
     }
 }
 
-/// A uniformly random action among those whose pixel's point lies in W_I, over every
-/// channel (any action if none does).
+/// A uniformly random action among those whose pixel's point lies in W_I (in the
+/// episode's pick mask where it acts through `act_in`), over every channel (any action
+/// if none does).
 #[derive(Debug, Clone)]
 pub struct SafeRandomPolicy {
     rng: ChaCha8Rng,
@@ -57,15 +58,25 @@ impl SafeRandomPolicy {
     }
 }
 
-impl Policy for SafeRandomPolicy {
-    fn act(&mut self, observation: &Observation) -> Action {
+impl SafeRandomPolicy {
+    /// A uniform action among those whose pixel is in `mask` (any action if none is).
+    fn draw(&mut self, mask: &[bool]) -> Action {
         let all = self.channels * NUM_ACTIONS;
-        let safe: Vec<usize> = (0..all)
-            .filter(|&i| observation.workspace_mask[i % NUM_ACTIONS])
-            .collect();
+        let safe: Vec<usize> = (0..all).filter(|&i| mask[i % NUM_ACTIONS]).collect();
         if safe.is_empty() {
             return Action::from_flat(self.rng.random_range(0..all));
         }
         Action::from_flat(safe[self.rng.random_range(0..safe.len())])
+    }
+}
+
+impl Policy for SafeRandomPolicy {
+    fn act(&mut self, observation: &Observation) -> Action {
+        self.draw(&observation.workspace_mask)
+    }
+
+    /// Draws in the episode's pick mask ([`UnloadEnv::pick_mask`]).
+    fn act_in(&mut self, env: &UnloadEnv, observation: &Observation) -> Action {
+        self.draw(&env.pick_mask(observation))
     }
 }
