@@ -30,6 +30,7 @@ pub struct ActorPolicy {
     spare: Vec<Tensor>,
     version: u64,
     epsilon: f64,
+    softmax_temperature: f64,
     mask: bool,
     mask_bias: f32,
     /// [`LearnerConfig::uses_masked_target`].
@@ -54,6 +55,7 @@ impl ActorPolicy {
             spare: Vec::new(),
             version: 0,
             epsilon: config.epsilon,
+            softmax_temperature: config.softmax_temperature,
             mask: config.mask,
             mask_bias: config.mask_bias,
             masked_target: config.uses_masked_target(),
@@ -187,7 +189,8 @@ impl ActorPolicy {
     }
 
     /// With probability epsilon a uniform pixel among those inside W_I (all pixels when
-    /// the mask is off or W_I holds none), else a sample of softmax(Mask(q)).
+    /// the mask is off or W_I holds none), else a sample of softmax(Mask(q) / T), T the
+    /// softmax temperature.
     pub fn explore_from<R: Rng + ?Sized>(
         &self,
         q: &[f32],
@@ -200,11 +203,15 @@ impl ActorPolicy {
         self.sample_softmax(q, mask, rng)
     }
 
-    /// A sample of softmax(Mask(q)).
+    /// A sample of softmax(Mask(q) / T).
     fn sample_softmax<R: Rng + ?Sized>(&self, q: &[f32], mask: &WorkspaceMask, rng: &mut R) -> u16 {
         let logits = self.masked(q, mask);
         let top = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let weights: Vec<f64> = logits.iter().map(|&l| ((l - top) as f64).exp()).collect();
+        let t = self.softmax_temperature;
+        let weights: Vec<f64> = logits
+            .iter()
+            .map(|&l| (f64::from(l - top) / t).exp())
+            .collect();
         let mut u = rng.random::<f64>() * weights.iter().sum::<f64>();
         for (i, w) in weights.iter().enumerate() {
             if u < *w {

@@ -582,6 +582,12 @@ mod tests {
             "extends = \"mixed\"\n[learner]\nreset_every_updates = 500\nreset_keep = 1.0\n";
         let error = format!("{:#}", TrainConfig::from_toml(keep_all).unwrap_err());
         assert!(error.contains("reset_keep must be in [0, 1)"), "{error}");
+        let frozen = "extends = \"mixed\"\n[learner]\nsoftmax_temperature = 0.0\n";
+        let error = format!("{:#}", TrainConfig::from_toml(frozen).unwrap_err());
+        assert!(
+            error.contains("softmax_temperature must be positive"),
+            "{error}"
+        );
         let too_much = "extends = \"mixed\"\n[schedule]\nheuristic_warmup = 1.5\n";
         let error = format!("{:#}", TrainConfig::from_toml(too_much).unwrap_err());
         assert!(error.contains("schedule.heuristic_warmup"), "{error}");

@@ -235,6 +235,31 @@ fn masked_exploration_stays_in_the_workspace_at_the_implied_rate() {
 }
 
 #[test]
+fn a_lower_softmax_temperature_plays_the_best_pick_more_often() {
+    let mask = left_quarter_mask();
+    let mut q = vec![0.0f32; NUM_ACTIONS];
+    let best = 64 * 5 + 7; // inside W_I, 0.5 above the other 1,023 pixels there
+    q[best] = 0.5;
+    let share = |temperature: f64| {
+        let mut config = small_config();
+        config.epsilon = 0.0;
+        config.softmax_temperature = temperature;
+        let learner = Learner::new(config.clone()).unwrap();
+        let policy = ActorPolicy::new(&config, &learner.policy_weights().unwrap()).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let samples = 2000;
+        let hits = (0..samples)
+            .filter(|_| policy.explore_from(&q, &mask, &mut rng) as usize == best)
+            .count();
+        hits as f64 / samples as f64
+    };
+    // e^0.5 / (e^0.5 + 1023) at T = 1; e^5 / (e^5 + 1023) = 0.127 at T = 0.1.
+    let (paper, cold) = (share(1.0), share(0.1));
+    assert!(paper < 0.01, "T = 1: {paper}");
+    assert!((0.09..0.17).contains(&cold), "T = 0.1: {cold}");
+}
+
+#[test]
 fn with_the_reach_check_greedy_and_exploring_pass_over_picks_the_arm_cannot_reach() {
     use unload_sim::{Approach, EnvConfig, SceneFamily, UnloadEnv, seeds::held_out};
     let config = small_config();

@@ -78,6 +78,10 @@ pub struct LearnerConfig {
     pub masked_target: bool,
     /// Exploration probability of the uniform branch.
     pub epsilon: f64,
+    /// Temperature of the other branch's softmax(Mask(Q) / temperature), > 0: 1 is the
+    /// paper's; below 1 the actors play closer to their greedy pick.
+    #[serde(default = "unit")]
+    pub softmax_temperature: f64,
     /// Steps per return: the actors send n-step transitions (the sum of n discounted
     /// rewards, discount gamma^(n-1), the state n steps on), so the learner's target
     /// r + gamma * discount * V(s') is the n-step target unchanged. 1 = the paper's
@@ -124,6 +128,10 @@ fn half() -> f64 {
     0.5
 }
 
+fn unit() -> f64 {
+    1.0
+}
+
 impl LearnerConfig {
     /// Checks every value's range; the error names the key and the allowed range.
     pub fn validate(&self) -> anyhow::Result<()> {
@@ -162,6 +170,12 @@ impl LearnerConfig {
         }
         if !(self.epsilon.is_finite() && (0.0..=1.0).contains(&self.epsilon)) {
             bail!("epsilon must be in [0, 1], got {}", self.epsilon);
+        }
+        if !(self.softmax_temperature.is_finite() && self.softmax_temperature > 0.0) {
+            bail!(
+                "softmax_temperature must be positive (1 = the paper's softmax), got {}",
+                self.softmax_temperature
+            );
         }
         if self.random_shift > MAX_SHIFT {
             bail!(
