@@ -212,9 +212,14 @@ impl<S: TransitionSink, W: WeightsSource> Actor<S, W> {
             return Reached::as_is(self.uniform.act_in(&self.env, obs));
         }
         match &mut self.reach {
-            Some(reach) => self
-                .policy
-                .explore_reachable(obs, frame, mask, &mut self.rng, reach),
+            Some(reach) => self.policy.explore_reachable(
+                obs,
+                frame,
+                mask,
+                &mut self.rng,
+                reach,
+                &self.heuristic,
+            ),
             None => {
                 let action = self.policy.explore(frame, mask, &mut self.rng);
                 Reached::as_is(Action::from_flat(usize::from(action)))

@@ -3,9 +3,10 @@
 use std::path::Path;
 
 use crate::policy::ActorPolicy;
-use unload_networks::{PolicyWeights, load_policy_weights, read_meta};
+use unload_networks::{LearnerConfig, PolicyWeights, load_policy_weights, read_meta};
 use unload_replay::WorkspaceMask;
 use unload_sim::env::ReachCheck;
+use unload_sim::policy::HeuristicPolicy;
 use unload_sim::rollout::run_episode;
 use unload_sim::{
     Action, EpisodeSummary, Observation, PickAim, Policy, SceneFamily, StepResult, UnloadEnv,
@@ -28,8 +29,9 @@ pub struct Evaluation {
 /// reach check on, the best of those the arm can reach.
 pub struct GreedyPolicy<'a> {
     policy: &'a mut ActorPolicy,
-    /// The episode's reach check, made on the first decision that has it on.
-    reach: Option<ReachCheck>,
+    /// The episode's reach check and heuristic (for the heuristic prior), made on the
+    /// first decision that has the reach check on.
+    reach: Option<(ReachCheck, HeuristicPolicy)>,
 }
 
 impl<'a> GreedyPolicy<'a> {
@@ -53,11 +55,15 @@ impl Policy for GreedyPolicy<'_> {
         if !env.config().episode.reach_check {
             return Action::from_flat(usize::from(self.policy.greedy_observed(observation, &mask)));
         }
-        let reach = self.reach.get_or_insert_with(|| env.reach_check());
+        let (reach, heuristic) = self.reach.get_or_insert_with(|| {
+            let approaches = &env.config().episode.approaches;
+            (env.reach_check(), HeuristicPolicy::new(approaches))
+        });
         Action::from_flat(usize::from(self.policy.greedy_reachable(
             observation,
             &mask,
             reach,
+            heuristic,
         )))
     }
 }
@@ -132,6 +138,8 @@ pub fn evaluate(
 /// (`unload eval`, the ablation's fresh-seed evaluation).
 pub struct CheckpointPlayer {
     policy: ActorPolicy,
+    /// The learner config of the checkpoint's run.
+    config: LearnerConfig,
     env: UnloadEnv,
     /// The run state stored with the checkpoint (env steps, reward, seed).
     pub state: RunState,
@@ -152,6 +160,7 @@ impl CheckpointPlayer {
             .with_scene(scene.unwrap_or(state.env.scene));
         Ok(Self {
             policy: ActorPolicy::new(&config, &weights)?,
+            config,
             env: UnloadEnv::new(env)?,
             state,
             updates: meta.updates,
@@ -183,6 +192,15 @@ impl CheckpointPlayer {
     /// ([`unload_sim::config::EpisodeConfig::fit_approach`]; needs the reach check).
     pub fn with_fit_approach(mut self, on: bool) -> anyhow::Result<Self> {
         self.env = UnloadEnv::new(self.env.config().clone().with_fit_approach(on))?;
+        Ok(self)
+    }
+
+    /// This player with the heuristic prior `prior`, whatever its run had
+    /// ([`LearnerConfig::heuristic_prior`]; needs the reach check to act).
+    pub fn with_heuristic_prior(mut self, prior: f32) -> anyhow::Result<Self> {
+        self.config.heuristic_prior = prior;
+        self.config.validate()?;
+        self.policy.set_heuristic_prior(prior);
         Ok(self)
     }
 

@@ -5,6 +5,7 @@ use anyhow::{bail, ensure};
 use rand::Rng;
 use tch::{Device, Kind, Tensor};
 use unload_sim::env::{ReachCheck, Reached};
+use unload_sim::policy::HeuristicPolicy;
 use unload_sim::{Action, Observation};
 use unload_types::transition::{NUM_ACTIONS, OBS_BYTES};
 use unload_types::{Transition, WorkspaceMask};
@@ -31,6 +32,8 @@ pub struct ActorPolicy {
     version: u64,
     epsilon: f64,
     softmax_temperature: f64,
+    /// [`LearnerConfig::heuristic_prior`].
+    heuristic_prior: f32,
     mask: bool,
     mask_bias: f32,
     /// [`LearnerConfig::uses_masked_target`].
@@ -56,6 +59,7 @@ impl ActorPolicy {
             version: 0,
             epsilon: config.epsilon,
             softmax_temperature: config.softmax_temperature,
+            heuristic_prior: config.heuristic_prior,
             mask: config.mask,
             mask_bias: config.mask_bias,
             masked_target: config.uses_masked_target(),
@@ -270,14 +274,19 @@ impl ActorPolicy {
 
     /// [`Self::greedy`] over the actions `check` finds the arm can reach: the best of
     /// Mask(q) that it passes (the plain argmax when it passes none it tried).
+    /// Q carries the heuristic prior of `heuristic`'s ranking ([`Self::with_prior`]).
     pub fn greedy_reachable(
         &mut self,
         observation: &Observation,
         mask: &WorkspaceMask,
         check: &mut ReachCheck,
+        heuristic: &HeuristicPolicy,
     ) -> u16 {
         match self.observed_q(observation) {
-            Ok(q) => self.greedy_reachable_from(&q, mask, observation, check),
+            Ok(q) => {
+                let q = self.with_prior(q, observation, heuristic);
+                self.greedy_reachable_from(&q, mask, observation, check)
+            }
             Err(error) => {
                 self.error = Some(error);
                 self.greedy_from(&vec![0.0; self.actions()], mask)
@@ -304,7 +313,8 @@ impl ActorPolicy {
     /// share stays uniform in W_I (unchecked: the replay still sees unreachable picks).
     /// The choice (what the replay stores) and the pick taken for it (its aim, where the
     /// episode has one: the aim is part of how a choice is carried out). `frame` is
-    /// `observation`'s ([`Observation::frame`]), which the actor has already built.
+    /// `observation`'s ([`Observation::frame`]), which the actor has already built. Q
+    /// carries the heuristic prior of `heuristic`'s ranking ([`Self::with_prior`]).
     pub fn explore_reachable<R: Rng + ?Sized>(
         &mut self,
         observation: &Observation,
@@ -312,14 +322,44 @@ impl ActorPolicy {
         mask: &WorkspaceMask,
         rng: &mut R,
         check: &mut ReachCheck,
+        heuristic: &HeuristicPolicy,
     ) -> Reached {
         match self.q_values(frame) {
-            Ok(q) => self.explore_reachable_from(&q, mask, observation, rng, check),
+            Ok(q) => {
+                let q = self.with_prior(q, observation, heuristic);
+                self.explore_reachable_from(&q, mask, observation, rng, check)
+            }
             Err(error) => {
                 self.error = Some(error);
                 Reached::as_is(Action::from_flat(usize::from(self.uniform(mask, rng))))
             }
         }
+    }
+
+    /// `q` with the heuristic prior: the k-th action of `heuristic`'s ranking in
+    /// `observation` gets `heuristic_prior` / 2^k more ([`LearnerConfig::heuristic_prior`];
+    /// `q` itself where it is 0).
+    pub fn with_prior(
+        &self,
+        mut q: Vec<f32>,
+        observation: &Observation,
+        heuristic: &HeuristicPolicy,
+    ) -> Vec<f32> {
+        if self.heuristic_prior > 0.0 {
+            let mut bonus = self.heuristic_prior;
+            for action in heuristic.ranked(observation) {
+                if let Some(value) = q.get_mut(action.flat()) {
+                    *value += bonus;
+                }
+                bonus /= 2.0;
+            }
+        }
+        q
+    }
+
+    /// Sets the heuristic prior ([`LearnerConfig::heuristic_prior`], checked there).
+    pub fn set_heuristic_prior(&mut self, prior: f32) {
+        self.heuristic_prior = prior;
     }
 
     /// [`Self::explore_reachable`] from Q-values at hand.

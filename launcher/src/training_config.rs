@@ -294,6 +294,12 @@ impl TrainConfig {
         unload_sim::config::check_approaches("env.approaches", &self.env.approaches)?;
         self.env.env_config().validate().context("in [env]")?;
         ensure!(
+            self.learner.heuristic_prior == 0.0 || self.env.reach_check,
+            "learner.heuristic_prior = {} needs env.reach_check = true (the prior is added \
+             where the actors choose with the reach check): set both, or heuristic_prior = 0",
+            self.learner.heuristic_prior
+        );
+        ensure!(
             self.learner.network.q_maps == self.env.approaches.len(),
             "learner.network.q_maps = {} but env.approaches lists {} ({:?}): the network needs \
              one Q map per approach; set q_maps = {}",

@@ -318,6 +318,91 @@ fn with_the_reach_check_greedy_and_exploring_pass_over_picks_the_arm_cannot_reac
 }
 
 #[test]
+fn the_heuristic_prior_adds_its_ranking_to_q_and_greedy_follows_it_by_a_margin() {
+    use unload_sim::policy::HeuristicPolicy;
+    use unload_sim::{Approach, EnvConfig, SceneFamily, UnloadEnv, seeds::held_out};
+    let approaches = vec![Approach::Front, Approach::Top];
+    let mut config = small_config();
+    config.network.q_maps = approaches.len();
+    let learner = Learner::new(config.clone()).unwrap();
+    let weights = learner.policy_weights().unwrap();
+    let env_config = EnvConfig::default()
+        .with_scene(SceneFamily::MIXED)
+        .with_approaches(approaches.clone())
+        .with_reach_check(true);
+    let mut env = UnloadEnv::new(env_config).unwrap();
+    let observation = env.reset(held_out(SceneFamily::MIXED, 0));
+    let heuristic = HeuristicPolicy::new(&approaches);
+    let ranked = heuristic.ranked(&observation);
+    assert!(ranked.len() > 3, "{ranked:?}");
+    let q = vec![0.25f32; 2 * NUM_ACTIONS];
+    let off = ActorPolicy::new(&config, &weights).unwrap();
+    assert_eq!(off.with_prior(q.clone(), &observation, &heuristic), q);
+    config.heuristic_prior = 1.0;
+    let mut on = ActorPolicy::new(&config, &weights).unwrap();
+    let prior = on.with_prior(q.clone(), &observation, &heuristic);
+    for (k, action) in ranked.iter().take(4).enumerate() {
+        let expected = 0.25 + 0.5f32.powi(k as i32);
+        assert!(
+            (prior[action.flat()] - expected).abs() < 1e-6,
+            "rank {k}: {} instead of {expected}",
+            prior[action.flat()]
+        );
+    }
+    // Nothing else is raised (ranks past about 24 add less than f32 resolves at 0.25).
+    let flats: Vec<usize> = ranked.iter().map(|a| a.flat()).collect();
+    let raised: Vec<usize> = (0..prior.len()).filter(|&i| prior[i] > 0.25).collect();
+    assert!(raised.iter().all(|i| flats.contains(i)), "{raised:?}");
+    assert!(
+        raised.len() >= ranked.len().min(20),
+        "{} raised",
+        raised.len()
+    );
+    // Greedy: the heuristic's first where Q is flat; another action where its Q leads by
+    // more than the prior's margin, not where it leads by less.
+    let mask = WorkspaceMask::from_bools(&observation.workspace_mask);
+    let mut check = env.reach_check();
+    let first = unload_sim::Action::from_flat(usize::from(on.greedy_from(&prior, &mask)));
+    assert_eq!(first, ranked[0]);
+    let other = ranked[3].flat();
+    let mut q = q;
+    q[other] = 0.25 + 0.6;
+    let prior = on.with_prior(q.clone(), &observation, &heuristic);
+    assert_eq!(usize::from(on.greedy_from(&prior, &mask)), ranked[0].flat());
+    q[other] = 0.25 + 1.2;
+    let prior = on.with_prior(q.clone(), &observation, &heuristic);
+    assert_eq!(usize::from(on.greedy_from(&prior, &mask)), other);
+    // The frame path adds it too: greedy_reachable on the network's own Q.
+    on.set_heuristic_prior(1000.0);
+    let taken = on.greedy_reachable(&observation, &mask, &mut check, &heuristic);
+    let reachable = ranked
+        .iter()
+        .find(|&&a| check.reachable(&observation, a))
+        .unwrap();
+    assert_eq!(
+        unload_sim::Action::from_flat(usize::from(taken)),
+        *reachable
+    );
+    // And exploring (the epsilon share, a tenth, stays uniform).
+    let frame = observation.frame().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let followed = (0..40)
+        .filter(|_| {
+            let reached = on.explore_reachable(
+                &observation,
+                &frame,
+                &mask,
+                &mut rng,
+                &mut check,
+                &heuristic,
+            );
+            reached.taken == *reachable
+        })
+        .count();
+    assert!(followed >= 30, "{followed} of 40");
+}
+
+#[test]
 fn with_an_aim_exploring_stores_the_choice_and_takes_its_aim() {
     use unload_sim::env::face_centre;
     use unload_sim::{

@@ -82,6 +82,13 @@ pub struct LearnerConfig {
     /// paper's; below 1 the actors play closer to their greedy pick.
     #[serde(default = "unit")]
     pub softmax_temperature: f64,
+    /// The observation-only heuristic as a prior, >= 0 (0 = off, the paper): where the
+    /// actors and the evaluator choose with the reach check, the k-th action of the
+    /// heuristic's ranking gets this / 2^k added to its Q-value (exploring and greedy;
+    /// the targets and priorities keep Q). The learned values then override the
+    /// heuristic's order only by a margin.
+    #[serde(default)]
+    pub heuristic_prior: f32,
     /// Steps per return: the actors send n-step transitions (the sum of n discounted
     /// rewards, discount gamma^(n-1), the state n steps on), so the learner's target
     /// r + gamma * discount * V(s') is the n-step target unchanged. 1 = the paper's
@@ -175,6 +182,12 @@ impl LearnerConfig {
             bail!(
                 "softmax_temperature must be positive (1 = the paper's softmax), got {}",
                 self.softmax_temperature
+            );
+        }
+        if !(self.heuristic_prior.is_finite() && self.heuristic_prior >= 0.0) {
+            bail!(
+                "heuristic_prior must be finite and >= 0 (0 = off), got {}",
+                self.heuristic_prior
             );
         }
         if self.random_shift > MAX_SHIFT {

@@ -61,6 +61,10 @@ pub struct Args {
     /// the random baseline does not and the checkpoints keep their run's setting).
     #[arg(long)]
     mask_centres: bool,
+    /// The checkpoints play with this heuristic prior (`learner.heuristic_prior`; without
+    /// it, their run's).
+    #[arg(long)]
+    heuristic_prior: Option<f32>,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]
     episodes: u64,
@@ -86,6 +90,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         mask_failed: args.mask_failed,
         fit_approach: args.fit_approach,
         mask_centres: args.mask_centres,
+        heuristic_prior: args.heuristic_prior,
     };
     let cells = run_generalization(&plan, |cell| {
         let trained = cell

@@ -57,6 +57,9 @@ pub struct GeneralizationPlan {
     /// false: the random baseline does not and the checkpoints keep their runs' setting
     /// ([`unload_sim::config::EpisodeConfig::mask_centres`]).
     pub mask_centres: bool,
+    /// Some: the checkpoints play with this heuristic prior; None: with their runs'
+    /// ([`unload_networks::LearnerConfig::heuristic_prior`]).
+    pub heuristic_prior: Option<f32>,
 }
 
 /// The bootstrap's seed: the intervals repeat from run to run.
@@ -243,6 +246,9 @@ pub fn run_generalization(
             }
             if plan.mask_centres {
                 player = player.with_mask_centres(true)?;
+            }
+            if let Some(prior) = plan.heuristic_prior {
+                player = player.with_heuristic_prior(prior)?;
             }
             let summaries = seeds
                 .iter()
