@@ -13,6 +13,7 @@ use unload_sim::{
 };
 
 use crate::run_state::RunState;
+use crate::settings::check_choice_settings;
 
 /// Means over the evaluation episodes, in the paper's terms.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -138,7 +139,7 @@ pub fn evaluate(
 /// (`unload eval`, the ablation's fresh-seed evaluation).
 pub struct CheckpointPlayer {
     policy: ActorPolicy,
-    /// The learner config of the checkpoint's run.
+    /// The learner config it plays with: its run's, with the overrides it was given.
     config: LearnerConfig,
     env: UnloadEnv,
     /// The run state stored with the checkpoint (env steps, reward, seed).
@@ -171,6 +172,13 @@ impl CheckpointPlayer {
     /// ([`unload_sim::config::EpisodeConfig::reach_check`]).
     pub fn with_reach_check(mut self, on: bool) -> anyhow::Result<Self> {
         self.env = UnloadEnv::new(self.env.config().clone().with_reach_check(on))?;
+        self.checked()
+    }
+
+    /// This player, or the error of a setting it would ignore
+    /// ([`check_choice_settings`]).
+    fn checked(self) -> anyhow::Result<Self> {
+        check_choice_settings(&self.config, &self.env.config().episode)?;
         Ok(self)
     }
 
@@ -196,19 +204,19 @@ impl CheckpointPlayer {
     }
 
     /// This player with the heuristic prior `prior`, whatever its run had
-    /// ([`LearnerConfig::heuristic_prior`]; needs the reach check to act).
+    /// ([`LearnerConfig::heuristic_prior`]; needs the reach check).
     pub fn with_heuristic_prior(mut self, prior: f32) -> anyhow::Result<Self> {
         self.config.heuristic_prior = prior;
         self.config.validate()?;
         self.policy.set_heuristic_prior(prior);
-        Ok(self)
+        self.checked()
     }
 
     /// This player picking among face centres or not, whatever its run had
     /// ([`unload_sim::config::EpisodeConfig::mask_centres`]).
     pub fn with_mask_centres(mut self, on: bool) -> anyhow::Result<Self> {
         self.env = UnloadEnv::new(self.env.config().clone().with_mask_centres(on))?;
-        Ok(self)
+        self.checked()
     }
 
     /// Plays one greedy episode from `reset(seed)`; `observe` sees the env as in

@@ -358,7 +358,7 @@ impl ActorPolicy {
     }
 
     /// Sets the heuristic prior ([`LearnerConfig::heuristic_prior`], checked there).
-    pub fn set_heuristic_prior(&mut self, prior: f32) {
+    pub(crate) fn set_heuristic_prior(&mut self, prior: f32) {
         self.heuristic_prior = prior;
     }
 

@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 use unload_networks::LearnerConfig;
+use unload_sim::config::EpisodeConfig;
 use unload_sim::{Approach, EnvConfig, PickAim, RewardKind, SceneFamily};
 
 /// The parts of a run's config that acting, evaluating and learning depend on.
@@ -50,6 +51,26 @@ pub struct EnvSettings {
     /// ([`unload_sim::config::EpisodeConfig::mask_centres`]).
     #[serde(default)]
     pub mask_centres: bool,
+}
+
+/// The rules between the learner's settings and the episode's that a policy's choices
+/// rest on; the error names the keys and the fix.
+pub fn check_choice_settings(
+    learner: &LearnerConfig,
+    episode: &EpisodeConfig,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        learner.heuristic_prior == 0.0 || episode.reach_check,
+        "learner.heuristic_prior = {} needs env.reach_check = true (the prior is added where \
+         the policy chooses with the reach check): set both, or heuristic_prior = 0",
+        learner.heuristic_prior
+    );
+    anyhow::ensure!(
+        !episode.mask_centres || learner.mask,
+        "env.mask_centres = true needs learner.mask = true (the face centres are the mask the \
+         policy picks in): set both, or mask_centres = false"
+    );
+    Ok(())
 }
 
 /// The paper's one approach.

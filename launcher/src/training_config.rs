@@ -6,7 +6,9 @@ use std::path::Path;
 
 use anyhow::{Context, ensure};
 use serde::{Deserialize, Serialize};
-use unload_actors::settings::{AgentConfig, EnvSettings, Exploration, Schedule};
+use unload_actors::settings::{
+    AgentConfig, EnvSettings, Exploration, Schedule, check_choice_settings,
+};
 use unload_networks::LearnerConfig;
 use unload_replay::ReplayConfig;
 use unload_replay::config::merge_toml;
@@ -292,13 +294,9 @@ impl TrainConfig {
             self.replay.service.max_actors
         );
         unload_sim::config::check_approaches("env.approaches", &self.env.approaches)?;
-        self.env.env_config().validate().context("in [env]")?;
-        ensure!(
-            self.learner.heuristic_prior == 0.0 || self.env.reach_check,
-            "learner.heuristic_prior = {} needs env.reach_check = true (the prior is added \
-             where the actors choose with the reach check): set both, or heuristic_prior = 0",
-            self.learner.heuristic_prior
-        );
+        let env = self.env.env_config();
+        env.validate().context("in [env]")?;
+        check_choice_settings(&self.learner, &env.episode)?;
         ensure!(
             self.learner.network.q_maps == self.env.approaches.len(),
             "learner.network.q_maps = {} but env.approaches lists {} ({:?}): the network needs \

@@ -339,7 +339,7 @@ fn the_heuristic_prior_adds_its_ranking_to_q_and_greedy_follows_it_by_a_margin()
     let off = ActorPolicy::new(&config, &weights).unwrap();
     assert_eq!(off.with_prior(q.clone(), &observation, &heuristic), q);
     config.heuristic_prior = 1.0;
-    let mut on = ActorPolicy::new(&config, &weights).unwrap();
+    let on = ActorPolicy::new(&config, &weights).unwrap();
     let prior = on.with_prior(q.clone(), &observation, &heuristic);
     for (k, action) in ranked.iter().take(4).enumerate() {
         let expected = 0.25 + 0.5f32.powi(k as i32);
@@ -373,7 +373,8 @@ fn the_heuristic_prior_adds_its_ranking_to_q_and_greedy_follows_it_by_a_margin()
     let prior = on.with_prior(q.clone(), &observation, &heuristic);
     assert_eq!(usize::from(on.greedy_from(&prior, &mask)), other);
     // The frame path adds it too: greedy_reachable on the network's own Q.
-    on.set_heuristic_prior(1000.0);
+    config.heuristic_prior = 1000.0;
+    let mut on = ActorPolicy::new(&config, &weights).unwrap();
     let taken = on.greedy_reachable(&observation, &mask, &mut check, &heuristic);
     let reachable = ranked
         .iter()

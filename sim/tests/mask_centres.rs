@@ -1,17 +1,18 @@
 //! Picking among face centres: with `mask_centres` on, the pick mask keeps one pixel per
-//! face the observation shows, inside W_I, and the observation's W_I mask is unchanged;
+//! face the observation shows (the heuristic's candidates), inside W_I, and the observation's W_I mask is unchanged;
 //! with no face in sight it is W_I itself; off, it is W_I.
 
 use std::collections::BTreeSet;
 
 use unload_sim::env::face_centres;
-use unload_sim::policy::SafeRandomPolicy;
+use unload_sim::policy::{HeuristicPolicy, SafeRandomPolicy};
 use unload_sim::seeds::held_out;
-use unload_sim::{EnvConfig, NUM_ACTIONS, Observation, Policy, SceneFamily, UnloadEnv};
+use unload_sim::{Approach, EnvConfig, NUM_ACTIONS, Observation, Policy, SceneFamily, UnloadEnv};
 
 fn mixed_env(mask_centres: bool) -> UnloadEnv {
     let config = EnvConfig::default()
         .with_scene(SceneFamily::MIXED)
+        .with_approaches(vec![Approach::Front, Approach::Top, Approach::Normal])
         .with_mask_centres(mask_centres);
     UnloadEnv::new(config).expect("the mixed environment builds")
 }
@@ -39,22 +40,25 @@ fn the_pick_mask_keeps_about_one_pixel_per_face_inside_w_i() {
             centres.iter().all(|&i| observation.workspace_mask[i]),
             "wall {index}: a centre outside W_I"
         );
-        // Each carton in sight shows a front face, a top face or both, and small
-        // cartons' faces may fall under the fewest pixels of a face.
+        // One pixel per face: the heuristic's candidates (with every approach, every face
+        // has one), each at its face's centre.
+        let heuristic = HeuristicPolicy::new(&[Approach::Front, Approach::Top, Approach::Normal]);
+        let candidates: BTreeSet<usize> = heuristic
+            .ranked(&observation)
+            .iter()
+            .map(|a| a.index())
+            .collect();
+        assert_eq!(
+            centres.iter().copied().collect::<BTreeSet<_>>(),
+            candidates,
+            "wall {index}"
+        );
+        // Each carton in sight shows a front face, a top face or both.
         let parcels = parcels_in_sight(&observation);
         assert!(
             (parcels / 2..=3 * parcels).contains(&centres.len()),
             "wall {index}: {} centres for {parcels} parcels in sight",
             centres.len()
-        );
-        let with_a_centre: BTreeSet<i32> = centres
-            .iter()
-            .map(|&i| observation.segmentation[i])
-            .collect();
-        assert!(
-            with_a_centre.len() * 2 >= parcels,
-            "wall {index}: centres on {} of {parcels} parcels",
-            with_a_centre.len()
         );
     }
 }

@@ -63,7 +63,7 @@ pub struct Args {
     mask_centres: bool,
     /// The checkpoints play with this heuristic prior (`learner.heuristic_prior`; without
     /// it, their run's).
-    #[arg(long)]
+    #[arg(long, value_parser = non_negative_prior)]
     heuristic_prior: Option<f32>,
     /// Episodes per policy and family.
     #[arg(long, default_value_t = 10)]
@@ -117,4 +117,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// A heuristic prior from the command line: a finite number >= 0.
+fn non_negative_prior(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(prior) if prior.is_finite() && prior >= 0.0 => Ok(prior),
+        _ => Err(format!(
+            "{text:?} is not a heuristic prior: give a finite number >= 0 (0 = off)"
+        )),
+    }
 }

@@ -70,8 +70,8 @@ pub struct Args {
     /// surface at the pixel (default: `fit_approach` in assets/episode.toml).
     #[arg(long)]
     pub fit_approach: bool,
-    /// The random policy picks among face centres only (default: `mask_centres` in
-    /// assets/episode.toml).
+    /// `random-safe` draws among face centres only, not all of W_I (default:
+    /// `mask_centres` in assets/episode.toml; the other policies keep their candidates).
     #[arg(long)]
     pub mask_centres: bool,
 }

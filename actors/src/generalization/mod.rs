@@ -10,6 +10,7 @@ pub use report::write_report;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use anyhow::Context;
 use serde::Serialize;
 use unload_report::stats;
 use unload_sim::rollout::run_episode;
@@ -60,6 +61,32 @@ pub struct GeneralizationPlan {
     /// Some: the checkpoints play with this heuristic prior; None: with their runs'
     /// ([`unload_networks::LearnerConfig::heuristic_prior`]).
     pub heuristic_prior: Option<f32>,
+}
+
+impl GeneralizationPlan {
+    /// The player of `checkpoint` on `scene` with this plan's settings.
+    fn player(&self, checkpoint: &Path, scene: SceneFamily) -> anyhow::Result<CheckpointPlayer> {
+        let mut player = CheckpointPlayer::open(checkpoint, Some(scene))?;
+        if self.reach_check {
+            player = player.with_reach_check(true)?;
+        }
+        if let Some(aim) = self.aim {
+            player = player.with_aim(aim)?;
+        }
+        if self.mask_failed {
+            player = player.with_mask_failed(true)?;
+        }
+        if self.fit_approach {
+            player = player.with_fit_approach(true)?;
+        }
+        if self.mask_centres {
+            player = player.with_mask_centres(true)?;
+        }
+        if let Some(prior) = self.heuristic_prior {
+            player = player.with_heuristic_prior(prior)?;
+        }
+        Ok(player)
+    }
 }
 
 /// The bootstrap's seed: the intervals repeat from run to run.
@@ -203,6 +230,14 @@ pub fn run_generalization(
     mut progress: impl FnMut(&Cell),
 ) -> anyhow::Result<Vec<Cell>> {
     anyhow::ensure!(plan.episodes >= 1, "--episodes must be at least 1");
+    // Every checkpoint with the plan's settings first: a refused one stops the run
+    // before the baselines' episodes.
+    if let Some(&scene) = plan.scenes.first() {
+        for checkpoint in &plan.checkpoints {
+            plan.player(checkpoint, scene)
+                .with_context(|| format!("checkpoint {}", checkpoint.display()))?;
+        }
+    }
     let mut cells = Vec::new();
     for &scene in &plan.scenes {
         let seeds: Vec<u64> = (0..plan.episodes)
@@ -231,25 +266,7 @@ pub fn run_generalization(
         }
         let mut runs = Vec::new();
         for checkpoint in &plan.checkpoints {
-            let mut player = CheckpointPlayer::open(checkpoint, Some(scene))?;
-            if plan.reach_check {
-                player = player.with_reach_check(true)?;
-            }
-            if let Some(aim) = plan.aim {
-                player = player.with_aim(aim)?;
-            }
-            if plan.mask_failed {
-                player = player.with_mask_failed(true)?;
-            }
-            if plan.fit_approach {
-                player = player.with_fit_approach(true)?;
-            }
-            if plan.mask_centres {
-                player = player.with_mask_centres(true)?;
-            }
-            if let Some(prior) = plan.heuristic_prior {
-                player = player.with_heuristic_prior(prior)?;
-            }
+            let mut player = plan.player(checkpoint, scene)?;
             let summaries = seeds
                 .iter()
                 .map(|&seed| player.play(seed, |_, _| Ok(())))

@@ -172,22 +172,35 @@ pub(crate) fn aim_at_face(pixels: &[usize], rows_above: f32) -> Action {
     Action::from_index(best)
 }
 
-/// One pixel per face the observation shows (of at least [`MIN_PIXELS`], any facing),
-/// the one nearest its centroid, as one bool per pixel: the pick mask of `mask_centres`
-/// ([`crate::config::EpisodeConfig::mask_centres`]). The W_I mask itself where no face is
-/// seen, so that a policy always has pixels to pick from.
-pub fn face_centres(observation: &Observation) -> Vec<bool> {
+/// Steps 1 to 3 over the whole observation: every face it shows (of at least
+/// [`MIN_PIXELS`]), with the way it looks, in raster order of its first pixel.
+pub(crate) fn all(observation: &Observation) -> Vec<(Facing, Vec<usize>)> {
     let facing = facing(observation);
     let mut seen = vec![false; NUM_ACTIONS];
-    let mut centres = vec![false; NUM_ACTIONS];
+    let mut found = Vec::new();
     for start in 0..NUM_ACTIONS {
+        let Some(kind) = facing[start] else {
+            continue;
+        };
         if seen[start] {
             continue;
         }
-        let face = grow(observation, &facing, start, &mut seen);
-        if face.len() >= MIN_PIXELS {
-            centres[aim_at_face(&face, 0.0).index()] = true;
+        let pixels = grow(observation, &facing, start, &mut seen);
+        if pixels.len() >= MIN_PIXELS {
+            found.push((kind, pixels));
         }
+    }
+    found
+}
+
+/// One pixel per face the observation shows ([`all`]), the one nearest its centroid,
+/// as one bool per pixel: the pick mask of `mask_centres`
+/// ([`crate::config::EpisodeConfig::mask_centres`]). The W_I mask itself where no face is
+/// seen, so that a policy always has pixels to pick from.
+pub fn face_centres(observation: &Observation) -> Vec<bool> {
+    let mut centres = vec![false; NUM_ACTIONS];
+    for (_, face) in all(observation) {
+        centres[aim_at_face(&face, 0.0).index()] = true;
     }
     if centres.contains(&true) {
         centres

@@ -21,7 +21,7 @@
 use super::Policy;
 use crate::config::Approach;
 use crate::env::faces::{self, Facing};
-use crate::env::{Action, NUM_ACTIONS, Observation, ReachCheck, Reached, UnloadEnv};
+use crate::env::{Action, Observation, ReachCheck, Reached, UnloadEnv};
 
 /// Faces whose tops lie within this of the highest count as equally high (m).
 const TIE: f32 = 0.03;
@@ -71,34 +71,27 @@ impl HeuristicPolicy {
 
     /// Steps 1 and 2: the faces of at least `MIN_PIXELS` pixels that an approach picks.
     fn faces(&self, observation: &Observation) -> Vec<Face> {
-        let facing = faces::facing(observation);
-        let mut seen = vec![false; NUM_ACTIONS];
-        let mut found = Vec::new();
-        for start in 0..NUM_ACTIONS {
-            let Some(kind) = facing[start] else {
-                continue;
-            };
-            let channels = self.channels(kind);
-            if channels.is_empty() || seen[start] {
-                continue;
-            }
-            let pixels = faces::grow(observation, &facing, start, &mut seen);
-            if pixels.len() >= faces::MIN_PIXELS {
-                let point = |i: usize| faces::point(observation, i);
+        let point = |i: usize| faces::point(observation, i);
+        faces::all(observation)
+            .into_iter()
+            .filter_map(|(kind, pixels)| {
+                let channels = self.channels(kind);
+                if channels.is_empty() {
+                    return None;
+                }
                 let top = pixels
                     .iter()
                     .map(|&i| point(i)[2])
                     .fold(f32::NEG_INFINITY, f32::max);
                 let y = pixels.iter().map(|&i| point(i)[1]).sum::<f32>() / pixels.len() as f32;
-                found.push(Face {
+                Some(Face {
                     pixels,
                     top,
                     y,
                     channels,
-                });
-            }
-        }
-        found
+                })
+            })
+            .collect()
     }
 }
 
